@@ -1,0 +1,206 @@
+"""Conservative method: every approximation of the paper's pipeline replaced by a stated bound.
+
+Robot: per time slab and collision geometry, a capsule that contains the geometry for every
+instant of the slab:
+  * the capsule is fitted at load to the geometry's vertices, so it contains its convex hull;
+  * it is placed at the slab's mid-time pose; any point of the link moves by at most
+    0.5 * sum_j |dq_j| * reach_j within the slab (reach_j bounds the distance from joint j's axis),
+    which is added to the radius. Slabs are subdivided until this bound is <= `interpolation_tolerance`
+    (the resolution follows the plan's joint-space speed: the paper's future work);
+  * joint position uncertainty sigma adds sigma * sum_j reach_j, and `safety_margin` is added.
+Obstacle: the solid ellipsoid of the scenario semantics at the mid-time of each sub-slab (sub-slabs
+split at robot slab boundaries and obstacle samples, so the frame is constant in each), plus the
+centre's motion and the growth within the sub-slab as an added distance.
+Comparison: a separating-plane lower bound on the segment-to-ellipsoid distance (any unit normal n
+gives min_seg(n.x) - h_E(n) <= distance), refined by alternating support/closest points. A pair is
+reported as colliding when that lower bound minus the radii is <= 0, so nothing slips between
+cells or time bins: there are none.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InputError
+from .model import RobotModel
+from .obstacles import ObstaclePrediction
+from .plan import Plan
+
+
+@dataclass(frozen=True)
+class ConservativeSettings:
+    safety_margin: float = 0.0
+    joint_uncertainty: float = 0.0
+    interpolation_tolerance: float = 0.01
+    max_slab_duration: float = 0.02
+    distance_horizon: float = 0.5
+    max_slabs: int = 200_000
+    refine_iterations: int = 3
+
+
+@dataclass
+class ConservativeSweep:
+    """Cached per plan: slab times and the inflated capsules valid over each slab."""
+
+    slab_start: np.ndarray  # (K,)
+    slab_end: np.ndarray  # (K,)
+    a: np.ndarray  # (K, C, 3)
+    b: np.ndarray  # (K, C, 3)
+    radius: np.ndarray  # (K, C) inflated radius
+    sphere_centre: np.ndarray  # (K, C, 3) bounding sphere of each capsule
+    sphere_radius: np.ndarray  # (K, C)
+    motion_bound: np.ndarray  # (K,) largest interpolation bound in the slab (m)
+    boundaries: np.ndarray  # (K+1,)
+    settings: ConservativeSettings
+
+    @property
+    def resolution(self) -> int:
+        """Number of poses the sweep was built from (slab boundaries)."""
+        return len(self.boundaries)
+
+    @property
+    def nbytes(self) -> int:
+        return sum(getattr(self, n).nbytes for n in ("a", "b", "radius", "sphere_centre", "sphere_radius",
+                                                        "slab_start", "slab_end", "motion_bound", "boundaries"))
+
+
+def build_sweep(robot: RobotModel, plan: Plan, settings: ConservativeSettings) -> ConservativeSweep:
+    """Build the slab capsules for a plan; the subdivision is chosen from the joint steps."""
+    if not robot.capsules:
+        raise InputError(f"robot '{robot.name}' has no collision geometry: the conservative method needs it")
+    reach = robot.capsule_reach[1:]  # (J, C) joints 1.. in model order
+    qj = plan.q[:, robot.joint_q_index]  # (N, J) joint values in the same order
+    dq = np.abs(np.diff(qj, axis=0))  # (N-1, J)
+    full_bound = 0.5 * (dq @ reach)  # (N-1, C) motion bound about the segment mid-pose
+    durations = np.diff(plan.times)
+    tol = max(settings.interpolation_tolerance, 1e-6)
+    pieces = np.maximum.reduce([np.ones(len(durations)),
+                                np.ceil(full_bound.max(axis=1) / tol),
+                                np.ceil(durations / max(settings.max_slab_duration, 1e-6))]).astype(np.int64)
+    total = int(pieces.sum())
+    if total > settings.max_slabs:
+        raise InputError(f"plan needs {total} slabs at interpolation_tolerance={tol} m and "
+                         f"max_slab_duration={settings.max_slab_duration} s; the limit is max_slabs="
+                         f"{settings.max_slabs}: refusing rather than building an unbounded sweep")
+    seg = np.repeat(np.arange(len(durations)), pieces)
+    first = np.cumsum(pieces) - pieces
+    local = np.arange(total) - np.repeat(first, pieces)
+    start = plan.times[seg] + durations[seg] * local / pieces[seg]
+    end = plan.times[seg] + durations[seg] * (local + 1) / pieces[seg]
+    end[np.cumsum(pieces) - 1] = plan.times[1:]  # exact plan times at segment ends
+    boundaries = np.concatenate([start, end[-1:]])
+    mid = 0.5 * (start + end)
+    s = ((mid - plan.times[seg]) / durations[seg])[:, None]
+    q_mid = plan.q[seg] * (1 - s) + plan.q[seg + 1] * s
+    a, b = robot.capsule_segments(q_mid)
+    motion = full_bound[seg] / pieces[seg][:, None]  # (K, C)
+    uncertainty = settings.joint_uncertainty * reach.sum(axis=0)  # (C,)
+    radius = robot.capsule_radius[None, :] + motion + uncertainty[None, :] + settings.safety_margin
+    centre = 0.5 * (a + b)
+    sphere_radius = 0.5 * np.linalg.norm(b - a, axis=-1) + radius
+    return ConservativeSweep(start, end, a, b, radius, centre, sphere_radius, motion.max(axis=1), boundaries,
+                             settings)
+
+
+@dataclass
+class ConservativeVerdict:
+    collision: bool
+    first_collision_time: float | None
+    at_risk_segments: list[int]
+    min_separation: float
+    colliding_slabs: np.ndarray  # (M, 2) [start, end] of colliding sub-slabs
+    colliding_capsules: np.ndarray  # (M,) capsule index per colliding sub-slab (the closest)
+
+
+def _sub_slabs(sweep: ConservativeSweep, obstacle: ObstaclePrediction, t_from: float) -> tuple[np.ndarray, np.ndarray]:
+    """Closed intervals where both exist, split at robot slab boundaries and obstacle samples."""
+    lo = max(float(sweep.boundaries[0]), float(obstacle.times[0]), t_from)
+    hi = min(float(sweep.boundaries[-1]), float(obstacle.times[-1]))
+    if hi < lo:
+        return np.empty(0), np.empty(0)
+    if hi == lo:
+        return np.array([lo]), np.array([hi])
+    cuts = np.concatenate([[lo, hi], sweep.boundaries, obstacle.times])
+    cuts = np.unique(cuts[(cuts >= lo) & (cuts <= hi)])
+    return cuts[:-1], cuts[1:]
+
+
+def check_obstacle(sweep: ConservativeSweep, plan: Plan, obstacle: ObstaclePrediction,
+                   t_from: float = -np.inf) -> ConservativeVerdict:
+    """Lower-bound the robot-obstacle distance over every sub-slab from t_from to the plan's end."""
+    t0, t1 = _sub_slabs(sweep, obstacle, t_from)
+    empty = ConservativeVerdict(False, None, [], float("inf"), np.empty((0, 2)), np.empty(0, dtype=int))
+    if len(t0) == 0:
+        return empty
+    tm = 0.5 * (t0 + t1)
+    k = np.clip(np.searchsorted(sweep.boundaries, tm, side="right") - 1, 0, len(sweep.slab_start) - 1)
+    seg = obstacle.segment_index(tm)
+    frames = obstacle.frames()[seg]  # (S, 3, 3) columns T, N, B
+    centre = obstacle.centre(tm)
+    motion = 0.5 * np.linalg.norm(obstacle.centre(t1) - obstacle.centre(t0), axis=-1)
+    growth_mid = obstacle.growth(tm)
+    extra = motion + obstacle.growth_rate * (t1 - tm)  # obstacle motion + growth within the sub-slab
+    semi = obstacle.half_sizes[None, :] + growth_mid[:, None]  # (S, 3)
+
+    # Broad phase: bounding spheres (a valid lower bound on its own).
+    d_centre = np.linalg.norm(sweep.sphere_centre[k] - centre[:, None, :], axis=-1)  # (S, C)
+    sep = d_centre - sweep.sphere_radius[k] - semi.max(axis=1)[:, None] - extra[:, None]
+    cand_s, cand_c = np.nonzero(sep <= sweep.settings.distance_horizon)
+    if len(cand_s):
+        kk = k[cand_s]
+        rot = frames[cand_s]
+        rel_a = np.einsum("pji,pj->pi", rot, sweep.a[kk, cand_c] - centre[cand_s])
+        rel_b = np.einsum("pji,pj->pi", rot, sweep.b[kk, cand_c] - centre[cand_s])
+        lower = _segment_ellipsoid_lower_bound(rel_a, rel_b, semi[cand_s], sweep.settings.refine_iterations)
+        sep[cand_s, cand_c] = lower - sweep.radius[kk, cand_c] - extra[cand_s]
+    per_slab = sep.min(axis=1)
+    hit = per_slab <= 0.0
+    min_sep = float(per_slab.min())
+    if not np.any(hit):
+        return ConservativeVerdict(False, None, [], min_sep, np.empty((0, 2)), np.empty(0, dtype=int))
+    segments = plan.segments_overlapping(t0[hit], t1[hit])
+    at_risk = sorted({int(i) for arr in segments for i in arr})
+    return ConservativeVerdict(True, float(t0[hit].min()), at_risk, min_sep,
+                               np.column_stack([t0[hit], t1[hit]]), np.argmin(sep[hit], axis=1))
+
+
+def _segment_ellipsoid_lower_bound(p0: np.ndarray, p1: np.ndarray, semi: np.ndarray, iterations: int) -> np.ndarray:
+    """Lower bound (P,) on the distance from segments p0-p1 to axis-aligned ellipsoids with semi-axes.
+
+    Every unit n gives min(n.p0, n.p1) - sqrt(sum(semi^2 n^2)) <= distance (a separating plane).
+    Candidates: the normal at the scaled-space closest point, the direction to the centre's closest
+    point, then alternating support point / closest segment point. Negative or zero when they meet.
+    """
+    d = p1 - p0
+    s0, ds = p0 / semi, d / semi  # scaled space: the ellipsoid is the unit sphere
+    u = np.clip(-np.einsum("pi,pi->p", s0, ds) / np.maximum(np.einsum("pi,pi->p", ds, ds), 1e-18), 0.0, 1.0)
+    scaled_close = s0 + u[:, None] * ds
+    inside = np.einsum("pi,pi->p", scaled_close, scaled_close) <= 1.0
+    semi2 = semi * semi
+
+    def bound(n: np.ndarray) -> np.ndarray:
+        n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-18)
+        return np.minimum(np.einsum("pi,pi->p", n, p0), np.einsum("pi,pi->p", n, p1)) - np.sqrt(
+            np.einsum("pi,pi->p", semi2, n * n))
+
+    best = bound(scaled_close / semi)
+    w = np.maximum(np.einsum("pi,pi->p", d, d), 1e-18)
+    u_real = np.clip(-np.einsum("pi,pi->p", p0, d) / w, 0.0, 1.0)
+    closest = p0 + u_real[:, None] * d
+    best = np.maximum(best, bound(closest))
+    for _ in range(iterations):
+        n = closest / np.maximum(np.linalg.norm(closest, axis=1, keepdims=True), 1e-18)
+        n = closest - _support(n, semi2)  # from the ellipsoid's support point towards the segment
+        n_norm = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-18)
+        support = _support(n_norm, semi2)
+        u_real = np.clip(np.einsum("pi,pi->p", support - p0, d) / w, 0.0, 1.0)
+        closest = p0 + u_real[:, None] * d
+        best = np.maximum(best, bound(closest - support))
+    return np.where(inside, np.minimum(best, 0.0), best)
+
+
+def _support(n: np.ndarray, semi2: np.ndarray) -> np.ndarray:
+    """Support point of an axis-aligned ellipsoid in unit directions n: semi^2 n / |semi n|."""
+    return semi2 * n / np.maximum(np.sqrt(np.einsum("pi,pi->p", semi2, n * n)), 1e-18)[:, None]

@@ -1,0 +1,119 @@
+"""Obstacle predictions: timed centroid samples, the intrinsic frame and the growing ellipsoid.
+
+Geometry follows ../shared/scenarios/README.md exactly (gravity-aligned Frenet frame, roll about
+the tangent, semi-axes (depth/2+g, width/2+g, height/2+g) along (T, N, B), g = rate * (t - t_first)).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from .errors import InputError
+
+_EPS = 1e-12
+
+
+@dataclass(frozen=True)
+class ObstaclePrediction:
+    """One predicted obstacle: sizes are full lengths in metres, times on the plan's clock."""
+
+    id: str
+    width: float
+    height: float
+    depth: float
+    times: np.ndarray  # (S,)
+    positions: np.ndarray  # (S, 3)
+    growth_rate: float = 0.0
+    roll: float = 0.0
+
+    @property
+    def half_sizes(self) -> np.ndarray:
+        """Semi-axes at the first sample along (T, N, B)."""
+        return 0.5 * np.array([self.depth, self.width, self.height])
+
+    def frames(self) -> np.ndarray:
+        """(max(S-1, 1), 3, 3) rotation per sample segment; columns are T, N, B (roll applied)."""
+        return segment_frames(self.positions, self.roll)
+
+    def growth(self, t: np.ndarray) -> np.ndarray:
+        """Added semi-axis length g(t) (m) at times t."""
+        return self.growth_rate * np.maximum(np.asarray(t, dtype=float) - self.times[0], 0.0)
+
+    def centre(self, t: np.ndarray) -> np.ndarray:
+        """Centroid (len(t), 3) by linear interpolation between samples (clamped)."""
+        t = np.asarray(t, dtype=float)
+        return np.stack([np.interp(t, self.times, self.positions[:, k]) for k in range(3)], axis=-1)
+
+    def segment_index(self, t: np.ndarray) -> np.ndarray:
+        """Index of the sample segment [t_s, t_s+1) holding each time (clamped to valid segments)."""
+        count = max(len(self.times) - 1, 1)
+        return np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, count - 1)
+
+
+def make_obstacle(obstacle_id: str, width: float, height: float, depth: float,
+                  times: Sequence[float], positions: Sequence[Sequence[float]],
+                  growth_rate: float = 0.0, roll: float = 0.0) -> ObstaclePrediction:
+    """Validate an obstacle prediction. Raises InputError naming the obstacle and the problem."""
+    name = str(obstacle_id)
+    for label, value in (("width", width), ("height", height), ("depth", depth)):
+        if not np.isfinite(value) or value <= 0:
+            raise InputError(f"obstacle '{name}': {label} must be a positive finite length, got {value}")
+    if not np.isfinite(growth_rate) or growth_rate < 0:
+        raise InputError(f"obstacle '{name}': growth_rate must be finite and >= 0, got {growth_rate}")
+    if not np.isfinite(roll):
+        raise InputError(f"obstacle '{name}': roll must be finite, got {roll}")
+    t = np.asarray(times, dtype=float).reshape(-1)
+    if len(t) == 0:
+        raise InputError(f"obstacle '{name}' has no samples")
+    try:
+        p = np.asarray(positions, dtype=float).reshape(len(t), 3)
+    except ValueError as exc:
+        raise InputError(f"obstacle '{name}': every sample needs a 3-D position ({exc})") from exc
+    if not np.all(np.isfinite(t)):
+        raise InputError(f"obstacle '{name}': sample time {int(np.argmin(np.isfinite(t)))} is not finite")
+    bad = np.where(~np.all(np.isfinite(p), axis=1))[0]
+    if len(bad):
+        raise InputError(f"obstacle '{name}': sample {int(bad[0])} has a NaN or infinite position")
+    if np.any(np.diff(t) <= 0):
+        i = int(np.argmax(np.diff(t) <= 0))
+        raise InputError(f"obstacle '{name}': sample times must increase strictly (sample {i + 1}, t={t[i + 1]:g})")
+    return ObstaclePrediction(name, float(width), float(height), float(depth), t, p, float(growth_rate), float(roll))
+
+
+def segment_frames(positions: np.ndarray, roll: float = 0.0) -> np.ndarray:
+    """Intrinsic frames (S-1, 3, 3), columns T, N, B, of a polyline (Eq. 5-7, gravity-aligned).
+
+    T: segment direction; a zero-length segment takes the nearest earlier moving segment, then the
+    nearest later one, else +x. N = normalize(z x T) (+x when T is vertical). B = T x N. N and B
+    are rotated by roll about T (Eq. 8).
+    """
+    positions = np.asarray(positions, dtype=float)
+    if len(positions) < 2:
+        d = np.zeros((1, 3))
+    else:
+        d = np.diff(positions, axis=0)
+    length = np.linalg.norm(d, axis=1)
+    moving = length > _EPS
+    count = len(d)
+    idx = np.arange(count)
+    # nearest earlier moving segment (forward fill), then nearest later one (backward fill)
+    earlier = np.maximum.accumulate(np.where(moving, idx, -1))
+    later = np.minimum.accumulate(np.where(moving, idx, count)[::-1])[::-1]
+    source = np.where(earlier >= 0, earlier, np.where(later < count, later, -1))
+    tangent = np.tile(np.array([1.0, 0.0, 0.0]), (count, 1))
+    ok = source >= 0
+    tangent[ok] = d[source[ok]] / length[source[ok], None]
+    z = np.array([0.0, 0.0, 1.0])
+    normal = np.cross(z, tangent)
+    n_len = np.linalg.norm(normal, axis=1)
+    vertical = n_len < 1e-9
+    normal[vertical] = np.array([1.0, 0.0, 0.0])
+    normal[~vertical] /= n_len[~vertical, None]
+    binormal = np.cross(tangent, normal)
+    c, s = np.cos(roll), np.sin(roll)
+    normal_r = c * normal + s * binormal
+    binormal_r = -s * normal + c * binormal
+    return np.stack([tangent, normal_r, binormal_r], axis=-1)

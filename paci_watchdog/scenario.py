@@ -1,0 +1,136 @@
+"""Scenario files (format version 1 of ../shared/scenarios/README.md): robot, plan, obstacles."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any
+
+import yaml
+
+from .errors import InputError
+from .model import RobotModel, load_robot
+from .obstacles import ObstaclePrediction, make_obstacle
+from .plan import Plan, make_plan
+
+
+@dataclass
+class Scenario:
+    name: str
+    robot: RobotModel
+    plan: Plan
+    obstacles: list[ObstaclePrediction]
+    fixed_joints: dict[str, float] = field(default_factory=dict)
+    source: dict = field(default_factory=dict, repr=False)
+
+
+@lru_cache(maxsize=8)
+def cached_robot(model: str | None, urdf: str | None, package_dirs: tuple[str, ...]) -> RobotModel:
+    """Robots are loaded once per process: many scenarios share a model."""
+    return load_robot(model, urdf, package_dirs)
+
+
+def _require(mapping: Any, key: str, where: str) -> Any:
+    if not isinstance(mapping, dict):
+        raise InputError(f"{where} must be a mapping, got {type(mapping).__name__}")
+    if key not in mapping:
+        raise InputError(f"missing field '{where}.{key}'")
+    return mapping[key]
+
+
+def _number(value: Any, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(f"field '{where}' must be a number, got {value!r}")
+    return float(value)
+
+
+def _vector(value: Any, where: str, length: int | None = None) -> list[float]:
+    if not isinstance(value, (list, tuple)):
+        raise InputError(f"field '{where}' must be a list of numbers, got {value!r}")
+    if length is not None and len(value) != length:
+        raise InputError(f"field '{where}' must have {length} numbers, got {len(value)}")
+    return [_number(v, f"{where}[{i}]") for i, v in enumerate(value)]
+
+
+def parse_scenario(data: Any, name_hint: str = "scenario", base_dir: str = ".") -> Scenario:
+    """Build a Scenario from parsed YAML; errors name the offending field."""
+    if not isinstance(data, dict):
+        raise InputError(f"scenario must be a mapping at the top level, got {type(data).__name__}")
+    name = str(data.get("name", name_hint))
+    robot_spec = data.get("robot", {"model": "ur5"})
+    if not isinstance(robot_spec, dict):
+        raise InputError(f"field 'robot' must be a mapping, got {robot_spec!r}")
+    urdf = robot_spec.get("urdf")
+    if urdf is not None:
+        if not isinstance(urdf, str):
+            raise InputError("field 'robot.urdf' must be a path or an XML string")
+        if not urdf.lstrip().startswith("<") and not os.path.isabs(urdf):
+            urdf = os.path.join(base_dir, urdf)
+    dirs = robot_spec.get("package_dirs", [])
+    if not isinstance(dirs, list) or not all(isinstance(d, str) for d in dirs):
+        raise InputError("field 'robot.package_dirs' must be a list of paths")
+    dirs = tuple(d if os.path.isabs(d) else os.path.join(base_dir, d) for d in dirs)
+    model_name = robot_spec.get("model", None if urdf else "ur5")
+    if model_name is not None and not isinstance(model_name, str):
+        raise InputError(f"field 'robot.model' must be a robot name, got {model_name!r}")
+    robot = cached_robot(model_name, urdf, dirs)
+    fixed_raw = robot_spec.get("fixed_joints") or {}
+    if not isinstance(fixed_raw, dict):
+        raise InputError("field 'robot.fixed_joints' must be a mapping of joint name to value")
+    fixed = {str(k): _number(v, f"robot.fixed_joints.{k}") for k, v in fixed_raw.items()}
+
+    plan_spec = _require(data, "plan", "scenario")
+    joint_names = _require(plan_spec, "joint_names", "plan")
+    if not isinstance(joint_names, list) or not all(isinstance(n, str) for n in joint_names):
+        raise InputError("field 'plan.joint_names' must be a list of joint names")
+    points = _require(plan_spec, "points", "plan")
+    if not isinstance(points, list):
+        raise InputError("field 'plan.points' must be a list")
+    times, positions = [], []
+    for i, point in enumerate(points):
+        times.append(_number(_require(point, "t", f"plan.points[{i}]"), f"plan.points[{i}].t"))
+        positions.append(_vector(_require(point, "positions", f"plan.points[{i}]"), f"plan.points[{i}].positions"))
+    plan = make_plan(robot, joint_names, times, positions, fixed)
+
+    obstacles_spec = data.get("obstacles", [])
+    if not isinstance(obstacles_spec, list):
+        raise InputError("field 'obstacles' must be a list")
+    obstacles = []
+    seen = set()
+    for i, spec in enumerate(obstacles_spec):
+        where = f"obstacles[{i}]"
+        oid = str(_require(spec, "id", where))
+        if oid in seen:
+            raise InputError(f"duplicate obstacle id '{oid}' at {where}")
+        seen.add(oid)
+        size = _require(spec, "size", where)
+        width = _number(_require(size, "width", f"{where}.size"), f"{where}.size.width")
+        height = _number(_require(size, "height", f"{where}.size"), f"{where}.size.height")
+        depth = _number(size.get("depth", min(width, height)), f"{where}.size.depth")
+        samples = _require(spec, "samples", where)
+        if not isinstance(samples, list) or not samples:
+            raise InputError(f"field '{where}.samples' must be a non-empty list")
+        st = [_number(_require(s, "t", f"{where}.samples[{j}]"), f"{where}.samples[{j}].t") for j, s in enumerate(samples)]
+        sp = [_vector(_require(s, "position", f"{where}.samples[{j}]"), f"{where}.samples[{j}].position", 3)
+              for j, s in enumerate(samples)]
+        obstacles.append(make_obstacle(oid, width, height, depth, st, sp,
+                                       _number(spec.get("growth_rate", 0.0), f"{where}.growth_rate"),
+                                       _number(spec.get("roll", 0.0), f"{where}.roll")))
+    return Scenario(name, robot, plan, obstacles, fixed, data)
+
+
+def load_scenario(path: str) -> Scenario:
+    """Read and parse one scenario file; every failure is an InputError naming the file."""
+    try:
+        with open(path, encoding="utf-8") as handle:
+            data = yaml.safe_load(handle)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read: {exc.strerror}") from exc
+    except yaml.YAMLError as exc:
+        raise InputError(f"{path}: malformed YAML: {exc}") from exc
+    hint = os.path.splitext(os.path.basename(path))[0]
+    try:
+        return parse_scenario(data, hint, os.path.dirname(os.path.abspath(path)))
+    except InputError as exc:
+        raise InputError(f"{path}: {exc}") from exc

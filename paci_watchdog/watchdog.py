@@ -1,0 +1,192 @@
+"""The watchdog's cache: one robot sweep per plan, re-checked against every obstacle update.
+
+This is the API the CLI, the bag replay and the ROS node share. Pure core: numpy only.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from . import conservative, paper
+from .errors import InputError
+from .model import RobotModel
+from .obstacles import ObstaclePrediction
+from .plan import Plan
+
+METHODS = ("conservative", "paper")
+
+
+@dataclass(frozen=True)
+class WatchdogSettings:
+    """Every tunable of both methods, frozen so a sweep always knows what built it."""
+
+    method: str = "conservative"
+    # paper method
+    resolution: int = 15
+    mesh: tuple[int, int] = (8, 8)
+    grid: float = 0.02
+    time_step: float = 0.05
+    arm_width: float = 0.12
+    # conservative method
+    safety_margin: float = 0.0
+    joint_uncertainty: float = 0.0
+    interpolation_tolerance: float = 0.01
+    max_slab_duration: float = 0.02
+    distance_horizon: float = 0.5
+    max_slabs: int = 200_000
+
+    def __post_init__(self) -> None:
+        problems = []
+        if self.method not in METHODS:
+            problems.append(f"method must be one of {METHODS}, got '{self.method}'")
+        if int(self.resolution) < 2:
+            problems.append(f"resolution must be >= 2, got {self.resolution}")
+        if len(self.mesh) != 2 or min(self.mesh) < 2:
+            problems.append(f"mesh must be two integers >= 2, got {self.mesh}")
+        for name in ("grid", "time_step", "interpolation_tolerance", "max_slab_duration"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                problems.append(f"{name} must be > 0, got {value}")
+        for name in ("arm_width", "safety_margin", "joint_uncertainty", "distance_horizon"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                problems.append(f"{name} must be >= 0, got {value}")
+        if int(self.max_slabs) < 1:
+            problems.append(f"max_slabs must be >= 1, got {self.max_slabs}")
+        if problems:
+            raise InputError("; ".join(problems))
+
+    def paper_settings(self) -> paper.PaperSettings:
+        return paper.PaperSettings(int(self.resolution), (int(self.mesh[0]), int(self.mesh[1])), self.grid,
+                                   self.time_step, self.arm_width)
+
+    def conservative_settings(self) -> conservative.ConservativeSettings:
+        return conservative.ConservativeSettings(self.safety_margin, self.joint_uncertainty,
+                                                 self.interpolation_tolerance, self.max_slab_duration,
+                                                 self.distance_horizon, int(self.max_slabs))
+
+
+@dataclass
+class ObstacleVerdict:
+    """What the switching logic needs about one obstacle; times on the plan's clock (s)."""
+
+    id: str
+    collision: bool
+    first_collision_time: float | None
+    at_risk_segments: list[int]
+    min_separation: float | None  # None for the paper method, which has no distance
+    detail: object = field(default=None, repr=False, compare=False)
+
+    def to_json(self) -> dict:
+        out = asdict(self)
+        out.pop("detail")
+        if out["min_separation"] is not None and not np.isfinite(out["min_separation"]):
+            out["min_separation"] = None
+        return out
+
+
+@dataclass
+class Verdict:
+    """The judgement of a plan against a set of obstacles."""
+
+    obstacles: list[ObstacleVerdict]
+    method: str
+    resolution: int
+    check_ms: float
+
+    @property
+    def collision(self) -> bool:
+        return any(o.collision for o in self.obstacles)
+
+    @property
+    def at_risk_segments(self) -> list[int]:
+        return sorted({s for o in self.obstacles for s in o.at_risk_segments})
+
+    @property
+    def first_collision_time(self) -> float | None:
+        times = [o.first_collision_time for o in self.obstacles if o.first_collision_time is not None]
+        return min(times) if times else None
+
+    @property
+    def min_separation(self) -> float | None:
+        values = [o.min_separation for o in self.obstacles if o.min_separation is not None]
+        return min(values) if values else (None if self.method == "paper" else float("inf"))
+
+    @property
+    def closest_obstacle(self) -> str | None:
+        ranked = [o for o in self.obstacles if o.min_separation is not None]
+        if ranked:
+            return min(ranked, key=lambda o: o.min_separation).id
+        hits = [o for o in self.obstacles if o.first_collision_time is not None]
+        return min(hits, key=lambda o: o.first_collision_time).id if hits else None
+
+
+class Watchdog:
+    """Build the robot sweep once per plan; check it against any number of obstacle updates."""
+
+    def __init__(self, robot: RobotModel, settings: WatchdogSettings | None = None) -> None:
+        self.robot = robot
+        self.settings = settings or WatchdogSettings()
+        self.plan: Plan | None = None
+        self.sweep: paper.PaperSweep | conservative.ConservativeSweep | None = None
+        self.sweep_ms = 0.0
+
+    def set_plan(self, plan: Plan) -> None:
+        """Replace the plan and build its sweep (the expensive step, once per plan)."""
+        start = time.perf_counter()
+        if self.settings.method == "paper":
+            sweep = paper.build_robot_sweep(self.robot, plan, self.settings.paper_settings())
+        else:
+            sweep = conservative.build_sweep(self.robot, plan, self.settings.conservative_settings())
+        self.plan, self.sweep = plan, sweep
+        self.sweep_ms = (time.perf_counter() - start) * 1e3
+
+    def clear_plan(self) -> None:
+        self.plan, self.sweep = None, None
+
+    @property
+    def resolution(self) -> int:
+        if self.sweep is None:
+            return 0
+        if isinstance(self.sweep, paper.PaperSweep):
+            return len(self.sweep.pose_times)
+        return self.sweep.resolution
+
+    def check(self, obstacles: Iterable[ObstaclePrediction], t_from: float = -np.inf) -> Verdict:
+        """Judge the cached plan from t_from (plan clock) to its end against the obstacles."""
+        if self.plan is None or self.sweep is None:
+            raise InputError("no plan to check")
+        start = time.perf_counter()
+        results = [self._check_one(o, t_from) for o in obstacles]
+        return Verdict(results, self.settings.method, self.resolution, (time.perf_counter() - start) * 1e3)
+
+    def _check_one(self, obstacle: ObstaclePrediction, t_from: float) -> ObstacleVerdict:
+        if isinstance(self.sweep, paper.PaperSweep):
+            v = paper.check_obstacle(self.sweep, obstacle, t_from)
+            return ObstacleVerdict(obstacle.id, v.collision, v.first_collision_time, v.at_risk_segments, None, v)
+        v = conservative.check_obstacle(self.sweep, self.plan, obstacle, t_from)
+        return ObstacleVerdict(obstacle.id, v.collision, v.first_collision_time, v.at_risk_segments,
+                               v.min_separation, v)
+
+
+def remaining_segments(plan: Plan, t_from: float) -> list[int]:
+    """Segments not yet fully executed at t_from: what fail-safe flags when the plan cannot be judged."""
+    first = int(np.clip(np.searchsorted(plan.times, t_from, side="right") - 1, 0, plan.segment_count - 1))
+    return list(range(first, plan.segment_count))
+
+
+def all_segments(count_points: int, t_index: int = 0) -> list[int]:
+    """All segment indices from t_index of a plan with count_points points (for unparsable plans)."""
+    return list(range(max(t_index, 0), max(count_points - 1, 0)))
+
+
+def judge(robot: RobotModel, plan: Plan, obstacles: Sequence[ObstaclePrediction],
+          settings: WatchdogSettings | None = None) -> tuple[Verdict, float]:
+    """One-shot helper: build a sweep and check it; returns the verdict and the sweep time (ms)."""
+    dog = Watchdog(robot, settings)
+    dog.set_plan(plan)
+    return dog.check(obstacles), dog.sweep_ms
