@@ -9,7 +9,7 @@ import argparse
 import json
 import sys
 import time
-from typing import Sequence
+from collections.abc import Sequence
 
 from .errors import InputError
 from .watchdog import METHODS, Watchdog, WatchdogSettings

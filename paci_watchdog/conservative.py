@@ -131,76 +131,103 @@ def check_obstacle(sweep: ConservativeSweep, plan: Plan, obstacle: ObstaclePredi
                    t_from: float = -np.inf) -> ConservativeVerdict:
     """Lower-bound the robot-obstacle distance over every sub-slab from t_from to the plan's end."""
     t0, t1 = _sub_slabs(sweep, obstacle, t_from)
-    empty = ConservativeVerdict(False, None, [], float("inf"), np.empty((0, 2)), np.empty(0, dtype=int))
     if len(t0) == 0:
-        return empty
+        return ConservativeVerdict(False, None, [], float("inf"), np.empty((0, 2)), np.empty(0, dtype=int))
     tm = 0.5 * (t0 + t1)
     k = np.clip(np.searchsorted(sweep.boundaries, tm, side="right") - 1, 0, len(sweep.slab_start) - 1)
-    seg = obstacle.segment_index(tm)
-    frames = obstacle.frames()[seg]  # (S, 3, 3) columns T, N, B
-    centre = obstacle.centre(tm)
-    motion = 0.5 * np.linalg.norm(obstacle.centre(t1) - obstacle.centre(t0), axis=-1)
-    growth_mid = obstacle.growth(tm)
+    frames = obstacle.frames[obstacle.segment_index(tm)]  # (S, 3, 3) columns T, N, B
+    ends = obstacle.centre(np.concatenate([t0, t1]))
+    c0, c1 = ends[: len(t0)], ends[len(t0):]
+    centre = 0.5 * (c0 + c1)  # exact: the centre moves linearly within a sub-slab
+    motion = 0.5 * np.linalg.norm(c1 - c0, axis=-1)
     extra = motion + obstacle.growth_rate * (t1 - tm)  # obstacle motion + growth within the sub-slab
-    semi = obstacle.half_sizes[None, :] + growth_mid[:, None]  # (S, 3)
+    semi = obstacle.half_sizes[None, :] + obstacle.growth(tm)[:, None]  # (S, 3)
 
-    # Broad phase: bounding spheres (a valid lower bound on its own).
-    d_centre = np.linalg.norm(sweep.sphere_centre[k] - centre[:, None, :], axis=-1)  # (S, C)
-    sep = d_centre - sweep.sphere_radius[k] - semi.max(axis=1)[:, None] - extra[:, None]
-    cand_s, cand_c = np.nonzero(sep <= sweep.settings.distance_horizon)
-    if len(cand_s):
-        kk = k[cand_s]
-        rot = frames[cand_s]
-        rel_a = np.einsum("pji,pj->pi", rot, sweep.a[kk, cand_c] - centre[cand_s])
-        rel_b = np.einsum("pji,pj->pi", rot, sweep.b[kk, cand_c] - centre[cand_s])
-        lower = _segment_ellipsoid_lower_bound(rel_a, rel_b, semi[cand_s], sweep.settings.refine_iterations)
-        sep[cand_s, cand_c] = lower - sweep.radius[kk, cand_c] - extra[cand_s]
+    # Broad phase, two valid lower bounds: bounding spheres, and the ellipsoid's own bounding box
+    # (a capsule sphere beyond the box along one ellipsoid axis cannot touch it).
+    local = np.einsum("sji,scj->sci", frames, sweep.sphere_centre[k] - centre[:, None, :])  # (S, C, 3)
+    sphere_r = sweep.sphere_radius[k] + extra[:, None]
+    by_sphere = np.sqrt(np.einsum("sci,sci->sc", local, local)) - semi.max(axis=1)[:, None]
+    by_box = (np.abs(local) - semi[:, None, :]).max(axis=2)
+    sep = np.maximum(by_sphere, by_box) - sphere_r
+    # Narrow phase only where it can matter: every possible contact first, then, round by round,
+    # any pair whose broad bound is still below the smallest separation found (it may hold it).
+    horizon = sweep.settings.distance_horizon
+    refined = np.zeros(sep.shape, dtype=bool)
+    limit = 0.0
+    for _ in range(8):
+        cand_s, cand_c = np.nonzero(~refined & (sep <= limit))
+        if len(cand_s):
+            refined[cand_s, cand_c] = True
+            kk = k[cand_s]
+            rot = frames[cand_s]
+            rel_a = np.einsum("pji,pj->pi", rot, sweep.a[kk, cand_c] - centre[cand_s])
+            rel_b = np.einsum("pji,pj->pi", rot, sweep.b[kk, cand_c] - centre[cand_s])
+            inflate = sweep.radius[kk, cand_c] + extra[cand_s]
+            lower = _segment_ellipsoid_lower_bound(rel_a, rel_b, semi[cand_s], sweep.settings.refine_iterations,
+                                                   inflate + horizon)
+            sep[cand_s, cand_c] = np.maximum(sep[cand_s, cand_c], lower - inflate)
+        current = float(sep.min())
+        if current <= 0.0 or current >= horizon or not (~refined & (sep <= current)).any():
+            break
+        limit = min(horizon, current + 0.05)  # generous steps: few rounds to converge
     per_slab = sep.min(axis=1)
     hit = per_slab <= 0.0
     min_sep = float(per_slab.min())
-    if not np.any(hit):
+    if not hit.any():
         return ConservativeVerdict(False, None, [], min_sep, np.empty((0, 2)), np.empty(0, dtype=int))
-    segments = plan.segments_overlapping(t0[hit], t1[hit])
-    at_risk = sorted({int(i) for arr in segments for i in arr})
-    return ConservativeVerdict(True, float(t0[hit].min()), at_risk, min_sep,
+    flagged = plan.segment_mask(t0[hit], t1[hit])
+    return ConservativeVerdict(True, float(t0[hit].min()), np.flatnonzero(flagged).tolist(), min_sep,
                                np.column_stack([t0[hit], t1[hit]]), np.argmin(sep[hit], axis=1))
 
 
-def _segment_ellipsoid_lower_bound(p0: np.ndarray, p1: np.ndarray, semi: np.ndarray, iterations: int) -> np.ndarray:
+def _segment_ellipsoid_lower_bound(p0: np.ndarray, p1: np.ndarray, semi: np.ndarray, iterations: int,
+                                   need: np.ndarray | None = None) -> np.ndarray:
     """Lower bound (P,) on the distance from segments p0-p1 to axis-aligned ellipsoids with semi-axes.
 
     Every unit n gives min(n.p0, n.p1) - sqrt(sum(semi^2 n^2)) <= distance (a separating plane).
     Candidates: the normal at the scaled-space closest point, the direction to the centre's closest
-    point, then alternating support point / closest segment point. Negative or zero when they meet.
+    point, then alternating support point / closest segment point, refined only where the bound is
+    still below `need` (the distance that would count as contact). Zero or negative when they meet.
     """
     d = p1 - p0
     s0, ds = p0 / semi, d / semi  # scaled space: the ellipsoid is the unit sphere
-    u = np.clip(-np.einsum("pi,pi->p", s0, ds) / np.maximum(np.einsum("pi,pi->p", ds, ds), 1e-18), 0.0, 1.0)
+    u = np.clip(-_dot(s0, ds) / np.maximum(_dot(ds, ds), 1e-18), 0.0, 1.0)
     scaled_close = s0 + u[:, None] * ds
-    inside = np.einsum("pi,pi->p", scaled_close, scaled_close) <= 1.0
+    inside = _dot(scaled_close, scaled_close) <= 1.0
     semi2 = semi * semi
-
-    def bound(n: np.ndarray) -> np.ndarray:
-        n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-18)
-        return np.minimum(np.einsum("pi,pi->p", n, p0), np.einsum("pi,pi->p", n, p1)) - np.sqrt(
-            np.einsum("pi,pi->p", semi2, n * n))
-
-    best = bound(scaled_close / semi)
-    w = np.maximum(np.einsum("pi,pi->p", d, d), 1e-18)
-    u_real = np.clip(-np.einsum("pi,pi->p", p0, d) / w, 0.0, 1.0)
-    closest = p0 + u_real[:, None] * d
-    best = np.maximum(best, bound(closest))
-    for _ in range(iterations):
-        n = closest / np.maximum(np.linalg.norm(closest, axis=1, keepdims=True), 1e-18)
-        n = closest - _support(n, semi2)  # from the ellipsoid's support point towards the segment
-        n_norm = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-18)
-        support = _support(n_norm, semi2)
-        u_real = np.clip(np.einsum("pi,pi->p", support - p0, d) / w, 0.0, 1.0)
-        closest = p0 + u_real[:, None] * d
-        best = np.maximum(best, bound(closest - support))
+    best = _plane_bound(scaled_close / semi, p0, p1, semi2)
+    w = np.maximum(_dot(d, d), 1e-18)
+    closest = p0 + np.clip(-_dot(p0, d) / w, 0.0, 1.0)[:, None] * d
+    best = np.maximum(best, _plane_bound(closest, p0, p1, semi2))
+    todo = np.flatnonzero(~inside & (best < (need if need is not None else np.inf)))
+    if len(todo) and iterations > 0:
+        q0, dd, ww, sq, pt = p0[todo], d[todo], w[todo], semi2[todo], closest[todo]
+        q1 = q0 + dd
+        sub_best = best[todo]
+        for _ in range(iterations):
+            n = pt - _support(_unit(pt), sq)  # from the ellipsoid's support point towards the segment
+            support = _support(_unit(n), sq)
+            pt = q0 + np.clip(_dot(support - q0, dd) / ww, 0.0, 1.0)[:, None] * dd
+            sub_best = np.maximum(sub_best, _plane_bound(pt - support, q0, q1, sq))
+        best[todo] = sub_best
     return np.where(inside, np.minimum(best, 0.0), best)
+
+
+def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return np.einsum("pi,pi->p", x, y)
+
+
+def _unit(x: np.ndarray) -> np.ndarray:
+    return x / np.maximum(np.sqrt(_dot(x, x)), 1e-18)[:, None]
+
+
+def _plane_bound(n: np.ndarray, p0: np.ndarray, p1: np.ndarray, semi2: np.ndarray) -> np.ndarray:
+    """min over the segment of n.x minus the ellipsoid's support h(n), for unit n (any n is valid)."""
+    n = _unit(n)
+    return np.minimum(_dot(n, p0), _dot(n, p1)) - np.sqrt(_dot(semi2, n * n))
 
 
 def _support(n: np.ndarray, semi2: np.ndarray) -> np.ndarray:
     """Support point of an axis-aligned ellipsoid in unit directions n: semi^2 n / |semi n|."""
-    return semi2 * n / np.maximum(np.sqrt(np.einsum("pi,pi->p", semi2, n * n)), 1e-18)[:, None]
+    return semi2 * n / np.maximum(np.sqrt(_dot(semi2, n * n)), 1e-18)[:, None]

@@ -6,8 +6,8 @@ Pure core: imports neither rclpy nor any message package. Everything works on nu
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
 
 import numpy as np
 import pinocchio as pin

@@ -6,8 +6,9 @@ the tangent, semi-axes (depth/2+g, width/2+g, height/2+g) along (T, N, B), g = r
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
+from functools import cached_property
 
 import numpy as np
 
@@ -34,8 +35,12 @@ class ObstaclePrediction:
         """Semi-axes at the first sample along (T, N, B)."""
         return 0.5 * np.array([self.depth, self.width, self.height])
 
+    @cached_property
     def frames(self) -> np.ndarray:
-        """(max(S-1, 1), 3, 3) rotation per sample segment; columns are T, N, B (roll applied)."""
+        """(max(S-1, 1), 3, 3) rotation per sample segment; columns are T, N, B (roll applied).
+
+        Computed once per prediction: re-checks against several plans reuse it.
+        """
         return segment_frames(self.positions, self.roll)
 
     def growth(self, t: np.ndarray) -> np.ndarray:

@@ -158,7 +158,7 @@ def obstacle_cloud(obstacle: ObstaclePrediction, settings: PaperSettings,
     semi_h = 0.5 * obstacle.height + g
     count = int(max(16, np.ceil(2 * np.pi * max(semi_w.max(), semi_h.max()) / settings.grid)))
     theta = np.linspace(0.0, 2 * np.pi, count, endpoint=False)
-    frames = obstacle.frames()[obstacle.segment_index(steps)]  # (T, 3, 3) columns T, N, B
+    frames = obstacle.frames[obstacle.segment_index(steps)]  # (T, 3, 3) columns T, N, B
     centre = obstacle.centre(steps)
     local_n = semi_w[:, None] * np.cos(theta)[None, :]
     local_b = semi_h[:, None] * np.sin(theta)[None, :]
@@ -179,7 +179,8 @@ def check_obstacle(sweep: PaperSweep, obstacle: ObstaclePrediction, t_from: floa
     """Overlay of section 2.4: common (x, y, z, t) cells of the two clouds are collisions."""
     settings = sweep.settings
     t_lo = max(float(sweep.pose_times[0]), t_from)
-    cloud = obstacle_cloud(obstacle, settings, t_lo - settings.time_step, float(sweep.pose_times[-1]) + settings.time_step)
+    t_hi = float(sweep.pose_times[-1]) + settings.time_step
+    cloud = obstacle_cloud(obstacle, settings, t_lo - settings.time_step, t_hi)
     if len(cloud) == 0 or len(sweep.unique_keys) == 0:
         return PaperVerdict(False, None, [], np.empty((0, 4)))
     keys, ok = grid_keys(cloud[:, :3], cloud[:, 3], settings.grid, settings.time_step)

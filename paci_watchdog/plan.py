@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -31,11 +31,16 @@ class Plan:
         s = ((t - t0) / (t1 - t0))[:, None]
         return self.q[seg] * (1.0 - s) + self.q[seg + 1] * s
 
-    def segments_overlapping(self, t_start: np.ndarray, t_end: np.ndarray) -> list[np.ndarray]:
-        """Indices of plan segments [t_i, t_i+1] overlapping each closed interval [t_start, t_end]."""
-        first = np.clip(np.searchsorted(self.times, t_start, side="right") - 1, 0, self.segment_count - 1)
-        last = np.clip(np.searchsorted(self.times, t_end, side="left") - 1, 0, self.segment_count - 1)
-        return [np.arange(a, max(a, b) + 1) for a, b in zip(first, last)]
+    def segment_mask(self, t_start: np.ndarray, t_end: np.ndarray) -> np.ndarray:
+        """Boolean (segments,): which plan segments [t_i, t_i+1] overlap any closed [t_start, t_end]."""
+        last_seg = self.segment_count - 1
+        first = np.clip(np.searchsorted(self.times, t_start, side="right") - 1, 0, last_seg)
+        last = np.clip(np.searchsorted(self.times, t_end, side="left") - 1, 0, last_seg)
+        last = np.maximum(first, last)
+        marks = np.zeros(self.segment_count + 1, dtype=np.int64)
+        np.add.at(marks, first, 1)
+        np.add.at(marks, last + 1, -1)
+        return np.cumsum(marks[:-1]) > 0
 
 
 def make_plan(robot: RobotModel, joint_names: Sequence[str], times: Sequence[float],

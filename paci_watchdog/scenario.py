@@ -111,7 +111,8 @@ def parse_scenario(data: Any, name_hint: str = "scenario", base_dir: str = ".") 
         samples = _require(spec, "samples", where)
         if not isinstance(samples, list) or not samples:
             raise InputError(f"field '{where}.samples' must be a non-empty list")
-        st = [_number(_require(s, "t", f"{where}.samples[{j}]"), f"{where}.samples[{j}].t") for j, s in enumerate(samples)]
+        st = [_number(_require(s, "t", f"{where}.samples[{j}]"), f"{where}.samples[{j}].t")
+              for j, s in enumerate(samples)]
         sp = [_vector(_require(s, "position", f"{where}.samples[{j}]"), f"{where}.samples[{j}].position", 3)
               for j, s in enumerate(samples)]
         obstacles.append(make_obstacle(oid, width, height, depth, st, sp,

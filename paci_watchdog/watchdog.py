@@ -6,8 +6,8 @@ This is the API the CLI, the bag replay and the ROS node share. Pure core: numpy
 from __future__ import annotations
 
 import time
+from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Iterable, Sequence
 
 import numpy as np
 

@@ -1,0 +1,187 @@
+"""Both methods on the paper's evaluation cases, and the bounds the conservative method rests on."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from paci_watchdog import conservative
+from paci_watchdog.obstacles import make_obstacle
+from paci_watchdog.plan import make_plan
+from paci_watchdog.watchdog import Watchdog, WatchdogSettings, judge
+
+PAPER = WatchdogSettings(method="paper", resolution=20)
+CONSERVATIVE = WatchdogSettings()
+HOME = np.array([0.0, -0.6, 1.2, -0.6, 0.0, 0.0])  # shoulder_pan, lift, elbow, wrist 1-3
+
+
+def _pan_plan(ur5, pan_from=-1.0, pan_to=1.0, duration=4.0, points=9):
+    t = np.linspace(0.0, duration, points)
+    q = np.repeat(HOME[None, :], points, axis=0)
+    q[:, 0] = np.linspace(pan_from, pan_to, points)
+    return make_plan(ur5, ur5.joint_names, t, q)
+
+
+def _forearm_point(ur5, plan, t):
+    """Midpoint of the forearm (elbow to wrist 1) at plan time t."""
+    _, pos = ur5.joint_placements(plan.interpolate(np.array([t])))
+    elbow, wrist = ur5.model.getJointId("elbow_joint"), ur5.model.getJointId("wrist_1_joint")
+    return 0.5 * (pos[0, elbow] + pos[0, wrist])
+
+
+@pytest.fixture()
+def pan(ur5):
+    plan = _pan_plan(ur5)
+    return plan, _forearm_point(ur5, plan, 2.0)
+
+
+def case_a(target):
+    """Test case A: the obstacle stands where the arm will be: collision."""
+    return make_obstacle("A", 0.3, 0.3, 0.3, [0.0, 4.0], [target, target])
+
+
+def case_b(target):
+    """Test case B: it reaches the arm's path 1.6 s after the arm passed: sweeps cross, times differ."""
+    radial = target * np.array([1.0, 1.0, 0.0]) / np.linalg.norm(target[:2])
+    start = target + 1.0 * radial
+    return make_obstacle("B", 0.12, 0.12, 0.12, [2.6, 3.6], [start, target])
+
+
+def case_c(target):
+    """Test case C: it walks a curve into the arm's path before the arm gets there: collision."""
+    angles = np.linspace(np.pi, np.pi / 2, 11)
+    arc = target + 0.8 * np.column_stack([1 + np.cos(angles), -np.sin(angles) + 1, np.zeros(11)])
+    arc[-1] = target
+    path = np.vstack([arc, target])  # then it waits there for the arm
+    return make_obstacle("C", 0.3, 0.3, 0.3, np.append(np.linspace(0.5, 1.5, 11), 3.0), path)
+
+
+@pytest.mark.parametrize("settings", [PAPER, CONSERVATIVE], ids=["paper", "conservative"])
+def test_case_a_spatial_and_temporal_intersection_is_a_collision(ur5, pan, settings):
+    plan, target = pan
+    verdict, _ = judge(ur5, plan, [case_a(target)], settings)
+    hit = verdict.obstacles[0]
+    assert hit.collision
+    assert hit.first_collision_time <= 2.05
+    assert 3 in hit.at_risk_segments or 4 in hit.at_risk_segments  # segments around t = 2 s
+
+
+@pytest.mark.parametrize("settings", [PAPER, CONSERVATIVE], ids=["paper", "conservative"])
+def test_case_b_crossing_at_different_times_is_not_a_collision(ur5, pan, settings):
+    plan, target = pan
+    verdict, _ = judge(ur5, plan, [case_b(target)], settings)
+    assert not verdict.obstacles[0].collision
+    if settings.method == "conservative":
+        assert verdict.obstacles[0].min_separation > 0.05
+    # ... while the same path at the arm's time is a collision: the verdict really is temporal
+    shifted = case_b(target)
+    early = make_obstacle("B-early", 0.12, 0.12, 0.12, shifted.times - 1.6, shifted.positions)
+    verdict, _ = judge(ur5, plan, [early], settings)
+    assert verdict.obstacles[0].collision
+
+
+@pytest.mark.parametrize("settings", [PAPER, CONSERVATIVE], ids=["paper", "conservative"])
+def test_case_c_collision_after_a_curve(ur5, pan, settings):
+    plan, target = pan
+    verdict, _ = judge(ur5, plan, [case_c(target)], settings)
+    hit = verdict.obstacles[0]
+    assert hit.collision
+    assert hit.first_collision_time <= 2.05
+
+
+def test_sweep_is_cached_per_plan_and_rechecked(ur5, pan):
+    plan, target = pan
+    dog = Watchdog(ur5)
+    dog.set_plan(plan)
+    sweep = dog.sweep
+    first = dog.check([case_a(target)])
+    second = dog.check([case_b(target), case_a(target)])
+    assert dog.sweep is sweep
+    assert first.obstacles[0].collision and second.obstacles[1].collision and not second.obstacles[0].collision
+    later = dog.check([case_a(target)], t_from=3.0)  # executed segments no longer count
+    assert not later.obstacles[0].collision or later.obstacles[0].first_collision_time >= 3.0
+
+
+@pytest.mark.parametrize("robot_name", ["ur5", "panda"])
+def test_every_collision_mesh_vertex_lies_inside_its_fitted_capsule(robot_name, request):
+    from paci_watchdog.model import geometry_vertices
+
+    robot = request.getfixturevalue(robot_name)
+    geom, data = robot.collision_model, robot.model.createData()
+    gdata = pin.GeometryData(geom)
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        q = rng.uniform(robot.model.lowerPositionLimit, robot.model.upperPositionLimit)
+        pin.updateGeometryPlacements(robot.model, data, geom, gdata, q)
+        a, b = robot.capsule_segments(q[None, :])
+        for c, obj in enumerate(geom.geometryObjects):
+            local = geometry_vertices(obj)
+            placement = obj.placement  # vertices were placed in the joint frame: undo to get the mesh frame
+            mesh = (local - placement.translation) @ placement.rotation
+            world = mesh @ gdata.oMg[c].rotation.T + gdata.oMg[c].translation
+            dist = _point_segment_distance(world, a[0, c], b[0, c])
+            assert dist.max() <= robot.capsule_radius[c] + 1e-9, obj.name
+            assert robot.capsule_radius[c] < 0.2  # and the capsule is not absurdly loose
+
+
+def _point_segment_distance(points, a, b):
+    d = b - a
+    u = np.clip((points - a) @ d / max(d @ d, 1e-18), 0, 1)
+    return np.linalg.norm(points - (a + u[:, None] * d), axis=1)
+
+
+def test_interpolation_bound_holds_against_dense_forward_kinematics(ur5):
+    rng = np.random.default_rng(5)
+    q_a, q_b = rng.uniform(-2, 2, size=(2, 6))
+    plan = make_plan(ur5, ur5.joint_names, [0.0, 0.7], np.array([q_a, q_b]))
+    sweep = conservative.build_sweep(ur5, plan, conservative.ConservativeSettings(interpolation_tolerance=0.03))
+    assert sweep.motion_bound.max() <= 0.03 + 1e-12
+    motion = sweep.radius - ur5.capsule_radius[None, :]
+    verts = _joint_frame_vertices(ur5)
+    for k in range(0, len(sweep.slab_start), 3):
+        dense = np.linspace(sweep.slab_start[k], sweep.slab_end[k], 25)
+        mid = 0.5 * (sweep.slab_start[k] + sweep.slab_end[k])
+        rot, pos = ur5.joint_placements(plan.interpolate(np.concatenate([[mid], dense])))
+        for c, (joint, local) in enumerate(verts):
+            world = pos[:, joint, None, :] + np.einsum("pij,vj->pvi", rot[:, joint], local)
+            displacement = np.linalg.norm(world[1:] - world[:1], axis=-1).max()
+            assert displacement <= motion[k, c] + 1e-9
+
+
+def _joint_frame_vertices(robot):
+    from paci_watchdog.model import geometry_vertices
+
+    return [(int(o.parentJoint), geometry_vertices(o)) for o in robot.collision_model.geometryObjects]
+
+
+def test_link_inside_a_large_ellipsoid_is_a_collision(ur5, pan):
+    plan, _ = pan
+    huge = make_obstacle("room", 3.0, 3.0, 3.0, [0.0, 4.0], [[0.1, 0.1, 0.4], [0.1, 0.1, 0.4]])
+    verdict, _ = judge(ur5, plan, [huge], CONSERVATIVE)
+    assert verdict.obstacles[0].collision
+    assert verdict.obstacles[0].first_collision_time == pytest.approx(0.0)
+    assert verdict.obstacles[0].at_risk_segments == list(range(plan.segment_count))
+
+
+def test_static_robot_is_still_checked(ur5):
+    q = np.repeat(HOME[None, :], 3, axis=0)
+    plan = make_plan(ur5, ur5.joint_names, [0.0, 1.0, 2.0], q)
+    target = _forearm_point(ur5, plan, 0.0)
+    walker = make_obstacle("w", 0.2, 0.2, 0.2, [0.0, 1.5], [target + [1.5, 0, 0], target])
+    verdict, _ = judge(ur5, plan, [walker], CONSERVATIVE)
+    hit = verdict.obstacles[0]
+    assert hit.collision and 0.5 < hit.first_collision_time < 1.5
+    assert hit.at_risk_segments[0] in (0, 1)
+
+
+def test_margins_turn_a_near_miss_into_a_warning(ur5, pan):
+    plan, target = pan
+    near = make_obstacle("near", 0.2, 0.2, 0.2, [0.0, 4.0], [target + [0, 0, 0.35]] * 2)
+    base, _ = judge(ur5, plan, [near], CONSERVATIVE)
+    clearance = base.obstacles[0].min_separation
+    assert not base.obstacles[0].collision and clearance > 0
+    margin, _ = judge(ur5, plan, [near], WatchdogSettings(safety_margin=clearance + 0.01))
+    assert margin.obstacles[0].collision
+    shaky, _ = judge(ur5, plan, [near], WatchdogSettings(joint_uncertainty=0.2))
+    assert shaky.obstacles[0].min_separation < clearance
