@@ -12,7 +12,7 @@ import time
 from collections.abc import Sequence
 
 from .errors import InputError
-from .watchdog import METHODS, Watchdog, WatchdogSettings
+from .watchdog import METHODS, Watchdog, WatchdogSettings, segments_text
 
 EXIT_CLEAR, EXIT_COLLISION, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -52,21 +52,6 @@ def _fmt_sep(value: float | None) -> str:
     return "inf" if value == float("inf") else f"{value:+.3f}"
 
 
-def _segments_text(segments: list[int]) -> str:
-    """Compact ranges: [3, 4, 5, 9] -> '3-5,9'."""
-    if not segments:
-        return "-"
-    parts, start, prev = [], segments[0], segments[0]
-    for s in segments[1:] + [None]:
-        if s is not None and s == prev + 1:
-            prev = s
-            continue
-        parts.append(f"{start}-{prev}" if prev != start else f"{start}")
-        if s is not None:
-            start = prev = s
-    return ",".join(parts)
-
-
 def cmd_check(args: argparse.Namespace) -> int:
     from .scenario import load_scenario
 
@@ -97,7 +82,7 @@ def cmd_check(args: argparse.Namespace) -> int:
         print(f"  {'obstacle':<16} {'verdict':<10} {'first (s)':>9} {'min sep (m)':>11}  at-risk segments")
         for o in verdict.obstacles:
             print(f"  {o.id:<16} {'COLLISION' if o.collision else 'clear':<10} {_fmt_time(o.first_collision_time):>9} "
-                  f"{_fmt_sep(o.min_separation):>11}  {_segments_text(o.at_risk_segments)}")
+                  f"{_fmt_sep(o.min_separation):>11}  {segments_text(o.at_risk_segments)}")
         if args.plot:
             from .plot import plot_scenario
 

@@ -18,6 +18,7 @@ class Plan:
     times: np.ndarray
     q: np.ndarray
     joint_names: tuple[str, ...] = field(default=())
+    positions: np.ndarray | None = None  # (N, len(joint_names)) as given, for re-publishing the plan
 
     @property
     def segment_count(self) -> int:
@@ -73,4 +74,4 @@ def make_plan(robot: RobotModel, joint_names: Sequence[str], times: Sequence[flo
         raise InputError(f"plan times must increase strictly: point {i + 1} (t={times_arr[i + 1]:g}) "
                          f"is not after point {i} (t={times_arr[i]:g})")
     q = robot.configurations(joint_names, pos, fixed_joints)
-    return Plan(times=times_arr, q=q, joint_names=tuple(joint_names))
+    return Plan(times=times_arr, q=q, joint_names=tuple(joint_names), positions=pos)

@@ -190,3 +190,18 @@ def judge(robot: RobotModel, plan: Plan, obstacles: Sequence[ObstaclePrediction]
     dog = Watchdog(robot, settings)
     dog.set_plan(plan)
     return dog.check(obstacles), dog.sweep_ms
+
+
+def segments_text(segments: list[int]) -> str:
+    """Compact ranges for people: [3, 4, 5, 9] -> '3-5,9'."""
+    if not segments:
+        return "-"
+    parts, start, prev = [], segments[0], segments[0]
+    for s in [*segments[1:], None]:
+        if s is not None and s == prev + 1:
+            prev = s
+            continue
+        parts.append(f"{start}-{prev}" if prev != start else f"{start}")
+        if s is not None:
+            start = prev = s
+    return ",".join(parts)
