@@ -1,0 +1,226 @@
+"""The node in-process: its own Context, a peer node over DDS on loopback, bounded spins."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.parameter import Parameter
+from visualization_msgs.msg import Marker, MarkerArray
+
+from paci_watchdog import conversions as conv
+from paci_watchdog.node import ERROR, OK, WARN
+from paci_watchdog.scenario import load_scenario
+from paci_watchdog.watchdog import Watchdog, WatchdogSettings
+
+from .conftest import SCENARIOS
+from .ros_harness import Harness
+
+COLLIDING = SCENARIOS / "s101_0002_ur5_time_shift.yaml"
+CLEAR = SCENARIOS / "s101_0000_ur5_normal.yaml"
+LEAD_S = 20.0  # plans start this far ahead, so no segment is executed while the test runs
+
+
+@pytest.fixture()
+def harness():
+    h = Harness(prediction_timeout=5.0, check_rate=10.0, publish_markers=True, markers_period=0.0)
+    h.wait_connected()
+    yield h
+    h.close()
+
+
+def _offline(path):
+    scenario = load_scenario(str(path))
+    dog = Watchdog(scenario.robot, WatchdogSettings())
+    dog.set_plan(scenario.plan)
+    return scenario, dog.check(scenario.obstacles)
+
+
+def _send(h: Harness, scenario, start_ns: int, obstacles: bool = True) -> None:
+    plan = scenario.plan
+    h.plan_pub.publish(conv.plan_msg_from_arrays(list(plan.joint_names), plan.times, plan.positions, start_ns))
+    h.spin_until(lambda: h.node.plan_state is not None and h.node.plan_state.start_ns == start_ns, 5.0)
+    if obstacles:
+        h.obstacles_pub.publish(conv.obstacles_to_markers(scenario.obstacles, start_ns))
+
+
+def test_plan_and_obstacles_give_the_offline_verdict_on_every_output(harness):
+    scenario, expected = _offline(COLLIDING)
+    assert expected.collision
+    start = harness.now_ns() + int(LEAD_S * 1e9)
+    _send(harness, scenario, start)
+    j = harness.settle(lambda j: j.level == WARN)
+    assert j.at_risk_segments == expected.at_risk_segments
+    assert j.time_to_collision == pytest.approx(LEAD_S + expected.first_collision_time, abs=0.5)
+    assert j.min_separation == pytest.approx(expected.min_separation, abs=1e-9)
+    assert harness.spin_until(lambda: harness.at_risk and harness.at_risk[-1] == expected.at_risk_segments)
+    assert harness.spin_until(lambda: harness.last_status() is not None
+                              and harness.last_status().level == DiagnosticStatus.WARN)
+    status = harness.last_status()
+    assert status.name == conv.DIAGNOSTIC_NAME
+    keys = {kv.key: kv.value for kv in status.values}
+    for key in ("plan stamp", "at-risk segments", "time to first collision (s)", "min separation (m)",
+                "closest obstacle", "method", "resolution", "last check latency (ms)"):
+        assert key in keys
+    assert keys["method"] == "conservative" and keys["closest obstacle"] == "obstacle_0"
+    # time to collision counts down on the timer, without new input
+    first_ttc = harness.ttc[-1]
+    harness.spin(0.5)
+    assert harness.ttc[-1] < first_ttc
+
+
+def test_a_new_plan_replaces_the_old_and_deleteall_clears(harness):
+    colliding, _ = _offline(COLLIDING)
+    clear, expected_clear = _offline(CLEAR)
+    assert not expected_clear.collision
+    start = harness.now_ns() + int(LEAD_S * 1e9)
+    _send(harness, colliding, start)
+    harness.settle(lambda j: j.level == WARN)
+    start2 = harness.now_ns() + int(LEAD_S * 1e9)
+    _send(harness, clear, start2)
+    j = harness.settle(lambda j: j.level == OK and j.values["plan stamp"] == f"{start2 * 1e-9:.9f}")
+    assert j.at_risk_segments == [] and math.isinf(j.time_to_collision)
+    # back to the colliding plan, then DELETEALL: the predictions are gone, so the plan is clear
+    _send(harness, colliding, start)
+    harness.settle(lambda j: j.level == WARN)
+    harness.obstacles_pub.publish(MarkerArray(markers=[Marker(action=Marker.DELETEALL)]))
+    j = harness.settle(lambda j: j.level == OK)
+    assert j.at_risk_segments == []
+    assert harness.spin_until(lambda: harness.at_risk[-1] == [])
+
+
+def test_stale_predictions_fail_safe_then_recover():
+    h = Harness(prediction_timeout=0.3, check_rate=20.0, publish_markers=False)
+    try:
+        h.wait_connected()
+        scenario, _ = _offline(CLEAR)
+        start = h.now_ns() + int(LEAD_S * 1e9)
+        _send(h, scenario, start)
+        h.settle(lambda j: j.level == OK and "no obstacle" not in j.message)
+        j = h.settle(lambda j: j.level == ERROR, timeout=3.0)  # the predictor went quiet
+        assert "stale" in j.message
+        assert j.at_risk_segments == list(range(scenario.plan.segment_count))
+        h.obstacles_pub.publish(conv.obstacles_to_markers(scenario.obstacles, start))
+        h.settle(lambda j: j.level == OK)
+    finally:
+        h.close()
+
+
+def _plan_msg(names, times, rows, start):
+    return conv.plan_msg_from_arrays(names, np.array(times, dtype=float), np.array(rows, dtype=float), start)
+
+
+BAD_PLANS = {
+    "unknown joint": lambda s: _plan_msg(["nope"] * 1, [0.0, 1.0], [[0.0], [0.0]], s),
+    "NaN position": lambda s: _plan_msg(["shoulder_pan_joint"], [0.0, 1.0], [[0.0], [math.nan]], s),
+    "times not increasing": lambda s: _plan_msg(["shoulder_pan_joint"], [0.0, 1.0, 0.5], [[0.0], [0.1], [0.2]], s),
+    "one point": lambda s: _plan_msg(["shoulder_pan_joint"], [0.0], [[0.0]], s),
+    "empty": lambda s: _plan_msg(["shoulder_pan_joint"], [], np.zeros((0, 1)), s),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_PLANS))
+def test_bad_plans_fail_safe_with_every_segment_flagged_then_recover(harness, case):
+    start = harness.now_ns() + int(LEAD_S * 1e9)
+    msg = BAD_PLANS[case](start)
+    harness.plan_pub.publish(msg)
+    j = harness.settle(lambda j: j.level == ERROR)
+    assert j.at_risk_segments == list(range(max(len(msg.points) - 1, 0)))
+    assert "invalid plan" in j.message
+    status = harness.last_status() if harness.spin_until(
+        lambda: harness.last_status() is not None and harness.last_status().level == DiagnosticStatus.ERROR) else None
+    assert status is not None
+    scenario, expected = _offline(COLLIDING)
+    _send(harness, scenario, start)
+    j = harness.settle(lambda j: j.level == WARN)
+    assert j.at_risk_segments == expected.at_risk_segments
+
+
+def _markers(scenario, start, **changes):
+    msg = conv.obstacles_to_markers(scenario.obstacles, start)
+    for key, value in changes.items():
+        if key == "frame":
+            msg.markers[0].header.frame_id = value
+        elif key == "scale":
+            msg.markers[0].scale.x = value
+        elif key == "nan":
+            msg.markers[1].pose.position.y = math.nan
+        elif key == "duplicate_stamp":
+            msg.markers[1].header.stamp = msg.markers[0].header.stamp
+        elif key == "future":
+            for m in msg.markers:
+                m.header.stamp = conv.to_stamp(conv.stamp_ns(m.header.stamp) + int(1e12))
+    return msg
+
+
+@pytest.mark.parametrize("change,reason", [
+    ({"frame": "camera_link"}, "frame"), ({"scale": 0.0}, "scale"), ({"nan": True}, "NaN"),
+    ({"duplicate_stamp": True}, "same stamp"), ({"future": True}, "future-dated"),
+])
+def test_bad_obstacles_fail_safe_then_recover(harness, change, reason):
+    scenario, _ = _offline(CLEAR)
+    start = harness.now_ns() + int(LEAD_S * 1e9)
+    _send(harness, scenario, start, obstacles=False)
+    harness.obstacles_pub.publish(_markers(scenario, start, **change))
+    j = harness.settle(lambda j: j.level == ERROR)
+    assert reason in j.message
+    assert j.at_risk_segments == list(range(scenario.plan.segment_count))
+    harness.obstacles_pub.publish(_markers(scenario, start))
+    harness.settle(lambda j: j.level == OK)
+
+
+def test_other_marker_types_are_ignored(harness):
+    scenario, _ = _offline(CLEAR)
+    start = harness.now_ns() + int(LEAD_S * 1e9)
+    _send(harness, scenario, start, obstacles=False)
+    msg = _markers(scenario, start)
+    msg.markers.append(Marker(ns="text", type=Marker.TEXT_VIEW_FACING, action=Marker.ADD))
+    harness.obstacles_pub.publish(msg)
+    j = harness.settle(lambda j: j.level == OK and j.values.get("obstacles") == "1")
+    assert j.at_risk_segments == []
+
+
+def test_parameters_are_validated_and_live_changes_take_effect(harness):
+    node = harness.node
+    for name, value in (("method", "bogus"), ("resolution", 1), ("mesh", [8]), ("grid", -1.0)):
+        result = node.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful, name
+    assert node.get_parameter("method").value == "conservative"
+    result = node.set_parameters([Parameter("robot_model", value="panda")])[0]
+    assert not result.successful  # read-only
+    scenario, expected = _offline(CLEAR)
+    start = harness.now_ns() + int(LEAD_S * 1e9)
+    _send(harness, scenario, start)
+    j = harness.settle(lambda j: j.level == OK and "no obstacle" not in j.message)
+    base = j.min_separation
+    assert base == pytest.approx(expected.min_separation, abs=1e-9)
+    assert node.set_parameters([Parameter("safety_margin", value=0.1)])[0].successful
+    j = harness.settle(lambda j: j.min_separation < base - 0.05)
+    assert j.min_separation == pytest.approx(base - 0.1, abs=1e-6)
+    assert node.set_parameters([Parameter("method", value="paper")])[0].successful
+    j = harness.settle(lambda j: j.values["method"] == "paper")
+    assert j.level in (OK, WARN)
+
+
+def test_robot_description_replaces_the_model_and_garbage_fails_safe(harness, panda):
+    harness.description_pub.publish(_string("<robot name='broken'><link"))
+    j = harness.settle(lambda j: "waiting" in j.message or j.level == ERROR)
+    assert harness.node.robot_error and "robot_description rejected" in harness.node.robot_error
+    harness.description_pub.publish(_string(panda.urdf_xml))
+    assert harness.spin_until(lambda: harness.node.robot.name != "ur5" and harness.node.robot_error is None, 20.0)
+    assert len(harness.node.robot.joint_names) == 9
+    panda_scenario = load_scenario(str(SCENARIOS / "s101_0001_panda_normal.yaml"))
+    start = harness.now_ns() + int(LEAD_S * 1e9)
+    _send(harness, panda_scenario, start)
+    j = harness.settle(lambda j: j.level == WARN)
+    dog = Watchdog(panda_scenario.robot)
+    dog.set_plan(panda_scenario.plan)
+    assert j.at_risk_segments == dog.check(panda_scenario.obstacles).at_risk_segments
+
+
+def _string(text):
+    from std_msgs.msg import String
+
+    return String(data=text)
