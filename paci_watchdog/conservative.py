@@ -19,7 +19,7 @@ cells or time bins: there are none.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -112,6 +112,7 @@ class ConservativeVerdict:
     min_separation: float
     colliding_slabs: np.ndarray  # (M, 2) [start, end] of colliding sub-slabs
     colliding_capsules: np.ndarray  # (M,) capsule index per colliding sub-slab (the closest)
+    timeline: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))  # (S, 3) start, end, separation
 
 
 def _sub_slabs(sweep: ConservativeSweep, obstacle: ObstaclePrediction, t_from: float) -> tuple[np.ndarray, np.ndarray]:
@@ -174,11 +175,12 @@ def check_obstacle(sweep: ConservativeSweep, plan: Plan, obstacle: ObstaclePredi
     per_slab = sep.min(axis=1)
     hit = per_slab <= 0.0
     min_sep = float(per_slab.min())
+    timeline = np.column_stack([t0, t1, per_slab])
     if not hit.any():
-        return ConservativeVerdict(False, None, [], min_sep, np.empty((0, 2)), np.empty(0, dtype=int))
+        return ConservativeVerdict(False, None, [], min_sep, np.empty((0, 2)), np.empty(0, dtype=int), timeline)
     flagged = plan.segment_mask(t0[hit], t1[hit])
     return ConservativeVerdict(True, float(t0[hit].min()), np.flatnonzero(flagged).tolist(), min_sep,
-                               np.column_stack([t0[hit], t1[hit]]), np.argmin(sep[hit], axis=1))
+                               np.column_stack([t0[hit], t1[hit]]), np.argmin(sep[hit], axis=1), timeline)
 
 
 def _segment_ellipsoid_lower_bound(p0: np.ndarray, p1: np.ndarray, semi: np.ndarray, iterations: int,

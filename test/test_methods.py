@@ -9,52 +9,17 @@ import pytest
 from paci_watchdog import conservative
 from paci_watchdog.obstacles import make_obstacle
 from paci_watchdog.plan import make_plan
+from paci_watchdog.situations import HOME, case_a, case_b, case_c, forearm_point, pan_plan
 from paci_watchdog.watchdog import Watchdog, WatchdogSettings, judge
 
 PAPER = WatchdogSettings(method="paper", resolution=20)
 CONSERVATIVE = WatchdogSettings()
-HOME = np.array([0.0, -0.6, 1.2, -0.6, 0.0, 0.0])  # shoulder_pan, lift, elbow, wrist 1-3
-
-
-def _pan_plan(ur5, pan_from=-1.0, pan_to=1.0, duration=4.0, points=9):
-    t = np.linspace(0.0, duration, points)
-    q = np.repeat(HOME[None, :], points, axis=0)
-    q[:, 0] = np.linspace(pan_from, pan_to, points)
-    return make_plan(ur5, ur5.joint_names, t, q)
-
-
-def _forearm_point(ur5, plan, t):
-    """Midpoint of the forearm (elbow to wrist 1) at plan time t."""
-    _, pos = ur5.joint_placements(plan.interpolate(np.array([t])))
-    elbow, wrist = ur5.model.getJointId("elbow_joint"), ur5.model.getJointId("wrist_1_joint")
-    return 0.5 * (pos[0, elbow] + pos[0, wrist])
 
 
 @pytest.fixture()
 def pan(ur5):
-    plan = _pan_plan(ur5)
-    return plan, _forearm_point(ur5, plan, 2.0)
-
-
-def case_a(target):
-    """Test case A: the obstacle stands where the arm will be: collision."""
-    return make_obstacle("A", 0.3, 0.3, 0.3, [0.0, 4.0], [target, target])
-
-
-def case_b(target):
-    """Test case B: it reaches the arm's path 1.6 s after the arm passed: sweeps cross, times differ."""
-    radial = target * np.array([1.0, 1.0, 0.0]) / np.linalg.norm(target[:2])
-    start = target + 1.0 * radial
-    return make_obstacle("B", 0.12, 0.12, 0.12, [2.6, 3.6], [start, target])
-
-
-def case_c(target):
-    """Test case C: it walks a curve into the arm's path before the arm gets there: collision."""
-    angles = np.linspace(np.pi, np.pi / 2, 11)
-    arc = target + 0.8 * np.column_stack([1 + np.cos(angles), -np.sin(angles) + 1, np.zeros(11)])
-    arc[-1] = target
-    path = np.vstack([arc, target])  # then it waits there for the arm
-    return make_obstacle("C", 0.3, 0.3, 0.3, np.append(np.linspace(0.5, 1.5, 11), 3.0), path)
+    plan = pan_plan(ur5)
+    return plan, forearm_point(ur5, plan, 2.0)
 
 
 @pytest.mark.parametrize("settings", [PAPER, CONSERVATIVE], ids=["paper", "conservative"])
@@ -167,7 +132,7 @@ def test_link_inside_a_large_ellipsoid_is_a_collision(ur5, pan):
 def test_static_robot_is_still_checked(ur5):
     q = np.repeat(HOME[None, :], 3, axis=0)
     plan = make_plan(ur5, ur5.joint_names, [0.0, 1.0, 2.0], q)
-    target = _forearm_point(ur5, plan, 0.0)
+    target = forearm_point(ur5, plan, 0.0)
     walker = make_obstacle("w", 0.2, 0.2, 0.2, [0.0, 1.5], [target + [1.5, 0, 0], target])
     verdict, _ = judge(ur5, plan, [walker], CONSERVATIVE)
     hit = verdict.obstacles[0]
