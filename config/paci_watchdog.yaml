@@ -14,7 +14,7 @@
     # conservative method
     safety_margin: 0.0               # m added around the robot
     joint_uncertainty: 0.0           # rad per joint, turned into a Cartesian inflation per link
-    interpolation_tolerance: 0.01    # m: bound on motion inside one slab (sets the resolution)
+    interpolation_tolerance: 0.02    # m: bound on motion inside one slab (sets the resolution)
     max_slab_duration: 0.02          # s
     max_slabs: 200000                # refuse larger plans rather than stall
     # obstacles

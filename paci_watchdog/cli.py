@@ -103,6 +103,9 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--json", action="store_true", help="one JSON line per scenario")
     check.add_argument("--plot", metavar="FIG.png", default=None, help="write a picture per scenario")
     check.set_defaults(func=cmd_check)
+    from . import demo
+
+    demo.add_parser(sub)
     return parser
 
 

@@ -19,6 +19,7 @@ cells or time bins: there are none.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,7 +34,7 @@ from .plan import Plan
 class ConservativeSettings:
     safety_margin: float = 0.0
     joint_uncertainty: float = 0.0
-    interpolation_tolerance: float = 0.01
+    interpolation_tolerance: float = 0.02
     max_slab_duration: float = 0.02
     distance_horizon: float = 0.5
     max_slabs: int = 200_000
@@ -52,6 +53,8 @@ class ConservativeSweep:
     sphere_centre: np.ndarray  # (K, C, 3) bounding sphere of each capsule
     sphere_radius: np.ndarray  # (K, C)
     motion_bound: np.ndarray  # (K,) largest interpolation bound in the slab (m)
+    robot_centre: np.ndarray  # (K, 3) one sphere around the whole robot per slab: a first, cheap cut
+    robot_radius: np.ndarray  # (K,)
     boundaries: np.ndarray  # (K+1,)
     settings: ConservativeSettings
 
@@ -63,7 +66,8 @@ class ConservativeSweep:
     @property
     def nbytes(self) -> int:
         return sum(getattr(self, n).nbytes for n in ("a", "b", "radius", "sphere_centre", "sphere_radius",
-                                                        "slab_start", "slab_end", "motion_bound", "boundaries"))
+                                                        "slab_start", "slab_end", "motion_bound", "boundaries",
+                                                        "robot_centre", "robot_radius"))
 
 
 def build_sweep(robot: RobotModel, plan: Plan, settings: ConservativeSettings) -> ConservativeSweep:
@@ -100,8 +104,10 @@ def build_sweep(robot: RobotModel, plan: Plan, settings: ConservativeSettings) -
     radius = robot.capsule_radius[None, :] + motion + uncertainty[None, :] + settings.safety_margin
     centre = 0.5 * (a + b)
     sphere_radius = 0.5 * np.linalg.norm(b - a, axis=-1) + radius
-    return ConservativeSweep(start, end, a, b, radius, centre, sphere_radius, motion.max(axis=1), boundaries,
-                             settings)
+    robot_centre = 0.5 * (centre.min(axis=1) + centre.max(axis=1))
+    robot_radius = (np.linalg.norm(centre - robot_centre[:, None, :], axis=-1) + sphere_radius).max(axis=1)
+    return ConservativeSweep(start, end, a, b, radius, centre, sphere_radius, motion.max(axis=1), robot_centre,
+                             robot_radius, boundaries, settings)
 
 
 @dataclass
@@ -128,59 +134,106 @@ def _sub_slabs(sweep: ConservativeSweep, obstacle: ObstaclePrediction, t_from: f
     return cuts[:-1], cuts[1:]
 
 
+def _empty_verdict() -> ConservativeVerdict:
+    return ConservativeVerdict(False, None, [], float("inf"), np.empty((0, 2)), np.empty(0, dtype=int))
+
+
 def check_obstacle(sweep: ConservativeSweep, plan: Plan, obstacle: ObstaclePrediction,
                    t_from: float = -np.inf) -> ConservativeVerdict:
     """Lower-bound the robot-obstacle distance over every sub-slab from t_from to the plan's end."""
-    t0, t1 = _sub_slabs(sweep, obstacle, t_from)
-    if len(t0) == 0:
-        return ConservativeVerdict(False, None, [], float("inf"), np.empty((0, 2)), np.empty(0, dtype=int))
+    return check_obstacles(sweep, plan, [obstacle], t_from)[0]
+
+
+def check_obstacles(sweep: ConservativeSweep, plan: Plan, obstacles: Sequence[ObstaclePrediction],
+                    t_from: float = -np.inf) -> list[ConservativeVerdict]:
+    """All obstacles in one vectorised pass: rows are (obstacle, sub-slab) pairs, columns capsules."""
+    pieces = []
+    for index, obstacle in enumerate(obstacles):
+        t0, t1 = _sub_slabs(sweep, obstacle, t_from)
+        if len(t0) == 0:
+            continue
+        tm = 0.5 * (t0 + t1)
+        ends = obstacle.centre(np.concatenate([t0, t1]))
+        c0, c1 = ends[: len(t0)], ends[len(t0):]
+        pieces.append((index, t0, t1, obstacle.frames[obstacle.segment_index(tm)], 0.5 * (c0 + c1),
+                       # obstacle motion + growth within the sub-slab, as an added distance
+                       0.5 * np.linalg.norm(c1 - c0, axis=-1) + obstacle.growth_rate * (t1 - tm),
+                       obstacle.half_sizes[None, :] + obstacle.growth(tm)[:, None]))
+    verdicts = [_empty_verdict() for _ in obstacles]
+    if not pieces:
+        return verdicts
+    owners = [p[0] for p in pieces]
+    counts = np.array([len(p[1]) for p in pieces])
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    owner_row = np.repeat(np.arange(len(pieces)), counts)
+    t0, t1, frames, centre, extra, semi = (np.concatenate([p[i] for p in pieces]) for i in range(1, 7))
     tm = 0.5 * (t0 + t1)
     k = np.clip(np.searchsorted(sweep.boundaries, tm, side="right") - 1, 0, len(sweep.slab_start) - 1)
-    frames = obstacle.frames[obstacle.segment_index(tm)]  # (S, 3, 3) columns T, N, B
-    ends = obstacle.centre(np.concatenate([t0, t1]))
-    c0, c1 = ends[: len(t0)], ends[len(t0):]
-    centre = 0.5 * (c0 + c1)  # exact: the centre moves linearly within a sub-slab
-    motion = 0.5 * np.linalg.norm(c1 - c0, axis=-1)
-    extra = motion + obstacle.growth_rate * (t1 - tm)  # obstacle motion + growth within the sub-slab
-    semi = obstacle.half_sizes[None, :] + obstacle.growth(tm)[:, None]  # (S, 3)
+    horizon = sweep.settings.distance_horizon
+    # First cut per row: one sphere around the whole robot (a valid lower bound for every capsule).
+    per_slab = (np.linalg.norm(sweep.robot_centre[k] - centre, axis=1) - sweep.robot_radius[k]
+                - semi.max(axis=1) - extra)
+    near = np.flatnonzero(per_slab <= horizon)
+    hit_capsule = np.zeros(len(t0), dtype=int)
+    if len(near):
+        per_slab[near], hit_capsule[near] = _narrow_rows(sweep, k[near], frames[near], centre[near], extra[near],
+                                                         semi[near], owner_row[near])
+    for index, start, count in zip(owners, starts, counts, strict=True):
+        rows = slice(start, start + count)
+        slab_sep, a, b = per_slab[rows], t0[rows], t1[rows]
+        hit = slab_sep <= 0.0
+        timeline = np.column_stack([a, b, slab_sep])
+        if not hit.any():
+            verdicts[index] = ConservativeVerdict(False, None, [], float(slab_sep.min()), np.empty((0, 2)),
+                                                  np.empty(0, dtype=int), timeline)
+            continue
+        flagged = plan.segment_mask(a[hit], b[hit])
+        verdicts[index] = ConservativeVerdict(True, float(a[hit].min()), np.flatnonzero(flagged).tolist(),
+                                              float(slab_sep.min()), np.column_stack([a[hit], b[hit]]),
+                                              hit_capsule[rows][hit], timeline)
+    return verdicts
 
+
+def _narrow_rows(sweep: ConservativeSweep, k: np.ndarray, frames: np.ndarray, centre: np.ndarray,
+                 extra: np.ndarray, semi: np.ndarray, owner_row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per row (obstacle, sub-slab) near the robot: separation lower bound and the closest capsule."""
     # Broad phase, two valid lower bounds: bounding spheres, and the ellipsoid's own bounding box
     # (a capsule sphere beyond the box along one ellipsoid axis cannot touch it).
-    local = np.einsum("sji,scj->sci", frames, sweep.sphere_centre[k] - centre[:, None, :])  # (S, C, 3)
-    sphere_r = sweep.sphere_radius[k] + extra[:, None]
-    by_sphere = np.sqrt(np.einsum("sci,sci->sc", local, local)) - semi.max(axis=1)[:, None]
-    by_box = (np.abs(local) - semi[:, None, :]).max(axis=2)
-    sep = np.maximum(by_sphere, by_box) - sphere_r
+    local = (sweep.sphere_centre[k] - centre[:, None, :]) @ frames  # (S, C, 3) in the ellipsoid frames
+    lx, ly, lz = local[..., 0], local[..., 1], local[..., 2]
+    by_sphere = np.sqrt(lx * lx + ly * ly + lz * lz) - semi.max(axis=1)[:, None]
+    # elementwise maxima: reductions over a length-3 last axis are slow in numpy
+    by_box = np.maximum(np.maximum(np.abs(lx) - semi[:, None, 0], np.abs(ly) - semi[:, None, 1]),
+                        np.abs(lz) - semi[:, None, 2])
+    sep = np.maximum(by_sphere, by_box) - (sweep.sphere_radius[k] + extra[:, None])
+    present = np.unique(owner_row)
+    starts = np.searchsorted(owner_row, present)
+    group = np.searchsorted(present, owner_row)  # row -> index among the obstacles present
     # Narrow phase only where it can matter: every possible contact first, then, round by round,
-    # any pair whose broad bound is still below the smallest separation found (it may hold it).
+    # any pair whose broad bound is still below the smallest separation found for its obstacle.
     horizon = sweep.settings.distance_horizon
     refined = np.zeros(sep.shape, dtype=bool)
-    limit = 0.0
+    # first round: possible contacts, and everything within 5 cm of the smallest broad bound
+    limit = np.maximum(0.0, np.minimum(horizon, np.minimum.reduceat(sep.min(axis=1), starts) + 0.05))
     for _ in range(8):
-        cand_s, cand_c = np.nonzero(~refined & (sep <= limit))
+        cand_s, cand_c = np.nonzero(~refined & (sep <= limit[group][:, None]))
         if len(cand_s):
             refined[cand_s, cand_c] = True
             kk = k[cand_s]
             rot = frames[cand_s]
-            rel_a = np.einsum("pji,pj->pi", rot, sweep.a[kk, cand_c] - centre[cand_s])
-            rel_b = np.einsum("pji,pj->pi", rot, sweep.b[kk, cand_c] - centre[cand_s])
+            rel_a = ((sweep.a[kk, cand_c] - centre[cand_s])[:, None, :] @ rot)[:, 0]
+            rel_b = ((sweep.b[kk, cand_c] - centre[cand_s])[:, None, :] @ rot)[:, 0]
             inflate = sweep.radius[kk, cand_c] + extra[cand_s]
             lower = _segment_ellipsoid_lower_bound(rel_a, rel_b, semi[cand_s], sweep.settings.refine_iterations,
                                                    inflate + horizon)
             sep[cand_s, cand_c] = np.maximum(sep[cand_s, cand_c], lower - inflate)
-        current = float(sep.min())
-        if current <= 0.0 or current >= horizon or not (~refined & (sep <= current)).any():
+        current = np.minimum.reduceat(sep.min(axis=1), starts)
+        pending = np.logical_or.reduceat((~refined & (sep <= current[group][:, None])).any(axis=1), starts)
+        open_ = pending & (current > 0.0) & (current < horizon)
+        if not open_.any():
             break
-        limit = min(horizon, current + 0.05)  # generous steps: few rounds to converge
-    per_slab = sep.min(axis=1)
-    hit = per_slab <= 0.0
-    min_sep = float(per_slab.min())
-    timeline = np.column_stack([t0, t1, per_slab])
-    if not hit.any():
-        return ConservativeVerdict(False, None, [], min_sep, np.empty((0, 2)), np.empty(0, dtype=int), timeline)
-    flagged = plan.segment_mask(t0[hit], t1[hit])
-    return ConservativeVerdict(True, float(t0[hit].min()), np.flatnonzero(flagged).tolist(), min_sep,
-                               np.column_stack([t0[hit], t1[hit]]), np.argmin(sep[hit], axis=1), timeline)
+        limit = np.where(open_, np.minimum(horizon, current + 0.05), -np.inf)  # generous steps: few rounds
+    return sep.min(axis=1), np.argmin(sep, axis=1)
 
 
 def _segment_ellipsoid_lower_bound(p0: np.ndarray, p1: np.ndarray, semi: np.ndarray, iterations: int,

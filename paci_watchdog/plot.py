@@ -4,7 +4,7 @@ timeline of the predicted separation. Headless (Agg backend)."""
 from __future__ import annotations
 
 import os
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

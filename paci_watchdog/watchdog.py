@@ -34,7 +34,7 @@ class WatchdogSettings:
     # conservative method
     safety_margin: float = 0.0
     joint_uncertainty: float = 0.0
-    interpolation_tolerance: float = 0.01
+    interpolation_tolerance: float = 0.02
     max_slab_duration: float = 0.02
     distance_horizon: float = 0.5
     max_slabs: int = 200_000
@@ -161,16 +161,17 @@ class Watchdog:
         if self.plan is None or self.sweep is None:
             raise InputError("no plan to check")
         start = time.perf_counter()
-        results = [self._check_one(o, t_from) for o in obstacles]
-        return Verdict(results, self.settings.method, self.resolution, (time.perf_counter() - start) * 1e3)
-
-    def _check_one(self, obstacle: ObstaclePrediction, t_from: float) -> ObstacleVerdict:
+        obstacles = list(obstacles)
         if isinstance(self.sweep, paper.PaperSweep):
-            v = paper.check_obstacle(self.sweep, obstacle, t_from)
-            return ObstacleVerdict(obstacle.id, v.collision, v.first_collision_time, v.at_risk_segments, None, v)
-        v = conservative.check_obstacle(self.sweep, self.plan, obstacle, t_from)
-        return ObstacleVerdict(obstacle.id, v.collision, v.first_collision_time, v.at_risk_segments,
-                               v.min_separation, v)
+            results = []
+            for o in obstacles:
+                v = paper.check_obstacle(self.sweep, o, t_from)
+                results.append(ObstacleVerdict(o.id, v.collision, v.first_collision_time, v.at_risk_segments, None, v))
+        else:
+            found = conservative.check_obstacles(self.sweep, self.plan, obstacles, t_from)
+            results = [ObstacleVerdict(o.id, v.collision, v.first_collision_time, v.at_risk_segments,
+                                       v.min_separation, v) for o, v in zip(obstacles, found, strict=True)]
+        return Verdict(results, self.settings.method, self.resolution, (time.perf_counter() - start) * 1e3)
 
 
 def remaining_segments(plan: Plan, t_from: float) -> list[int]:

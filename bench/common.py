@@ -1,0 +1,63 @@
+"""Shared by the benchmark scripts: the corpus, the labels, scoring of verdicts against labels."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+REPO = Path(__file__).resolve().parents[1]
+CORPUS = Path(os.environ.get("PACI_SCENARIOS", REPO.parent / "shared" / "scenarios"))
+RESULTS = REPO / "bench" / "results"
+CLEAR_MARGIN = 0.05
+LATE_TOLERANCE = 0.1
+
+
+def machine() -> dict:
+    return {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
+            "python": platform.python_version(), "system": platform.platform()}
+
+
+def load_corpus():
+    from paci_watchdog.scenario import load_scenario
+
+    labels = json.loads((CORPUS / "labels.json").read_text())
+    return [load_scenario(str(p)) for p in sorted(CORPUS.glob("*.yaml"))], labels
+
+
+def score(verdicts: dict, labels: dict) -> dict:
+    """verdicts: scenario -> {obstacle id -> ObstacleVerdict}. Same rules as shared/tools/score_scenarios.py."""
+    pos = miss = clear = fa = late = near = segs_true = segs_hit = 0
+    errors = []
+    for name, expected in labels.items():
+        for label in expected:
+            got = verdicts[name][label["id"]]
+            if label["collision"]:
+                pos += 1
+                if not got.collision:
+                    miss += 1
+                    continue
+                errors.append(got.first_collision_time - label["first_collision_time"])
+                late += got.first_collision_time > label["first_collision_time"] + LATE_TOLERANCE
+                segs_true += len(label["at_risk_segments"])
+                segs_hit += len(set(label["at_risk_segments"]) & set(got.at_risk_segments))
+            elif label["min_distance"] > CLEAR_MARGIN:
+                clear += 1
+                fa += got.collision
+            else:
+                near += got.collision
+    return {"collisions": pos, "misses": miss, "clear": clear, "false_alarms": fa, "near_miss_alarms": near,
+            "late_first": late, "seg_recall": segs_hit / segs_true if segs_true else 1.0,
+            "first_time_error_mean": sum(errors) / len(errors) if errors else None,
+            "first_time_error_max": max(errors) if errors else None}
+
+
+def write(name: str, payload: dict) -> Path:
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    path = RESULTS / f"{name}.json"
+    path.write_text(json.dumps({"machine": machine(), **payload}, indent=1))
+    return path

@@ -1,0 +1,151 @@
+"""The demo: the watchdog node on the UR5, a plan publisher and a simulated person, over DDS.
+
+Plays the paper's three situations (collision, crossing at different times, collision after a
+curve), prints every verdict the node publishes as it changes, and writes a picture of each.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import random
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
+
+from . import conversions as conv
+from . import node as wd
+from .situations import Situation, paper_situations
+from .watchdog import WatchdogSettings, segments_text
+
+LEVELS = {wd.OK: "OK   ", wd.WARN: "WARN ", wd.ERROR: "ERROR"}
+
+
+class Stage:
+    """The robot controller's plan publisher and the person's predictor, plus a listener."""
+
+    def __init__(self, context: rclpy.Context) -> None:
+        self.node = rclpy.create_node("paci_demo_stage", context=context)
+        self.plan_pub = self.node.create_publisher(JointTrajectory, "plan", wd.PLAN_QOS)
+        self.obstacles_pub = self.node.create_publisher(MarkerArray, "obstacles", wd.OBSTACLES_QOS)
+        self.segments: list[int] = []
+        self.ttc = math.inf
+        self.separation = math.inf
+        self.level = wd.OK
+        self.message = ""
+        self.stamp = ""
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, wd.STREAM_QOS)
+
+    def _on_diag(self, msg: DiagnosticArray) -> None:
+        """One diagnostics message holds the whole verdict: printing from it never mixes two checks."""
+        status = msg.status[0]
+        values = {kv.key: kv.value for kv in status.values}
+        self.level = int.from_bytes(status.level, "little")
+        self.message = status.message
+        self.stamp = values.get("plan stamp", "")
+        segments = values.get("at-risk segments", "none")
+        self.segments = [] if segments == "none" else [int(v) for v in segments.split(",")]
+        self.ttc = float(values.get("time to first collision (s)", "inf"))
+        self.separation = float(values.get("min separation (m)", "inf"))
+
+
+def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, lead: float = 1.0) -> dict:
+    """Run one situation in real time; print each verdict change; return what was seen."""
+    node = stage.node
+    start = node.get_clock().now().nanoseconds + int(lead * 1e9)
+    plan = situation.plan
+    stage.plan_pub.publish(conv.plan_msg_from_arrays(list(plan.joint_names), plan.times, plan.positions, start))
+    markers = conv.obstacles_to_markers(situation.obstacles, start)
+    stamp = f"{start * 1e-9:.9f}"
+    end = time.monotonic() + lead + float(plan.times[-1]) + 0.3
+    next_prediction = 0.0
+    last_line, last_print = None, -math.inf
+    seen = {"warned": False, "segments": set(), "first_ttc": None}
+    print(f"\n=== {situation.name}: {situation.description} "
+          f"({'a collision is coming' if situation.expect_collision else 'no collision should be predicted'})")
+    while time.monotonic() < end:
+        now = time.monotonic()
+        if now >= next_prediction:  # the person's predictor sends a fresh snapshot at 20 Hz
+            stage.obstacles_pub.publish(markers)
+            next_prediction = now + 0.05
+        executor.spin_once(timeout_sec=0.01)
+        if stage.stamp != stamp:
+            continue
+        t_plan = (node.get_clock().now().nanoseconds - start) * 1e-9
+        ttc = "   -  " if math.isinf(stage.ttc) else f"{stage.ttc:5.2f}s"
+        sep = " inf " if math.isinf(stage.separation) else f"{stage.separation:+.2f}m"
+        line = (LEVELS.get(stage.level, "?"), segments_text(stage.segments))
+        if line != last_line or now - last_print >= 0.5:  # on every change, else twice a second
+            print(f"  t={t_plan:+5.2f}s  {line[0]}  at-risk segments: {line[1]:<8} time to collision: {ttc}  "
+                  f"min separation: {sep}  | {stage.message}", flush=True)
+            last_line, last_print = line, now
+        if stage.level == wd.WARN:
+            seen["warned"] = True
+            seen["segments"].update(stage.segments)
+            if seen["first_ttc"] is None:
+                seen["first_ttc"] = stage.ttc
+    return seen
+
+
+def run_demo(out_dir: str = "out/demo", forever: bool = False, pictures: bool = True) -> int:
+    """Start the node and the stage in one process (own Context, loopback DDS); play the situations."""
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    context = rclpy.Context()
+    domain = int(os.environ.get("ROS_DOMAIN_ID", random.randint(100, 200)))
+    rclpy.init(context=context, domain_id=domain)
+    print(f"paci_watchdog demo: starting the watchdog node (UR5, conservative method) on ROS_DOMAIN_ID={domain}")
+    watchdog = wd.PaciWatchdogNode(context=context, parameter_overrides=[
+        Parameter("publish_markers", value=False), Parameter("uncertainty_growth_rate", value=0.0)])
+    stage = Stage(context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(watchdog)
+    executor.add_node(stage.node)
+    failures = 0
+    try:
+        deadline = time.monotonic() + 10.0
+        while stage.plan_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        situations = paper_situations(watchdog.robot)
+        while True:
+            for situation in situations:
+                seen = _play(situation, stage, executor)
+                ok = seen["warned"] == situation.expect_collision
+                failures += not ok
+                verdict = "collision predicted" if seen["warned"] else "no collision predicted"
+                print(f"  -> {verdict} ({'as expected' if ok else 'NOT AS EXPECTED'})"
+                      + (f"; segments {segments_text(sorted(seen['segments']))}, first warning "
+                         f"{seen['first_ttc']:.2f} s ahead" if seen["warned"] else ""))
+            if not forever:
+                break
+        if pictures:  # after the live part, so drawing never delays the predictor
+            from .plot import plot_judgement
+
+            print()
+            for situation in situations:
+                path = plot_judgement(watchdog.robot, situation.plan, situation.obstacles, WatchdogSettings(),
+                                      os.path.join(out_dir, f"{situation.name}.png"), situation.description)
+                print(f"picture: {path}")
+    except KeyboardInterrupt:
+        print("\ninterrupted")
+    finally:
+        executor.shutdown()
+        watchdog.destroy_node()
+        stage.node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    print(f"\ndemo finished: {len(situations) - failures if not forever else 'all'} situation(s) as expected, "
+          f"{failures} not")
+    return 0 if failures == 0 else 1
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    demo = sub.add_parser("demo", help="run the watchdog node with a plan publisher and a simulated person")
+    demo.add_argument("--out", default="out/demo", help="folder for the pictures")
+    demo.add_argument("--forever", action="store_true", help="repeat the situations until Ctrl-C")
+    demo.add_argument("--no-pictures", action="store_true", help="skip the pictures")
+    demo.set_defaults(func=lambda args: run_demo(args.out, args.forever, not args.no_pictures))

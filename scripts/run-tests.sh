@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# Set up (if needed) and run everything CI runs: lint, the three test layers, the colcon build.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+echo "==> ruff"
+.venv/bin/ruff check .
+echo "==> colcon build (the ament_python install path a ROS install uses)"
+.venv/bin/python -m pip install --disable-pip-version-check -q colcon-common-extensions
+bash scripts/check-colcon.sh
+echo "==> pytest"
+.venv/bin/python -m pytest -q "$@"
