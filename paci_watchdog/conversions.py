@@ -144,28 +144,29 @@ def obstacles_from_markers(msg: MarkerArray, planning_frame: str, use_marker_ori
         if frame and frame != planning_frame.lstrip("/"):
             raise InputError(f"{where} is in frame '{marker.header.frame_id}', not the planning frame "
                              f"'{planning_frame}' (no tf2 here: publish predictions in the planning frame)")
-        p = marker.pose.position
-        position = np.array([p.x, p.y, p.z], dtype=float)
-        scale = np.array([marker.scale.x, marker.scale.y, marker.scale.z], dtype=float)
-        if not np.all(np.isfinite(position)):
+        p, sc = marker.pose.position, marker.scale
+        position = (float(p.x), float(p.y), float(p.z))
+        scale = (float(sc.x), float(sc.y), float(sc.z))
+        # plain floats, not numpy, per marker: this runs for every marker of every snapshot
+        if not all(map(math.isfinite, position)):
             raise InputError(f"{where} has a NaN or infinite position")
-        if not np.all(np.isfinite(scale)) or np.any(scale <= 0):
-            raise InputError(f"{where} has a non-positive or non-finite scale {scale.tolist()}")
+        if not all(math.isfinite(v) and v > 0 for v in scale):
+            raise InputError(f"{where} has a non-positive or non-finite scale {list(scale)}")
         if marker.type == Marker.CUBE:
-            scale = scale * SQRT3  # ellipsoid through the box's corners
+            scale = tuple(v * SQRT3 for v in scale)  # ellipsoid through the box's corners
         elif marker.type == Marker.CYLINDER:
-            scale = scale * SQRT2  # ellipsoid containing the elliptic cylinder
+            scale = tuple(v * SQRT2 for v in scale)  # ellipsoid containing the elliptic cylinder
         groups.setdefault(marker.ns or "obstacle", []).append(
             (stamp_ns(marker.header.stamp), position, scale, marker.pose.orientation, _growth_of(marker.text, where)))
     for oid, items in groups.items():
         items.sort(key=lambda item: item[0])
-        stamps = np.array([item[0] for item in items], dtype=np.int64)
+        stamps = np.fromiter((item[0] for item in items), dtype=np.int64, count=len(items))
         if np.any(np.diff(stamps) <= 0):
             raise InputError(f"obstacle '{oid}' has two predicted steps with the same stamp")
         if stamps[0] <= 0:
             raise InputError(f"obstacle '{oid}' has a zero or negative stamp: every step needs its absolute time")
-        positions = np.array([item[1] for item in items])
-        extents = np.max(np.array([item[2] for item in items]), axis=0)
+        positions = np.array([item[1] for item in items], dtype=float)
+        extents = np.max(np.array([item[2] for item in items], dtype=float), axis=0)
         roll = _roll_of(items[0][3])
         if use_marker_orientation:
             mats = [_quat_matrix(item[3]) for item in items]

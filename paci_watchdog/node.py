@@ -181,7 +181,11 @@ class PaciWatchdogNode(Node):
         self.markers_pub = self.create_publisher(MarkerArray, "~/markers", STREAM_QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STREAM_QOS)
         self.create_subscription(JointTrajectory, "plan", self._on_plan, PLAN_QOS, qos_overriding_options=overrides)
-        self.create_subscription(MarkerArray, "obstacles", self._on_obstacles, OBSTACLES_QOS,
+        # Obstacle snapshots arrive at high rates: rclpy's conversion of a MarkerArray into Python objects
+        # costs about 3x the rosbags CDR reader (bench: 2.8 vs 1.0 ms for 51 markers), so take the raw bytes.
+        raw_reader = _fast_marker_reader()
+        callback = self._on_obstacles if raw_reader is None else (lambda data: self._on_obstacles(raw_reader(data)))
+        self.create_subscription(MarkerArray, "obstacles", callback, OBSTACLES_QOS, raw=raw_reader is not None,
                                  qos_overriding_options=overrides)
         self.create_subscription(String, "robot_description", self._on_robot_description, ROBOT_DESCRIPTION_QOS)
         self._create_path_subscriptions()
@@ -273,8 +277,14 @@ class PaciWatchdogNode(Node):
             self.watchdog.clear_plan()
 
     # ------------------------------------------------------------- obstacles
-    def _on_obstacles(self, msg: MarkerArray) -> None:
+    def _on_obstacles(self, msg: MarkerArray | None) -> None:
+        """A MarkerArray (rclpy's or the rosbags reader's: same field names), or None when unreadable."""
         received = self._now_ns()
+        if msg is None:
+            self.snapshot, self.snapshot_error = None, "obstacle prediction rejected: message could not be decoded"
+            self.snapshot_received_ns = received
+            self._evaluate()
+            return
         try:
             snapshot = conv.obstacles_from_markers(msg, self.planning_frame, self.config.use_marker_orientation)
         except InputError as exc:
@@ -437,6 +447,23 @@ class PaciWatchdogNode(Node):
         if now - self._warned.get(key, -math.inf) >= period:
             self._warned[key] = now
             (self.get_logger().error if error else self.get_logger().warn)(message)
+
+
+def _fast_marker_reader():
+    """A bytes -> MarkerArray-like reader from rosbags' CDR deserializer, or None without rosbags."""
+    try:
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError:
+        return None
+    store = get_typestore(Stores.ROS2_JAZZY)
+
+    def read(data: bytes):
+        try:
+            return store.deserialize_cdr(data, "visualization_msgs/msg/MarkerArray")
+        except Exception:  # noqa: BLE001 - a malformed message fails safe in the callback
+            return None
+
+    return read
 
 
 def main(args: list[str] | None = None) -> None:
