@@ -210,18 +210,6 @@ def obstacles_to_markers(obstacles: list[ObstaclePrediction], start_ns: int, fra
 
 
 # ------------------------------------------------------------------- outputs
-@dataclass
-class Judgement:
-    """What the node publishes, computed once so every output agrees."""
-
-    level: int  # DiagnosticStatus.OK / WARN / ERROR (bytes converted on publish)
-    message: str
-    at_risk_segments: list[int]
-    time_to_collision: float
-    min_separation: float
-    values: dict[str, str]
-
-
 def at_risk_msg(segments: list[int]) -> Int32MultiArray:
     return Int32MultiArray(data=[int(s) for s in segments])
 
@@ -230,7 +218,8 @@ def float_msg(value: float) -> Float64:
     return Float64(data=float(value))
 
 
-def diagnostics_msg(judgement: Judgement, stamp: Time, hardware_id: str) -> DiagnosticArray:
+def diagnostics_msg(judgement, stamp: Time, hardware_id: str) -> DiagnosticArray:
+    """A session Judgement as /diagnostics (one status, key-values as strings)."""
     status = DiagnosticStatus(level=bytes([judgement.level]), name=DIAGNOSTIC_NAME, message=judgement.message,
                               hardware_id=hardware_id,
                               values=[KeyValue(key=k, value=str(v)) for k, v in judgement.values.items()])

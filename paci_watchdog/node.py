@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
@@ -28,9 +27,8 @@ from visualization_msgs.msg import MarkerArray
 from . import conversions as conv
 from .errors import InputError
 from .model import RobotModel, load_robot
-from .obstacles import ObstaclePrediction, make_obstacle
-from .plan import Plan
-from .watchdog import METHODS, Verdict, Watchdog, WatchdogSettings, all_segments, remaining_segments, segments_text
+from .session import ERROR, OK, WARN, Judgement, SessionConfig, WatchdogSession
+from .watchdog import METHODS, WatchdogSettings
 
 NODE_NAME = "paci_watchdog"
 
@@ -44,8 +42,7 @@ LATCHED_VERDICT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
 STREAM_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
-OK, WARN, ERROR = (int.from_bytes(level, "little") for level in
-                   (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR))
+__all__ = ["OK", "WARN", "ERROR", "PaciWatchdogNode", "main"]  # levels = DiagnosticStatus OK/WARN/ERROR
 
 # Parameters that change how the sweep is built: changing one rebuilds the cached sweep.
 SWEEP_PARAMETERS = {"method", "resolution", "mesh", "grid", "time_step", "arm_width", "safety_margin",
@@ -99,57 +96,6 @@ PARAMETERS: dict[str, tuple[object, ParameterDescriptor]] = {
 }
 
 
-@dataclass(frozen=True)
-class NodeConfig:
-    """The node's parameters, frozen: a check always runs against one consistent set."""
-
-    settings: WatchdogSettings
-    growth_rate: float
-    prediction_timeout: float
-    max_prediction_lead: float
-    planning_frame: str
-    use_marker_orientation: bool
-    fixed_joints: dict
-    check_rate: float
-    publish_markers: bool
-    markers_period: float
-
-    @staticmethod
-    def from_values(values: dict) -> NodeConfig:
-        names = [n for n in values["fixed_joint_names"] if n != "__none__"]
-        fixed_values = list(values["fixed_joint_values"])
-        if names and len(names) != len(fixed_values):
-            raise InputError(f"fixed_joint_names has {len(names)} names but fixed_joint_values has "
-                             f"{len(fixed_values)} values")
-        mesh = list(values["mesh"])
-        if len(mesh) != 2:
-            raise InputError(f"mesh must be [m, n], got {mesh}")
-        settings = WatchdogSettings(
-            method=str(values["method"]), resolution=int(values["resolution"]), mesh=(int(mesh[0]), int(mesh[1])),
-            grid=float(values["grid"]), time_step=float(values["time_step"]), arm_width=float(values["arm_width"]),
-            safety_margin=float(values["safety_margin"]), joint_uncertainty=float(values["joint_uncertainty"]),
-            interpolation_tolerance=float(values["interpolation_tolerance"]),
-            max_slab_duration=float(values["max_slab_duration"]), max_slabs=int(values["max_slabs"]))
-        fixed = {name: float(value) for name, value in zip(names, fixed_values, strict=False)}
-        return NodeConfig(settings, float(values["uncertainty_growth_rate"]), float(values["prediction_timeout"]),
-                          float(values["max_prediction_lead"]), str(values["planning_frame"]),
-                          bool(values["use_marker_orientation"]), fixed,
-                          float(values["check_rate"]), bool(values["publish_markers"]), float(values["markers_period"]))
-
-
-@dataclass
-class PlanState:
-    """The current plan as received: judged (plan set) or not (error set)."""
-
-    start_ns: int
-    point_count: int
-    raw: JointTrajectory | None = None
-    frame_error: str | None = None
-    plan: Plan | None = None
-    error: str | None = None
-    received_ns: int = 0
-
-
 class PaciWatchdogNode(Node):
     """Subscribes to plans and obstacle predictions; publishes at-risk segments and diagnostics."""
 
@@ -157,20 +103,12 @@ class PaciWatchdogNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         for name, (default, descriptor) in PARAMETERS.items():
             self.declare_parameter(name, default, descriptor)
-        self.config = NodeConfig.from_values(self._parameter_values())
+        self.config = SessionConfig.from_values(self._parameter_values())
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-
-        self.robot: RobotModel = self._initial_robot()
-        self.watchdog = Watchdog(self.robot, self.config.settings)
-        self.plan_state: PlanState | None = None
-        self.snapshot: conv.ObstacleSnapshot | None = None
-        self.snapshot_received_ns: int | None = None
-        self.snapshot_error: str | None = None
-        self.path_obstacles: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-        self.robot_error: str | None = None
+        self.session = WatchdogSession(self._initial_robot(), self.config)
         self.last_latency_ms = 0.0
-        self.last_judgement: conv.Judgement | None = None
+        self.last_judgement: Judgement | None = None
         self._last_markers_ns = 0
         self._warned: dict[str, float] = {}
 
@@ -201,7 +139,7 @@ class PaciWatchdogNode(Node):
         values = self._parameter_values()
         values.update({p.name: p.value for p in parameters if p.name in PARAMETERS})
         try:
-            NodeConfig.from_values(values)
+            SessionConfig.from_values(values)
         except (InputError, ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
@@ -211,14 +149,12 @@ class PaciWatchdogNode(Node):
         if not parameters:
             return
         old = self.config
-        self.config = NodeConfig.from_values(self._parameter_values())
+        self.config = SessionConfig.from_values(self._parameter_values())
         if self.config.check_rate != old.check_rate:
             self.timer.cancel()
             self.destroy_timer(self.timer)
             self.timer = self.create_timer(1.0 / self.config.check_rate, self._on_timer)
-        if self.config.settings != old.settings or self.config.fixed_joints != old.fixed_joints:
-            self.watchdog = Watchdog(self.robot, self.config.settings)
-            self._rebuild_plan()
+        self.session.set_config(self.config)
         self.get_logger().info("parameters updated: " + ", ".join(f"{p.name}={p.value}" for p in parameters))
         self._evaluate()
 
@@ -228,74 +164,33 @@ class PaciWatchdogNode(Node):
         return load_robot(str(self.get_parameter("robot_model").value), urdf or None, conv.ament_package_dirs())
 
     @property
+    def robot(self) -> RobotModel:
+        return self.session.robot
+
+    @property
     def planning_frame(self) -> str:
-        return self.config.planning_frame or self.robot.root_frame
+        return self.session.planning_frame
 
     def _on_robot_description(self, msg: String) -> None:
-        try:
-            robot = load_robot(urdf=msg.data, package_dirs=conv.ament_package_dirs())
-        except InputError as exc:
-            self.robot_error = f"robot_description rejected: {exc}"
-            self.get_logger().error(self.robot_error)
-            self._evaluate()
-            return
-        self.robot, self.robot_error = robot, None
-        self.watchdog = Watchdog(self.robot, self.config.settings)
-        self.get_logger().info(f"robot model replaced from robot_description: '{robot.name}', "
-                               f"{len(robot.joint_names)} joints, frame '{self.planning_frame}'")
-        self._rebuild_plan()
+        error = self.session.on_robot_description(msg.data, conv.ament_package_dirs())
+        if error:
+            self.get_logger().error(error)
+        else:
+            self.get_logger().info(f"robot model replaced from robot_description: '{self.robot.name}', "
+                                   f"{len(self.robot.joint_names)} joints, frame '{self.planning_frame}'")
         self._evaluate()
 
-    # ------------------------------------------------------------------ plan
     def _on_plan(self, msg: JointTrajectory) -> None:
-        now = self._now_ns()
-        start = conv.stamp_ns(msg.header.stamp) or now
-        # the message is kept to rebuild the sweep on model or parameter changes
-        state = PlanState(start_ns=start, point_count=len(msg.points), raw=msg, received_ns=now)
-        frame = msg.header.frame_id.lstrip("/")
-        if frame and frame != self.planning_frame.lstrip("/"):
-            state.frame_error = f"plan is in frame '{msg.header.frame_id}', expected '{self.planning_frame}'"
-        self.plan_state = state
-        self._rebuild_plan()
+        self.session.on_plan(msg, self._now_ns())
         self._evaluate()
 
-    def _rebuild_plan(self) -> None:
-        """(Re)build the sweep of the current plan; a failure marks the plan as not judgeable."""
-        state = self.plan_state
-        if state is None or state.raw is None:
-            return
-        if state.frame_error:
-            state.plan, state.error = None, state.frame_error
-            self.watchdog.clear_plan()
-            return
-        try:
-            plan = conv.plan_from_msg(state.raw, self.robot, self.config.fixed_joints)
-            self.watchdog.set_plan(plan)
-            state.plan, state.error = plan, None
-        except InputError as exc:
-            state.plan, state.error = None, f"invalid plan: {exc}"
-            self.watchdog.clear_plan()
-
-    # ------------------------------------------------------------- obstacles
     def _on_obstacles(self, msg: MarkerArray | None) -> None:
         """A MarkerArray (rclpy's or the rosbags reader's: same field names), or None when unreadable."""
-        received = self._now_ns()
-        if msg is None:
-            self.snapshot, self.snapshot_error = None, "obstacle prediction rejected: message could not be decoded"
-            self.snapshot_received_ns = received
-            self._evaluate()
-            return
-        try:
-            snapshot = conv.obstacles_from_markers(msg, self.planning_frame, self.config.use_marker_orientation)
-        except InputError as exc:
-            self.snapshot, self.snapshot_error = None, f"obstacle prediction rejected: {exc}"
-            self.snapshot_received_ns = received
-            self._evaluate()
-            return
-        if snapshot.ignored_types:
-            self._warn_throttled("marker_types", f"ignored obstacle markers of types {sorted(snapshot.ignored_types)}"
-                                 " (only SPHERE, CUBE and CYLINDER describe obstacles)")
-        self.snapshot, self.snapshot_error, self.snapshot_received_ns = snapshot, None, received
+        self.session.on_obstacles(msg, self._now_ns())
+        if self.session.ignored_marker_types:
+            self._warn_throttled("marker_types", f"ignored obstacle markers of types "
+                                 f"{sorted(self.session.ignored_marker_types)} (only SPHERE, CUBE and CYLINDER "
+                                 "describe obstacles)")
         self._evaluate()
 
     def _create_path_subscriptions(self) -> None:
@@ -313,9 +208,7 @@ class PaciWatchdogNode(Node):
                                      OBSTACLES_QOS)
 
     def _on_path(self, topic: str, size: np.ndarray, msg: Path) -> None:
-        stamps = np.array([conv.stamp_ns(p.header.stamp) for p in msg.poses], dtype=np.int64)
-        positions = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in msg.poses])
-        self.path_obstacles[topic] = (stamps, positions.reshape(-1, 3), size)
+        self.session.on_path(topic, size, msg)
         self._evaluate()
 
     # --------------------------------------------------------------- judging
@@ -325,106 +218,21 @@ class PaciWatchdogNode(Node):
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
-    def _obstacles_on_plan_clock(self, plan_start_ns: int, now_ns: int) -> list[ObstaclePrediction]:
-        """Anchor the newest predictions on the plan's clock; InputError when they cannot be trusted."""
-        if self.snapshot_error:
-            raise InputError(self.snapshot_error)
-        cfg = self.config
-        obstacles: list[ObstaclePrediction] = []
-        if self.snapshot is not None:
-            age = (now_ns - (self.snapshot_received_ns or now_ns)) * 1e-9
-            newest = self.snapshot.newest_ns
-            if age > cfg.prediction_timeout:
-                raise InputError(f"obstacle predictions are stale: the last arrived {age:.2f} s ago "
-                                 f"(prediction_timeout {cfg.prediction_timeout} s)")
-            if newest is not None and (now_ns - newest) * 1e-9 > cfg.prediction_timeout:
-                raise InputError(f"obstacle predictions are stale: their newest step is {(now_ns - newest) * 1e-9:.2f}"
-                                 f" s in the past")
-            oldest = self.snapshot.oldest_ns
-            if oldest is not None and (oldest - now_ns) * 1e-9 > cfg.max_prediction_lead:
-                raise InputError(f"obstacle predictions are future-dated: they start {(oldest - now_ns) * 1e-9:.1f} s"
-                                 f" ahead (max_prediction_lead {cfg.max_prediction_lead} s); check the clocks")
-            obstacles = self.snapshot.anchored(plan_start_ns, cfg.growth_rate)
-        for topic, (stamps, positions, size) in self.path_obstacles.items():
-            if len(stamps) == 0:
-                continue
-            if np.any(stamps <= 0):
-                raise InputError(f"path obstacle '{topic}' has poses without stamps")
-            obstacles.append(make_obstacle(topic, size[0], size[1], size[2], (stamps - plan_start_ns) * 1e-9,
-                                           positions, cfg.growth_rate, 0.0))
-        return obstacles
-
     def _evaluate(self) -> None:
-        """Judge the current plan now and publish; never raises (a bug becomes a fail-safe ERROR)."""
+        """Judge the current plan now and publish everything from this one judgement."""
         start = time.perf_counter()
         now = self._now_ns()
-        try:
-            judgement, verdict, obstacles = self._judge(now)
-        except Exception as exc:  # noqa: BLE001 - the node must never crash: fail safe and say why
-            self.get_logger().error(f"internal error while judging the plan: {exc!r}")
-            judgement = self._fail_safe(f"internal error: {exc!r}", now)
-            verdict, obstacles = None, []
+        judgement = self.session.judge(now)
         self.last_latency_ms = (time.perf_counter() - start) * 1e3
         judgement.values["last check latency (ms)"] = f"{self.last_latency_ms:.3f}"
-        self._publish(judgement, verdict, obstacles, now)
-
-    def _fail_safe(self, reason: str, now_ns: int) -> conv.Judgement:
-        state = self.plan_state
-        if state is None:
-            segments: list[int] = []
-        elif state.plan is not None:
-            segments = remaining_segments(state.plan, (now_ns - state.start_ns) * 1e-9)
-        else:
-            segments = all_segments(state.point_count)
-        self._warn_throttled(reason.split(":")[0], f"cannot judge the plan, flagging {len(segments)} segments: "
-                             f"{reason}", error=True)
-        return conv.Judgement(ERROR, f"cannot judge: {reason}", segments, 0.0 if segments else math.inf,
-                              -math.inf if segments else math.inf, self._base_values(state, segments))
-
-    def _base_values(self, state: PlanState | None, segments: list[int]) -> dict[str, str]:
-        return {"plan stamp": f"{state.start_ns * 1e-9:.9f}" if state else "none",
-                "at-risk segments": ",".join(map(str, segments)) or "none",
-                "method": self.config.settings.method,
-                "resolution": str(self.watchdog.resolution),
-                "planning frame": self.planning_frame,
-                "robot": self.robot.name}
-
-    def _judge(self, now_ns: int) -> tuple[conv.Judgement, Verdict | None, list[ObstaclePrediction]]:
-        state = self.plan_state
-        if self.robot_error and state is not None:
-            return self._fail_safe(self.robot_error, now_ns), None, []
-        if state is None:
-            values = self._base_values(None, [])
-            return conv.Judgement(OK, "waiting for a plan", [], math.inf, math.inf, values), None, []
-        if state.error or state.plan is None:
-            return self._fail_safe(state.error or "plan not built", now_ns), None, []
-        t_now = (now_ns - state.start_ns) * 1e-9
-        if t_now > state.plan.times[-1]:
-            values = self._base_values(state, [])
-            return conv.Judgement(OK, "plan finished", [], math.inf, math.inf, values), None, []
-        try:
-            obstacles = self._obstacles_on_plan_clock(state.start_ns, now_ns)
-            verdict = self.watchdog.check(obstacles, t_from=t_now)
-        except InputError as exc:
-            return self._fail_safe(str(exc), now_ns), None, []
-        segments = verdict.at_risk_segments
-        first = verdict.first_collision_time
-        ttc = max(first - t_now, 0.0) if first is not None else math.inf
-        separation = verdict.min_separation
-        separation = math.inf if separation is None else float(separation)
-        values = self._base_values(state, segments)
-        values.update({"time to first collision (s)": f"{ttc:.3f}", "min separation (m)": f"{separation:.3f}",
-                       "closest obstacle": verdict.closest_obstacle or "none", "obstacles": str(len(obstacles))})
-        if verdict.collision:
-            hit = min((o for o in verdict.obstacles if o.collision), key=lambda o: o.first_collision_time)
-            message = f"collision predicted with '{hit.id}' in {ttc:.2f} s on segments {segments_text(segments)}"
-            return conv.Judgement(WARN, message, segments, ttc, separation, values), verdict, obstacles
-        message = "clear" if obstacles else "clear (no obstacle predictions)"
-        return conv.Judgement(OK, message, [], math.inf, separation, values), verdict, obstacles
+        if judgement.level == ERROR:
+            self._warn_throttled(judgement.message.split(":")[1] if ":" in judgement.message else "error",
+                                 f"{judgement.message}; flagging {len(judgement.at_risk_segments)} segments",
+                                 error=True)
+        self._publish(judgement, now)
 
     # ------------------------------------------------------------- publishing
-    def _publish(self, judgement: conv.Judgement, verdict: Verdict | None, obstacles: list[ObstaclePrediction],
-                 now_ns: int) -> None:
+    def _publish(self, judgement: Judgement, now_ns: int) -> None:
         stamp = conv.to_stamp(now_ns)
         changed = self.last_judgement is None or self.last_judgement.at_risk_segments != judgement.at_risk_segments
         self.at_risk_pub.publish(conv.at_risk_msg(judgement.at_risk_segments))
@@ -437,10 +245,10 @@ class PaciWatchdogNode(Node):
         cfg = self.config
         if cfg.publish_markers and (now_ns - self._last_markers_ns) * 1e-9 >= cfg.markers_period:
             self._last_markers_ns = now_ns
-            state = self.plan_state
+            state = self.session.plan_state
             duration = float(state.plan.times[-1] - state.plan.times[0]) if state and state.plan else 1.0
-            self.markers_pub.publish(conv.markers_msg(verdict, self.watchdog.sweep, obstacles, self.planning_frame,
-                                                      stamp, duration))
+            self.markers_pub.publish(conv.markers_msg(judgement.verdict, self.session.watchdog.sweep,
+                                                      judgement.obstacles, self.planning_frame, stamp, duration))
 
     def _warn_throttled(self, key: str, message: str, period: float = 2.0, error: bool = False) -> None:
         now = time.monotonic()

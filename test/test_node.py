@@ -41,7 +41,7 @@ def _offline(path):
 def _send(h: Harness, scenario, start_ns: int, obstacles: bool = True) -> None:
     plan = scenario.plan
     h.plan_pub.publish(conv.plan_msg_from_arrays(list(plan.joint_names), plan.times, plan.positions, start_ns))
-    h.spin_until(lambda: h.node.plan_state is not None and h.node.plan_state.start_ns == start_ns, 5.0)
+    h.spin_until(lambda: h.node.session.plan_state is not None and h.node.session.plan_state.start_ns == start_ns, 5.0)
     if obstacles:
         h.obstacles_pub.publish(conv.obstacles_to_markers(scenario.obstacles, start_ns))
 
@@ -207,9 +207,9 @@ def test_parameters_are_validated_and_live_changes_take_effect(harness):
 def test_robot_description_replaces_the_model_and_garbage_fails_safe(harness, panda):
     harness.description_pub.publish(_string("<robot name='broken'><link"))
     j = harness.settle(lambda j: "waiting" in j.message or j.level == ERROR)
-    assert harness.node.robot_error and "robot_description rejected" in harness.node.robot_error
+    assert harness.node.session.robot_error and "robot_description rejected" in harness.node.session.robot_error
     harness.description_pub.publish(_string(panda.urdf_xml))
-    assert harness.spin_until(lambda: harness.node.robot.name != "ur5" and harness.node.robot_error is None, 20.0)
+    assert harness.spin_until(lambda: harness.node.robot.name != "ur5" and harness.node.session.robot_error is None, 20.0)
     assert len(harness.node.robot.joint_names) == 9
     panda_scenario = load_scenario(str(SCENARIOS / "s101_0001_panda_normal.yaml"))
     start = harness.now_ns() + int(LEAD_S * 1e9)
