@@ -94,6 +94,65 @@ def cmd_check(args: argparse.Namespace) -> int:
     return EXIT_COLLISION if any_collision else EXIT_CLEAR
 
 
+def _robot_from_args(args: argparse.Namespace):
+    from .model import load_robot
+
+    if getattr(args, "urdf", None):
+        return load_robot(urdf=args.urdf)
+    if getattr(args, "robot_model", None):
+        return load_robot(args.robot_model)
+    return None
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from .bag import replay
+    from .session import WARN, SessionConfig
+
+    config = SessionConfig(settings=settings_from_args(args), growth_rate=args.growth_rate,
+                           prediction_timeout=args.prediction_timeout, publish_markers=not args.no_markers)
+    robot = _robot_from_args(args)
+    any_collision = False
+    plan_names: dict[int, str] = {}
+    first_stamp = None
+    for v in replay(args.bag, robot, config, args.plan_topic, args.obstacles_topic, args.robot_description_topic,
+                    args.out, args.storage):
+        any_collision |= v.level == WARN
+        if args.json:
+            print(json.dumps(v.to_json()), flush=True)
+            continue
+        first_stamp = v.stamp_ns if first_stamp is None else first_stamp
+        if v.plan_index not in plan_names:
+            plan_names[v.plan_index] = f"plan {v.plan_index}"
+            title = "before any plan" if v.plan_index < 0 else f"plan {v.plan_index}"
+            print(f"--- {title} (bag time +{(v.stamp_ns - first_stamp) * 1e-9:.3f} s)")
+        ttc = "-" if v.time_to_collision == float("inf") else f"{v.time_to_collision:.2f} s"
+        level = {0: "OK", 1: "WARN", 2: "ERROR"}[v.level]
+        at_risk = segments_text(v.at_risk_segments)
+        print(f"  +{(v.stamp_ns - first_stamp) * 1e-9:7.3f} s  {level:<5} at-risk {at_risk:<10} "
+              f"time to collision {ttc:<8} | {v.message}")
+    if args.out:
+        print(f"written {args.out}", file=sys.stderr)
+    return EXIT_COLLISION if any_collision else EXIT_CLEAR
+
+
+def cmd_scenario_to_bag(args: argparse.Namespace) -> int:
+    from .bag import scenario_to_bag
+    from .scenario import load_scenario
+
+    count = scenario_to_bag(load_scenario(args.scenario), args.out, args.storage,
+                            with_robot_description=not args.no_robot_description)
+    print(f"written {args.out}: {count} messages ({args.storage})")
+    return EXIT_CLEAR
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from .plot import plot_scenario
+    from .scenario import load_scenario
+
+    print(plot_scenario(load_scenario(args.scenario), settings_from_args(args), args.output))
+    return EXIT_CLEAR
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="paci-watchdog", description="Predictive collision watchdog (PACI).")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -103,6 +162,33 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("--json", action="store_true", help="one JSON line per scenario")
     check.add_argument("--plot", metavar="FIG.png", default=None, help="write a picture per scenario")
     check.set_defaults(func=cmd_check)
+    rep = sub.add_parser("replay", help="replay a rosbag2 bag (sqlite3 or MCAP) through the watchdog, offline")
+    rep.add_argument("bag")
+    rep.add_argument("--plan-topic", default="/plan")
+    rep.add_argument("--obstacles-topic", default="/obstacles")
+    rep.add_argument("--robot-description-topic", default="/robot_description")
+    robot = rep.add_mutually_exclusive_group()
+    robot.add_argument("--robot-model", help="example-robot-data name when the bag has no robot_description")
+    robot.add_argument("--urdf", help="URDF file when the bag has no robot_description")
+    add_method_options(rep)
+    rep.add_argument("--growth-rate", type=float, default=0.05, help="uncertainty growth (m/s) of obstacles")
+    rep.add_argument("--prediction-timeout", type=float, default=1.0, help="stale predictions fail safe (s)")
+    rep.add_argument("--no-markers", action="store_true", help="do not write ~/markers into --out")
+    rep.add_argument("--json", action="store_true", help="one JSON line per verdict")
+    rep.add_argument("--out", help="write a bag with the inputs and the node's outputs")
+    rep.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="storage of --out")
+    rep.set_defaults(func=cmd_replay)
+    s2b = sub.add_parser("scenario-to-bag", help="write a scenario as a bag with the node's topics")
+    s2b.add_argument("scenario")
+    s2b.add_argument("out")
+    s2b.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    s2b.add_argument("--no-robot-description", action="store_true")
+    s2b.set_defaults(func=cmd_scenario_to_bag)
+    plot = sub.add_parser("plot", help="draw a scenario: sweeps coloured by time, collisions in red")
+    plot.add_argument("scenario")
+    plot.add_argument("-o", "--output", required=True, help="PNG file")
+    add_method_options(plot)
+    plot.set_defaults(func=cmd_plot)
     from . import demo
 
     demo.add_parser(sub)
@@ -120,6 +206,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # output piped into head & co.
+        sys.stderr.close()
+        return EXIT_CLEAR
     if getattr(args, "verbose", False):
         print(f"done in {time.perf_counter() - start:.2f} s", file=sys.stderr)
     return code

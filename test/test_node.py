@@ -209,7 +209,8 @@ def test_robot_description_replaces_the_model_and_garbage_fails_safe(harness, pa
     j = harness.settle(lambda j: "waiting" in j.message or j.level == ERROR)
     assert harness.node.session.robot_error and "robot_description rejected" in harness.node.session.robot_error
     harness.description_pub.publish(_string(panda.urdf_xml))
-    assert harness.spin_until(lambda: harness.node.robot.name != "ur5" and harness.node.session.robot_error is None, 20.0)
+    assert harness.spin_until(lambda: harness.node.robot.name != "ur5" and harness.node.session.robot_error is None,
+                              20.0)
     assert len(harness.node.robot.joint_names) == 9
     panda_scenario = load_scenario(str(SCENARIOS / "s101_0001_panda_normal.yaml"))
     start = harness.now_ns() + int(LEAD_S * 1e9)
