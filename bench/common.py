@@ -22,11 +22,14 @@ def machine() -> dict:
             "python": platform.python_version(), "system": platform.platform()}
 
 
-def load_corpus():
+GENERATED = REPO / "out" / "generated"
+
+
+def load_corpus(path: Path = CORPUS):
     from paci_watchdog.scenario import load_scenario
 
-    labels = json.loads((CORPUS / "labels.json").read_text())
-    return [load_scenario(str(p)) for p in sorted(CORPUS.glob("*.yaml"))], labels
+    labels = json.loads((path / "labels.json").read_text())
+    return [load_scenario(str(p)) for p in sorted(path.glob("*.yaml"))], labels
 
 
 def score(verdicts: dict, labels: dict) -> dict:

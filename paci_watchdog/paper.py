@@ -137,10 +137,14 @@ def build_robot_sweep(robot: RobotModel, plan: Plan, settings: PaperSettings) ->
     segment = np.clip(np.searchsorted(plan.times, t, side="right") - 1, 0, plan.segment_count - 1)
     keys, ok = grid_keys(xyz, t, settings.grid, settings.time_step)
     keys = np.where(ok, keys, -1)  # unrepresentable cells never match an obstacle key (all >= 0)
-    order = np.argsort(keys, kind="stable")
+    order = np.argsort(keys)
     sorted_keys = keys[order]
+    first = np.empty(len(sorted_keys), dtype=bool)  # distinct cells straight from the sorted keys
+    first[:1] = True
+    np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=first[1:])
+    unique_keys = sorted_keys[first & (sorted_keys >= 0)]
     return PaperSweep(np.column_stack([xyz, t]), segment, link_idx.reshape(-1).copy(), sorted_keys, order,
-                      np.unique(sorted_keys[sorted_keys >= 0]), settings, pose_times)
+                      unique_keys, settings, pose_times)
 
 
 def obstacle_cloud(obstacle: ObstaclePrediction, settings: PaperSettings,

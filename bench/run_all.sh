@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# Every benchmark in one go (not part of the tests): results in bench/results/*.json and SUMMARY.md.
+# usage: bash bench/run_all.sh     (about 10 minutes on a 2-core machine)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+[ -x .venv/bin/python ] || bash scripts/setup.sh
+py=.venv/bin/python
+[ -f out/generated/labels.json ] || $py bench/generate.py out/generated --count 200 --seed 1
+$py bench/accuracy.py
+$py bench/paper_tables.py
+$py bench/timing.py
+$py bench/scaling.py
+$py bench/key_lookup.py
+$py bench/latency.py
+$py bench/summary.py

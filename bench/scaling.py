@@ -1,0 +1,104 @@
+"""Speed and scaling, as distributions, with the alternatives measured in the same run.
+
+usage: .venv/bin/python bench/scaling.py   (writes bench/results/scaling.json)
+- plan ingest (sweep build) and re-check vs plan length (10 -> 1000 waypoints, 0.05 s apart);
+- re-check vs number of obstacles (1 -> 20) and vs prediction horizon (1 -> 10 s);
+- the same inputs through the exact reference (2 ms coal distances) and the waypoint baseline
+  (coal at the plan's points only): the ratio of their time to the conservative re-check.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from common import write
+from reference import _geometry, label
+from timing import distribution
+
+from paci_watchdog.obstacles import make_obstacle
+from paci_watchdog.plan import make_plan
+from paci_watchdog.scenario import cached_robot
+from paci_watchdog.watchdog import Watchdog, WatchdogSettings
+
+
+def plan_of(robot, waypoints: int, dt: float = 0.05, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    t = np.arange(waypoints) * dt
+    duration = max(t[-1], dt)
+    base = np.array([0.0, -1.2, 1.4, -1.0, -1.57, 0.0])
+    q = base + rng.uniform(0.3, 1.0, 6) * np.sin(2 * np.pi * t[:, None] / min(duration, 5.0) + rng.uniform(0, 3, 6))
+    return make_plan(robot, robot.joint_names, t, q)
+
+
+def walker(offset: float, horizon: float, name: str = "p", speed: float = 1.0):
+    t = np.arange(0.0, horizon + 1e-9, 0.1)
+    pos = np.column_stack([-0.5 * horizon * speed + speed * t, np.full_like(t, offset), np.full_like(t, 0.85)])
+    return make_obstacle(name, 0.45, 1.7, 0.3, t, pos, growth_rate=0.05)
+
+
+def as_dict(o):
+    return {"id": o.id, "times": o.times, "positions": o.positions, "roll": o.roll, "growth_rate": o.growth_rate,
+            "width": o.width, "height": o.height, "depth": o.depth}
+
+
+def main() -> None:
+    robot = cached_robot("ur5", None, ())
+    geometry = _geometry(robot)
+    rows = {"plan_length": [], "obstacles": [], "horizon": [], "alternatives": []}
+    for n in (10, 30, 100, 300, 1000):
+        plan = plan_of(robot, n)
+        dog = Watchdog(robot, WatchdogSettings())
+        build = distribution(lambda p=plan, d=dog: d.set_plan(p), 20)
+        dog.set_plan(plan)
+        obstacles = [walker(0.4, float(plan.times[-1]))]
+        check = distribution(lambda d=dog, o=obstacles: d.check(o), 100)
+        rows["plan_length"].append({"waypoints": n, "duration_s": float(plan.times[-1]), "slabs": dog.resolution,
+                                    "build": build, "check": check, "sweep_bytes": dog.sweep.nbytes})
+    plan = plan_of(robot, 100)
+    dog = Watchdog(robot, WatchdogSettings())
+    dog.set_plan(plan)
+    for count in (1, 2, 5, 10, 20):
+        obstacles = [walker(0.3 + 0.15 * i, 5.0, f"p{i}") for i in range(count)]
+        rows["obstacles"].append({"obstacles": count, "check": distribution(lambda o=obstacles: dog.check(o), 100)})
+    for horizon in (1.0, 2.0, 5.0, 10.0):
+        obstacles = [walker(0.4, horizon)]
+        rows["horizon"].append({"horizon_s": horizon, "check": distribution(lambda o=obstacles: dog.check(o), 100)})
+    for n in (10, 100):
+        plan = plan_of(robot, n)
+        dog = Watchdog(robot, WatchdogSettings())
+        dog.set_plan(plan)
+        obstacles = [walker(0.4, float(plan.times[-1]))]
+        ours = distribution(lambda d=dog, o=obstacles: d.check(o), 50)
+        start = time.perf_counter()
+        exact = [label(geometry, plan.times, plan.q, as_dict(o)) for o in obstacles]
+        exact_ms = (time.perf_counter() - start) * 1e3
+        start = time.perf_counter()
+        [label(geometry, plan.times, plan.q, as_dict(o), sample_times=plan.times) for o in obstacles]
+        waypoint_ms = (time.perf_counter() - start) * 1e3
+        verdict = dog.check(obstacles).obstacles[0]
+        rows["alternatives"].append({"waypoints": n, "conservative_p50_ms": ours["p50_ms"], "exact_ms": exact_ms,
+                                     "waypoint_baseline_ms": waypoint_ms,
+                                     "exact_over_conservative": exact_ms / ours["p50_ms"],
+                                     "waypoints_over_conservative": waypoint_ms / ours["p50_ms"],
+                                     "same_verdict": verdict.collision == exact[0]["collision"]})
+    print("plan length (UR5, waypoints 0.05 s apart, one walking person):")
+    print(f"  {'waypoints':>9} {'slabs':>6} {'build p50/p99 ms':>17} {'check p50/p99 ms':>17} {'sweep KiB':>9}")
+    for r in rows["plan_length"]:
+        print(f"  {r['waypoints']:>9} {r['slabs']:>6} {r['build']['p50_ms']:>8.2f}/{r['build']['p99_ms']:<8.2f} "
+              f"{r['check']['p50_ms']:>8.2f}/{r['check']['p99_ms']:<8.2f} {r['sweep_bytes'] / 1024:>9.0f}")
+    print("obstacles (100-waypoint plan):  " + "  ".join(
+        f"{r['obstacles']}: {r['check']['p50_ms']:.2f}/{r['check']['p99_ms']:.2f} ms" for r in rows["obstacles"]))
+    print("prediction horizon:             " + "  ".join(
+        f"{r['horizon_s']:.0f} s: {r['check']['p50_ms']:.2f}/{r['check']['p99_ms']:.2f} ms" for r in rows["horizon"]))
+    print("against the alternatives (same plan and person):")
+    for r in rows["alternatives"]:
+        print(f"  {r['waypoints']:>4} waypoints: conservative {r['conservative_p50_ms']:.2f} ms, exact reference "
+              f"{r['exact_ms']:.0f} ms (x{r['exact_over_conservative']:.0f}), waypoint baseline "
+              f"{r['waypoint_baseline_ms']:.1f} ms (x{r['waypoints_over_conservative']:.1f}), "
+              f"verdicts agree: {r['same_verdict']}")
+    write("scaling", rows)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,97 @@
+"""bench/results/*.json -> bench/results/SUMMARY.md (the README links it).
+
+usage: .venv/bin/python bench/summary.py
+"""
+
+from __future__ import annotations
+
+import json
+
+from common import RESULTS
+
+
+def _load(name: str) -> dict | None:
+    path = RESULTS / f"{name}.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def main() -> None:
+    out = ["# Benchmark results", "",
+           "Produced by `bash bench/run_all.sh`; each section names its script and JSON.", ""]
+    acc = _load("accuracy")
+    if acc:
+        m = acc["machine"]
+        out += [f"Machine: {m['cores']} cores, {m['cpu']}, Python {m['python']}, {m['system']}.", ""]
+        for corpus, rows in acc["corpora"].items():
+            out += [f"## Accuracy on `{corpus}` (`bench/accuracy.py`)", "",
+                    "| method | resolution | mesh | misses | false alarms | near-miss alarms | late first | "
+                    "segment recall | first-time error (mean, s) | sweep ms | check ms |",
+                    "|---|---|---|---|---|---|---|---|---|---|---|"]
+            for r in rows:
+                err = "-" if r["first_time_error_mean"] is None else f"{r['first_time_error_mean']:+.3f}"
+                out.append(f"| {r['method']} | {r['resolution']} | {r['mesh']} | {r['misses']}/{r['collisions']} | "
+                           f"{r['false_alarms']}/{r['clear']} | {r['near_miss_alarms']} | {r['late_first']} | "
+                           f"{r['seg_recall']:.3f} | {err} | {r['sweep_ms_mean']:.2f} | {r['check_ms_mean']:.2f} |")
+            out.append("")
+    tables = _load("paper_tables")
+    if tables:
+        out += ["## The paper's Tables I and II (`bench/paper_tables.py`, figure `figure10.png`)", "",
+                "| resolution | A 16x16 ours / paper (s) | B 16x16 | C 16x16 | A 8x8 ours / paper (s) | B 8x8 "
+                "| C 8x8 | detected A/B/C (ours, 16x16) |", "|---|---|---|---|---|---|---|---|"]
+        for i, res in enumerate(tables["resolutions"]):
+            cells = [f"{tables['ours']['16x16'][n][i]['run_time_s']:.4f} / {tables['paper_table_I'][n][i]:.4f}"
+                     for n in "ABC"]
+            cells += [f"{tables['ours']['8x8'][n][i]['run_time_s']:.4f} / {tables['paper_table_II'][n][i]:.4f}"
+                      for n in "ABC"]
+            det = "/".join("yes" if tables["ours"]["16x16"][n][i]["detected"] else "no" for n in "ABC")
+            out.append(f"| {res} | " + " | ".join(cells) + f" | {det} |")
+        out += ["", f"Smallest speed-up over the paper: Table I x{tables['speedup_table_I_min']:.0f}, "
+                f"Table II x{tables['speedup_table_II_min']:.0f} (the issue's target was x50).", "",
+                "![Figure 10](figure10.png)", ""]
+    timing = _load("timing")
+    if timing:
+        out += ["## Re-check speed (`bench/timing.py`): UR5, 100-waypoint plan over 5 s", "",
+                "| method | resolution | build p50 ms | 1 person near p50/p99 ms | 1 person passing | 10 people | "
+                "sweep KiB |", "|---|---|---|---|---|---|---|"]
+        for r in timing["rows"]:
+            cell = [f"{r[k]['p50_ms']:.2f} / {r[k]['p99_ms']:.2f}" for k in
+                    ("near (collision)", "passing (clear)", "ten people")]
+            out.append(f"| {r['method']} | {r['resolution']} | {r['sweep_build']['p50_ms']:.2f} | "
+                       + " | ".join(cell) + f" | {r['sweep_bytes'] / 1024:.0f} |")
+        out.append("")
+    scaling = _load("scaling")
+    if scaling:
+        out += ["## Scaling (`bench/scaling.py`)", "", "| waypoints | slabs | build p50/p99 ms | check p50/p99 ms | "
+                "sweep KiB |", "|---|---|---|---|---|"]
+        for r in scaling["plan_length"]:
+            out.append(f"| {r['waypoints']} | {r['slabs']} | {r['build']['p50_ms']:.2f} / {r['build']['p99_ms']:.2f} "
+                       f"| {r['check']['p50_ms']:.2f} / {r['check']['p99_ms']:.2f} | {r['sweep_bytes'] / 1024:.0f} |")
+        out += ["", "| obstacles | check p50/p99 ms |", "|---|---|"]
+        out += [f"| {r['obstacles']} | {r['check']['p50_ms']:.2f} / {r['check']['p99_ms']:.2f} |"
+                for r in scaling["obstacles"]]
+        out += ["", "| prediction horizon s | check p50/p99 ms |", "|---|---|"]
+        out += [f"| {r['horizon_s']:.0f} | {r['check']['p50_ms']:.2f} / {r['check']['p99_ms']:.2f} |"
+                for r in scaling["horizon"]]
+        out += ["", "| waypoints | conservative p50 ms | exact reference ms | waypoint baseline ms | verdicts agree |",
+                "|---|---|---|---|---|"]
+        out += [f"| {r['waypoints']} | {r['conservative_p50_ms']:.2f} | {r['exact_ms']:.0f} "
+                f"(x{r['exact_over_conservative']:.0f}) | {r['waypoint_baseline_ms']:.1f} "
+                f"(x{r['waypoints_over_conservative']:.1f}) | {r['same_verdict']} |" for r in scaling["alternatives"]]
+        out.append("")
+    latency = _load("latency")
+    if latency:
+        out += ["## End-to-end latency of the running node (`bench/latency.py`)", "",
+                f"Obstacle message published -> `~/at_risk_segments` received, {latency['rate_hz']:.0f} Hz, "
+                f"{latency['messages']} messages: p50 {latency['p50_ms']:.2f} ms, p99 {latency['p99_ms']:.2f} ms, "
+                f"max {latency['max_ms']:.2f} ms.", ""]
+    keys = _load("key_lookup")
+    if keys:
+        out += ["## Grid-key lookup of the paper method (`bench/key_lookup.py`)", ""]
+        out += [f"- {name}: {ms:.3f} ms" for name, ms in keys["median_ms"].items()]
+        out.append("")
+    (RESULTS / "SUMMARY.md").write_text("\n".join(out))
+    print(f"written {RESULTS / 'SUMMARY.md'}")
+
+
+if __name__ == "__main__":
+    main()
