@@ -18,7 +18,14 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSPolicyKind,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from std_msgs.msg import Float64, Int32MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
@@ -112,7 +119,10 @@ class PaciWatchdogNode(Node):
         self._last_markers_ns = 0
         self._warned: dict[str, float] = {}
 
-        overrides = QoSOverridingOptions.with_default_policies()
+        # history, depth, reliability and durability of the inputs can be overridden at start-up, e.g.
+        # qos_overrides./plan.subscription.durability:=transient_local to pick up a latched plan
+        overrides = QoSOverridingOptions([QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH, QoSPolicyKind.RELIABILITY,
+                                          QoSPolicyKind.DURABILITY])
         self.at_risk_pub = self.create_publisher(Int32MultiArray, "~/at_risk_segments", LATCHED_VERDICT_QOS)
         self.ttc_pub = self.create_publisher(Float64, "~/time_to_collision", STREAM_QOS)
         self.separation_pub = self.create_publisher(Float64, "~/min_separation", STREAM_QOS)

@@ -21,6 +21,7 @@ from .plan import Plan
 from .watchdog import Verdict, Watchdog, WatchdogSettings, all_segments, remaining_segments, segments_text
 
 OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
+CLOCK_JUMP_TOLERANCE_NS = 500_000_000  # backward steps smaller than this are jitter, not a jump
 
 
 @dataclass(frozen=True)
@@ -102,6 +103,8 @@ class WatchdogSession:
         self.path_obstacles: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.robot_error: str | None = None
         self.ignored_marker_types: set[int] = set()
+        self.latest_now_ns: int | None = None
+        self.clock_error: str | None = None
 
     @property
     def planning_frame(self) -> str:
@@ -126,8 +129,26 @@ class WatchdogSession:
         self._rebuild_plan()
         return None
 
+    def observe_clock(self, now_ns: int) -> None:
+        """Notice the clock going backwards (sim time restarted, a bag looping): everything stamped
+        before the jump is discarded, and the watchdog fails safe until a new plan and predictions arrive."""
+        if self.latest_now_ns is not None and now_ns < self.latest_now_ns - CLOCK_JUMP_TOLERANCE_NS:
+            jump = (self.latest_now_ns - now_ns) * 1e-9
+            self.clock_error = (f"the clock jumped back by {jump:.2f} s: plan and predictions from before the jump "
+                                "were discarded; waiting for new ones")
+            self.snapshot, self.snapshot_error, self.snapshot_received_ns = None, None, None
+            self.path_obstacles.clear()
+            if self.plan_state is not None:
+                self.plan_state = PlanState(start_ns=self.plan_state.start_ns, point_count=self.plan_state.point_count,
+                                            error=self.clock_error)
+                self.watchdog.clear_plan()
+            self.latest_now_ns = now_ns  # re-anchored on the new timeline
+        else:
+            self.latest_now_ns = now_ns if self.latest_now_ns is None else max(now_ns, self.latest_now_ns)
+
     def on_plan(self, msg, now_ns: int) -> None:
         """A JointTrajectory: header.stamp is the plan's start (zero: on receipt); replaces the old plan."""
+        self.observe_clock(now_ns)
         start = conv.stamp_ns(msg.header.stamp) or now_ns
         state = PlanState(start_ns=start, point_count=len(msg.points), raw=msg)
         frame = msg.header.frame_id.lstrip("/")
@@ -155,6 +176,7 @@ class WatchdogSession:
 
     def on_obstacles(self, msg, now_ns: int) -> None:
         """A MarkerArray snapshot (or None when it could not be decoded): replaces all predictions."""
+        self.observe_clock(now_ns)
         self.snapshot_received_ns = now_ns
         if msg is None:
             self.snapshot, self.snapshot_error = None, "obstacle prediction rejected: message could not be decoded"
@@ -165,7 +187,7 @@ class WatchdogSession:
             self.snapshot, self.snapshot_error = None, f"obstacle prediction rejected: {exc}"
             return
         self.ignored_marker_types = snapshot.ignored_types
-        self.snapshot, self.snapshot_error = snapshot, None
+        self.snapshot, self.snapshot_error, self.clock_error = snapshot, None, None
 
     def on_path(self, topic: str, size: np.ndarray, msg) -> None:
         """A nav_msgs/Path as one obstacle: pose stamps are the times, size = width, height, depth."""
@@ -177,6 +199,7 @@ class WatchdogSession:
     # --------------------------------------------------------------- judging
     def judge(self, now_ns: int) -> Judgement:
         """The judgement at now_ns; never raises (a bug becomes a fail-safe ERROR)."""
+        self.observe_clock(now_ns)
         try:
             return self._judge(now_ns)
         except Exception as exc:  # noqa: BLE001 - the watchdog must never crash: fail safe and say why
@@ -186,6 +209,8 @@ class WatchdogSession:
         """Anchor the newest predictions on the plan's clock; InputError when they cannot be trusted."""
         if self.snapshot_error:
             raise InputError(self.snapshot_error)
+        if self.clock_error:
+            raise InputError(self.clock_error)
         cfg = self.config
         obstacles: list[ObstaclePrediction] = []
         if self.snapshot is not None:

@@ -29,3 +29,14 @@ def test_reference_reproduces_the_labels(name, labels):
         if theirs["collision"]:
             assert mine["first_collision_time"] == pytest.approx(theirs["first_collision_time"], abs=0.0041)
             assert mine["at_risk_segments"] == theirs["at_risk_segments"]
+
+
+def test_generator_is_seeded_and_labels_with_the_reference(tmp_path):
+    from generate import generate
+
+    first = generate(tmp_path / "a", 3, seed=7)
+    second = generate(tmp_path / "b", 3, seed=7)
+    assert first == second
+    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == sorted(p.name for p in (tmp_path / "b").iterdir())
+    assert all(set(o) == {"id", "collision", "first_collision_time", "at_risk_segments", "min_distance"}
+               for labels in first.values() for o in labels)

@@ -1,0 +1,256 @@
+"""Property-based fuzzing of the inputs: plans, obstacle snapshots, scenario files.
+
+Properties: nothing raises; bad input gives ERROR with a reason and every remaining segment flagged;
+a later valid message is judged exactly as the offline check judges it.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+import yaml
+from builtin_interfaces.msg import Duration
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from visualization_msgs.msg import Marker, MarkerArray
+
+from paci_watchdog import conversions as conv
+from paci_watchdog.errors import InputError
+from paci_watchdog.scenario import load_scenario, parse_scenario
+from paci_watchdog.session import ERROR, SessionConfig, WatchdogSession
+from paci_watchdog.watchdog import Watchdog
+
+from .conftest import SCENARIOS
+
+NOW = 1_800_000_000 * 1_000_000_000
+UR5 = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
+REFERENCE = SCENARIOS / "s101_0002_ur5_time_shift.yaml"
+FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                      HealthCheck.function_scoped_fixture])
+
+floats = st.one_of(st.floats(-4, 4), st.sampled_from([math.nan, math.inf, -math.inf, 0.0, 1e300]))
+stamps = st.one_of(st.just(0), st.integers(NOW - 10**12, NOW + 10**12), st.sampled_from([1, NOW, 2**62]))
+
+
+@st.composite
+def plans(draw) -> JointTrajectory:
+    names = draw(st.one_of(st.just(UR5), st.lists(st.sampled_from(UR5 + ["nope", "", "elbow"]), max_size=8)))
+    count = draw(st.integers(0, 12))
+    msg = JointTrajectory(joint_names=list(names))
+    msg.header.stamp = conv.to_stamp(draw(stamps))
+    msg.header.frame_id = draw(st.sampled_from(["", "world", "/world", "camera"]))
+    t = 0
+    for _ in range(count):
+        t += draw(st.integers(-200_000_000, 400_000_000))
+        t = max(t, 0)
+        width = draw(st.one_of(st.just(len(names)), st.integers(0, 9)))
+        msg.points.append(JointTrajectoryPoint(positions=[draw(floats) for _ in range(width)],
+                                               time_from_start=Duration(sec=t // 10**9, nanosec=t % 10**9)))
+    return msg
+
+
+@st.composite
+def snapshots(draw, start_ns: int) -> MarkerArray:
+    markers = []
+    for _ in range(draw(st.integers(0, 12))):
+        m = Marker(ns=draw(st.sampled_from(["a", "b", ""])), id=draw(st.integers(0, 5)),
+                   type=draw(st.sampled_from([Marker.SPHERE, Marker.CUBE, Marker.CYLINDER, Marker.ARROW,
+                                              Marker.TEXT_VIEW_FACING])),
+                   action=draw(st.sampled_from([Marker.ADD, Marker.ADD, Marker.DELETE, Marker.DELETEALL])))
+        m.header.stamp = conv.to_stamp(max(draw(st.one_of(st.integers(start_ns - 10**9, start_ns + 5 * 10**9),
+                                                          stamps)), 0))
+        m.header.frame_id = draw(st.sampled_from(["", "world", "base_link"]))
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = (draw(floats) for _ in range(3))
+        m.scale.x, m.scale.y, m.scale.z = (draw(st.one_of(st.floats(-1, 2), st.just(math.nan))) for _ in range(3))
+        m.pose.orientation.w = 1.0
+        m.text = draw(st.sampled_from(["", "growth_rate=0.1", "growth_rate=-1", "growth_rate=x"]))
+        markers.append(m)
+    return MarkerArray(markers=markers)
+
+
+@pytest.fixture(scope="module")
+def reference():
+    scenario = load_scenario(str(REFERENCE))
+    dog = Watchdog(scenario.robot)
+    dog.set_plan(scenario.plan)
+    return scenario, dog.check(scenario.obstacles)
+
+
+def _valid_inputs(scenario, start_ns):
+    plan = scenario.plan
+    return (conv.plan_msg_from_arrays(list(plan.joint_names), plan.times, plan.positions, start_ns),
+            conv.obstacles_to_markers(scenario.obstacles, start_ns))
+
+
+def _assert_fail_safe_or_judged(session, judgement, now):
+    state = session.plan_state
+    assert judgement.level in (0, 1, 2)
+    if judgement.level == ERROR:
+        assert judgement.message.startswith("cannot judge: ") and len(judgement.message) > 20
+        if state is not None:
+            expected = (list(range(max(state.point_count - 1, 0))) if state.plan is None else
+                        list(range(int(np.clip(np.searchsorted(state.plan.times, (now - state.start_ns) * 1e-9,
+                                                               side="right") - 1, 0, state.plan.segment_count - 1)),
+                                   state.plan.segment_count)))
+            assert judgement.at_risk_segments == expected
+    else:
+        assert state is None or state.plan is not None  # OK/WARN only for a plan that was built
+
+
+def _assert_recovers(session, scenario, expected, now):
+    plan_msg, markers = _valid_inputs(scenario, now + 20 * 10**9)
+    session.on_plan(plan_msg, now)
+    session.on_obstacles(markers, now)
+    judgement = session.judge(now)
+    assert judgement.level == 1 and judgement.at_risk_segments == expected.at_risk_segments
+
+
+@FUZZ
+@given(msg=plans(), offset=st.integers(-10**10, 10**10))
+def test_fuzzed_plans_never_raise_and_fail_safe(ur5, reference, msg, offset):
+    scenario, expected = reference
+    session = WatchdogSession(ur5, SessionConfig())
+    now = NOW + offset
+    session.on_plan(msg, now)
+    _assert_fail_safe_or_judged(session, session.judge(now), now)
+    _assert_recovers(session, scenario, expected, now + 10**9)
+
+
+@FUZZ
+@given(data=st.data())
+def test_fuzzed_obstacle_snapshots_never_raise_and_fail_safe(ur5, reference, data):
+    scenario, expected = reference
+    session = WatchdogSession(ur5, SessionConfig())
+    start = NOW + 20 * 10**9
+    plan_msg, _ = _valid_inputs(scenario, start)
+    session.on_plan(plan_msg, NOW)
+    session.on_obstacles(data.draw(snapshots(start)), NOW)
+    judgement = session.judge(NOW)
+    _assert_fail_safe_or_judged(session, judgement, NOW)
+    if judgement.level == ERROR:
+        assert judgement.at_risk_segments == list(range(scenario.plan.segment_count))
+    _assert_recovers(session, scenario, expected, NOW + 10**9)
+
+
+def test_huge_plan_and_many_obstacles_are_judged_or_refused_clearly(ur5):
+    count = 100_000
+    t = np.arange(count) * 0.01
+    q = np.zeros((count, 6)) + 0.3 * np.sin(t[:, None] * 0.5)
+    msg = conv.plan_msg_from_arrays(UR5, t, q, NOW + 10**9)
+    session = WatchdogSession(ur5, SessionConfig())
+    session.on_plan(msg, NOW)
+    markers = MarkerArray()
+    for i in range(1000):
+        for step in range(2):
+            m = Marker(ns=f"o{i}", id=step, type=Marker.SPHERE, action=Marker.ADD)
+            m.header.stamp = conv.to_stamp(NOW + step * 10**9)
+            m.pose.position.x, m.pose.position.y = 3.0 + 0.01 * i, 2.0
+            m.scale.x = m.scale.y = m.scale.z = 0.3
+            markers.markers.append(m)
+    session.on_obstacles(markers, NOW)
+    judgement = session.judge(NOW)
+    assert judgement.level in (0, 1)
+    assert judgement.values["obstacles"] == "1000"
+    small = WatchdogSession(ur5, SessionConfig(settings=SessionConfig().settings.__class__(max_slabs=1000)))
+    small.on_plan(msg, NOW)
+    refused = small.judge(NOW)
+    assert refused.level == ERROR and "max_slabs" in refused.message
+    assert refused.at_risk_segments == list(range(count - 1))
+
+
+def _mutations(base: dict):
+    """Scenario dicts with one field broken: removed, retyped, NaN, negative or emptied."""
+    paths = [("plan",), ("plan", "joint_names"), ("plan", "points"), ("robot",), ("robot", "model"),
+             ("obstacles",), ("obstacles", 0, "size"), ("obstacles", 0, "size", "width"), ("obstacles", 0, "samples"),
+             ("obstacles", 0, "growth_rate"), ("obstacles", 0, "id"), ("plan", "points", 0, "t"),
+             ("plan", "points", 1, "positions"), ("obstacles", 0, "samples", 0, "position")]
+    values = st.sampled_from([None, "text", -1.0, math.nan, [], {}, [1, 2], 0, True, "__delete__"])
+    return st.tuples(st.sampled_from(paths), values)
+
+
+@FUZZ
+@given(change=_mutations({}))
+def test_fuzzed_scenario_files_give_input_errors_only(change):
+    base = yaml.safe_load(REFERENCE.read_text())
+    data = copy.deepcopy(base)
+    path, value = change
+    node = data
+    for key in path[:-1]:
+        node = node[key]
+    if value == "__delete__":
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+    try:
+        scenario = parse_scenario(data)
+    except InputError as exc:
+        assert str(exc)
+        return
+    dog = Watchdog(scenario.robot)
+    dog.set_plan(scenario.plan)
+    dog.check(scenario.obstacles)  # a mutation that is still valid must still be judged
+
+
+@pytest.fixture(scope="module")
+def live():
+    from .ros_harness import Harness
+
+    h = Harness(prediction_timeout=30.0, check_rate=5.0, publish_markers=False)
+    h.wait_connected()
+    yield h
+    h.close()
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=list(HealthCheck))
+@given(data=st.data())
+def test_fuzzed_messages_through_dds_keep_the_node_up_and_it_recovers(live, reference, data):
+    scenario, expected = reference
+    start = live.now_ns() + 20 * 10**9
+    if data.draw(st.booleans()):
+        live.plan_pub.publish(data.draw(plans()))
+    else:
+        plan_msg, _ = _valid_inputs(scenario, start)
+        live.plan_pub.publish(plan_msg)
+        live.obstacles_pub.publish(data.draw(snapshots(start)))
+    live.spin(0.15)
+    judgement = live.judgement()
+    assert judgement is not None
+    state = live.node.session.plan_state
+    if judgement.level == ERROR and state is not None and state.point_count >= 2:
+        assert judgement.at_risk_segments  # flagged, never clear
+    plan_msg, markers = _valid_inputs(scenario, start)
+    live.plan_pub.publish(plan_msg)
+    live.obstacles_pub.publish(markers)
+    live.settle(lambda j: j.level == 1 and j.values.get("plan stamp") == f"{start * 1e-9:.9f}"
+                and j.values.get("obstacles") == "1" and j.at_risk_segments == expected.at_risk_segments)
+
+
+def test_cli_rejects_broken_files_with_exit_2_and_no_traceback(tmp_path):
+    import subprocess
+    import sys
+
+    base = yaml.safe_load(REFERENCE.read_text())
+    cases = {"nan_width": ("obstacles", 0, "size", "width", math.nan), "no_plan": ("plan", None),
+             "bad_joint": ("plan", "joint_names", 0, "no_such_joint"), "text": None}
+    for name, change in cases.items():
+        path = tmp_path / f"{name}.yaml"
+        if change is None:
+            path.write_text("{{{ not yaml")
+        else:
+            data = copy.deepcopy(base)
+            node = data
+            for key in change[:-2]:
+                node = node[key]
+            if change[-1] is None:
+                del node[change[-2]]
+            else:
+                node[change[-2]] = change[-1]
+            path.write_text(yaml.safe_dump(data))
+        proc = subprocess.run([sys.executable, "-m", "paci_watchdog.cli", "check", str(path)], capture_output=True,
+                              text=True)
+        assert proc.returncode == 2, (name, proc.stdout, proc.stderr)
+        assert "error:" in proc.stderr and "Traceback" not in proc.stderr, name
