@@ -62,7 +62,7 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
     plan = situation.plan
     stage.plan_pub.publish(conv.plan_msg_from_arrays(list(plan.joint_names), plan.times, plan.positions, start))
     markers = conv.obstacles_to_markers(situation.obstacles, start)
-    stamp = f"{start * 1e-9:.9f}"
+    stamp = conv.stamp_text(start)
     end = time.monotonic() + lead + float(plan.times[-1]) + 0.3
     next_prediction = 0.0
     last_line, last_print = None, -math.inf

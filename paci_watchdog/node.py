@@ -293,6 +293,11 @@ def main(args: list[str] | None = None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # SIGINT/SIGTERM shut the context down while a callback was publishing or the executor was
+        # waiting: that is the clean exit racing the shutdown, not a failure
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()

@@ -105,6 +105,8 @@ class WatchdogSession:
         self.ignored_marker_types: set[int] = set()
         self.latest_now_ns: int | None = None
         self.clock_error: str | None = None
+        self.plans_received = 0
+        self.snapshots_received = 0
 
     @property
     def planning_frame(self) -> str:
@@ -149,6 +151,7 @@ class WatchdogSession:
     def on_plan(self, msg, now_ns: int) -> None:
         """A JointTrajectory: header.stamp is the plan's start (zero: on receipt); replaces the old plan."""
         self.observe_clock(now_ns)
+        self.plans_received += 1
         start = conv.stamp_ns(msg.header.stamp) or now_ns
         state = PlanState(start_ns=start, point_count=len(msg.points), raw=msg)
         frame = msg.header.frame_id.lstrip("/")
@@ -177,6 +180,7 @@ class WatchdogSession:
     def on_obstacles(self, msg, now_ns: int) -> None:
         """A MarkerArray snapshot (or None when it could not be decoded): replaces all predictions."""
         self.observe_clock(now_ns)
+        self.snapshots_received += 1
         self.snapshot_received_ns = now_ns
         if msg is None:
             self.snapshot, self.snapshot_error = None, "obstacle prediction rejected: message could not be decoded"
@@ -248,12 +252,14 @@ class WatchdogSession:
                          -math.inf if segments else math.inf, self._base_values(state, segments))
 
     def _base_values(self, state: PlanState | None, segments: list[int]) -> dict[str, str]:
-        return {"plan stamp": f"{state.start_ns * 1e-9:.9f}" if state else "none",
+        return {"plan stamp": conv.stamp_text(state.start_ns) if state else "none",
                 "at-risk segments": ",".join(map(str, segments)) or "none",
                 "method": self.config.settings.method,
                 "resolution": str(self.watchdog.resolution),
                 "planning frame": self.planning_frame,
-                "robot": self.robot.name}
+                "robot": self.robot.name,
+                "plans received": str(self.plans_received),
+                "predictions received": str(self.snapshots_received)}
 
     def _judge(self, now_ns: int) -> Judgement:
         state = self.plan_state

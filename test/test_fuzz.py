@@ -225,7 +225,7 @@ def test_fuzzed_messages_through_dds_keep_the_node_up_and_it_recovers(live, refe
     plan_msg, markers = _valid_inputs(scenario, start)
     live.plan_pub.publish(plan_msg)
     live.obstacles_pub.publish(markers)
-    live.settle(lambda j: j.level == 1 and j.values.get("plan stamp") == f"{start * 1e-9:.9f}"
+    live.settle(lambda j: j.level == 1 and j.values.get("plan stamp") == conv.stamp_text(start)
                 and j.values.get("obstacles") == "1" and j.at_risk_segments == expected.at_risk_segments)
 
 

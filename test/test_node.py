@@ -80,7 +80,7 @@ def test_a_new_plan_replaces_the_old_and_deleteall_clears(harness):
     harness.settle(lambda j: j.level == WARN)
     start2 = harness.now_ns() + int(LEAD_S * 1e9)
     _send(harness, clear, start2)
-    j = harness.settle(lambda j: j.level == OK and j.values["plan stamp"] == f"{start2 * 1e-9:.9f}")
+    j = harness.settle(lambda j: j.level == OK and j.values["plan stamp"] == conv.stamp_text(start2))
     assert j.at_risk_segments == [] and math.isinf(j.time_to_collision)
     # back to the colliding plan, then DELETEALL: the predictions are gone, so the plan is clear
     _send(harness, colliding, start)

@@ -76,7 +76,7 @@ def test_installed_node_over_dds_gives_the_offline_check_verdict(name):
         plan_pub.publish(conv.plan_msg_from_arrays(list(plan.joint_names), plan.times, plan.positions, start))
         markers = conv.obstacles_to_markers(scenario.obstacles, start)
 
-        stamp = f"{start * 1e-9:.9f}"
+        stamp = conv.stamp_text(start)
 
         def settled():
             obstacles_pub.publish(markers)  # best effort: repeat until the verdict arrives
