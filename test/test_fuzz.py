@@ -215,7 +215,11 @@ def test_fuzzed_messages_through_dds_keep_the_node_up_and_it_recovers(live, refe
     else:
         plan_msg, _ = _valid_inputs(scenario, start)
         live.plan_pub.publish(plan_msg)
-        live.obstacles_pub.publish(data.draw(snapshots(start)))
+        drawn = data.draw(snapshots(NOW))  # drawn on a fixed clock (hypothesis replays draws), then moved
+        for m in drawn.markers:
+            ns = conv.stamp_ns(m.header.stamp)
+            m.header.stamp = conv.to_stamp(ns + (start - NOW) if ns > 10**12 else ns)
+        live.obstacles_pub.publish(drawn)
     live.spin(0.15)
     judgement = live.judgement()
     assert judgement is not None
