@@ -18,14 +18,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import (
-    DurabilityPolicy,
-    HistoryPolicy,
-    QoSPolicyKind,
-    QoSProfile,
-    ReliabilityPolicy,
-    qos_profile_sensor_data,
-)
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from std_msgs.msg import Float64, Int32MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
@@ -42,7 +35,10 @@ NODE_NAME = "paci_watchdog"
 # QoS per topic, named for what the topic is.
 PLAN_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
                       history=HistoryPolicy.KEEP_LAST)
-OBSTACLES_QOS = qos_profile_sensor_data  # BEST_EFFORT, depth 5: only the newest prediction matters
+# Sensor-data style (BEST_EFFORT, VOLATILE) with depth 1: each snapshot replaces all earlier ones, so a
+# backlog is useless; under load the node judges the newest prediction, never a queue of stale ones.
+OBSTACLES_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE,
+                           history=HistoryPolicy.KEEP_LAST)
 ROBOT_DESCRIPTION_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
 LATCHED_VERDICT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
