@@ -5,7 +5,11 @@ from __future__ import annotations
 import json
 import os
 import platform
+import random
+import signal
+import subprocess
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -64,3 +68,26 @@ def write(name: str, payload: dict) -> Path:
     path = RESULTS / f"{name}.json"
     path.write_text(json.dumps({"machine": machine(), **payload}, indent=1))
     return path
+
+
+@contextmanager
+def running_node(probe_name: str, *params: str):
+    """The installed `paci_watchdog` executable on a private loopback domain, plus a probe node."""
+    import rclpy
+
+    domain = random.randint(150, 200)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    args = [str(Path(sys.executable).with_name("paci_watchdog")), "--ros-args", "--log-level", "error"]
+    for p in ("publish_markers:=false", "prediction_timeout:=30.0", *params):
+        args += ["-p", p]
+    proc = subprocess.Popen(args, env=env)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    probe = rclpy.create_node(probe_name, context=context)
+    try:
+        yield proc, probe
+    finally:
+        probe.destroy_node()
+        rclpy.try_shutdown(context=context)
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=10)

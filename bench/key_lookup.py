@@ -13,6 +13,7 @@ from timing import person, smooth_plan
 
 from paci_watchdog import paper
 from paci_watchdog.scenario import cached_robot
+from paci_watchdog.settings import WatchdogSettings
 
 
 def best_of(fn, repeat: int = 30) -> float:
@@ -27,7 +28,7 @@ def best_of(fn, repeat: int = 30) -> float:
 
 def main() -> None:
     robot = cached_robot("ur5", None, ())
-    settings = paper.PaperSettings(resolution=50)
+    settings = WatchdogSettings(method="paper", resolution=50)
     sweep = paper.build_robot_sweep(robot, smooth_plan(robot), settings)
     cloud = paper.obstacle_cloud(person(0.3), settings)
     keys, _ = paper.grid_keys(cloud[:, :3], cloud[:, 3], settings.grid, settings.time_step)

@@ -122,7 +122,7 @@ def scenario_to_bag(scenario, out: str, storage: str = "mcap", lead: float = 1.0
             writer.write(conn, BAG_EPOCH_NS, _serialize(String(data=scenario.robot.urdf_xml)))
             count += 1
         conn = writer.add_connection("/plan", PLAN_TYPE, typestore=store)
-        plan_msg = conv.plan_msg_from_arrays(list(plan.joint_names), plan.times, plan.positions, start)
+        plan_msg = conv.plan_to_msg(plan, start)
         writer.write(conn, BAG_EPOCH_NS + 10_000_000, _serialize(plan_msg))
         count += 1
         conn = writer.add_connection("/obstacles", OBSTACLES_TYPE, typestore=store)

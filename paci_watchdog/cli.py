@@ -12,7 +12,8 @@ import time
 from collections.abc import Sequence
 
 from .errors import InputError
-from .watchdog import METHODS, Watchdog, WatchdogSettings, segments_text
+from .settings import METHODS, WatchdogSettings
+from .watchdog import Watchdog, segments_text
 
 EXIT_CLEAR, EXIT_COLLISION, EXIT_BAD_INPUT = 0, 1, 2
 

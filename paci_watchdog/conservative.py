@@ -28,17 +28,7 @@ from .errors import InputError
 from .model import RobotModel
 from .obstacles import ObstaclePrediction
 from .plan import Plan
-
-
-@dataclass(frozen=True)
-class ConservativeSettings:
-    safety_margin: float = 0.0
-    joint_uncertainty: float = 0.0
-    interpolation_tolerance: float = 0.02
-    max_slab_duration: float = 0.02
-    distance_horizon: float = 0.5
-    max_slabs: int = 200_000
-    refine_iterations: int = 3
+from .settings import WatchdogSettings
 
 
 @dataclass
@@ -56,7 +46,7 @@ class ConservativeSweep:
     robot_centre: np.ndarray  # (K, 3) one sphere around the whole robot per slab: a first, cheap cut
     robot_radius: np.ndarray  # (K,)
     boundaries: np.ndarray  # (K+1,)
-    settings: ConservativeSettings
+    settings: WatchdogSettings
 
     @property
     def resolution(self) -> int:
@@ -70,7 +60,7 @@ class ConservativeSweep:
                                                         "robot_centre", "robot_radius"))
 
 
-def build_sweep(robot: RobotModel, plan: Plan, settings: ConservativeSettings) -> ConservativeSweep:
+def build_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> ConservativeSweep:
     """Build the slab capsules for a plan; the subdivision is chosen from the joint steps."""
     if not robot.capsules:
         raise InputError(f"robot '{robot.name}' has no collision geometry: the conservative method needs it")

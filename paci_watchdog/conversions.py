@@ -198,6 +198,11 @@ def plan_msg_from_arrays(joint_names: list[str], times: np.ndarray, positions: n
     return msg
 
 
+def plan_to_msg(plan: Plan, start_ns: int, frame: str = "") -> JointTrajectory:
+    """A core Plan back as the JointTrajectory it came from, stamped to start at start_ns."""
+    return plan_msg_from_arrays(list(plan.joint_names), plan.times, plan.positions, start_ns, frame)
+
+
 def obstacles_to_markers(obstacles: list[ObstaclePrediction], start_ns: int, frame: str = "") -> MarkerArray:
     """Predictions (plan clock) as the node's MarkerArray convention, growth carried in the text."""
     markers = []

@@ -60,7 +60,7 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
     node = stage.node
     start = node.get_clock().now().nanoseconds + int(lead * 1e9)
     plan = situation.plan
-    stage.plan_pub.publish(conv.plan_msg_from_arrays(list(plan.joint_names), plan.times, plan.positions, start))
+    stage.plan_pub.publish(conv.plan_to_msg(plan, start))
     markers = conv.obstacles_to_markers(situation.obstacles, start)
     stamp = conv.stamp_text(start)
     end = time.monotonic() + lead + float(plan.times[-1]) + 0.3

@@ -28,7 +28,7 @@ from . import conversions as conv
 from .errors import InputError
 from .model import RobotModel, load_robot
 from .session import ERROR, OK, WARN, Judgement, SessionConfig, WatchdogSession
-from .watchdog import METHODS, WatchdogSettings
+from .settings import METHODS, WatchdogSettings
 
 NODE_NAME = "paci_watchdog"
 

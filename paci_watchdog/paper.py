@@ -13,6 +13,7 @@ import numpy as np
 from .model import RobotModel
 from .obstacles import ObstaclePrediction
 from .plan import Plan
+from .settings import WatchdogSettings
 
 # Grid keys pack (ix, iy, iz, it) into one int64: 16 bits per spatial axis, 15 for time.
 _SPATIAL_BITS = 16
@@ -69,15 +70,6 @@ def patch_normals(patch_xyz: np.ndarray) -> np.ndarray:
     return np.where(degenerate, fallback, normal / np.maximum(length, 1e-12))
 
 
-@dataclass(frozen=True)
-class PaperSettings:
-    resolution: int = 15
-    mesh: tuple[int, int] = (8, 8)
-    grid: float = 0.02
-    time_step: float = 0.05
-    arm_width: float = 0.12
-
-
 @dataclass
 class PaperSweep:
     """The robot's space-time point cloud, with grid keys sorted once per plan for re-checks."""
@@ -88,7 +80,7 @@ class PaperSweep:
     sorted_keys: np.ndarray  # (M,) grid keys, ascending
     order: np.ndarray  # (M,) permutation: sorted_keys = keys[order]
     unique_keys: np.ndarray  # sorted distinct robot cells
-    settings: PaperSettings
+    settings: WatchdogSettings
     pose_times: np.ndarray
 
 
@@ -108,7 +100,7 @@ def key_time(keys: np.ndarray, time_step: float) -> np.ndarray:
     return ((keys & ((1 << _TIME_BITS) - 1)) - _TIME_OFFSET) * time_step
 
 
-def build_robot_sweep(robot: RobotModel, plan: Plan, settings: PaperSettings) -> PaperSweep:
+def build_robot_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> PaperSweep:
     """Robot sweep of section 2.2: FK at `resolution` poses, a Coons patch per link and pose pair,
     offset by +/- half the arm width along the patch normal."""
     resolution = max(int(settings.resolution), 2)
@@ -147,7 +139,7 @@ def build_robot_sweep(robot: RobotModel, plan: Plan, settings: PaperSettings) ->
                       unique_keys, settings, pose_times)
 
 
-def obstacle_cloud(obstacle: ObstaclePrediction, settings: PaperSettings,
+def obstacle_cloud(obstacle: ObstaclePrediction, settings: WatchdogSettings,
                    t_min: float = -np.inf, t_max: float = np.inf) -> np.ndarray:
     """Swept ellipse of section 2.3 (Eq. 5-9): perimeter points (M, 4) at every standard time step."""
     t0 = max(obstacle.times[0], t_min)

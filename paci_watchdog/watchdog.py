@@ -16,58 +16,7 @@ from .errors import InputError
 from .model import RobotModel
 from .obstacles import ObstaclePrediction
 from .plan import Plan
-
-METHODS = ("conservative", "paper")
-
-
-@dataclass(frozen=True)
-class WatchdogSettings:
-    """Every tunable of both methods, frozen so a sweep always knows what built it."""
-
-    method: str = "conservative"
-    # paper method
-    resolution: int = 15
-    mesh: tuple[int, int] = (8, 8)
-    grid: float = 0.02
-    time_step: float = 0.05
-    arm_width: float = 0.12
-    # conservative method
-    safety_margin: float = 0.0
-    joint_uncertainty: float = 0.0
-    interpolation_tolerance: float = 0.02
-    max_slab_duration: float = 0.02
-    distance_horizon: float = 0.5
-    max_slabs: int = 200_000
-
-    def __post_init__(self) -> None:
-        problems = []
-        if self.method not in METHODS:
-            problems.append(f"method must be one of {METHODS}, got '{self.method}'")
-        if int(self.resolution) < 2:
-            problems.append(f"resolution must be >= 2, got {self.resolution}")
-        if len(self.mesh) != 2 or min(self.mesh) < 2:
-            problems.append(f"mesh must be two integers >= 2, got {self.mesh}")
-        for name in ("grid", "time_step", "interpolation_tolerance", "max_slab_duration"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value <= 0:
-                problems.append(f"{name} must be > 0, got {value}")
-        for name in ("arm_width", "safety_margin", "joint_uncertainty", "distance_horizon"):
-            value = getattr(self, name)
-            if not np.isfinite(value) or value < 0:
-                problems.append(f"{name} must be >= 0, got {value}")
-        if int(self.max_slabs) < 1:
-            problems.append(f"max_slabs must be >= 1, got {self.max_slabs}")
-        if problems:
-            raise InputError("; ".join(problems))
-
-    def paper_settings(self) -> paper.PaperSettings:
-        return paper.PaperSettings(int(self.resolution), (int(self.mesh[0]), int(self.mesh[1])), self.grid,
-                                   self.time_step, self.arm_width)
-
-    def conservative_settings(self) -> conservative.ConservativeSettings:
-        return conservative.ConservativeSettings(self.safety_margin, self.joint_uncertainty,
-                                                 self.interpolation_tolerance, self.max_slab_duration,
-                                                 self.distance_horizon, int(self.max_slabs))
+from .settings import WatchdogSettings
 
 
 @dataclass
@@ -139,9 +88,9 @@ class Watchdog:
         """Replace the plan and build its sweep (the expensive step, once per plan)."""
         start = time.perf_counter()
         if self.settings.method == "paper":
-            sweep = paper.build_robot_sweep(self.robot, plan, self.settings.paper_settings())
+            sweep = paper.build_robot_sweep(self.robot, plan, self.settings)
         else:
-            sweep = conservative.build_sweep(self.robot, plan, self.settings.conservative_settings())
+            sweep = conservative.build_sweep(self.robot, plan, self.settings)
         self.plan, self.sweep = plan, sweep
         self.sweep_ms = (time.perf_counter() - start) * 1e3
 

@@ -84,3 +84,21 @@ class Harness:
         self.node.destroy_node()
         self.peer.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+def offline(path):
+    """A scenario and the offline check's verdict on it (the default method)."""
+    from paci_watchdog.scenario import load_scenario
+    from paci_watchdog.watchdog import Watchdog
+
+    scenario = load_scenario(str(path))
+    dog = Watchdog(scenario.robot)
+    dog.set_plan(scenario.plan)
+    return scenario, dog.check(scenario.obstacles)
+
+
+def scenario_inputs(scenario, start_ns: int):
+    """The plan and obstacle messages of a scenario whose plan starts at start_ns."""
+    from paci_watchdog import conversions as conv
+
+    return conv.plan_to_msg(scenario.plan, start_ns), conv.obstacles_to_markers(scenario.obstacles, start_ns)

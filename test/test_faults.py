@@ -26,23 +26,10 @@ from paci_watchdog.session import ERROR, WARN
 from paci_watchdog.watchdog import Watchdog
 
 from .conftest import SCENARIOS
-from .ros_harness import DOMAIN_ID, Harness
+from .ros_harness import DOMAIN_ID, Harness, offline, scenario_inputs
 
 COLLIDING = SCENARIOS / "s101_0002_ur5_time_shift.yaml"
 OTHER = SCENARIOS / "s101_0006_ur5_normal.yaml"
-
-
-def _offline(path):
-    scenario = load_scenario(str(path))
-    dog = Watchdog(scenario.robot)
-    dog.set_plan(scenario.plan)
-    return scenario, dog.check(scenario.obstacles)
-
-
-def _msgs(scenario, start):
-    plan = scenario.plan
-    return (conv.plan_msg_from_arrays(list(plan.joint_names), plan.times, plan.positions, start),
-            conv.obstacles_to_markers(scenario.obstacles, start))
 
 
 class Peer:
@@ -104,12 +91,12 @@ def _stop(proc: subprocess.Popen, sig=signal.SIGTERM) -> tuple[int, str]:
 
 def test_restarted_node_picks_up_the_latched_plan_and_judges_it():
     domain = DOMAIN_ID + 3
-    scenario, expected = _offline(COLLIDING)
+    scenario, expected = offline(COLLIDING)
     peer = Peer(domain)
     proc = _start_node(domain, "qos_overrides./plan.subscription.durability:=transient_local")
     try:
         start = peer.node.get_clock().now().nanoseconds + int(60e9)
-        plan_msg, markers = _msgs(scenario, start)
+        plan_msg, markers = scenario_inputs(scenario, start)
         stamp = conv.stamp_text(start)
         peer.plan_pub.publish(plan_msg)  # once: latched from now on
 
@@ -136,7 +123,7 @@ def test_clock_jumping_back_under_sim_time_fails_safe_then_recovers():
     clock_pub = h.peer.create_publisher(Clock, "/clock", 10)
     try:
         h.wait_connected()
-        scenario, expected = _offline(COLLIDING)
+        scenario, expected = offline(COLLIDING)
 
         def tick(ns):
             clock_pub.publish(Clock(clock=conv.to_stamp(ns)))
@@ -144,7 +131,7 @@ def test_clock_jumping_back_under_sim_time_fails_safe_then_recovers():
 
         base = 1_000 * 10**9
         tick(base)
-        plan_msg, markers = _msgs(scenario, base + 10 * 10**9)
+        plan_msg, markers = scenario_inputs(scenario, base + 10 * 10**9)
         h.plan_pub.publish(plan_msg)
         h.obstacles_pub.publish(markers)
         h.settle(lambda j: j.level == WARN)
@@ -154,7 +141,7 @@ def test_clock_jumping_back_under_sim_time_fails_safe_then_recovers():
         j = h.settle(lambda j: j.level == ERROR)
         assert "clock jumped back" in j.message
         assert j.at_risk_segments == list(range(scenario.plan.segment_count))
-        plan_msg, markers = _msgs(scenario, base - 90 * 10**9)
+        plan_msg, markers = scenario_inputs(scenario, base - 90 * 10**9)
         h.plan_pub.publish(plan_msg)
         h.obstacles_pub.publish(markers)
         j = h.settle(lambda j: j.level == WARN)
@@ -183,7 +170,7 @@ def test_plans_racing_each_other_never_mix_in_one_verdict():
         h.obstacles_pub.publish(obstacles)
         for _ in range(5):  # plans back to back, each arriving while the other's sweep may be building
             for scenario, offset in ((first, 0), (second, 1_000_000)):
-                plan_msg, _ = _msgs(scenario, start + offset)
+                plan_msg, _ = scenario_inputs(scenario, start + offset)
                 h.plan_pub.publish(plan_msg)
         h.spin(2.0)
         seen = [(kv["plan stamp"], kv["at-risk segments"]) for kv in
@@ -202,12 +189,12 @@ def test_short_load_every_plan_judged_newest_prediction_kept_memory_flat(seconds
     domain = DOMAIN_ID + 4
     peer = Peer(domain)
     proc = _start_node(domain, "check_rate:=5.0")
-    scenario, expected = _offline(COLLIDING)
+    scenario, expected = offline(COLLIDING)
     try:
         assert peer.spin_until(lambda: peer.plan_pub.get_subscription_count() > 0 and peer.status, 60.0)
         rss_before = _rss_kib(proc.pid)
         start = peer.node.get_clock().now().nanoseconds + int(60e9)
-        plan_msg, markers = _msgs(scenario, start)
+        plan_msg, markers = scenario_inputs(scenario, start)
         sent_plans = 0
         next_plan = time.monotonic()
         end = time.monotonic() + seconds

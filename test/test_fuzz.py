@@ -20,11 +20,12 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from paci_watchdog import conversions as conv
 from paci_watchdog.errors import InputError
-from paci_watchdog.scenario import load_scenario, parse_scenario
+from paci_watchdog.scenario import parse_scenario
 from paci_watchdog.session import ERROR, SessionConfig, WatchdogSession
 from paci_watchdog.watchdog import Watchdog
 
 from .conftest import SCENARIOS
+from .ros_harness import offline, scenario_inputs
 
 NOW = 1_800_000_000 * 1_000_000_000
 UR5 = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
@@ -74,16 +75,7 @@ def snapshots(draw, start_ns: int) -> MarkerArray:
 
 @pytest.fixture(scope="module")
 def reference():
-    scenario = load_scenario(str(REFERENCE))
-    dog = Watchdog(scenario.robot)
-    dog.set_plan(scenario.plan)
-    return scenario, dog.check(scenario.obstacles)
-
-
-def _valid_inputs(scenario, start_ns):
-    plan = scenario.plan
-    return (conv.plan_msg_from_arrays(list(plan.joint_names), plan.times, plan.positions, start_ns),
-            conv.obstacles_to_markers(scenario.obstacles, start_ns))
+    return offline(REFERENCE)
 
 
 def _assert_fail_safe_or_judged(session, judgement, now):
@@ -102,7 +94,7 @@ def _assert_fail_safe_or_judged(session, judgement, now):
 
 
 def _assert_recovers(session, scenario, expected, now):
-    plan_msg, markers = _valid_inputs(scenario, now + 20 * 10**9)
+    plan_msg, markers = scenario_inputs(scenario, now + 20 * 10**9)
     session.on_plan(plan_msg, now)
     session.on_obstacles(markers, now)
     judgement = session.judge(now)
@@ -126,7 +118,7 @@ def test_fuzzed_obstacle_snapshots_never_raise_and_fail_safe(ur5, reference, dat
     scenario, expected = reference
     session = WatchdogSession(ur5, SessionConfig())
     start = NOW + 20 * 10**9
-    plan_msg, _ = _valid_inputs(scenario, start)
+    plan_msg, _ = scenario_inputs(scenario, start)
     session.on_plan(plan_msg, NOW)
     session.on_obstacles(data.draw(snapshots(start)), NOW)
     judgement = session.judge(NOW)
@@ -213,7 +205,7 @@ def test_fuzzed_messages_through_dds_keep_the_node_up_and_it_recovers(live, refe
     if data.draw(st.booleans()):
         live.plan_pub.publish(data.draw(plans()))
     else:
-        plan_msg, _ = _valid_inputs(scenario, start)
+        plan_msg, _ = scenario_inputs(scenario, start)
         live.plan_pub.publish(plan_msg)
         drawn = data.draw(snapshots(NOW))  # drawn on a fixed clock (hypothesis replays draws), then moved
         for m in drawn.markers:
@@ -226,7 +218,7 @@ def test_fuzzed_messages_through_dds_keep_the_node_up_and_it_recovers(live, refe
     state = live.node.session.plan_state
     if judgement.level == ERROR and state is not None and state.point_count >= 2:
         assert judgement.at_risk_segments  # flagged, never clear
-    plan_msg, markers = _valid_inputs(scenario, start)
+    plan_msg, markers = scenario_inputs(scenario, start)
     live.plan_pub.publish(plan_msg)
     live.obstacles_pub.publish(markers)
     live.settle(lambda j: j.level == 1 and j.values.get("plan stamp") == conv.stamp_text(start)

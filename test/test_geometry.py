@@ -10,6 +10,7 @@ from paci_watchdog import paper
 from paci_watchdog.errors import InputError
 from paci_watchdog.obstacles import make_obstacle, segment_frames
 from paci_watchdog.plan import make_plan
+from paci_watchdog.settings import WatchdogSettings
 
 
 def _curve(points: np.ndarray, count: int, bulge: np.ndarray) -> np.ndarray:
@@ -101,7 +102,7 @@ def test_roll_rotates_normal_and_binormal_about_the_tangent():
 def test_growth_is_per_semi_axis_from_the_first_sample():
     ob = make_obstacle("o", 0.4, 1.0, 0.2, [1.0, 3.0], [[0, 0, 0], [1, 0, 0]], growth_rate=0.1)
     np.testing.assert_allclose(ob.growth(np.array([0.5, 1.0, 2.0, 3.0])), [0, 0, 0.1, 0.2])
-    cloud = paper.obstacle_cloud(ob, paper.PaperSettings(grid=0.02, time_step=0.5))
+    cloud = paper.obstacle_cloud(ob, WatchdogSettings(grid=0.02, time_step=0.5))
     at_3 = cloud[np.isclose(cloud[:, 3], 3.0)]
     centre = np.array([1.0, 0, 0])
     np.testing.assert_allclose(np.abs(at_3[:, 1] - centre[1]).max(), 0.2 + 0.2, atol=1e-3)  # width/2 + g

@@ -100,7 +100,7 @@ def test_interpolation_bound_holds_against_dense_forward_kinematics(ur5):
     rng = np.random.default_rng(5)
     q_a, q_b = rng.uniform(-2, 2, size=(2, 6))
     plan = make_plan(ur5, ur5.joint_names, [0.0, 0.7], np.array([q_a, q_b]))
-    sweep = conservative.build_sweep(ur5, plan, conservative.ConservativeSettings(interpolation_tolerance=0.03))
+    sweep = conservative.build_sweep(ur5, plan, WatchdogSettings(interpolation_tolerance=0.03))
     assert sweep.motion_bound.max() <= 0.03 + 1e-12
     motion = sweep.radius - ur5.capsule_radius[None, :]
     verts = _joint_frame_vertices(ur5)

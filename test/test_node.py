@@ -13,10 +13,10 @@ from visualization_msgs.msg import Marker, MarkerArray
 from paci_watchdog import conversions as conv
 from paci_watchdog.node import ERROR, OK, WARN
 from paci_watchdog.scenario import load_scenario
-from paci_watchdog.watchdog import Watchdog, WatchdogSettings
+from paci_watchdog.watchdog import Watchdog
 
 from .conftest import SCENARIOS
-from .ros_harness import Harness
+from .ros_harness import Harness, offline
 
 COLLIDING = SCENARIOS / "s101_0002_ur5_time_shift.yaml"
 CLEAR = SCENARIOS / "s101_0000_ur5_normal.yaml"
@@ -31,23 +31,16 @@ def harness():
     h.close()
 
 
-def _offline(path):
-    scenario = load_scenario(str(path))
-    dog = Watchdog(scenario.robot, WatchdogSettings())
-    dog.set_plan(scenario.plan)
-    return scenario, dog.check(scenario.obstacles)
-
-
 def _send(h: Harness, scenario, start_ns: int, obstacles: bool = True) -> None:
     plan = scenario.plan
-    h.plan_pub.publish(conv.plan_msg_from_arrays(list(plan.joint_names), plan.times, plan.positions, start_ns))
+    h.plan_pub.publish(conv.plan_to_msg(plan, start_ns))
     h.spin_until(lambda: h.node.session.plan_state is not None and h.node.session.plan_state.start_ns == start_ns, 5.0)
     if obstacles:
         h.obstacles_pub.publish(conv.obstacles_to_markers(scenario.obstacles, start_ns))
 
 
 def test_plan_and_obstacles_give_the_offline_verdict_on_every_output(harness):
-    scenario, expected = _offline(COLLIDING)
+    scenario, expected = offline(COLLIDING)
     assert expected.collision
     start = harness.now_ns() + int(LEAD_S * 1e9)
     _send(harness, scenario, start)
@@ -72,8 +65,8 @@ def test_plan_and_obstacles_give_the_offline_verdict_on_every_output(harness):
 
 
 def test_a_new_plan_replaces_the_old_and_deleteall_clears(harness):
-    colliding, _ = _offline(COLLIDING)
-    clear, expected_clear = _offline(CLEAR)
+    colliding, _ = offline(COLLIDING)
+    clear, expected_clear = offline(CLEAR)
     assert not expected_clear.collision
     start = harness.now_ns() + int(LEAD_S * 1e9)
     _send(harness, colliding, start)
@@ -95,7 +88,7 @@ def test_stale_predictions_fail_safe_then_recover():
     h = Harness(prediction_timeout=0.3, check_rate=20.0, publish_markers=False)
     try:
         h.wait_connected()
-        scenario, _ = _offline(CLEAR)
+        scenario, _ = offline(CLEAR)
         start = h.now_ns() + int(LEAD_S * 1e9)
         _send(h, scenario, start)
         h.settle(lambda j: j.level == OK and "no obstacle" not in j.message)
@@ -132,7 +125,7 @@ def test_bad_plans_fail_safe_with_every_segment_flagged_then_recover(harness, ca
     status = harness.last_status() if harness.spin_until(
         lambda: harness.last_status() is not None and harness.last_status().level == DiagnosticStatus.ERROR) else None
     assert status is not None
-    scenario, expected = _offline(COLLIDING)
+    scenario, expected = offline(COLLIDING)
     _send(harness, scenario, start)
     j = harness.settle(lambda j: j.level == WARN)
     assert j.at_risk_segments == expected.at_risk_segments
@@ -160,7 +153,7 @@ def _markers(scenario, start, **changes):
     ({"duplicate_stamp": True}, "same stamp"), ({"future": True}, "future-dated"),
 ])
 def test_bad_obstacles_fail_safe_then_recover(harness, change, reason):
-    scenario, _ = _offline(CLEAR)
+    scenario, _ = offline(CLEAR)
     start = harness.now_ns() + int(LEAD_S * 1e9)
     _send(harness, scenario, start, obstacles=False)
     harness.obstacles_pub.publish(_markers(scenario, start, **change))
@@ -172,7 +165,7 @@ def test_bad_obstacles_fail_safe_then_recover(harness, change, reason):
 
 
 def test_other_marker_types_are_ignored(harness):
-    scenario, _ = _offline(CLEAR)
+    scenario, _ = offline(CLEAR)
     start = harness.now_ns() + int(LEAD_S * 1e9)
     _send(harness, scenario, start, obstacles=False)
     msg = _markers(scenario, start)
@@ -190,7 +183,7 @@ def test_parameters_are_validated_and_live_changes_take_effect(harness):
     assert node.get_parameter("method").value == "conservative"
     result = node.set_parameters([Parameter("robot_model", value="panda")])[0]
     assert not result.successful  # read-only
-    scenario, expected = _offline(CLEAR)
+    scenario, expected = offline(CLEAR)
     start = harness.now_ns() + int(LEAD_S * 1e9)
     _send(harness, scenario, start)
     j = harness.settle(lambda j: j.level == OK and "no obstacle" not in j.message)

@@ -73,7 +73,7 @@ def test_installed_node_over_dds_gives_the_offline_check_verdict(name):
         assert spin_until(lambda: plan_pub.get_subscription_count() > 0 and received, 60.0), "node not discovered"
         start = peer.get_clock().now().nanoseconds + int(20e9)
         plan = scenario.plan
-        plan_pub.publish(conv.plan_msg_from_arrays(list(plan.joint_names), plan.times, plan.positions, start))
+        plan_pub.publish(conv.plan_to_msg(plan, start))
         markers = conv.obstacles_to_markers(scenario.obstacles, start)
 
         stamp = conv.stamp_text(start)
