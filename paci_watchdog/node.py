@@ -124,16 +124,19 @@ class PaciWatchdogNode(Node):
         self.separation_pub = self.create_publisher(Float64, "~/min_separation", STREAM_QOS)
         self.markers_pub = self.create_publisher(MarkerArray, "~/markers", STREAM_QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STREAM_QOS)
-        self.create_subscription(JointTrajectory, "plan", self._on_plan, PLAN_QOS, qos_overriding_options=overrides)
+        self.create_subscription(JointTrajectory, "plan", self._guarded("plan", self._on_plan), PLAN_QOS,
+                                 qos_overriding_options=overrides)
         # Obstacle snapshots arrive at high rates: rclpy's conversion of a MarkerArray into Python objects
         # costs about 3x the rosbags CDR reader (bench: 2.8 vs 1.0 ms for 51 markers), so take the raw bytes.
         raw_reader = _fast_marker_reader()
         callback = self._on_obstacles if raw_reader is None else (lambda data: self._on_obstacles(raw_reader(data)))
-        self.create_subscription(MarkerArray, "obstacles", callback, OBSTACLES_QOS, raw=raw_reader is not None,
-                                 qos_overriding_options=overrides)
-        self.create_subscription(String, "robot_description", self._on_robot_description, ROBOT_DESCRIPTION_QOS)
+        self.create_subscription(MarkerArray, "obstacles", self._guarded("obstacles", callback), OBSTACLES_QOS,
+                                 raw=raw_reader is not None, qos_overriding_options=overrides)
+        self.create_subscription(String, "robot_description", self._guarded("robot_description",
+                                                                            self._on_robot_description),
+                                 ROBOT_DESCRIPTION_QOS)
         self._create_path_subscriptions()
-        self.timer = self.create_timer(1.0 / self.config.check_rate, self._on_timer)
+        self.timer = self.create_timer(1.0 / self.config.check_rate, self._guarded("timer", self._on_timer))
         self.get_logger().info(f"watching plans for robot '{self.robot.name}' in frame '{self.planning_frame}' "
                                f"with method '{self.config.settings.method}'")
 
@@ -159,7 +162,7 @@ class PaciWatchdogNode(Node):
         if self.config.check_rate != old.check_rate:
             self.timer.cancel()
             self.destroy_timer(self.timer)
-            self.timer = self.create_timer(1.0 / self.config.check_rate, self._on_timer)
+            self.timer = self.create_timer(1.0 / self.config.check_rate, self._guarded("timer", self._on_timer))
         self.session.set_config(self.config)
         self.get_logger().info("parameters updated: " + ", ".join(f"{p.name}={p.value}" for p in parameters))
         self._evaluate()
@@ -176,6 +179,23 @@ class PaciWatchdogNode(Node):
     @property
     def planning_frame(self) -> str:
         return self.session.planning_frame
+
+    def _guarded(self, name: str, callback):
+        """A callback that can never take the node down: a failure fails safe with its reason."""
+
+        def run(*args) -> None:
+            try:
+                callback(*args)
+            except Exception as exc:  # noqa: BLE001 - nothing may crash the node
+                reason = f"internal error in the {name} callback: {exc!r}"
+                self.session.internal_errors[name] = reason
+                self.get_logger().error(reason)
+                self._evaluate()
+            else:
+                if self.session.internal_errors.pop(name, None) is not None:
+                    self._evaluate()
+
+        return run
 
     def _on_robot_description(self, msg: String) -> None:
         error = self.session.on_robot_description(msg.data, conv.ament_package_dirs())
@@ -210,8 +230,8 @@ class PaciWatchdogNode(Node):
             return
         for i, topic in enumerate(topics):
             size = np.array(sizes[3 * i: 3 * i + 3], dtype=float)
-            self.create_subscription(Path, topic, lambda msg, t=topic, s=size: self._on_path(t, s, msg),
-                                     OBSTACLES_QOS)
+            self.create_subscription(Path, topic, self._guarded(f"path {topic}", lambda msg, t=topic, s=size:
+                                                                self._on_path(t, s, msg)), OBSTACLES_QOS)
 
     def _on_path(self, topic: str, size: np.ndarray, msg: Path) -> None:
         self.session.on_path(topic, size, msg)
@@ -260,7 +280,11 @@ class PaciWatchdogNode(Node):
         now = time.monotonic()
         if now - self._warned.get(key, -math.inf) >= period:
             self._warned[key] = now
-            (self.get_logger().error if error else self.get_logger().warn)(message)
+            # one call site per severity: rclpy refuses a call site whose severity changes
+            if error:
+                self.get_logger().error(message)
+            else:
+                self.get_logger().warn(message)
 
 
 def _fast_marker_reader():

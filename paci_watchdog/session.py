@@ -107,6 +107,7 @@ class WatchdogSession:
         self.clock_error: str | None = None
         self.plans_received = 0
         self.snapshots_received = 0
+        self.internal_errors: dict[str, str] = {}  # callback name -> why it failed (cleared when it next works)
 
     @property
     def planning_frame(self) -> str:
@@ -263,6 +264,8 @@ class WatchdogSession:
 
     def _judge(self, now_ns: int) -> Judgement:
         state = self.plan_state
+        if self.internal_errors:
+            return self._fail_safe("; ".join(self.internal_errors.values()), now_ns)
         if self.robot_error and state is not None:
             return self._fail_safe(self.robot_error, now_ns)
         if state is None:

@@ -218,3 +218,23 @@ def _string(text):
     from std_msgs.msg import String
 
     return String(data=text)
+
+
+def test_a_failing_callback_fails_safe_and_the_node_recovers(harness, monkeypatch):
+    scenario, expected = offline(COLLIDING)
+    start = harness.now_ns() + int(LEAD_S * 1e9)
+    _send(harness, scenario, start)
+    harness.settle(lambda j: j.level == WARN)
+    from paci_watchdog import session as session_module
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("simulated bug")
+
+    monkeypatch.setattr(session_module.conv, "plan_from_msg", broken)
+    harness.plan_pub.publish(conv.plan_to_msg(scenario.plan, start))
+    j = harness.settle(lambda j: j.level == ERROR and "simulated bug" in j.message)
+    assert j.at_risk_segments == list(range(scenario.plan.segment_count))
+    monkeypatch.undo()
+    harness.plan_pub.publish(conv.plan_to_msg(scenario.plan, start))
+    j = harness.settle(lambda j: j.level == WARN)
+    assert j.at_risk_segments == expected.at_risk_segments
