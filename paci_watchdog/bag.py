@@ -148,6 +148,7 @@ class ReplayVerdict:
     time_to_collision: float
     min_separation: float
     obstacles: list[dict] = field(default_factory=list)
+    judged: tuple = ()  # (robot, plan, predictions) behind the verdict, for pictures; not in the JSON
 
     def to_json(self) -> dict:
         def num(v: float) -> float | None:
@@ -218,9 +219,11 @@ def replay(path: str, robot: RobotModel | None, config: SessionConfig, plan_topi
                      else o.min_separation} for o in verdict.obstacles]
                 if writer is not None:
                     writer.outputs(judgement, stamp, session)
+                state = session.plan_state
+                judged = (session.robot, state.plan, judgement.obstacles) if state and state.plan else ()
                 yield ReplayVerdict(stamp, plan_index, judgement.level, judgement.message,
                                     judgement.at_risk_segments, judgement.time_to_collision,
-                                    judgement.min_separation, per_obstacle)
+                                    judgement.min_separation, per_obstacle, judged)
         finally:
             if writer is not None:
                 writer.close()

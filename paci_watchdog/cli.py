@@ -115,9 +115,12 @@ def cmd_replay(args: argparse.Namespace) -> int:
     any_collision = False
     plan_names: dict[int, str] = {}
     first_stamp = None
+    last_judged = None
     for v in replay(args.bag, robot, config, args.plan_topic, args.obstacles_topic, args.robot_description_topic,
                     args.out, args.storage):
         any_collision |= v.level == WARN
+        if v.judged and v.obstacles:
+            last_judged = v.judged
         if args.json:
             print(json.dumps(v.to_json()), flush=True)
             continue
@@ -133,6 +136,15 @@ def cmd_replay(args: argparse.Namespace) -> int:
               f"time to collision {ttc:<8} | {v.message}")
     if args.out:
         print(f"written {args.out}", file=sys.stderr)
+    if args.plot:
+        if last_judged is None:
+            print("paci-watchdog: nothing to draw: no plan was judged against obstacles", file=sys.stderr)
+        else:
+            from .plot import plot_judgement
+
+            robot_model, plan, predictions = last_judged
+            print(plot_judgement(robot_model, plan, predictions, config.settings, args.plot,
+                                 f"{args.bag}: the last plan against the last predictions"), file=sys.stderr)
     return EXIT_COLLISION if any_collision else EXIT_CLEAR
 
 
@@ -178,6 +190,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--json", action="store_true", help="one JSON line per verdict")
     rep.add_argument("--out", help="write a bag with the inputs and the node's outputs")
     rep.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="storage of --out")
+    rep.add_argument("--plot", metavar="FIG.png", help="draw the last plan against the last predictions")
     rep.set_defaults(func=cmd_replay)
     s2b = sub.add_parser("scenario-to-bag", help="write a scenario as a bag with the node's topics")
     s2b.add_argument("scenario")

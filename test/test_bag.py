@@ -92,8 +92,10 @@ def test_cli_round_trip_and_json_lines(tmp_path):
     lines = [json.loads(line) for line in proc.stdout.splitlines()]
     assert all(set(line) >= {"stamp_ns", "plan_index", "obstacles"} for line in lines)
     assert any(o["collision"] for line in lines for o in line["obstacles"])
-    proc = _cli("replay", str(path))
+    picture = tmp_path / "replay.png"
+    proc = _cli("replay", str(path), "--plot", str(picture))
     assert proc.returncode == 1 and "WARN" in proc.stdout and "plan 0" in proc.stdout
+    assert picture.exists() and picture.stat().st_size > 10_000
 
 
 def _write_bag(path, topics):

@@ -83,3 +83,15 @@ def test_check_exit_codes_and_errors(tmp_path, corpus_files):
     proc = subprocess.run([sys.executable, "-m", "paci_watchdog.cli", "check", str(corpus_files[0])],
                           capture_output=True, text=True)
     assert proc.returncode in (0, 1) and corpus_files[0].stem in proc.stdout and "obstacle_0" in proc.stdout
+
+
+def test_plot_command_and_check_plot_write_pictures(tmp_path, corpus_files):
+    out = tmp_path / "fig.png"
+    proc = subprocess.run([sys.executable, "-m", "paci_watchdog.cli", "plot", str(corpus_files[1]), "-o", str(out)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert out.exists() and out.stat().st_size > 10_000
+    out2 = tmp_path / "check.png"
+    proc = subprocess.run([sys.executable, "-m", "paci_watchdog.cli", "check", str(corpus_files[1]), "--method",
+                           "paper", "--plot", str(out2)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode in (0, 1) and out2.exists()
