@@ -31,6 +31,12 @@ from .plan import Plan
 from .settings import WatchdogSettings
 
 
+# Pairs whose first separating-plane bound is within this of contact get the iterative refinement:
+# it decides contact (no false alarms from a loose bound) and tightens the separation where it
+# matters for slowing down; farther pairs keep the first bound, still a valid lower bound.
+REFINE_BAND = 0.05
+
+
 @dataclass
 class ConservativeSweep:
     """Cached per plan: slab times and the inflated capsules valid over each slab."""
@@ -215,7 +221,7 @@ def _narrow_rows(sweep: ConservativeSweep, k: np.ndarray, frames: np.ndarray, ce
             rel_b = ((sweep.b[kk, cand_c] - centre[cand_s])[:, None, :] @ rot)[:, 0]
             inflate = sweep.radius[kk, cand_c] + extra[cand_s]
             lower = _segment_ellipsoid_lower_bound(rel_a, rel_b, semi[cand_s], sweep.settings.refine_iterations,
-                                                   inflate + horizon)
+                                                   inflate + REFINE_BAND)
             sep[cand_s, cand_c] = np.maximum(sep[cand_s, cand_c], lower - inflate)
         current = np.minimum.reduceat(sep.min(axis=1), starts)
         pending = np.logical_or.reduceat((~refined & (sep <= current[group][:, None])).any(axis=1), starts)
