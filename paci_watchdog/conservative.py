@@ -30,7 +30,6 @@ from .obstacles import ObstaclePrediction
 from .plan import Plan
 from .settings import WatchdogSettings
 
-
 # Pairs whose first separating-plane bound is within this of contact get the iterative refinement:
 # it decides contact (no false alarms from a loose bound) and tightens the separation where it
 # matters for slowing down; farther pairs keep the first bound, still a valid lower bound.

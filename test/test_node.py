@@ -238,3 +238,54 @@ def test_a_failing_callback_fails_safe_and_the_node_recovers(harness, monkeypatc
     harness.plan_pub.publish(conv.plan_to_msg(scenario.plan, start))
     j = harness.settle(lambda j: j.level == WARN)
     assert j.at_risk_segments == expected.at_risk_segments
+
+
+def test_markers_show_sweeps_and_collisions_in_red(harness):
+    received = []
+    harness.peer.create_subscription(MarkerArray, "paci_watchdog/markers", received.append, 10)
+    scenario, _ = offline(COLLIDING)
+    start = harness.now_ns() + int(LEAD_S * 1e9)
+    _send(harness, scenario, start)
+    harness.settle(lambda j: j.level == WARN)
+
+    def with_collisions():
+        return any(m.ns == "collisions" and m.points for msg in received for m in msg.markers)
+
+    assert harness.spin_until(with_collisions, 5.0)
+    msg = next(msg for msg in reversed(received) if any(m.ns == "collisions" and m.points for m in msg.markers))
+    by_ns = {m.ns: m for m in msg.markers if m.action == Marker.ADD}
+    assert msg.markers[0].action == Marker.DELETEALL
+    assert {"robot_sweep", "obstacle_sweeps", "collisions"} <= set(by_ns)
+    assert len(by_ns["robot_sweep"].points) == len(by_ns["robot_sweep"].colors) > 0
+    red = by_ns["collisions"].color
+    assert (red.r, red.g, red.b) == (1.0, 0.0, 0.0)
+    assert all(m.header.frame_id == "world" for m in by_ns.values())
+
+
+def test_path_topics_are_obstacles_too():
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path
+
+    h = Harness(path_topics=["person_path"], path_sizes=[0.6, 0.8, 0.8], uncertainty_growth_rate=0.02,
+                prediction_timeout=30.0, publish_markers=False)
+    try:
+        h.wait_connected()
+        scenario, expected = offline(COLLIDING)
+        start = h.now_ns() + int(LEAD_S * 1e9)
+        h.plan_pub.publish(conv.plan_to_msg(scenario.plan, start))
+        path_pub = h.peer.create_publisher(Path, "person_path", 10)
+        assert h.spin_until(lambda: path_pub.get_subscription_count() > 0, 10.0)
+        ob = scenario.obstacles[0]
+        assert (ob.width, ob.height, ob.depth, ob.growth_rate, ob.roll) == (0.6, 0.8, 0.8, 0.02, 0.0)
+        path = Path()
+        for t, p in zip(ob.times, ob.positions, strict=True):
+            pose = PoseStamped()
+            pose.header.stamp = conv.to_stamp(start + int(round(t * 1e9)))
+            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(v) for v in p)
+            path.poses.append(pose)
+        path_pub.publish(path)
+        j = h.settle(lambda j: j.level == WARN)
+        assert j.at_risk_segments == expected.at_risk_segments
+        assert j.values["closest obstacle"] == "person_path"
+    finally:
+        h.close()

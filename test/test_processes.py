@@ -99,3 +99,41 @@ def test_installed_node_over_dds_gives_the_offline_check_verdict(name):
             out, _ = proc.communicate()
     assert proc.returncode == 0, out
     assert "Traceback" not in out
+
+
+def test_params_file_applies_in_a_namespace_and_topics_follow_it(tmp_path):
+    import yaml
+
+    domain = DOMAIN_ID + 5
+    config = yaml.safe_load((Path(__file__).resolve().parents[1] / "config" / "paci_watchdog.yaml").read_text())
+    assert list(config) == ["/**/paci_watchdog"]
+    config["/**/paci_watchdog"]["ros__parameters"]["method"] = "paper"
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump(config))
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    proc = subprocess.Popen([_executable(), "--ros-args", "-r", "__ns:=/cell1", "--params-file", str(params)],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    peer = rclpy.create_node("paci_ns_peer", context=context)
+    try:
+        seen: list[dict] = []
+        segments: list[list[int]] = []
+        peer.create_subscription(DiagnosticArray, "/diagnostics",
+                                 lambda m: seen.append({kv.key: kv.value for kv in m.status[0].values}), wd.STREAM_QOS)
+        peer.create_subscription(Int32MultiArray, "/cell1/paci_watchdog/at_risk_segments",
+                                 lambda m: segments.append(list(m.data)), wd.LATCHED_VERDICT_QOS)
+        plan_pub = peer.create_publisher(JointTrajectory, "/cell1/plan", wd.PLAN_QOS)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(peer)
+        end = time.monotonic() + 60
+        while time.monotonic() < end and not (seen and segments and plan_pub.get_subscription_count()):
+            executor.spin_once(timeout_sec=0.05)
+        assert seen and segments, "nothing from the namespaced node"
+        assert seen[-1]["method"] == "paper"  # the file's value, under the wildcard key, in a namespace
+    finally:
+        peer.destroy_node()
+        rclpy.try_shutdown(context=context)
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=15)
+    assert proc.returncode == 0, out
