@@ -32,9 +32,7 @@ BAG_EPOCH_NS = 1_700_000_000 * 1_000_000_000  # scenario bags start here: determ
 
 
 def _typestore():
-    from rosbags.typesys import Stores, get_typestore
-
-    return get_typestore(Stores.ROS2_JAZZY)
+    return conv.jazzy_typestore()
 
 
 def _storage(name: str):
@@ -49,14 +47,6 @@ def _storage(name: str):
 _DTYPES = {"double": "float64", "float": "float32", "int8": "int8", "uint8": "uint8", "int16": "int16",
            "uint16": "uint16", "int32": "int32", "uint32": "uint32", "int64": "int64", "uint64": "uint64",
            "octet": "uint8", "char": "uint8", "boolean": "bool"}
-_STORE = None
-
-
-def _store():
-    global _STORE
-    if _STORE is None:
-        _STORE = _typestore()
-    return _STORE
 
 
 def to_rosbags(msg, store=None):
@@ -67,7 +57,7 @@ def to_rosbags(msg, store=None):
     """
     import numpy as np
 
-    store = store or _store()
+    store = store or _typestore()
     package = type(msg).__module__.split(".")[0]
     cls = store.types[f"{package}/msg/{type(msg).__name__}"]
     values = {}
@@ -93,7 +83,7 @@ def to_rosbags(msg, store=None):
 
 def _serialize(msg) -> bytes:
     """CDR bytes of an rclpy message, through rosbags (see to_rosbags)."""
-    store = _store()
+    store = _typestore()
     package = type(msg).__module__.split(".")[0]
     return bytes(store.serialize_cdr(to_rosbags(msg, store), f"{package}/msg/{type(msg).__name__}"))
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
@@ -27,6 +28,14 @@ from .watchdog import Verdict
 DIAGNOSTIC_NAME = "paci_watchdog: collision prediction"
 SQRT3 = math.sqrt(3.0)
 SQRT2 = math.sqrt(2.0)
+
+
+@lru_cache(maxsize=1)
+def jazzy_typestore():
+    """rosbags' Jazzy message definitions (bag files, and the node's fast CDR reader), built once."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
 
 
 def stamp_ns(stamp: Time) -> int:

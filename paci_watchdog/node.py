@@ -290,10 +290,9 @@ class PaciWatchdogNode(Node):
 def _fast_marker_reader():
     """A bytes -> MarkerArray-like reader from rosbags' CDR deserializer, or None without rosbags."""
     try:
-        from rosbags.typesys import Stores, get_typestore
+        store = conv.jazzy_typestore()
     except ImportError:
         return None
-    store = get_typestore(Stores.ROS2_JAZZY)
 
     def read(data: bytes):
         try:
