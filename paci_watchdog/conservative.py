@@ -208,8 +208,8 @@ def _narrow_rows(sweep: ConservativeSweep, k: np.ndarray, frames: np.ndarray, ce
     # any pair whose broad bound is still below the smallest separation found for its obstacle.
     horizon = sweep.settings.distance_horizon
     refined = np.zeros(sep.shape, dtype=bool)
-    # first round: possible contacts, and everything within 5 cm of the smallest broad bound
-    limit = np.maximum(0.0, np.minimum(horizon, np.minimum.reduceat(sep.min(axis=1), starts) + 0.05))
+    # first round: possible contacts, and everything within 15 cm of the smallest broad bound
+    limit = np.maximum(0.0, np.minimum(horizon, np.minimum.reduceat(sep.min(axis=1), starts) + 0.15))
     for _ in range(8):
         cand_s, cand_c = np.nonzero(~refined & (sep <= limit[group][:, None]))
         if len(cand_s):
@@ -227,7 +227,7 @@ def _narrow_rows(sweep: ConservativeSweep, k: np.ndarray, frames: np.ndarray, ce
         open_ = pending & (current > 0.0) & (current < horizon)
         if not open_.any():
             break
-        limit = np.where(open_, np.minimum(horizon, current + 0.05), -np.inf)  # generous steps: few rounds
+        limit = np.where(open_, np.minimum(horizon, current + 0.2), -np.inf)  # generous steps: few rounds
     return sep.min(axis=1), np.argmin(sep, axis=1)
 
 

@@ -38,9 +38,8 @@ class Plan:
         first = np.clip(np.searchsorted(self.times, t_start, side="right") - 1, 0, last_seg)
         last = np.clip(np.searchsorted(self.times, t_end, side="left") - 1, 0, last_seg)
         last = np.maximum(first, last)
-        marks = np.zeros(self.segment_count + 1, dtype=np.int64)
-        np.add.at(marks, first, 1)
-        np.add.at(marks, last + 1, -1)
+        size = self.segment_count + 1
+        marks = np.bincount(first, minlength=size) - np.bincount(last + 1, minlength=size)
         return np.cumsum(marks[:-1]) > 0
 
 

@@ -29,7 +29,7 @@ class WatchdogSettings:
     max_slab_duration: float = 0.02
     distance_horizon: float = 0.5
     max_slabs: int = 200_000
-    refine_iterations: int = 3
+    refine_iterations: int = 2
 
     def __post_init__(self) -> None:
         problems = []
