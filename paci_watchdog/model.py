@@ -181,6 +181,14 @@ class RobotModel:
         self.capsule_b = np.array([c.b for c in self.capsules], dtype=float).reshape(-1, 3)
         self.capsule_radius = np.array([c.radius for c in self.capsules], dtype=float)
         link_len = np.linalg.norm(self._local_p, axis=1)
+        # a prismatic joint also lengthens the chain above it by up to its largest travel
+        travel = np.zeros(njoints)
+        for i in range(1, njoints):
+            if self._joint_kind[i][0] == "prismatic":
+                iq = self.model.joints[i].idx_q
+                lo, hi = self.model.lowerPositionLimit[iq], self.model.upperPositionLimit[iq]
+                bound = max(abs(lo), abs(hi))
+                travel[i] = bound if np.isfinite(bound) and bound < 1e3 else 0.0
         reach = np.zeros((njoints, len(self.capsules)))
         for c, cap in enumerate(self.capsules):
             extent = max(np.linalg.norm(cap.a), np.linalg.norm(cap.b)) + cap.radius
@@ -188,7 +196,7 @@ class RobotModel:
             while joint > 0:
                 kind = self._joint_kind[joint][0]
                 reach[joint, c] = dist if kind == "revolute" else 1.0
-                dist += link_len[joint]
+                dist += link_len[joint] + travel[joint]
                 joint = int(self.parents[joint])
         self.capsule_reach = reach  # (njoints, C); row j for joint j (row 0 unused)
         self.joint_q_index = np.array([self.model.joints[i].idx_q for i in range(1, njoints)], dtype=int)

@@ -96,18 +96,21 @@ def _point_segment_distance(points, a, b):
     return np.linalg.norm(points - (a + u[:, None] * d), axis=1)
 
 
-def test_interpolation_bound_holds_against_dense_forward_kinematics(ur5):
+@pytest.mark.parametrize("robot_name", ["ur5", "panda"])
+def test_interpolation_bound_holds_against_dense_forward_kinematics(robot_name, request):
+    robot = request.getfixturevalue(robot_name)
     rng = np.random.default_rng(5)
-    q_a, q_b = rng.uniform(-2, 2, size=(2, 6))
-    plan = make_plan(ur5, ur5.joint_names, [0.0, 0.7], np.array([q_a, q_b]))
-    sweep = conservative.build_sweep(ur5, plan, WatchdogSettings(interpolation_tolerance=0.03))
+    lo, hi = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
+    q_a, q_b = rng.uniform(np.maximum(lo, -2), np.minimum(hi, 2), size=(2, robot.model.nq))
+    plan = make_plan(robot, robot.joint_names, [0.0, 0.7], np.array([q_a, q_b]))
+    sweep = conservative.build_sweep(robot, plan, WatchdogSettings(interpolation_tolerance=0.03))
     assert sweep.motion_bound.max() <= 0.03 + 1e-12
-    motion = sweep.radius - ur5.capsule_radius[None, :]
-    verts = _joint_frame_vertices(ur5)
+    motion = sweep.radius - robot.capsule_radius[None, :]
+    verts = _joint_frame_vertices(robot)
     for k in range(0, len(sweep.slab_start), 3):
         dense = np.linspace(sweep.slab_start[k], sweep.slab_end[k], 25)
         mid = 0.5 * (sweep.slab_start[k] + sweep.slab_end[k])
-        rot, pos = ur5.joint_placements(plan.interpolate(np.concatenate([[mid], dense])))
+        rot, pos = robot.joint_placements(plan.interpolate(np.concatenate([[mid], dense])))
         for c, (joint, local) in enumerate(verts):
             world = pos[:, joint, None, :] + np.einsum("pij,vj->pvi", rot[:, joint], local)
             displacement = np.linalg.norm(world[1:] - world[:1], axis=-1).max()
