@@ -48,6 +48,7 @@ class ConservativeSweep:
     sphere_centre: np.ndarray  # (K, C, 3) bounding sphere of each capsule
     sphere_radius: np.ndarray  # (K, C)
     motion_bound: np.ndarray  # (K,) largest interpolation bound in the slab (m)
+    half_axis: np.ndarray  # (K, C, 3) (b - a) / 2
     robot_centre: np.ndarray  # (K, 3) one sphere around the whole robot per slab: a first, cheap cut
     robot_radius: np.ndarray  # (K,)
     boundaries: np.ndarray  # (K+1,)
@@ -62,7 +63,7 @@ class ConservativeSweep:
     def nbytes(self) -> int:
         return sum(getattr(self, n).nbytes for n in ("a", "b", "radius", "sphere_centre", "sphere_radius",
                                                         "slab_start", "slab_end", "motion_bound", "boundaries",
-                                                        "robot_centre", "robot_radius"))
+                                                        "robot_centre", "robot_radius", "half_axis"))
 
 
 def build_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> ConservativeSweep:
@@ -101,8 +102,8 @@ def build_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> Co
     sphere_radius = 0.5 * np.linalg.norm(b - a, axis=-1) + radius
     robot_centre = 0.5 * (centre.min(axis=1) + centre.max(axis=1))
     robot_radius = (np.linalg.norm(centre - robot_centre[:, None, :], axis=-1) + sphere_radius).max(axis=1)
-    return ConservativeSweep(start, end, a, b, radius, centre, sphere_radius, motion.max(axis=1), robot_centre,
-                             robot_radius, boundaries, settings)
+    return ConservativeSweep(start, end, a, b, radius, centre, sphere_radius, motion.max(axis=1), 0.5 * (b - a),
+                             robot_centre, robot_radius, boundaries, settings)
 
 
 @dataclass
@@ -195,12 +196,15 @@ def _narrow_rows(sweep: ConservativeSweep, k: np.ndarray, frames: np.ndarray, ce
     # Broad phase, two valid lower bounds: bounding spheres, and the ellipsoid's own bounding box
     # (a capsule sphere beyond the box along one ellipsoid axis cannot touch it).
     local = (sweep.sphere_centre[k] - centre[:, None, :]) @ frames  # (S, C, 3) in the ellipsoid frames
+    half = np.abs(sweep.half_axis[k] @ frames)  # the capsule's half axis, projected on each ellipsoid axis
     lx, ly, lz = local[..., 0], local[..., 1], local[..., 2]
-    by_sphere = np.sqrt(lx * lx + ly * ly + lz * lz) - semi.max(axis=1)[:, None]
+    by_sphere = np.sqrt(lx * lx + ly * ly + lz * lz) - semi.max(axis=1)[:, None] - sweep.sphere_radius[k]
+    # separating axes along the ellipsoid's own axes (its bounding box) against the capsule itself;
     # elementwise maxima: reductions over a length-3 last axis are slow in numpy
-    by_box = np.maximum(np.maximum(np.abs(lx) - semi[:, None, 0], np.abs(ly) - semi[:, None, 1]),
-                        np.abs(lz) - semi[:, None, 2])
-    sep = np.maximum(by_sphere, by_box) - (sweep.sphere_radius[k] + extra[:, None])
+    by_box = np.maximum(np.maximum(np.abs(lx) - half[..., 0] - semi[:, None, 0],
+                                   np.abs(ly) - half[..., 1] - semi[:, None, 1]),
+                        np.abs(lz) - half[..., 2] - semi[:, None, 2]) - sweep.radius[k]
+    sep = np.maximum(by_sphere, by_box) - extra[:, None]
     present = np.unique(owner_row)
     starts = np.searchsorted(owner_row, present)
     group = np.searchsorted(present, owner_row)  # row -> index among the obstacles present
