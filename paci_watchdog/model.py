@@ -258,9 +258,8 @@ def geometry_vertices(geometry_object: pin.GeometryObject) -> np.ndarray:
 
 
 def _sphere_hull(centre: np.ndarray, radius: float) -> np.ndarray:
-    """Vertices of a polytope circumscribing a sphere (an octahedron-refined cube scaled outward)."""
+    """Corners of the cube circumscribing a sphere: a loose but containing hull for other shapes."""
     dirs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
-    # A cube of half-side r contains the sphere; conservative (the capsule fit only gets bigger).
     return centre + dirs * radius
 
 
@@ -299,14 +298,30 @@ def fit_capsule(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     return centre + lo * axis, centre + hi * axis, radius
 
 
+def capsule_for(geometry_object: pin.GeometryObject) -> Capsule:
+    """The capsule of one collision geometry in its parent joint's frame.
+
+    Spheres, capsules and cylinders have an exact (or exactly containing) capsule on their own axis;
+    meshes and other shapes get the capsule fitted to their vertices.
+    """
+    import coal
+
+    geom = geometry_object.geometry
+    placement = geometry_object.placement
+    rot, pos = np.asarray(placement.rotation), np.asarray(placement.translation)
+    joint, name = int(geometry_object.parentJoint), geometry_object.name
+    if isinstance(geom, coal.Sphere):
+        return Capsule(joint, pos.copy(), pos.copy(), float(geom.radius), name)
+    if isinstance(geom, (coal.Capsule, coal.Cylinder)):  # a cylinder lies inside the capsule of its axis
+        axis = rot @ np.array([0.0, 0.0, float(geom.halfLength)])
+        return Capsule(joint, pos - axis, pos + axis, float(geom.radius), name)
+    a, b, radius = fit_capsule(geometry_vertices(geometry_object))
+    return Capsule(joint, a, b, radius, name)
+
+
 def fit_capsules(collision_model: pin.GeometryModel) -> list[Capsule]:
     """One capsule per collision geometry, in its parent joint's frame, containing its convex hull."""
-    capsules = []
-    for geometry_object in collision_model.geometryObjects:
-        verts = geometry_vertices(geometry_object)
-        a, b, radius = fit_capsule(verts)
-        capsules.append(Capsule(int(geometry_object.parentJoint), a, b, radius, geometry_object.name))
-    return capsules
+    return [capsule_for(g) for g in collision_model.geometryObjects]
 
 
 # ------------------------------------------------------------------- loading

@@ -153,3 +153,36 @@ def test_margins_turn_a_near_miss_into_a_warning(ur5, pan):
     assert margin.obstacles[0].collision
     shaky, _ = judge(ur5, plan, [near], WatchdogSettings(joint_uncertainty=0.2))
     assert shaky.obstacles[0].min_separation < clearance
+
+
+@pytest.mark.parametrize("shape", ["sphere", "capsule", "cylinder", "box", "ellipsoid"])
+def test_primitive_geometries_get_a_containing_capsule(shape):
+    import coal
+
+    from paci_watchdog.model import capsule_for
+
+    geom = {"sphere": coal.Sphere(0.1), "capsule": coal.Capsule(0.05, 0.3), "cylinder": coal.Cylinder(0.05, 0.3),
+            "box": coal.Box(0.1, 0.2, 0.3), "ellipsoid": coal.Ellipsoid(0.05, 0.1, 0.2)}[shape]
+    rng = np.random.default_rng(6)
+    placement = pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3))
+    obj = pin.GeometryObject("g", 0, placement, geom)
+    cap = capsule_for(obj)
+    # points filling the shape (rejection sampling in its local box), then placed like the geometry
+    geom.computeLocalAABB()
+    lo, hi = np.asarray(geom.aabb_local.min_), np.asarray(geom.aabb_local.max_)
+    inside = rng.uniform(lo, hi, size=(4000, 3))
+    if shape == "sphere":
+        inside = inside[np.linalg.norm(inside, axis=1) <= 0.1]
+    elif shape in ("capsule", "cylinder"):
+        radial = np.linalg.norm(inside[:, :2], axis=1)
+        keep = (radial <= 0.05) & (np.abs(inside[:, 2]) <= 0.15)
+        if shape == "capsule":
+            keep |= np.linalg.norm(inside - np.clip(inside * [0, 0, 1], -0.15, 0.15), axis=1) <= 0.05
+        inside = inside[keep]
+    elif shape == "ellipsoid":
+        inside = inside[((inside / [0.05, 0.1, 0.2]) ** 2).sum(axis=1) <= 1]
+    world = inside @ np.asarray(placement.rotation).T + np.asarray(placement.translation)
+    assert len(world) > 100
+    assert _point_segment_distance(world, cap.a, cap.b).max() <= cap.radius + 1e-9
+    if shape in ("sphere", "capsule", "cylinder"):
+        assert cap.radius == pytest.approx(0.1 if shape == "sphere" else 0.05)  # exact, not the loose fit
