@@ -21,18 +21,15 @@ from .session import SessionConfig, WatchdogSession
 PLAN_TYPE = "trajectory_msgs/msg/JointTrajectory"
 OBSTACLES_TYPE = "visualization_msgs/msg/MarkerArray"
 DESCRIPTION_TYPE = "std_msgs/msg/String"
-OUTPUT_TOPICS = {  # the node's outputs at the root namespace, as `ros2 bag record` would name them
-    "/paci_watchdog/at_risk_segments": "std_msgs/msg/Int32MultiArray",
-    "/paci_watchdog/time_to_collision": "std_msgs/msg/Float64",
-    "/paci_watchdog/min_separation": "std_msgs/msg/Float64",
-    "/paci_watchdog/markers": "visualization_msgs/msg/MarkerArray",
-    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+OUTPUTS = {  # output name (as WatchdogSession.outputs) -> topic at the root namespace and type
+    "at_risk_segments": ("/paci_watchdog/at_risk_segments", "std_msgs/msg/Int32MultiArray"),
+    "time_to_collision": ("/paci_watchdog/time_to_collision", "std_msgs/msg/Float64"),
+    "min_separation": ("/paci_watchdog/min_separation", "std_msgs/msg/Float64"),
+    "markers": ("/paci_watchdog/markers", "visualization_msgs/msg/MarkerArray"),
+    "diagnostics": ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
 }
+OUTPUT_TOPICS = dict(OUTPUTS.values())  # topic -> type, as `ros2 bag record` would name them
 BAG_EPOCH_NS = 1_700_000_000 * 1_000_000_000  # scenario bags start here: deterministic files
-
-
-def _typestore():
-    return conv.jazzy_typestore()
 
 
 def _storage(name: str):
@@ -57,7 +54,7 @@ def to_rosbags(msg, store=None):
     """
     import numpy as np
 
-    store = store or _typestore()
+    store = store or conv.jazzy_typestore()
     package = type(msg).__module__.split(".")[0]
     cls = store.types[f"{package}/msg/{type(msg).__name__}"]
     values = {}
@@ -83,7 +80,7 @@ def to_rosbags(msg, store=None):
 
 def _serialize(msg) -> bytes:
     """CDR bytes of an rclpy message, through rosbags (see to_rosbags)."""
-    store = _typestore()
+    store = conv.jazzy_typestore()
     package = type(msg).__module__.split(".")[0]
     return bytes(store.serialize_cdr(to_rosbags(msg, store), f"{package}/msg/{type(msg).__name__}"))
 
@@ -102,7 +99,7 @@ def scenario_to_bag(scenario, out: str, storage: str = "mcap", lead: float = 1.0
     path = Path(out)
     if path.exists():
         raise InputError(f"{out} already exists: choose a new bag path")
-    store = _typestore()
+    store = conv.jazzy_typestore()
     plan = scenario.plan
     start = BAG_EPOCH_NS + int(round(lead * 1e9))
     count = 0
@@ -179,7 +176,7 @@ def replay(path: str, robot: RobotModel | None, config: SessionConfig, plan_topi
         if not any(c.topic in (plan_topic, obstacles_topic) for c in connections):
             found = ", ".join(f"{c.topic} ({c.msgtype})" for c in reader.connections) or "none"
             raise InputError(f"bag {path} has none of the topics {plan_topic}, {obstacles_topic}; it has: {found}")
-        store = _typestore()
+        store = conv.jazzy_typestore()
         session = WatchdogSession(robot or load_robot("ur5"), config)
         writer = _OutputWriter(out, storage, store) if out else None
         plan_index = -1
@@ -202,11 +199,7 @@ def replay(path: str, robot: RobotModel | None, config: SessionConfig, plan_topi
                     session.on_obstacles(msg, stamp)
                 judgement = session.judge(stamp)
                 verdict = judgement.verdict
-                per_obstacle = [] if verdict is None else [
-                    {"id": o.id, "collision": o.collision, "first_collision_time": o.first_collision_time,
-                     "at_risk_segments": o.at_risk_segments,
-                     "min_separation": None if o.min_separation is None or not math.isfinite(o.min_separation)
-                     else o.min_separation} for o in verdict.obstacles]
+                per_obstacle = [] if verdict is None else [o.to_json() for o in verdict.obstacles]
                 if writer is not None:
                     writer.outputs(judgement, stamp, session)
                 state = session.plan_state
@@ -243,9 +236,8 @@ class _OutputWriter:
         self.writer.open()
         self.store = store
         self.inputs: dict[int, object] = {}
-        self.out = {topic: self.writer.add_connection(topic, kind, typestore=store)
-                    for topic, kind in OUTPUT_TOPICS.items()}
-        self.last_markers = -math.inf
+        self.out = {name: self.writer.add_connection(topic, kind, typestore=store)
+                    for name, (topic, kind) in OUTPUTS.items()}
 
     def copy(self, conn, stamp: int, data: bytes) -> None:
         if conn.id not in self.inputs:
@@ -253,23 +245,8 @@ class _OutputWriter:
         self.writer.write(self.inputs[conn.id], stamp, data)
 
     def outputs(self, judgement, stamp: int, session: WatchdogSession) -> None:
-        ros_stamp = conv.to_stamp(stamp)
-        self.writer.write(self.out["/paci_watchdog/at_risk_segments"], stamp,
-                          _serialize(conv.at_risk_msg(judgement.at_risk_segments)))
-        self.writer.write(self.out["/paci_watchdog/time_to_collision"], stamp,
-                          _serialize(conv.float_msg(judgement.time_to_collision)))
-        self.writer.write(self.out["/paci_watchdog/min_separation"], stamp,
-                          _serialize(conv.float_msg(judgement.min_separation)))
-        self.writer.write(self.out["/diagnostics"], stamp,
-                          _serialize(conv.diagnostics_msg(judgement, ros_stamp, "/paci_watchdog")))
-        cfg = session.config
-        if cfg.publish_markers and (stamp - self.last_markers) * 1e-9 >= cfg.markers_period:
-            self.last_markers = stamp
-            state = session.plan_state
-            duration = float(state.plan.times[-1] - state.plan.times[0]) if state and state.plan else 1.0
-            self.writer.write(self.out["/paci_watchdog/markers"], stamp, _serialize(conv.markers_msg(
-                judgement.verdict, session.watchdog.sweep, judgement.obstacles, session.planning_frame, ros_stamp,
-                duration)))
+        for name, msg in session.outputs(judgement, stamp, "/paci_watchdog").items():
+            self.writer.write(self.out[name], stamp, _serialize(msg))
 
     def close(self) -> None:
         self.writer.close()

@@ -8,7 +8,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from collections.abc import Sequence
 
 from .errors import InputError
@@ -212,9 +211,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    start = time.perf_counter()
     try:
-        code = args.func(args)
+        return args.func(args)
     except InputError as exc:
         print(f"paci-watchdog: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -223,9 +221,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into head & co.
         sys.stderr.close()
         return EXIT_CLEAR
-    if getattr(args, "verbose", False):
-        print(f"done in {time.perf_counter() - start:.2f} s", file=sys.stderr)
-    return code
 
 
 if __name__ == "__main__":

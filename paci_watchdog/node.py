@@ -8,6 +8,7 @@ plan cannot be judged, diagnostics say ERROR and every remaining segment is flag
 from __future__ import annotations
 
 import math
+import re
 import time
 
 import numpy as np
@@ -106,24 +107,24 @@ class PaciWatchdogNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         for name, (default, descriptor) in PARAMETERS.items():
             self.declare_parameter(name, default, descriptor)
-        self.config = SessionConfig.from_values(self._parameter_values())
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
-        self.session = WatchdogSession(self._initial_robot(), self.config)
+        self.session = WatchdogSession(self._initial_robot(), SessionConfig.from_values(self._parameter_values()))
         self.last_latency_ms = 0.0
         self.last_judgement: Judgement | None = None
-        self._last_markers_ns = 0
         self._warned: dict[str, float] = {}
 
         # history, depth, reliability and durability of the inputs can be overridden at start-up, e.g.
         # qos_overrides./plan.subscription.durability:=transient_local to pick up a latched plan
         overrides = QoSOverridingOptions([QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH, QoSPolicyKind.RELIABILITY,
                                           QoSPolicyKind.DURABILITY])
-        self.at_risk_pub = self.create_publisher(Int32MultiArray, "~/at_risk_segments", LATCHED_VERDICT_QOS)
-        self.ttc_pub = self.create_publisher(Float64, "~/time_to_collision", STREAM_QOS)
-        self.separation_pub = self.create_publisher(Float64, "~/min_separation", STREAM_QOS)
-        self.markers_pub = self.create_publisher(MarkerArray, "~/markers", STREAM_QOS)
-        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STREAM_QOS)
+        self.publishers_by_output = {  # keyed like WatchdogSession.outputs; at-risk segments first
+            "at_risk_segments": self.create_publisher(Int32MultiArray, "~/at_risk_segments", LATCHED_VERDICT_QOS),
+            "time_to_collision": self.create_publisher(Float64, "~/time_to_collision", STREAM_QOS),
+            "min_separation": self.create_publisher(Float64, "~/min_separation", STREAM_QOS),
+            "diagnostics": self.create_publisher(DiagnosticArray, "/diagnostics", STREAM_QOS),
+            "markers": self.create_publisher(MarkerArray, "~/markers", STREAM_QOS),
+        }
         self.create_subscription(JointTrajectory, "plan", self._guarded("plan", self._on_plan), PLAN_QOS,
                                  qos_overriding_options=overrides)
         # Obstacle snapshots arrive at high rates: rclpy's conversion of a MarkerArray into Python objects
@@ -136,11 +137,18 @@ class PaciWatchdogNode(Node):
                                                                             self._on_robot_description),
                                  ROBOT_DESCRIPTION_QOS)
         self._create_path_subscriptions()
-        self.timer = self.create_timer(1.0 / self.config.check_rate, self._guarded("timer", self._on_timer))
+        self._start_timer()
         self.get_logger().info(f"watching plans for robot '{self.robot.name}' in frame '{self.planning_frame}' "
                                f"with method '{self.config.settings.method}'")
 
     # ------------------------------------------------------------ parameters
+    @property
+    def config(self) -> SessionConfig:
+        return self.session.config
+
+    def _start_timer(self) -> None:
+        self.timer = self.create_timer(1.0 / self.config.check_rate, self._guarded("timer", self._on_timer))
+
     def _parameter_values(self) -> dict:
         return {name: self.get_parameter(name).value for name in PARAMETERS}
 
@@ -157,13 +165,12 @@ class PaciWatchdogNode(Node):
         parameters = [p for p in parameters if p.name in PARAMETERS]  # QoS overrides are read at start-up only
         if not parameters:
             return
-        old = self.config
-        self.config = SessionConfig.from_values(self._parameter_values())
-        if self.config.check_rate != old.check_rate:
+        old_rate = self.config.check_rate
+        self.session.set_config(SessionConfig.from_values(self._parameter_values()))
+        if self.config.check_rate != old_rate:
             self.timer.cancel()
             self.destroy_timer(self.timer)
-            self.timer = self.create_timer(1.0 / self.config.check_rate, self._guarded("timer", self._on_timer))
-        self.session.set_config(self.config)
+            self._start_timer()
         self.get_logger().info("parameters updated: " + ", ".join(f"{p.name}={p.value}" for p in parameters))
         self._evaluate()
 
@@ -251,30 +258,20 @@ class PaciWatchdogNode(Node):
         judgement = self.session.judge(now)
         self.last_latency_ms = (time.perf_counter() - start) * 1e3
         judgement.values["last check latency (ms)"] = f"{self.last_latency_ms:.3f}"
-        if judgement.level == ERROR:
-            self._warn_throttled(judgement.message.split(":")[1] if ":" in judgement.message else "error",
+        if judgement.level == ERROR:  # throttled per reason: the same reason with other numbers is one key
+            self._warn_throttled(re.sub(r"[-+\d.]+", "#", judgement.message),
                                  f"{judgement.message}; flagging {len(judgement.at_risk_segments)} segments",
                                  error=True)
         self._publish(judgement, now)
 
     # ------------------------------------------------------------- publishing
     def _publish(self, judgement: Judgement, now_ns: int) -> None:
-        stamp = conv.to_stamp(now_ns)
         changed = self.last_judgement is None or self.last_judgement.at_risk_segments != judgement.at_risk_segments
-        self.at_risk_pub.publish(conv.at_risk_msg(judgement.at_risk_segments))
-        self.ttc_pub.publish(conv.float_msg(judgement.time_to_collision))
-        self.separation_pub.publish(conv.float_msg(judgement.min_separation))
-        self.diagnostics_pub.publish(conv.diagnostics_msg(judgement, stamp, self.get_fully_qualified_name()))
+        for name, msg in self.session.outputs(judgement, now_ns, self.get_fully_qualified_name()).items():
+            self.publishers_by_output[name].publish(msg)
         if changed and judgement.level == WARN:
             self.get_logger().warn(judgement.message)
         self.last_judgement = judgement
-        cfg = self.config
-        if cfg.publish_markers and (now_ns - self._last_markers_ns) * 1e-9 >= cfg.markers_period:
-            self._last_markers_ns = now_ns
-            state = self.session.plan_state
-            duration = float(state.plan.times[-1] - state.plan.times[0]) if state and state.plan else 1.0
-            self.markers_pub.publish(conv.markers_msg(judgement.verdict, self.session.watchdog.sweep,
-                                                      judgement.obstacles, self.planning_frame, stamp, duration))
 
     def _warn_throttled(self, key: str, message: str, period: float = 2.0, error: bool = False) -> None:
         now = time.monotonic()

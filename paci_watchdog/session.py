@@ -108,6 +108,7 @@ class WatchdogSession:
         self.plans_received = 0
         self.snapshots_received = 0
         self.internal_errors: dict[str, str] = {}  # callback name -> why it failed (cleared when it next works)
+        self._last_markers_ns: int | None = None
 
     @property
     def planning_frame(self) -> str:
@@ -200,6 +201,26 @@ class WatchdogSession:
         positions = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in msg.poses],
                              dtype=float).reshape(-1, 3)
         self.path_obstacles[topic] = (stamps, positions, np.asarray(size, dtype=float))
+
+    # --------------------------------------------------------------- outputs
+    def outputs(self, judgement: Judgement, now_ns: int, hardware_id: str) -> dict[str, object]:
+        """Every message of one judgement, keyed by output name; 'markers' only when the throttle allows.
+
+        The node publishes these and the bag replay records them: both from this one place."""
+        stamp = conv.to_stamp(now_ns)
+        out = {"at_risk_segments": conv.at_risk_msg(judgement.at_risk_segments),
+               "time_to_collision": conv.float_msg(judgement.time_to_collision),
+               "min_separation": conv.float_msg(judgement.min_separation),
+               "diagnostics": conv.diagnostics_msg(judgement, stamp, hardware_id)}
+        cfg = self.config
+        due = self._last_markers_ns is None or (now_ns - self._last_markers_ns) * 1e-9 >= cfg.markers_period
+        if cfg.publish_markers and due:
+            self._last_markers_ns = now_ns
+            state = self.plan_state
+            duration = float(state.plan.times[-1] - state.plan.times[0]) if state and state.plan else 1.0
+            out["markers"] = conv.markers_msg(judgement.verdict, self.watchdog.sweep, judgement.obstacles,
+                                              self.planning_frame, stamp, duration)
+        return out
 
     # --------------------------------------------------------------- judging
     def judge(self, now_ns: int) -> Judgement:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -31,11 +31,11 @@ class ObstacleVerdict:
     detail: object = field(default=None, repr=False, compare=False)
 
     def to_json(self) -> dict:
-        out = asdict(self)
-        out.pop("detail")
-        if out["min_separation"] is not None and not np.isfinite(out["min_separation"]):
-            out["min_separation"] = None
-        return out
+        """The JSON fields (not `detail`: asdict would deep-copy its arrays on every verdict)."""
+        separation = self.min_separation
+        return {"id": self.id, "collision": self.collision, "first_collision_time": self.first_collision_time,
+                "at_risk_segments": list(self.at_risk_segments),
+                "min_separation": None if separation is None or not np.isfinite(separation) else separation}
 
 
 @dataclass

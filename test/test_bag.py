@@ -67,7 +67,7 @@ def test_out_bag_holds_inputs_and_the_node_outputs(tmp_path):
     with Reader(out) as reader:
         topics = {c.topic for c in reader.connections}
         assert {"/plan", "/obstacles", "/robot_description", *bag.OUTPUT_TOPICS} <= topics
-        store = bag._typestore()
+        store = conv.jazzy_typestore()
         conns = [c for c in reader.connections if c.topic == "/paci_watchdog/at_risk_segments"]
         recorded = [list(store.deserialize_cdr(d, c.msgtype).data) for c, _, d in reader.messages(connections=conns)]
         diag = [c for c in reader.connections if c.topic == "/diagnostics"]
@@ -101,7 +101,7 @@ def test_cli_round_trip_and_json_lines(tmp_path):
 def _write_bag(path, topics):
     from rosbags.rosbag2 import Writer
 
-    store = bag._typestore()
+    store = conv.jazzy_typestore()
     with Writer(path, version=9) as writer:
         for topic, msgtype, msg in topics:
             conn = writer.add_connection(topic, msgtype, typestore=store)
