@@ -109,6 +109,8 @@ class WatchdogSession:
         self.snapshots_received = 0
         self.internal_errors: dict[str, str] = {}  # callback name -> why it failed (cleared when it next works)
         self._last_markers_ns: int | None = None
+        self._anchored: tuple[tuple, list[ObstaclePrediction]] | None = None  # reused by timer re-checks
+        self._predictions_version = 0  # bumped whenever snapshot or path obstacles change
 
     @property
     def planning_frame(self) -> str:
@@ -142,6 +144,7 @@ class WatchdogSession:
                                 "were discarded; waiting for new ones")
             self.snapshot, self.snapshot_error, self.snapshot_received_ns = None, None, None
             self.path_obstacles.clear()
+            self._predictions_version += 1
             if self.plan_state is not None:
                 self.plan_state = PlanState(start_ns=self.plan_state.start_ns, point_count=self.plan_state.point_count,
                                             error=self.clock_error)
@@ -182,6 +185,7 @@ class WatchdogSession:
     def on_obstacles(self, msg, now_ns: int) -> None:
         """A MarkerArray snapshot (or None when it could not be decoded): replaces all predictions."""
         self.observe_clock(now_ns)
+        self._predictions_version += 1
         self.snapshots_received += 1
         self.snapshot_received_ns = now_ns
         if msg is None:
@@ -201,6 +205,7 @@ class WatchdogSession:
         positions = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in msg.poses],
                              dtype=float).reshape(-1, 3)
         self.path_obstacles[topic] = (stamps, positions, np.asarray(size, dtype=float))
+        self._predictions_version += 1
 
     # --------------------------------------------------------------- outputs
     def outputs(self, judgement: Judgement, now_ns: int, hardware_id: str) -> dict[str, object]:
@@ -252,6 +257,10 @@ class WatchdogSession:
             if oldest is not None and (oldest - now_ns) * 1e-9 > cfg.max_prediction_lead:
                 raise InputError(f"obstacle predictions are future-dated: they start {(oldest - now_ns) * 1e-9:.1f}"
                                  f" s ahead (max_prediction_lead {cfg.max_prediction_lead} s); check the clocks")
+        key = (self._predictions_version, plan_start_ns, cfg.growth_rate)
+        if self._anchored is not None and self._anchored[0] == key:
+            return self._anchored[1]  # the same inputs as the last check: only the time moved on
+        if self.snapshot is not None:
             obstacles = self.snapshot.anchored(plan_start_ns, cfg.growth_rate)
         for topic, (stamps, positions, size) in self.path_obstacles.items():
             if len(stamps) == 0:
@@ -260,6 +269,7 @@ class WatchdogSession:
                 raise InputError(f"path obstacle '{topic}' has poses without stamps")
             obstacles.append(make_obstacle(topic, size[0], size[1], size[2], (stamps - plan_start_ns) * 1e-9,
                                            positions, cfg.growth_rate, 0.0))
+        self._anchored = (key, obstacles)
         return obstacles
 
     def _fail_safe(self, reason: str, now_ns: int) -> Judgement:
