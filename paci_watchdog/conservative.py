@@ -67,6 +67,7 @@ class ConservativeSweep:
     block_radius: np.ndarray = field(default_factory=lambda: np.empty(0))  # (B,)
     block_start: np.ndarray = field(default_factory=lambda: np.empty(0))  # (B,)
     block_end: np.ndarray = field(default_factory=lambda: np.empty(0))  # (B,)
+    kernel_inputs: tuple | None = field(default=None, repr=False, compare=False)  # the compiled check's view
 
     @property
     def resolution(self) -> int:
@@ -173,14 +174,37 @@ def _add_blocks(sweep: ConservativeSweep) -> None:
 
 @dataclass
 class ConservativeVerdict:
+    """One obstacle's verdict; the contacts and the separation timeline as the check left them."""
+
     collision: bool
     first_collision_time: float | None
     at_risk_segments: list[int]
     min_separation: float
-    colliding_slabs: np.ndarray  # (M, 2) [start, end] wall-time intervals (plan clock) of possible contact
-    colliding_capsules: np.ndarray  # (M,) capsule index per colliding interval (the closest)
-    colliding_slab_index: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=int))  # (M,) robot slab
-    timeline: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))  # (S, 3) start, end, separation
+    hits: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))  # (M, 4) start, end, capsule, slab
+    rows: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))  # (R, 3) start, end, separation per row
+    far: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))  # (F, 3) block pairs settled as far
+    inside: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))  # (G, 4) start, end, block, separation
+
+    @property
+    def colliding_slabs(self) -> np.ndarray:
+        """(M, 2) [start, end] wall-time intervals (plan clock) of possible contact."""
+        return self.hits[:, :2]
+
+    @property
+    def colliding_capsules(self) -> np.ndarray:
+        """(M,) capsule index per colliding interval (the closest; 0 for a block inside the obstacle)."""
+        return self.hits[:, 2].astype(int)
+
+    @property
+    def colliding_slab_index(self) -> np.ndarray:
+        """(M,) robot slab per colliding interval."""
+        return self.hits[:, 3].astype(int)
+
+    @property
+    def timeline(self) -> np.ndarray:
+        """(S, 3) start, end, separation lower bound of everything checked, by start time."""
+        timeline = np.vstack([self.rows, self.far, self.inside[:, [0, 1, 3]]])
+        return timeline[np.argsort(timeline[:, 0], kind="stable")]
 
 
 @dataclass
@@ -256,9 +280,7 @@ def _rows(sweep: ConservativeSweep, obstacle: ObstaclePrediction, timing: Timing
     near &= ~inside
     block, j = block[near], j[near]
     if int(sweep.block_count[block].sum()) > MAX_ROWS:
-        raise InputError(f"obstacle '{obstacle.id}' needs {int(sweep.block_count[block].sum())} robot-obstacle "
-                         f"pairs checked (limit {MAX_ROWS}): the plan is too long or the prediction too large "
-                         "to judge in time")
+        raise _too_many_pairs(obstacle, int(sweep.block_count[block].sum()))
     # expand the near pairs to their blocks' slabs, each on its own occupancy within interval j
     counts = sweep.block_count[block]
     k = np.repeat(sweep.block_first[block], counts) + (
@@ -276,7 +298,7 @@ def _rows(sweep: ConservativeSweep, obstacle: ObstaclePrediction, timing: Timing
 
 
 def _empty_verdict() -> ConservativeVerdict:
-    return ConservativeVerdict(False, None, [], float("inf"), np.empty((0, 2)), np.empty(0, dtype=int))
+    return ConservativeVerdict(False, None, [], float("inf"))
 
 
 def check_obstacle(sweep: ConservativeSweep, obstacle: ObstaclePrediction, timing: Timing) -> ConservativeVerdict:
@@ -284,9 +306,45 @@ def check_obstacle(sweep: ConservativeSweep, obstacle: ObstaclePrediction, timin
     return check_obstacles(sweep, [obstacle], timing)[0]
 
 
+def _too_many_pairs(obstacle: ObstaclePrediction, pairs: int) -> InputError:
+    return InputError(f"obstacle '{obstacle.id}' needs {pairs} robot-obstacle pairs checked (limit {MAX_ROWS}): the "
+                      "plan is too long or the prediction too large to judge in time")
+
+
+def _too_many_rows(rows: int) -> InputError:
+    return InputError(f"the check needs {rows} robot-obstacle pairs looked at closely (limit {MAX_ROWS}): too many "
+                      "or too large predictions near a long plan to judge in time")
+
+
 def check_obstacles(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction],
                     timing: Timing) -> list[ConservativeVerdict]:
-    """All obstacles in one vectorised pass: rows are (obstacle, slab, obstacle interval), columns capsules."""
+    """Every obstacle against the sweep: one compiled pass (kernels.py), or the numpy original
+    (`check_obstacles_numpy`) while the kernel is not loaded. Both give the same rows and bounds."""
+    found = kernels.check(sweep, obstacles, timing.occupancy_terms(sweep.window_start), REFINE_BAND, MAX_ROWS)
+    if found is None:
+        return check_obstacles_numpy(sweep, obstacles, timing)
+    if found.status == 2:
+        raise _too_many_pairs(obstacles[int(found.needed[0])], int(found.needed[1]))
+    if found.status == 3:
+        raise _too_many_rows(int(found.needed[0]))
+    verdicts = []
+    ends, summary, offset = found.ends, found.summary, found.segment_offset
+    previous = np.zeros(4, dtype=np.int64)
+    for o in range(len(obstacles)):
+        (r0, f0, g0, h0), (r1, f1, g1, h1) = previous, ends[o]
+        collision = bool(h1 > h0)
+        verdicts.append(ConservativeVerdict(
+            collision, float(summary[o, 1]) if collision else None,
+            (np.flatnonzero(found.flags[o]) - offset).tolist() if collision else [], float(summary[o, 0]),
+            found.hits[h0:h1], found.rows[r0:r1], found.far[f0:f1], found.inside[g0:g1]))
+        previous = ends[o]
+    return verdicts
+
+
+def check_obstacles_numpy(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction],
+                          timing: Timing) -> list[ConservativeVerdict]:
+    """All obstacles in one vectorised numpy pass: rows are (obstacle, slab, obstacle interval), columns
+    capsules. The fallback while the kernel loads, and the reference it is tested against."""
     slab = timing.occupancy(sweep.slab_start, sweep.slab_end, sweep.window_start)
     block = timing.occupancy(sweep.block_start, sweep.block_end, sweep.window_start)
     pieces = [(index, rows) for index, obstacle in enumerate(obstacles)
@@ -296,8 +354,7 @@ def check_obstacles(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePredic
         return verdicts
     counts = np.array([len(r.k) for _, r in pieces], dtype=int)
     if counts.sum() > MAX_ROWS:
-        raise InputError(f"the check needs {int(counts.sum())} robot-obstacle pairs looked at closely (limit "
-                         f"{MAX_ROWS}): too many or too large predictions near a long plan to judge in time")
+        raise _too_many_rows(int(counts.sum()))
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     owner_row = np.repeat(np.arange(len(pieces)), counts)
     k, frames, centre, extra, semi = (np.concatenate([getattr(r, name) for _, r in pieces])
@@ -309,8 +366,9 @@ def check_obstacles(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePredic
     near = np.flatnonzero(per_row <= horizon)
     hit_capsule = np.zeros(len(k), dtype=int)
     if len(near):
-        per_row[near], hit_capsule[near] = _narrow_rows(sweep, k[near], frames[near], centre[near], extra[near],
-                                                        semi[near], owner_row[near])
+        per_row[near], hit_capsule[near] = kernels.narrow_rows_numpy(sweep, k[near], frames[near], centre[near],
+                                                                     extra[near], semi[near], owner_row[near],
+                                                                     REFINE_BAND)
     for (index, found), start, count in zip(pieces, starts, counts, strict=True):
         verdicts[index] = _verdict(sweep, found, per_row[start:start + count], hit_capsule[start:start + count])
     return verdicts
@@ -319,28 +377,18 @@ def check_obstacles(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePredic
 def _verdict(sweep: ConservativeSweep, found: _Rows, sep: np.ndarray, capsule: np.ndarray) -> ConservativeVerdict:
     """One obstacle's verdict from its slab rows (separation bounds), far and contained block pairs."""
     hit = sep <= 0.0
-    inside = found.inside
-    block = inside[:, 2].astype(int)
-    timeline = np.vstack([np.column_stack([found.t0, found.t1, sep]), found.far,
-                          np.column_stack([inside[:, :2], found.inside_separation])])
-    timeline = timeline[np.argsort(timeline[:, 0], kind="stable")]
-    if not hit.any() and len(inside) == 0:
-        return ConservativeVerdict(False, None, [], float(timeline[:, 2].min()), np.empty((0, 2)),
-                                   np.empty(0, dtype=int), np.empty(0, dtype=int), timeline)
+    block = found.inside[:, 2].astype(int)
+    inside = np.column_stack([found.inside, found.inside_separation])
+    rows = np.column_stack([found.t0, found.t1, sep])
+    smallest = float(min(sep.min(initial=np.inf), found.far[:, 2].min(initial=np.inf),
+                         found.inside_separation.min(initial=np.inf)))
+    if not hit.any() and len(block) == 0:
+        return ConservativeVerdict(False, None, [], smallest, np.empty((0, 4)), rows, found.far, inside)
     # a contained block flags every segment of its (consecutive) slabs
     first, last = sweep.block_first[block], sweep.block_first[block] + sweep.block_count[block] - 1
     spans = [np.arange(lo, hi + 1) for lo, hi in zip(sweep.slab_segment[first], sweep.slab_segment[last],
                                                      strict=True)]
     segments = np.unique(np.concatenate([sweep.slab_segment[found.k[hit]], *spans]).astype(int)).tolist()
-    starts = np.concatenate([found.t0[hit], inside[:, 0]])
-    return ConservativeVerdict(True, float(starts.min()), segments, float(timeline[:, 2].min()),
-                               np.column_stack([starts, np.concatenate([found.t1[hit], inside[:, 1]])]),
-                               np.concatenate([capsule[hit], np.zeros(len(block), dtype=int)]),
-                               np.concatenate([found.k[hit], first]), timeline)
-
-
-def _narrow_rows(sweep: ConservativeSweep, k: np.ndarray, frames: np.ndarray, centre: np.ndarray,
-                 extra: np.ndarray, semi: np.ndarray, owner_row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per row (obstacle, sub-slab) near the robot: separation lower bound and the closest capsule."""
-    # one compiled pass (kernels.py): broad phase, then the narrow-phase rounds where they can matter
-    return kernels.narrow_rows(sweep, k, frames, centre, extra, semi, owner_row, REFINE_BAND)
+    hits = np.vstack([np.column_stack([found.t0[hit], found.t1[hit], capsule[hit], found.k[hit]]),
+                      np.column_stack([inside[:, :2], np.zeros(len(block)), first])])
+    return ConservativeVerdict(True, float(hits[:, 0].min()), segments, smallest, hits, rows, found.far, inside)

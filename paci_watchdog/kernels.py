@@ -22,7 +22,8 @@ import stat
 import tempfile
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from types import ModuleType
 from typing import TYPE_CHECKING, Any, cast
 
@@ -30,6 +31,7 @@ import numpy as np
 
 if TYPE_CHECKING:
     from .conservative import ConservativeSweep
+    from .obstacles import ObstaclePrediction
 
 FIRST_BAND = 0.15  # first narrow-phase round: every pair within this of the obstacle's smallest broad bound
 STEP_BAND = 0.2  # later rounds: generous steps above the current minimum, so few rounds are needed
@@ -149,14 +151,14 @@ def _segment_bounds_kernel(p0: np.ndarray, p1: np.ndarray, semi: np.ndarray, ite
 
 
 @_jit
-def _refine_pair(sep: np.ndarray, r: int, c: int, kk: int, frames: np.ndarray, centre: np.ndarray,
-                 extra: np.ndarray, semi: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray,
-                 iterations: int, band: float) -> None:
-    """Raise sep[r, c] to the narrow-phase bound of capsule c (slab kk) against row r's ellipsoid."""
-    f00, f01, f02 = frames[r, 0, 0], frames[r, 0, 1], frames[r, 0, 2]
-    f10, f11, f12 = frames[r, 1, 0], frames[r, 1, 1], frames[r, 1, 2]
-    f20, f21, f22 = frames[r, 2, 0], frames[r, 2, 1], frames[r, 2, 2]
-    ox, oy, oz = centre[r, 0], centre[r, 1], centre[r, 2]
+def _refined_bound(r: int, c: int, slab: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray, frames: np.ndarray,
+                   a: np.ndarray, b: np.ndarray, radius: np.ndarray, iterations: int, band: float) -> float:
+    """The narrow-phase separation bound of capsule c (row r's slab) against row r's ellipsoid."""
+    kk, f = slab[r], frame_of[r]
+    f00, f01, f02 = frames[f, 0, 0], frames[f, 0, 1], frames[f, 0, 2]
+    f10, f11, f12 = frames[f, 1, 0], frames[f, 1, 1], frames[f, 1, 2]
+    f20, f21, f22 = frames[f, 2, 0], frames[f, 2, 1], frames[f, 2, 2]
+    ox, oy, oz = geometry[r, 0], geometry[r, 1], geometry[r, 2]
     ux, uy, uz = a[kk, c, 0] - ox, a[kk, c, 1] - oy, a[kk, c, 2] - oz
     vx, vy, vz = b[kk, c, 0] - ox, b[kk, c, 1] - oy, b[kk, c, 2] - oz
     # into the ellipsoid frame: x @ R (the columns of R are its axes)
@@ -166,35 +168,36 @@ def _refine_pair(sep: np.ndarray, r: int, c: int, kk: int, frames: np.ndarray, c
     p1x = vx * f00 + vy * f10 + vz * f20
     p1y = vx * f01 + vy * f11 + vz * f21
     p1z = vx * f02 + vy * f12 + vz * f22
-    inflate = radius[kk, c] + extra[r]
-    lower = _segment_bound_s(p0x, p0y, p0z, p1x, p1y, p1z, semi[r, 0], semi[r, 1], semi[r, 2], iterations,
-                             inflate + band)
-    sep[r, c] = max(sep[r, c], lower - inflate)
+    inflate = radius[kk, c] + geometry[r, 6]
+    lower = _segment_bound_s(p0x, p0y, p0z, p1x, p1y, p1z, geometry[r, 3], geometry[r, 4], geometry[r, 5],
+                             iterations, inflate + band)
+    return lower - inflate
 
 
 @_jit
-def _narrow_rows_kernel(k: np.ndarray, frames: np.ndarray, centre: np.ndarray, extra: np.ndarray,
-                        semi: np.ndarray, owner: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray,
-                        sphere_centre: np.ndarray, sphere_radius: np.ndarray, half_axis: np.ndarray,
-                        horizon: float, iterations: int, band: float, sep: np.ndarray, refined: np.ndarray,
-                        out: np.ndarray, closest: np.ndarray) -> None:
-    """Per row (obstacle, sub-slab): the smallest separation lower bound over capsules, and that capsule.
+def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray,
+                  frames: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray, sphere_centre: np.ndarray,
+                  sphere_radius: np.ndarray, half_axis: np.ndarray, horizon: float, iterations: int, band: float,
+                  sep: np.ndarray, refined: np.ndarray, out: np.ndarray, closest: np.ndarray) -> None:
+    """One obstacle's rows near[:count] (robot slab, obstacle bounds): the smallest separation lower bound
+    over capsules into out[row], and that capsule into closest[row].
 
-    Broad phase for every pair (bounding spheres; the ellipsoid's box as separating axes), then per
-    obstacle the narrow-phase rounds of the numpy original: every possible contact and every pair
-    within FIRST_BAND of the obstacle's smallest bound, then rounds of STEP_BAND above the current
-    minimum while an unrefined pair could still be below it. Writes out (R,) and closest (R,); sep
-    (R, C) and refined (R, C, all False) are scratch. The caller allocates them: allocating here would
-    compile numpy's allocators too (about a second more of first-run compilation).
+    Broad phase for every pair (bounding spheres; the ellipsoid's box as separating axes), then the
+    narrow-phase rounds of the numpy original: every possible contact and every pair within FIRST_BAND
+    of the obstacle's smallest bound, then rounds of STEP_BAND above the current minimum while an
+    unrefined pair could still be below it. sep and refined (count, C) are scratch.
+    geometry[row]: centre (3), semi-axes (3), added distance; frame_of[row]: its frame in frames.
     """
-    rows, caps = k.shape[0], a.shape[1]
-    for r in range(rows):
-        kk = k[r]
-        f00, f01, f02 = frames[r, 0, 0], frames[r, 0, 1], frames[r, 0, 2]
-        f10, f11, f12 = frames[r, 1, 0], frames[r, 1, 1], frames[r, 1, 2]
-        f20, f21, f22 = frames[r, 2, 0], frames[r, 2, 1], frames[r, 2, 2]
-        ox, oy, oz = centre[r, 0], centre[r, 1], centre[r, 2]
-        ex, ey, ez = semi[r, 0], semi[r, 1], semi[r, 2]
+    caps = a.shape[1]
+    smallest = np.inf
+    for i in range(count):
+        r = near[i]
+        kk, f = slab[r], frame_of[r]
+        f00, f01, f02 = frames[f, 0, 0], frames[f, 0, 1], frames[f, 0, 2]
+        f10, f11, f12 = frames[f, 1, 0], frames[f, 1, 1], frames[f, 1, 2]
+        f20, f21, f22 = frames[f, 2, 0], frames[f, 2, 1], frames[f, 2, 2]
+        ox, oy, oz = geometry[r, 0], geometry[r, 1], geometry[r, 2]
+        ex, ey, ez = geometry[r, 3], geometry[r, 4], geometry[r, 5]
         emax = max(ex, max(ey, ez))
         for c in range(caps):
             dx, dy, dz = sphere_centre[kk, c, 0] - ox, sphere_centre[kk, c, 1] - oy, sphere_centre[kk, c, 2] - oz
@@ -207,43 +210,229 @@ def _narrow_rows_kernel(k: np.ndarray, frames: np.ndarray, centre: np.ndarray, e
             pz = abs(hx * f02 + hy * f12 + hz * f22)
             by_sphere = np.sqrt(lx * lx + ly * ly + lz * lz) - emax - sphere_radius[kk, c]
             by_box = max(max(abs(lx) - px - ex, abs(ly) - py - ey), abs(lz) - pz - ez) - radius[kk, c]
-            sep[r, c] = max(by_sphere, by_box) - extra[r]
-    # obstacles: runs of equal owner (the caller groups each obstacle's rows, as the numpy original's
-    # reduceat assumes; an obstacle split into several runs only gets its minimum refined per run)
-    lo = 0
-    while lo < rows:
-        hi = lo + 1
-        while hi < rows and owner[hi] == owner[lo]:
-            hi += 1
-        smallest = np.inf
-        for r in range(lo, hi):
+            sep[i, c] = max(by_sphere, by_box) - geometry[r, 6]
+            refined[i, c] = False
+            smallest = min(smallest, sep[i, c])
+    limit = max(0.0, min(horizon, smallest + FIRST_BAND))
+    for _ in range(MAX_ROUNDS):
+        # one pass: refine the candidates, and find the new minimum and the smallest unrefined bound
+        current, unrefined = np.inf, np.inf
+        for i in range(count):
             for c in range(caps):
-                smallest = min(smallest, sep[r, c])
-        limit = max(0.0, min(horizon, smallest + FIRST_BAND))
-        for _ in range(MAX_ROUNDS):
-            # one pass: refine the candidates, and find the new minimum and the smallest unrefined bound
-            current, unrefined = np.inf, np.inf
-            for r in range(lo, hi):
-                for c in range(caps):
-                    if not refined[r, c]:
-                        if sep[r, c] <= limit:
-                            refined[r, c] = True
-                            _refine_pair(sep, r, c, k[r], frames, centre, extra, semi, a, b, radius, iterations,
-                                         band)
-                        else:
-                            unrefined = min(unrefined, sep[r, c])
-                    current = min(current, sep[r, c])
-            # an unrefined pair at or below the minimum could still lower it: another round, if it matters
-            if not (unrefined <= current and current > 0.0 and current < horizon):
-                break
-            limit = min(horizon, current + STEP_BAND)
-        lo = hi
-    for r in range(rows):
-        best, index = sep[r, 0], 0
+                if not refined[i, c]:
+                    if sep[i, c] <= limit:
+                        refined[i, c] = True
+                        sep[i, c] = max(sep[i, c], _refined_bound(near[i], c, slab, geometry, frame_of, frames, a, b,
+                                                                  radius, iterations, band))
+                    else:
+                        unrefined = min(unrefined, sep[i, c])
+                current = min(current, sep[i, c])
+        # an unrefined pair at or below the minimum could still lower it: another round, if it matters
+        if not (unrefined <= current and current > 0.0 and current < horizon):
+            break
+        limit = min(horizon, current + STEP_BAND)
+    for i in range(count):
+        best, index = sep[i, 0], 0
         for c in range(1, caps):
-            if sep[r, c] < best:
-                best, index = sep[r, c], c
-        out[r], closest[r] = best, index
+            if sep[i, c] < best:
+                best, index = sep[i, c], c
+        out[near[i]], closest[near[i]] = best, index
+
+
+@_jit
+def _occupancy_s(start: float, end: float, timing: np.ndarray) -> tuple[float, float, bool]:
+    """`Timing.occupancy` of one plan-time slab [start, end]: wall interval [lo, hi] and whether it is live.
+
+    timing: `Timing.occupancy_terms` (m, lead, tolerance, w0, progress_lo, progress_hi, speed, floor)."""
+    m, lead, tol, w0 = timing[0], timing[1], timing[2], timing[3]
+    progress_lo, progress_hi, speed, floor = timing[4], timing[5], timing[6], timing[7]
+    cap = start - lead - tol
+    lo = max(m, m + start - tol - progress_hi)
+    if cap > w0:
+        lo = max(lo, cap)
+    hi = max(m, w0) + (end - progress_lo + tol) / speed
+    lo = max(lo, floor)
+    return lo, max(hi, lo), (end >= progress_lo - tol) and (lo <= hi)
+
+
+@_jit
+def _upper_index(times: np.ndarray, first: int, count: int, t: float, left: bool) -> int:
+    """np.searchsorted(times[first:first+count], t, side="left" if left else "right")."""
+    lo, hi = 0, count
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if times[first + mid] < t or (not left and times[first + mid] == t):
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@_jit
+def _sample_at(times: np.ndarray, table: np.ndarray, first: int, count: int, t: float, k: int) -> float:
+    """`ObstaclePrediction.centre_and_extents` column k (0-2 centre, 3-5 extents) at time t."""
+    if count == 1:
+        return table[first, k]
+    tc = min(max(t, times[first]), times[first + count - 1])
+    i = min(max(_upper_index(times, first, count, tc, False) - 1, 0), count - 2) + first
+    alpha = (tc - times[i]) / (times[i + 1] - times[i])
+    return table[i, k] + alpha * (table[i + 1, k] - table[i, k])
+
+
+@_jit
+def _interval_bounds(times: np.ndarray, table: np.ndarray, first: int, count: int, rate: float, t0: float,
+                     t1: float, geometry: np.ndarray) -> float:
+    """`conservative._obstacle_bounds` over [t0, t1] (one obstacle interval): centre (3), semi-axes (3) and
+    added distance into geometry (7,); returns the radius of the ball about the centre it contains."""
+    tm = 0.5 * (t0 + t1)
+    start = times[first]
+    grown = rate * max(tm - start, 0.0)
+    motion2, smallest = 0.0, np.inf
+    for k in range(3):
+        c0, c1 = _sample_at(times, table, first, count, t0, k), _sample_at(times, table, first, count, t1, k)
+        e0, e1 = _sample_at(times, table, first, count, t0, k + 3), _sample_at(times, table, first, count, t1, k + 3)
+        geometry[k] = 0.5 * (c0 + c1)
+        geometry[k + 3] = 0.5 * max(e0, e1) + grown
+        motion2 += (c1 - c0) * (c1 - c0)
+        smallest = min(smallest, min(e0, e1))
+    motion = 0.5 * np.sqrt(motion2)
+    geometry[6] = motion + rate * (t1 - tm)
+    return (0.5 * smallest + rate * max(t0 - start, 0.0)) - motion
+
+
+@_jit
+def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.ndarray, robot_centre: np.ndarray,
+                  robot_radius: np.ndarray, block_first: np.ndarray, block_count: np.ndarray,
+                  block_centre: np.ndarray, block_radius: np.ndarray, block_start: np.ndarray, block_end: np.ndarray,
+                  a: np.ndarray, b: np.ndarray, radius: np.ndarray, sphere_centre: np.ndarray,
+                  sphere_radius: np.ndarray, half_axis: np.ndarray, timing: np.ndarray, sample_first: np.ndarray,
+                  times: np.ndarray, table: np.ndarray, frame_first: np.ndarray, frames: np.ndarray,
+                  growth_rate: np.ndarray, horizon: float, iterations: int, band: float, max_rows: int,
+                  segment_offset: int, rows: np.ndarray, row_slab: np.ndarray, row_capsule: np.ndarray,
+                  geometry: np.ndarray, frame_of: np.ndarray, near: np.ndarray, sep: np.ndarray,
+                  refined: np.ndarray, box: np.ndarray, far: np.ndarray, inside: np.ndarray, hits: np.ndarray, flags: np.ndarray,
+                  ends: np.ndarray, summary: np.ndarray, needed: np.ndarray) -> int:
+    """The whole conservative check of every obstacle in one compiled pass (`conservative.check_obstacles_numpy`
+    step by step, in the same order, so the same rows and the same bounds come out).
+
+    Per obstacle o (samples sample_first[o]:sample_first[o+1] of times/table, frames from frame_first[o]):
+    (slab block, obstacle interval) pairs under the timing model, settled at block level when far (-> far)
+    or inside the obstacle throughout (-> inside), else expanded to (slab, interval) rows (-> rows: start,
+    end, separation; row_slab, row_capsule); then the robot's sphere per row, the narrow phase of the near
+    rows, the contacts (-> hits: start, end, capsule, slab), the segments at risk (-> flags[o]), and
+    summary[o] = (smallest separation, first contact time). ends[o] = end offsets in rows, far, inside, hits.
+
+    Returns 0, or 1 when a buffer is too small (needed = the sizes of rows, far, inside; nothing judged),
+    2 when obstacle needed[0] alone needs needed[1] > max_rows close pairs, 3 when all obstacles together
+    need needed[0] > max_rows rows. Scratch: geometry, frame_of, near, sep, refined, box.
+    """
+    obstacles = growth_rate.shape[0]
+    blocks = block_first.shape[0]
+    n_rows, n_far, n_inside = 0, 0, 0
+    # phase A: rows, far and inside pairs of every obstacle
+    for o in range(obstacles):
+        first, count = sample_first[o], sample_first[o + 1] - sample_first[o]
+        frame0, frame_count = frame_first[o], frame_first[o + 1] - frame_first[o]
+        rate = growth_rate[o]
+        for sweep_pass in range(2):  # first count the close pairs (refuse before expanding), then write
+            close = 0
+            for blk in range(blocks):
+                block_lo, block_hi, live = _occupancy_s(block_start[blk], block_end[blk], timing)
+                if not live:
+                    continue
+                j_first = _upper_index(times, first, count, block_lo, False)
+                j_last = max(_upper_index(times, first, count, block_hi, True), j_first)
+                for j in range(j_first, j_last + 1):
+                    edge_lo = -np.inf if j == 0 else times[first + j - 1]
+                    edge_hi = np.inf if j == count else times[first + j]
+                    t0, t1 = max(block_lo, edge_lo), min(block_hi, edge_hi)
+                    inner = _interval_bounds(times, table, first, count, rate, t0, t1, box)
+                    gx, gy = block_centre[blk, 0] - box[0], block_centre[blk, 1] - box[1]
+                    gz = block_centre[blk, 2] - box[2]
+                    gap = np.sqrt(gx * gx + gy * gy + gz * gz)
+                    coarse = gap - block_radius[blk] - max(box[3], max(box[4], box[5])) - box[6]
+                    is_far = not coarse <= horizon
+                    is_inside = not is_far and gap + block_radius[blk] <= inner
+                    if sweep_pass == 0:
+                        if not is_far and not is_inside:
+                            close += block_count[blk]
+                        continue
+                    if is_far:
+                        if n_far < far.shape[0]:
+                            far[n_far, 0], far[n_far, 1], far[n_far, 2] = t0, t1, coarse
+                        n_far += 1
+                        continue
+                    if is_inside:
+                        if n_inside < inside.shape[0]:
+                            inside[n_inside, 0], inside[n_inside, 1] = t0, t1
+                            inside[n_inside, 2], inside[n_inside, 3] = blk, coarse
+                        n_inside += 1
+                        continue
+                    for kk in range(block_first[blk], block_first[blk] + block_count[blk]):
+                        slab_lo, slab_hi, slab_live = _occupancy_s(slab_start[kk], slab_end[kk], timing)
+                        r0, r1 = max(slab_lo, edge_lo), min(slab_hi, edge_hi)
+                        if not (slab_live and r0 <= r1):
+                            continue
+                        if n_rows < rows.shape[0]:
+                            rows[n_rows, 0], rows[n_rows, 1] = r0, r1
+                            row_slab[n_rows] = kk
+                            frame_of[n_rows] = frame0 + min(max(j - 1, 0), frame_count - 1)
+                            _interval_bounds(times, table, first, count, rate, r0, r1, geometry[n_rows])
+                        n_rows += 1
+            if sweep_pass == 0 and close > max_rows:
+                needed[0], needed[1] = o, close
+                return 2
+        ends[o, 0], ends[o, 1], ends[o, 2] = n_rows, n_far, n_inside
+    if n_rows > max_rows:
+        needed[0] = n_rows
+        return 3
+    if n_rows > rows.shape[0] or n_far > far.shape[0] or n_inside > inside.shape[0]:
+        needed[0], needed[1], needed[2] = n_rows, n_far, n_inside
+        return 1
+    # phase B: per obstacle, the robot's sphere per row, the narrow phase where it can matter, the verdict
+    n_hits = 0
+    for o in range(obstacles):
+        row_lo = 0 if o == 0 else ends[o - 1, 0]
+        far_lo = 0 if o == 0 else ends[o - 1, 1]
+        inside_lo = 0 if o == 0 else ends[o - 1, 2]
+        count = 0
+        for r in range(row_lo, ends[o, 0]):
+            kk = row_slab[r]
+            dx, dy = robot_centre[kk, 0] - geometry[r, 0], robot_centre[kk, 1] - geometry[r, 1]
+            dz = robot_centre[kk, 2] - geometry[r, 2]
+            cut = (np.sqrt(dx * dx + dy * dy + dz * dz) - robot_radius[kk]
+                   - max(geometry[r, 3], max(geometry[r, 4], geometry[r, 5])) - geometry[r, 6])
+            rows[r, 2], row_capsule[r] = cut, 0
+            if cut <= horizon:
+                near[count] = r
+                count += 1
+        if count:
+            _narrow_group(near, count, row_slab, geometry, frame_of, frames, a, b, radius, sphere_centre,
+                          sphere_radius, half_axis, horizon, iterations, band, sep, refined, rows[:, 2], row_capsule)
+        smallest, first_hit = np.inf, np.inf
+        for r in range(row_lo, ends[o, 0]):
+            smallest = min(smallest, rows[r, 2])
+            if rows[r, 2] <= 0.0:
+                hits[n_hits, 0], hits[n_hits, 1], hits[n_hits, 2], hits[n_hits, 3] = (
+                    rows[r, 0], rows[r, 1], row_capsule[r], row_slab[r])
+                n_hits += 1
+                first_hit = min(first_hit, rows[r, 0])
+                flags[o, slab_segment[row_slab[r]] + segment_offset] = 1
+        for g in range(far_lo, ends[o, 1]):
+            smallest = min(smallest, far[g, 2])
+        for g in range(inside_lo, ends[o, 2]):
+            smallest = min(smallest, inside[g, 3])
+            blk = int(inside[g, 2])
+            slab0 = block_first[blk]
+            hits[n_hits, 0], hits[n_hits, 1], hits[n_hits, 2], hits[n_hits, 3] = inside[g, 0], inside[g, 1], 0, slab0
+            n_hits += 1
+            first_hit = min(first_hit, inside[g, 0])
+            # a contained block flags every segment of its (consecutive) slabs
+            for s in range(slab_segment[slab0], slab_segment[slab0 + block_count[blk] - 1] + 1):
+                flags[o, s + segment_offset] = 1
+        summary[o, 0], summary[o, 1] = smallest, first_hit
+        ends[o, 3] = n_hits
+    return 0
 
 
 # --------------------------------------------------------------------------------------------------
@@ -251,7 +440,7 @@ def _narrow_rows_kernel(k: np.ndarray, frames: np.ndarray, centre: np.ndarray, e
 
 
 
-def _narrow_signature(numba):
+def _check_signature(numba):
     """The one signature compiled: inputs of any layout ("A": the sweep's arrays are often strided views,
     and copying them would cost more than the work) and read-only (a writable array converts to
     read-only, not the other way round); scratch and outputs writable."""
@@ -261,10 +450,19 @@ def _narrow_signature(numba):
         return t.Array(dtype, ndim, "A", readonly=readonly)
 
     f8, i8 = t.float64, t.int64
-    inputs = (array(i8, 1), array(f8, 3), array(f8, 2), array(f8, 1), array(f8, 2), array(i8, 1), array(f8, 3),
-              array(f8, 3), array(f8, 2), array(f8, 3), array(f8, 2), array(f8, 3), f8, i8, f8)
-    scratch = (array(f8, 2, False), array(t.boolean, 2, False), array(f8, 1, False), array(i8, 1, False))
-    return t.void(*inputs, *scratch)
+    sweep = (array(f8, 1), array(f8, 1), array(i8, 1), array(f8, 2), array(f8, 1), array(i8, 1), array(i8, 1),
+             array(f8, 2), array(f8, 1), array(f8, 1), array(f8, 1), array(f8, 3), array(f8, 3), array(f8, 2),
+             array(f8, 3), array(f8, 2), array(f8, 3))
+    obstacles = (array(f8, 1), array(i8, 1), array(f8, 1), array(f8, 2), array(i8, 1), array(f8, 3), array(f8, 1))
+    scalars = (f8, i8, f8, i8, i8)
+
+    def out(dtype, ndim: int):
+        return array(dtype, ndim, False)
+
+    buffers = (out(f8, 2), out(i8, 1), out(i8, 1), out(f8, 2), out(i8, 1), out(i8, 1), out(f8, 2),
+               out(t.boolean, 2), out(f8, 1), out(f8, 2), out(f8, 2), out(f8, 2), out(t.uint8, 2), out(i8, 2),
+               out(f8, 2), out(i8, 1))
+    return i8(*sweep, *obstacles, *scalars, *buffers)
 
 
 _SEGMENT_SIGNATURE = "void(float64[:, :], float64[:, :], float64[:, :], int64, float64[:], float64[:])"
@@ -293,10 +491,10 @@ def _compile() -> None:
             module = globals()
             for name in _JITTED:  # callees first: a caller finds their dispatchers when it compiles
                 module[name] = _njit(numba, module[name])
-            cast(Any, _narrow_rows_kernel).compile(_narrow_signature(numba))
+            cast(Any, _check_kernel).compile(_check_signature(numba))
             # only this signature from now on: a call that needs another one fails loudly instead of
             # silently compiling for seconds mid-run (the wrapper always passes these types)
-            cast(Any, _narrow_rows_kernel).disable_compile()
+            cast(Any, _check_kernel).disable_compile()
         except Exception as exc:
             compile_error = repr(exc)
             return
@@ -333,29 +531,104 @@ def ready(wait: bool = True) -> bool:
     return _ready.is_set()
 
 
-def narrow_rows(sweep: ConservativeSweep, k: np.ndarray, frames: np.ndarray, centre: np.ndarray,
-                extra: np.ndarray, semi: np.ndarray, owner_row: np.ndarray,
-                band: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per row (obstacle, sub-slab): separation lower bound (R,) and the closest capsule (R,)."""
-    if not ready():
-        return narrow_rows_numpy(sweep, k, frames, centre, extra, semi, owner_row, band)
-    f8, i8 = np.float64, np.int64
-    rows, caps = len(k), sweep.a.shape[1]
-    out, closest = np.empty(rows), np.empty(rows, dtype=i8)
-    try:
-        _narrow_rows_kernel(
-            np.asarray(k, dtype=i8), np.asarray(frames, dtype=f8), np.asarray(centre, dtype=f8),
-            np.asarray(extra, dtype=f8), np.asarray(semi, dtype=f8), np.asarray(owner_row, dtype=i8),
-            np.asarray(sweep.a, dtype=f8), np.asarray(sweep.b, dtype=f8), np.asarray(sweep.radius, dtype=f8),
-            np.asarray(sweep.sphere_centre, dtype=f8), np.asarray(sweep.sphere_radius, dtype=f8),
-            np.asarray(sweep.half_axis, dtype=f8), float(sweep.settings.distance_horizon),
-            int(sweep.settings.refine_iterations), float(band), np.empty((rows, caps)),
-            np.zeros((rows, caps), dtype=np.bool_), out, closest)
-    except TypeError as exc:  # types the one compiled signature does not take: numpy answers, never a failure
-        global dispatch_error
-        dispatch_error = repr(exc)
-        return narrow_rows_numpy(sweep, k, frames, centre, extra, semi, owner_row, band)
-    return out, closest
+@dataclass
+class Checked:
+    """What one compiled check returns (`_check_kernel`), every obstacle's results in shared buffers:
+    obstacle o owns rows[ends[o-1, 0]:ends[o, 0]] (and likewise far: column 1, inside: 2, hits: 3)."""
+
+    status: int  # 0 judged; 2 one obstacle needs too many pairs; 3 all of them together do
+    needed: np.ndarray  # status 2: (obstacle, pairs); status 3: (rows,)
+    rows: np.ndarray  # (R, 3) start, end, separation lower bound of each (slab, obstacle interval) row
+    row_slab: np.ndarray  # (R,)
+    row_capsule: np.ndarray  # (R,) the closest capsule
+    far: np.ndarray  # (F, 3) start, end, separation bound of the block pairs settled as far
+    inside: np.ndarray  # (G, 4) start, end, block, separation bound of the blocks inside an obstacle
+    hits: np.ndarray  # (H, 4) start, end, capsule, slab of every possible contact
+    flags: np.ndarray  # (O, segments) 1 where a segment is at risk (column = segment + segment_offset)
+    segment_offset: int
+    ends: np.ndarray  # (O, 4)
+    summary: np.ndarray  # (O, 2) smallest separation bound, first contact time (inf: none)
+
+
+class _Workspace(threading.local):
+    """Scratch buffers kept between checks (per thread) and the output sizes to allocate next time."""
+
+    def __init__(self) -> None:
+        self.capacity = (4096, 1024, 256)  # rows, far, inside: grown to what a check needed
+        self.scratch: tuple[np.ndarray, ...] = ()
+
+    def buffers(self, rows: int, capsules: int) -> tuple[np.ndarray, ...]:
+        if not self.scratch or self.scratch[0].shape[0] < rows or self.scratch[3].shape[1] != capsules:
+            self.scratch = (np.empty((rows, 7)), np.empty(rows, dtype=np.int64), np.empty(rows, dtype=np.int64),
+                            np.empty((rows, capsules)), np.empty((rows, capsules), dtype=np.bool_), np.empty(7))
+        return self.scratch
+
+
+_workspace = _Workspace()
+
+
+def _sweep_inputs(sweep: ConservativeSweep) -> tuple:
+    """The sweep's arrays in the kernel's argument order and types, and its segment numbering (cached)."""
+    cached = sweep.kernel_inputs
+    if cached is None:
+        i8 = np.int64
+        segment = np.asarray(sweep.slab_segment, dtype=i8)
+        offset = -int(segment.min()) if len(segment) else 0
+        arrays = (sweep.slab_start, sweep.slab_end, segment, sweep.robot_centre, sweep.robot_radius,
+                  np.asarray(sweep.block_first, dtype=i8), np.asarray(sweep.block_count, dtype=i8),
+                  sweep.block_centre, sweep.block_radius, sweep.block_start, sweep.block_end, sweep.a, sweep.b,
+                  sweep.radius, sweep.sphere_centre, sweep.sphere_radius, sweep.half_axis)
+        cached = (arrays, offset, (int(segment.max()) if len(segment) else 0) + offset + 1)
+        sweep.kernel_inputs = cached
+    return cached
+
+
+def _packed(obstacles: Sequence[ObstaclePrediction]) -> tuple[np.ndarray, ...]:
+    """Every obstacle's samples, sample table and frames end to end, with where each starts."""
+    i8 = np.int64
+    if len(obstacles) == 1:
+        o = obstacles[0]
+        return (np.array([0, len(o.times)], dtype=i8), o.times, o.sample_table,
+                np.array([0, len(o.frames)], dtype=i8), o.frames, np.array([o.growth_rate]))
+    sample_first = np.zeros(len(obstacles) + 1, dtype=i8)
+    sample_first[1:] = np.cumsum([len(o.times) for o in obstacles])
+    frame_first = np.zeros(len(obstacles) + 1, dtype=i8)
+    frame_first[1:] = np.cumsum([len(o.frames) for o in obstacles])
+    return (sample_first, np.concatenate([o.times for o in obstacles]),
+            np.concatenate([o.sample_table for o in obstacles]), frame_first,
+            np.concatenate([o.frames for o in obstacles]), np.array([o.growth_rate for o in obstacles]))
+
+
+def check(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], timing_terms: np.ndarray,
+          band: float, max_rows: int) -> Checked | None:
+    """The whole conservative check in one compiled call; None while the kernel is not ready (use numpy)."""
+    if not ready() or not obstacles:
+        return None
+    arrays, offset, segments = _sweep_inputs(sweep)
+    packed = _packed(obstacles)
+    settings = sweep.settings
+    count, capsules = len(obstacles), sweep.a.shape[1]
+    while True:
+        rows_cap, far_cap, inside_cap = _workspace.capacity
+        scratch = _workspace.buffers(rows_cap, capsules)
+        rows, row_slab, row_capsule = np.empty((rows_cap, 3)), np.empty(rows_cap, np.int64), np.empty(rows_cap, np.int64)
+        far, inside, hits = np.empty((far_cap, 3)), np.empty((inside_cap, 4)), np.empty((rows_cap + inside_cap, 4))
+        flags, ends = np.zeros((count, segments), dtype=np.uint8), np.zeros((count, 4), dtype=np.int64)
+        summary, needed = np.empty((count, 2)), np.zeros(3, dtype=np.int64)
+        try:
+            status = _check_kernel(*arrays, timing_terms, *packed, float(settings.distance_horizon),
+                                   int(settings.refine_iterations), float(band), int(max_rows), offset, rows,
+                                   row_slab, row_capsule, *scratch, far, inside, hits, flags, ends, summary, needed)
+        except TypeError as exc:  # types the one compiled signature does not take: numpy answers, never a failure
+            global dispatch_error
+            dispatch_error = repr(exc)
+            return None
+        if status != 1:
+            break
+        # a buffer was too small: grow to what was needed (and some), judge again
+        _workspace.capacity = tuple(max(have, int(need * 1.25) + 16)
+                                    for have, need in zip(_workspace.capacity, needed, strict=True))
+    return Checked(int(status), needed, rows, row_slab, row_capsule, far, inside, hits, flags, offset, ends, summary)
 
 
 def segment_ellipsoid_lower_bound(p0: np.ndarray, p1: np.ndarray, semi: np.ndarray, iterations: int,

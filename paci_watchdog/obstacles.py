@@ -59,14 +59,14 @@ class ObstaclePrediction:
         return segment_frames(self.positions, self.roll)
 
     @cached_property
-    def _table(self) -> np.ndarray:
-        """(S, 6) centre and extents per sample, interpolated together (one search for both)."""
+    def sample_table(self) -> np.ndarray:
+        """(S, 6) centre and extents per sample, interpolated together (one search for both; the compiled check reads it)."""
         return np.hstack([self.positions, self.extents])
 
     def centre_and_extents(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """centre(t) and extents_at(t) (each (len(t), 3)) in one pass: the checker's hot path."""
         t = np.asarray(t, dtype=float)
-        table = self._table
+        table = self.sample_table
         if len(self.times) == 1:
             row = np.broadcast_to(table[0], (len(t), 6))
             return row[:, :3], row[:, 3:]
