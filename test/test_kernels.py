@@ -26,6 +26,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from paci_watchdog import conservative, kernels
+from paci_watchdog.errors import InputError
 from paci_watchdog.obstacles import make_obstacle
 from paci_watchdog.plan import make_plan
 from paci_watchdog.scenario import load_scenario
@@ -165,9 +166,13 @@ def test_contact_is_nonpositive_and_a_point_inside_is_found():
 
 # ------------------------------------------------------------------------------------------- (c)
 
-def _verdicts(sweep, plan, obstacles, narrow, monkeypatch):
-    monkeypatch.setattr(kernels, "narrow_rows", narrow)
-    return conservative.check_obstacles(sweep, obstacles, Timing.whole_window(plan.window))
+def _verdicts(sweep, obstacles, timing, compiled: bool):
+    """The conservative check through the compiled kernel (asserting it was used) or the numpy original."""
+    if not compiled:
+        return conservative.check_obstacles_numpy(sweep, obstacles, timing)
+    assert kernels.check(sweep, obstacles, timing.occupancy_terms(sweep.window_start), conservative.REFINE_BAND,
+                         conservative.MAX_ROWS) is not None, kernels.dispatch_error
+    return conservative.check_obstacles(sweep, obstacles, timing)
 
 
 def _assert_same_decisions(compiled, numpy_verdicts, where):
@@ -176,18 +181,20 @@ def _assert_same_decisions(compiled, numpy_verdicts, where):
         assert got.first_collision_time == ref.first_collision_time, where
         assert got.at_risk_segments == ref.at_risk_segments, where
         assert np.array_equal(got.colliding_slabs, ref.colliding_slabs), where
+        assert np.array_equal(got.colliding_slab_index, ref.colliding_slab_index), where
         assert got.min_separation >= ref.min_separation - NOT_LOOSER, where  # never looser (up to rounding)
+        assert got.timeline.shape == ref.timeline.shape, where
         np.testing.assert_allclose(got.timeline, ref.timeline, atol=NOT_LOOSER, rtol=0, err_msg=str(where))
 
 
-def test_corpus_decisions_are_those_of_the_numpy_path(corpus_files, labels, monkeypatch):
-    compiled_narrow = kernels.narrow_rows
+def test_corpus_decisions_are_those_of_the_numpy_path(corpus_files, labels):
     missed = {"numpy": set(), "kernel": set()}
     for path in corpus_files:
         scenario = load_scenario(str(path))
         sweep = conservative.build_sweep(scenario.robot, scenario.plan, WatchdogSettings())
-        ref = _verdicts(sweep, scenario.plan, scenario.obstacles, kernels.narrow_rows_numpy, monkeypatch)
-        got = _verdicts(sweep, scenario.plan, scenario.obstacles, compiled_narrow, monkeypatch)
+        timing = Timing.whole_window(scenario.plan.window)
+        ref = _verdicts(sweep, scenario.obstacles, timing, compiled=False)
+        got = _verdicts(sweep, scenario.obstacles, timing, compiled=True)
         _assert_same_decisions(got, ref, scenario.name)
         for label in labels[scenario.name]:
             index = [o.id for o in scenario.obstacles].index(label["id"])
@@ -200,53 +207,109 @@ def test_corpus_decisions_are_those_of_the_numpy_path(corpus_files, labels, monk
     assert not [m for m in missed["kernel"] if m[0].endswith(version_1)]
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+def _random_timing(rng, window) -> Timing:
+    """Nominal or measured timing at a random instant: late, early, slow, with tolerance."""
+    w0, w1 = window
+    now = float(rng.uniform(w0 - 0.5, w1 + 0.2))
+    if rng.random() < 0.3:
+        return Timing.nominal(now, window)
+    progress = float(np.clip(now - rng.uniform(-0.2, 0.8), w0, w1))
+    spread = float(rng.choice([0.0, 0.05, 0.3]))
+    return Timing(now, progress - spread, progress, float(rng.choice([0.5, 0.8, 1.0])),
+                  float(rng.choice([0.0, 0.1])), now - float(rng.choice([0.0, 0.02])))
+
+
+def _random_obstacle(rng, name: str, duration: float):
+    """A person, a pole, a near-point or a pancake; standing (one sample), still, or walking, resized per step."""
+    shape = rng.integers(4)
+    samples = 1 if shape == 0 else int(rng.integers(2, 30))
+    times = np.sort(rng.uniform(-0.5, duration + 0.5, samples)) if samples > 1 else np.array([rng.uniform(0, duration)])
+    times = np.unique(times)
+    start, velocity = rng.uniform(-1.2, 1.2, 3), rng.uniform(-1.0, 1.0, 3) * (shape != 1)
+    positions = start + velocity * (times - times[0])[:, None]
+    sizes = rng.choice([0.3, 0.02, 1e-4, 1.5], 3)
+    extents = sizes * rng.uniform(0.5, 1.5, (len(times), 3)) if rng.random() < 0.5 else None
+    return make_obstacle(name, *sizes, times, positions, growth_rate=float(rng.choice([0.0, 0.05, 0.5])),
+                         roll=float(rng.uniform(-1, 1)), extents=extents)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow,
                                                                  HealthCheck.function_scoped_fixture])
 @given(st.integers(0, 2**31 - 1))
-def test_random_plans_and_people_give_the_numpy_decisions(ur5, monkeypatch, seed):
+def test_random_plans_people_and_timing_give_the_numpy_decisions(ur5, seed):
+    """Random plans (spline pieces, approach), random obstacles (degenerate ones included) and random
+    timing models: the compiled check gives the numpy original's rows, bounds and decisions."""
     rng = np.random.default_rng(seed)
-    t = np.linspace(0.0, 3.0, 40)
+    points = int(rng.integers(2, 40))
+    t = np.linspace(0.0, 3.0, points)
     q = np.array([0.0, -1.2, 1.4, -1.0, -1.57, 0.0]) + rng.uniform(0.2, 1.2, 6) * np.sin(
         2 * np.pi * t[:, None] / 3.0 + rng.uniform(0, np.pi, 6))
-    plan = make_plan(ur5, ur5.joint_names, t, q)
-    people = []
-    for i in range(int(rng.integers(1, 6))):
-        times = np.arange(0.0, 3.0 + 1e-9, 0.1)
-        start, velocity = rng.uniform(-1.5, 1.5, 3), rng.uniform(-1.0, 1.0, 3)
-        sizes = rng.choice([0.3, 0.02, 1e-4], 3)  # a person, a thin pole, a near-point
-        people.append(make_obstacle(f"p{i}", *sizes, times, start + velocity * times[:, None],
-                                    growth_rate=float(rng.choice([0.0, 0.05])), roll=float(rng.uniform(-1, 1))))
+    velocities = rng.uniform(-0.5, 0.5, q.shape) if rng.random() < 0.5 else None
+    initial = q[0] + rng.uniform(-0.3, 0.3, 6) if rng.random() < 0.5 else None
+    plan = make_plan(ur5, ur5.joint_names, t + float(rng.choice([0.0, 0.4])), q, velocities=velocities,
+                     initial_positions=initial)
+    people = [_random_obstacle(rng, f"p{i}", 3.0) for i in range(int(rng.integers(1, 6)))]
     settings_ = WatchdogSettings(safety_margin=float(rng.choice([0.0, 0.05])))
     sweep = conservative.build_sweep(ur5, plan, settings_)
-    compiled_narrow = kernels.narrow_rows
-    ref = _verdicts(sweep, plan, people, kernels.narrow_rows_numpy, monkeypatch)
-    got = _verdicts(sweep, plan, people, compiled_narrow, monkeypatch)
+    timing = _random_timing(rng, plan.window)
+    ref = _verdicts(sweep, people, timing, compiled=False)
+    got = _verdicts(sweep, people, timing, compiled=True)
     _assert_same_decisions(got, ref, seed)
 
 
-def test_narrow_rows_keeps_its_signature_and_return_values(ur5):
+def test_buffers_grow_to_what_a_check_needs(ur5, monkeypatch):
+    """A check needing more rows than the kernel's buffers hold is judged again with larger ones, and
+    gives the numpy result, not a truncated one."""
+    t = np.linspace(0.0, 3.0, 30)
+    plan = make_plan(ur5, ur5.joint_names, t, np.zeros((30, 6)) + np.linspace(0, 1.5, 30)[:, None])
+    sweep = conservative.build_sweep(ur5, plan, WatchdogSettings())
+    people = [make_obstacle(f"p{i}", 0.5, 1.7, 0.4, [0.0, 1.5, 3.0], [[0.4 * i - 0.8, 0.3, 0.8]] * 3)
+              for i in range(4)]
+    monkeypatch.setattr(kernels._workspace, "capacity", (3, 1, 1))
+    timing = Timing.whole_window(plan.window)
+    got = _verdicts(sweep, people, timing, compiled=True)
+    assert min(kernels._workspace.capacity) > 1 and kernels._workspace.capacity[0] > 3  # it had to grow
+    _assert_same_decisions(got, _verdicts(sweep, people, timing, compiled=False), "grown")
+    assert any(v.collision for v in got) and sum(len(v.rows) for v in got) > 3
+
+
+@pytest.mark.parametrize("limit, message", [(100, "pairs checked"), (300, "looked at closely"), (10**7, None)])
+def test_both_paths_refuse_the_same_oversized_checks(ur5, monkeypatch, limit, message):
+    """Past MAX_ROWS the check is refused (fail safe), by the kernel as by the numpy original: one obstacle
+    needing too many pairs, or all together too many rows (here 3 x 203 slabs, every slab near each)."""
+    t = np.linspace(0.0, 3.0, 30)
+    plan = make_plan(ur5, ur5.joint_names, t, np.zeros((30, 6)) + np.linspace(0, 1.5, 30)[:, None])
+    sweep = conservative.build_sweep(ur5, plan, WatchdogSettings())
+    assert len(sweep.slab_start) == 203
+    people = [make_obstacle(f"p{i}", 0.5, 1.7, 0.4, [0.0, 3.0], [[0.4 * i - 0.8, 0.5, 0.8]] * 2) for i in range(3)]
+    monkeypatch.setattr(conservative, "MAX_ROWS", limit)
+    timing = Timing.whole_window(plan.window)
+    errors = []
+    for compiled in (False, True):
+        try:
+            _verdicts(sweep, people, timing, compiled)
+            errors.append(None)
+        except InputError as exc:
+            errors.append(str(exc))
+    assert errors[0] == errors[1]
+    assert (errors[0] is None) == (message is None) and (message is None or message in errors[0]), errors[0]
+
+
+def test_read_only_and_strided_inputs_take_the_compiled_path(ur5):
     t = np.linspace(0.0, 2.0, 20)
     plan = make_plan(ur5, ur5.joint_names, t, np.zeros((20, 6)) + np.linspace(0, 1, 20)[:, None])
     sweep = conservative.build_sweep(ur5, plan, WatchdogSettings())
-    rows = 7
-    k = np.arange(rows) * 3
-    frames = np.repeat(np.eye(3)[None], rows, axis=0)
-    centre = sweep.sphere_centre[k, 2] + 0.2
-    args = (sweep, k, frames, centre, np.full(rows, 0.01), np.full((rows, 3), 0.1), np.zeros(rows, dtype=int))
-    sep, capsule = conservative._narrow_rows(*args)
-    ref_sep, ref_capsule = kernels.narrow_rows_numpy(*args, conservative.REFINE_BAND)
-    assert sep.shape == (rows,) and capsule.shape == (rows,) and capsule.dtype.kind == "i"
-    np.testing.assert_allclose(sep, ref_sep, atol=1e-12, rtol=0)
-    assert np.array_equal(capsule, ref_capsule)
-    # read-only and strided inputs take the compiled path too (no silent numpy fallback)
-    for name in ("a", "b", "radius", "sphere_centre", "sphere_radius", "half_axis"):
+    person = make_obstacle("p", 0.4, 1.7, 0.3, np.arange(0.0, 2.01, 0.1),
+                           np.column_stack([np.linspace(-1, 1, 21), np.full(21, 0.3), np.full(21, 0.8)]))
+    timing = Timing.whole_window(plan.window)
+    before = _verdicts(sweep, [person], timing, compiled=True)
+    for name in ("a", "b", "radius", "sphere_centre", "sphere_radius", "half_axis", "slab_start", "robot_centre"):
         getattr(sweep, name).setflags(write=False)
-    frames = np.repeat(np.eye(3)[None], 2 * rows, axis=0)[::2]
-    frames.setflags(write=False)
-    again, again_capsule = conservative._narrow_rows(sweep, k, frames, *args[3:])
+    sweep.kernel_inputs = None
+    sweep.a = np.repeat(sweep.a, 2, axis=0)[::2]  # a strided view
+    again = _verdicts(sweep, [person], timing, compiled=True)
     assert kernels.dispatch_error is None, kernels.dispatch_error
-    np.testing.assert_allclose(again, sep, atol=1e-12, rtol=0)
-    assert np.array_equal(again_capsule, capsule)
+    _assert_same_decisions(again, before, "read-only")
 
 
 # ---------------------------------------------------------------------------------------- start-up
@@ -276,7 +339,7 @@ def test_read_only_package_still_caches_the_kernel(tmp_path, home_writable):
         import numba
         from paci_watchdog import kernels
         assert kernels.ready(), kernels.compile_error
-        stats = kernels._narrow_rows_kernel.stats
+        stats = kernels._check_kernel.stats
         print(stats.cache_path, sum(stats.cache_hits.values()))
     """)
     env = {"PATH": os.environ.get("PATH", ""), "HOME": str(home), "TMPDIR": str(temporary),
