@@ -97,18 +97,19 @@ def family_cell(scores: dict | None, template: str) -> str:
 
 
 @contextmanager
-def narrow_phase(mode: str):
-    """Run the conservative method with the compiled kernel ("kernel") or its numpy original ("numpy")."""
+def check_path(mode: str):
+    """Run the conservative method through the compiled kernel ("kernel") or its numpy original ("numpy")."""
     from paci_watchdog import kernels
 
-    compiled = kernels.narrow_rows
+    compiled = kernels.check
     if mode == "kernel" and not kernels.ready():
         raise RuntimeError(f"the compiled kernel is unavailable: {kernels.compile_error}")
-    kernels.narrow_rows = kernels.narrow_rows_numpy if mode == "numpy" else compiled
+    if mode == "numpy":
+        kernels.check = lambda *args, **kwargs: None  # type: ignore[assignment]  # None: the numpy path answers
     try:
         yield
     finally:
-        kernels.narrow_rows = compiled
+        kernels.check = compiled
 
 
 def write(name: str, payload: dict) -> Path:

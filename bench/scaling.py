@@ -79,7 +79,8 @@ def main() -> None:
     for count in (1, 2, 5, 10, 20, 50):
         obstacles = [walker(0.3 + 0.15 * i, 5.0, f"p{i}") for i in range(count)]
         both = compared(lambda o=obstacles: dog.check(o), 100)
-        rows["obstacles"].append({"obstacles": count, "check": both["kernel"]["check"], "by_narrow_phase": both})
+        rows["obstacles"].append({"obstacles": count, "check": both["kernel"]["check"],
+                                  "by_path": {m: both[m] for m in MODES}})
     for horizon in (1.0, 2.0, 5.0, 10.0):
         obstacles = [walker(0.4, horizon)]
         rows["horizon"].append({"horizon_s": horizon, "check": distribution(lambda o=obstacles: dog.check(o), 100)})
@@ -108,13 +109,11 @@ def main() -> None:
     for r in rows["plan_length"]:
         print(f"  {r['waypoints']:>9} {r['slabs']:>6} {r['build']['p50_ms']:>8.2f}/{r['build']['p99_ms']:<8.2f} "
               f"{r['check']['p50_ms']:>8.2f}/{r['check']['p99_ms']:<8.2f} {r['sweep_bytes'] / 1024:>9.0f}")
-    print("obstacles (100-waypoint plan), re-check p50/p99 ms, numpy narrow phase -> compiled kernel:")
+    print("obstacles (100-waypoint plan), re-check p50/p99 ms, numpy original -> compiled kernel:")
     for r in rows["obstacles"]:
-        b = r["by_narrow_phase"]
+        b = r["by_path"]
         print(f"  {r['obstacles']:>3}: " + " -> ".join(f"{b[m]['check']['p50_ms']:.2f}/{b[m]['check']['p99_ms']:.2f}"
-                                                   for m in MODES)
-              + "   (inside _narrow_rows: " + " -> ".join(
-                  f"{b[m]['narrow']['p50_ms']:.2f}/{b[m]['narrow']['p99_ms']:.2f}" for m in MODES) + ")")
+                                                   for m in MODES))
     print("prediction horizon:             " + "  ".join(
         f"{r['horizon_s']:.0f} s: {r['check']['p50_ms']:.2f}/{r['check']['p99_ms']:.2f} ms" for r in rows["horizon"]))
     print("against the alternatives (same plan and person):")

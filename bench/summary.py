@@ -71,19 +71,26 @@ def main() -> None:
             out.append(f"| {r['method']} | {r['resolution']} | {r['sweep_build']['p50_ms']:.2f} | "
                        + " | ".join(cell) + f" | {r['sweep_bytes'] / 1024:.0f} |")
         out.append("")
-        compared = [(label, r[label]["by_narrow_phase"]) for r in timing["rows"][:1] for label in
-                    ("near (collision)", "passing (clear)", "ten people") if "by_narrow_phase" in r[label]]
-        compared += [(f"corpus, {robot}, per obstacle", v)
-                     for robot, v in timing.get("corpus_per_obstacle", {}).items()]
+        previous = timing.get("previous", {})
+        compared = [(label, r[label]["by_path"], previous.get(label, "-")) for r in timing["rows"][:1]
+                    for label in ("near (collision)", "passing (clear)", "ten people") if "by_path" in r[label]]
+        for name, key in (("generated", "generated_per_obstacle"), ("labelled", "corpus_per_obstacle")):
+            compared += [(f"{name} corpus, {robot}, per obstacle", v, previous.get(f"corpus {robot}", "-"))
+                         for robot, v in timing.get(key, {}).items() if robot != "exact_reference"]
         if compared:
-            out += ["Conservative re-check, numpy narrow phase -> compiled kernel, same run (p50 / p99 ms):", "",
-                    "| case | whole check, numpy | whole check, kernel | inside `_narrow_rows`, numpy | "
-                    "inside `_narrow_rows`, kernel |", "|---|---|---|---|---|"]
-            for label, v in compared:
-                cells = [f"{v[m][part]['p50_ms']:.3f} / {v[m][part]['p99_ms']:.3f}" for part in ("check", "narrow")
-                         for m in ("numpy", "kernel")]
-                out.append(f"| {label} | " + " | ".join(cells) + " |")
+            out += ["Conservative re-check, same run (p50 / p99 ms), and the previous release:", "",
+                    "| case | compiled kernel | numpy original | previous release |", "|---|---|---|---|"]
+            for label, v, before in compared:
+                cells = [f"{v[m]['check']['p50_ms']:.3f} / {v[m]['check']['p99_ms']:.3f}" for m in ("kernel", "numpy")]
+                out.append(f"| {label} | " + " | ".join(cells) + f" | {before} |")
             out.append("")
+        exact = timing.get("generated_per_obstacle", {}).get("exact_reference")
+        if exact:
+            ratio = exact["speedup_per_scenario"]
+            out += [f"Exact reference on {exact['scenarios']} generated scenarios ({exact['obstacles']} obstacles), "
+                    f"same run: {exact['reference_ms_per_obstacle_p50']:.1f} ms per obstacle (p50) against "
+                    f"{exact['ours_ms_per_obstacle_p50']:.3f} ms: x{exact['speedup_of_totals']:.0f} in total, per "
+                    f"scenario x{ratio['p50']:.0f} p50 (x{ratio['min']:.0f} - x{ratio['max']:.0f}).", ""]
     scaling = _load("scaling")
     if scaling:
         out += ["## Scaling (`bench/scaling.py`)", "", "| waypoints | slabs | build p50/p99 ms | check p50/p99 ms | "
@@ -91,12 +98,10 @@ def main() -> None:
         for r in scaling["plan_length"]:
             out.append(f"| {r['waypoints']} | {r['slabs']} | {r['build']['p50_ms']:.2f} / {r['build']['p99_ms']:.2f} "
                        f"| {r['check']['p50_ms']:.2f} / {r['check']['p99_ms']:.2f} | {r['sweep_bytes'] / 1024:.0f} |")
-        out += ["", "| obstacles | check p50/p99 ms | numpy narrow phase: check | inside `_narrow_rows`, numpy -> "
-                "kernel |", "|---|---|---|---|"]
+        out += ["", "| obstacles | check p50/p99 ms, compiled kernel | numpy original |", "|---|---|---|"]
         for r in scaling["obstacles"]:
-            b = r.get("by_narrow_phase")
-            extra = (f"{b['numpy']['check']['p50_ms']:.2f} / {b['numpy']['check']['p99_ms']:.2f} | "
-                     f"{b['numpy']['narrow']['p50_ms']:.2f} -> {b['kernel']['narrow']['p50_ms']:.2f}") if b else "- | -"
+            b = r.get("by_path")
+            extra = f"{b['numpy']['check']['p50_ms']:.2f} / {b['numpy']['check']['p99_ms']:.2f}" if b else "-"
             out.append(f"| {r['obstacles']} | {r['check']['p50_ms']:.2f} / {r['check']['p99_ms']:.2f} | {extra} |")
         out += ["", "| prediction horizon s | check p50/p99 ms |", "|---|---|"]
         out += [f"| {r['horizon_s']:.0f} | {r['check']['p50_ms']:.2f} / {r['check']['p99_ms']:.2f} |"

@@ -1,28 +1,36 @@
-"""Speed of the cached re-check (issue targets): UR5, 100-waypoint plan over 5 s, 1 and 10 obstacles.
+"""Speed of the cached re-check (issue targets), with the previous release's figures beside.
 
-usage: .venv/bin/python bench/timing.py     (writes bench/results/timing.json)
-Distributions over many repetitions, conservative and paper methods side by side. The conservative
-method is timed twice in the same run, with the compiled narrow-phase kernel and with its numpy
-original (before/after), in alternating blocks so that machine load spreads over both; the time
-spent inside the narrow phase (`conservative._narrow_rows`) is reported on its own. The same
-comparison per obstacle over the labelled corpus (every scenario's obstacles one at a time), per robot.
+usage: .venv/bin/python bench/timing.py [--reference-scenarios N]     (writes bench/results/timing.json)
+- UR5, 100-waypoint plan over 5 s, one person near / passing, ten people: sweep build and re-check
+  distributions, the conservative method through the compiled kernel and through its numpy original
+  (alternating blocks in the same run, so machine load spreads over both), and the paper method;
+- per obstacle over the generated version-2 corpus (out/generated: every family, UR5 and Panda; made
+  by bench/generate.py if missing) and the labelled corpus, per robot, kernel and numpy, and the exact
+  reference (bench/reference.py: coal distances on 2 ms steps) on the same scenarios in the same run.
 """
 
 from __future__ import annotations
 
+import argparse
+import subprocess
+import sys
 import time
 from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
-from common import load_corpus, narrow_phase, write
+from common import CORPUS, GENERATED, REPO, check_path, load_corpus, write
 
-from paci_watchdog import conservative
+from paci_watchdog import kernels
 from paci_watchdog.obstacles import make_obstacle
 from paci_watchdog.plan import make_plan
 from paci_watchdog.scenario import cached_robot
 from paci_watchdog.watchdog import Watchdog, WatchdogSettings
 
 MODES = ("numpy", "kernel")
+# the previous release (README of issue 12's first round: version-2 semantics, compiled narrow phase only)
+PREVIOUS = {"near (collision)": "0.56 / 1.00", "passing (clear)": "0.41 / 0.82", "ten people": "2.9 / 4.2",
+            "corpus ur5": "0.48 / 0.95", "corpus panda": "0.59 / 1.18", "build 100": "3.3"}
 
 
 def smooth_plan(robot, waypoints: int = 100, duration: float = 5.0, seed: int = 0):
@@ -59,68 +67,97 @@ def distribution(fn, repeat: int) -> dict:
     return summary(samples)
 
 
-class NarrowTimer:
-    """Wraps conservative._narrow_rows to add up the time spent in it during one call of fn."""
-
-    def __init__(self) -> None:
-        self.spent = 0.0
-        self._inner = conservative._narrow_rows
-
-    def __enter__(self) -> NarrowTimer:
-        def timed(*args):
-            start = time.perf_counter()
-            try:
-                return self._inner(*args)
-            finally:
-                self.spent += time.perf_counter() - start
-
-        conservative._narrow_rows = timed
-        return self
-
-    def __exit__(self, *exc) -> None:
-        conservative._narrow_rows = self._inner
-
-
 def compared(fns, repeat: int, block: int = 25) -> dict:
-    """Each fn in fns with either narrow phase, in alternating blocks: {mode: {"check", "narrow"}}.
+    """Each fn in fns through either path, in alternating blocks: {mode: {"check": summary}}, plus the
+    per-fn p50 of the kernel path ("per_fn_p50_ms").
 
     fns: one callable, or several (each block then times every one of them once per repetition)."""
     fns = fns if isinstance(fns, (list, tuple)) else [fns]
     total: dict[str, list[float]] = {m: [] for m in MODES}
-    narrow: dict[str, list[float]] = {m: [] for m in MODES}
-    with NarrowTimer() as timer:
-        for done in range(0, repeat, block):
-            for mode in MODES:
-                with narrow_phase(mode):
-                    for fn in fns:
-                        fn()  # warm
-                    for _ in range(min(block, repeat - done)):
-                        for fn in fns:
-                            timer.spent = 0.0
-                            start = time.perf_counter()
-                            fn()
-                            total[mode].append((time.perf_counter() - start) * 1e3)
-                            narrow[mode].append(timer.spent * 1e3)
-    return {m: {"check": summary(total[m]), "narrow": summary(narrow[m])} for m in MODES}
+    per_fn: list[list[float]] = [[] for _ in fns]
+    for done in range(0, repeat, block):
+        for mode in MODES:
+            with check_path(mode):
+                for fn in fns:
+                    fn()  # warm
+                for _ in range(min(block, repeat - done)):
+                    for index, fn in enumerate(fns):
+                        start = time.perf_counter()
+                        fn()
+                        spent = (time.perf_counter() - start) * 1e3
+                        total[mode].append(spent)
+                        if mode == "kernel":
+                            per_fn[index].append(spent)
+    return {**{m: {"check": summary(total[m])} for m in MODES},
+            "per_fn_p50_ms": [float(np.median(s)) for s in per_fn]}
 
 
-def corpus_per_obstacle(repeat: int = 20) -> dict:
-    """Re-check of one obstacle at a time over the labelled corpus, per robot, numpy vs kernel."""
-    scenarios, _ = load_corpus()
-    by_robot = defaultdict(list)
+def ensure_generated(path: Path = GENERATED) -> Path:
+    if not (path / "labels.json").exists():
+        subprocess.run([sys.executable, str(REPO / "bench" / "generate.py"), str(path), "--count", "200", "--seed",
+                        "1"], check=True)
+    return path
+
+
+def reference_ms(paths: list[Path]) -> dict[str, float]:
+    """Wall time (ms) of the exact reference labelling each scenario (robots loaded beforehand)."""
+    import reference
+
+    spent = {}
+    for path in paths:
+        data = reference.read(path)
+        reference.robot_of(data, str(path.parent))  # load (and cache) the robot outside the timing
+        start = time.perf_counter()
+        reference.label_data(data, str(path.parent))
+        spent[path.stem] = (time.perf_counter() - start) * 1e3
+    return spent
+
+
+def corpus_per_obstacle(corpus: Path, repeat: int, reference_count: int) -> dict:
+    """Re-check of one obstacle at a time, per robot, kernel and numpy; and the exact reference on the
+    first reference_count scenarios: its time per obstacle over ours, scenario by scenario."""
+    scenarios, _ = load_corpus(corpus)
+    by_robot: dict[str, list] = defaultdict(list)
+    owners: dict[str, list[tuple[str, int]]] = defaultdict(list)
     for scenario in scenarios:
         dog = Watchdog(scenario.robot, WatchdogSettings())
         dog.set_plan(scenario.plan)
         for obstacle in scenario.obstacles:
             by_robot[scenario.robot.name].append(lambda d=dog, o=obstacle: d.check([o]))
-    return {robot: {"obstacles": len(fns), **compared(fns, repeat, block=5)} for robot, fns in by_robot.items()}
+            owners[scenario.robot.name].append((scenario.name, len(scenario.obstacles)))
+    result: dict = {}
+    ours: dict[str, list[float]] = defaultdict(list)  # scenario -> per-obstacle p50 (kernel)
+    for robot, fns in by_robot.items():
+        both = compared(fns, repeat, block=5)
+        result[robot] = {"obstacles": len(fns), "numpy": both["numpy"], "kernel": both["kernel"]}
+        for (name, _), p50 in zip(owners[robot], both["per_fn_p50_ms"], strict=True):
+            ours[name].append(p50)
+    if reference_count:
+        names = sorted(ours)[:reference_count]
+        exact = reference_ms([corpus / f"{name}.yaml" for name in names])
+        ratios = [exact[n] / len(ours[n]) / float(np.median(ours[n])) for n in names]
+        result["exact_reference"] = {
+            "scenarios": len(names), "obstacles": sum(len(ours[n]) for n in names),
+            "reference_ms_per_obstacle_p50": float(np.median([exact[n] / len(ours[n]) for n in names])),
+            "ours_ms_per_obstacle_p50": float(np.median([v for n in names for v in ours[n]])),
+            "speedup_of_totals": sum(exact[n] for n in names) / sum(sum(ours[n]) for n in names),
+            "speedup_per_scenario": {"p50": float(np.median(ratios)), "min": float(np.min(ratios)),
+                                     "max": float(np.max(ratios))}}
+    return result
 
 
 def _cell(r: dict) -> str:
-    return f"{r['p50_ms']:.3f}/{r['p99_ms']:.3f}"
+    return f"{r['p50_ms']:.3f} / {r['p99_ms']:.3f}"
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--reference-scenarios", type=int, default=200,
+                        help="scenarios of the generated corpus also timed through the exact reference (0: none)")
+    parser.add_argument("--repeat", type=int, default=400)
+    args = parser.parse_args()
+    if not kernels.ready():
+        raise SystemExit(f"the compiled kernel is unavailable: {kernels.compile_error}")
     robot = cached_robot("ur5", None, ())
     plan = smooth_plan(robot)
     cases = {"near (collision)": [person(0.3)], "passing (clear)": [person(1.2)],
@@ -140,32 +177,45 @@ def main() -> None:
         for label, obstacles in cases.items():
             verdict = dog.check(obstacles)
             if method == "conservative":
-                both = compared(lambda obs=obstacles, dog=dog: dog.check(obs), 400)
-                row[label] = {**both["kernel"]["check"], "collision": verdict.collision, "by_narrow_phase": both}
+                both = compared(lambda obs=obstacles, dog=dog: dog.check(obs), args.repeat)
+                row[label] = {**both["kernel"]["check"], "collision": verdict.collision,
+                              "by_path": {m: both[m] for m in MODES}}
             else:
                 row[label] = {**distribution(lambda obs=obstacles, dog=dog: dog.check(obs), 60),
                               "collision": verdict.collision}
         rows.append(row)
-    corpus = corpus_per_obstacle()
-    print("UR5, 100-waypoint plan over 5 s (issue targets for conservative: re-check per obstacle p50 <= 0.2 ms, "
-          "p99 <= 0.5 ms; ten people p50 <= 1 ms)")
+    generated = corpus_per_obstacle(ensure_generated(), 20, args.reference_scenarios)
+    labelled = corpus_per_obstacle(CORPUS, 20, 0)
+    print("UR5, 100-waypoint plan over 5 s (targets: re-check per obstacle p50 <= 0.2 ms, p99 <= 0.5 ms; "
+          "ten people p50 <= 1 ms; build of a 100-waypoint plan <= 2 ms)")
     print(f"{'method':<16} {'res':>5} {'build p50':>9} {'near p50/p99':>14} {'clear p50/p99':>14} "
           f"{'ten p50/p99':>14} {'sweep KiB':>9}")
     for r in rows:
         near, clear, ten = (f"{r[key]['p50_ms']:.2f}/{r[key]['p99_ms']:.2f}" for key in cases)
         print(f"{r['method']:<16} {r['resolution']:>5} {r['sweep_build']['p50_ms']:>9.2f} {near:>14} {clear:>14} "
               f"{ten:>14} {r['sweep_bytes'] / 1024:>9.0f}")
-    print("conservative re-check, numpy narrow phase vs compiled kernel (same run), p50/p99 ms: "
-          "whole check | inside _narrow_rows")
+    print(f"{'  previous':<16} {'':>5} {PREVIOUS['build 100']:>9} "
+          + " ".join(f"{PREVIOUS[key].replace(' ', ''):>14}" for key in cases))
+    print("conservative re-check p50 / p99 ms: compiled kernel | numpy original (same run) | previous release")
     for label in cases:
-        both = rows[0][label]["by_narrow_phase"]
-        print(f"  {label:<18} " + "   ".join(f"{m:>6}: {_cell(both[m]['check'])} | {_cell(both[m]['narrow'])}"
-                                           for m in MODES))
-    for robot_name, result in corpus.items():
-        print(f"  corpus {robot_name:<11} " + "   ".join(
-            f"{m:>6}: {_cell(result[m]['check'])} | {_cell(result[m]['narrow'])}" for m in MODES)
-            + f"   ({result['obstacles']} obstacles, one at a time)")
-    path = write("timing", {"plan": "UR5, 100 waypoints, 5 s", "rows": rows, "corpus_per_obstacle": corpus})
+        both = rows[0][label]["by_path"]
+        print(f"  {label:<26} {_cell(both['kernel']['check'])} | {_cell(both['numpy']['check'])} | {PREVIOUS[label]}")
+    for name, corpus in (("generated", generated), ("labelled", labelled)):
+        for robot_name, result in corpus.items():
+            if robot_name == "exact_reference":
+                continue
+            print(f"  {name} corpus, {robot_name:<10} {_cell(result['kernel']['check'])} | "
+                  f"{_cell(result['numpy']['check'])} | {PREVIOUS.get(f'corpus {robot_name}', '-')}   "
+                  f"({result['obstacles']} obstacles, one at a time)")
+    exact = generated.get("exact_reference")
+    if exact:
+        print(f"exact reference on {exact['scenarios']} generated scenarios ({exact['obstacles']} obstacles): "
+              f"{exact['reference_ms_per_obstacle_p50']:.1f} ms per obstacle (p50) against "
+              f"{exact['ours_ms_per_obstacle_p50']:.3f} ms: x{exact['speedup_of_totals']:.0f} in total, per scenario "
+              f"x{exact['speedup_per_scenario']['p50']:.0f} p50 (x{exact['speedup_per_scenario']['min']:.0f}-"
+              f"x{exact['speedup_per_scenario']['max']:.0f}); target x1000")
+    path = write("timing", {"plan": "UR5, 100 waypoints, 5 s", "rows": rows, "previous": PREVIOUS,
+                            "corpus_per_obstacle": labelled, "generated_per_obstacle": generated})
     print(f"written {path}")
 
 

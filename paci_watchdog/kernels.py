@@ -310,8 +310,8 @@ def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np
                   growth_rate: np.ndarray, horizon: float, iterations: int, band: float, max_rows: int,
                   segment_offset: int, rows: np.ndarray, row_slab: np.ndarray, row_capsule: np.ndarray,
                   geometry: np.ndarray, frame_of: np.ndarray, near: np.ndarray, sep: np.ndarray,
-                  refined: np.ndarray, box: np.ndarray, far: np.ndarray, inside: np.ndarray, hits: np.ndarray, flags: np.ndarray,
-                  ends: np.ndarray, summary: np.ndarray, needed: np.ndarray) -> int:
+                  refined: np.ndarray, box: np.ndarray, far: np.ndarray, inside: np.ndarray, hits: np.ndarray,
+                  flags: np.ndarray, ends: np.ndarray, summary: np.ndarray, needed: np.ndarray) -> int:
     """The whole conservative check of every obstacle in one compiled pass (`conservative.check_obstacles_numpy`
     step by step, in the same order, so the same rows and the same bounds come out).
 
@@ -611,7 +611,8 @@ def check(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], tim
     while True:
         rows_cap, far_cap, inside_cap = _workspace.capacity
         scratch = _workspace.buffers(rows_cap, capsules)
-        rows, row_slab, row_capsule = np.empty((rows_cap, 3)), np.empty(rows_cap, np.int64), np.empty(rows_cap, np.int64)
+        rows, row_slab = np.empty((rows_cap, 3)), np.empty(rows_cap, np.int64)
+        row_capsule = np.empty(rows_cap, np.int64)
         far, inside, hits = np.empty((far_cap, 3)), np.empty((inside_cap, 4)), np.empty((rows_cap + inside_cap, 4))
         flags, ends = np.zeros((count, segments), dtype=np.uint8), np.zeros((count, 4), dtype=np.int64)
         summary, needed = np.empty((count, 2)), np.zeros(3, dtype=np.int64)
@@ -626,8 +627,9 @@ def check(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], tim
         if status != 1:
             break
         # a buffer was too small: grow to what was needed (and some), judge again
-        _workspace.capacity = tuple(max(have, int(need * 1.25) + 16)
-                                    for have, need in zip(_workspace.capacity, needed, strict=True))
+        rows_cap, far_cap, inside_cap = (max(have, int(need * 1.25) + 16)
+                                         for have, need in zip(_workspace.capacity, needed, strict=True))
+        _workspace.capacity = (rows_cap, far_cap, inside_cap)
     return Checked(int(status), needed, rows, row_slab, row_capsule, far, inside, hits, flags, offset, ends, summary)
 
 

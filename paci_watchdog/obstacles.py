@@ -60,7 +60,8 @@ class ObstaclePrediction:
 
     @cached_property
     def sample_table(self) -> np.ndarray:
-        """(S, 6) centre and extents per sample, interpolated together (one search for both; the compiled check reads it)."""
+        """(S, 6) centre and extents per sample, interpolated together (one search for both); the compiled
+        check reads it as it is."""
         return np.hstack([self.positions, self.extents])
 
     def centre_and_extents(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

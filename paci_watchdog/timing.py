@@ -69,7 +69,8 @@ class Timing:
         """Wall-time interval [lo, hi] in which each plan-time slab [a, b] can be occupied, and a mask
         of the slabs that can still be occupied (lo <= hi, not already passed)."""
         a, b = np.asarray(slab_start, dtype=float), np.asarray(slab_end, dtype=float)
-        m, lead, tol, w0, progress_lo, progress_hi, speed, floor = (float(x) for x in self.occupancy_terms(window_start))
+        terms = (float(x) for x in self.occupancy_terms(window_start))
+        m, lead, tol, w0, progress_lo, progress_hi, speed, floor = terms
         cap = a - lead - tol  # the schedule's constraint: reached no earlier than this
         lo = np.maximum(np.maximum(m, m + a - tol - progress_hi), np.where(cap > w0, cap, -np.inf))
         hi = max(m, w0) + (b - progress_lo + tol) / speed
