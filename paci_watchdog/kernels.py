@@ -151,9 +151,31 @@ def _segment_bounds_kernel(p0: np.ndarray, p1: np.ndarray, semi: np.ndarray, ite
 
 
 @_jit
-def _refined_bound(r: int, c: int, slab: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray, frames: np.ndarray,
-                   a: np.ndarray, b: np.ndarray, radius: np.ndarray, iterations: int, band: float) -> float:
-    """The narrow-phase separation bound of capsule c (row r's slab) against row r's ellipsoid."""
+def _surely_within_s(p0x: float, p0y: float, p0z: float, p1x: float, p1y: float, p1z: float, ax: float, ay: float,
+                     az: float, reach: float) -> bool:
+    """Is segment p0-p1 surely within `reach` of the axis-aligned ellipsoid with semi-axes a? An upper bound on
+    their distance: the segment's point p closest to the centre in the scaled space (where the ellipsoid
+    is the unit ball) is at |p| (1 - 1/s) from the boundary point p / s, s = |p / a|. When that is within
+    reach, no lower bound can exceed reach: refining such a possible contact cannot clear it."""
+    dx, dy, dz = p1x - p0x, p1y - p0y, p1z - p0z
+    s0x, s0y, s0z = p0x / ax, p0y / ay, p0z / az
+    dsx, dsy, dsz = dx / ax, dy / ay, dz / az
+    u = -(s0x * dsx + s0y * dsy + s0z * dsz) / max(dsx * dsx + dsy * dsy + dsz * dsz, 1e-18)
+    u = min(max(u, 0.0), 1.0)
+    cx, cy, cz = s0x + u * dsx, s0y + u * dsy, s0z + u * dsz
+    scaled = np.sqrt(cx * cx + cy * cy + cz * cz)
+    if scaled <= 1.0:
+        return True
+    px, py, pz = p0x + u * dx, p0y + u * dy, p0z + u * dz
+    return np.sqrt(px * px + py * py + pz * pz) * (1.0 - 1.0 / scaled) <= reach
+
+
+@_jit
+def _refined_bound(r: int, c: int, current: float, slab: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray,
+                   frames: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray, iterations: int,
+                   band: float) -> float:
+    """The narrow-phase separation bound of capsule c (row r's slab) against row r's ellipsoid; a possible
+    contact (current <= 0) that the segment surely is within reach of stays as it is."""
     kk, f = slab[r], frame_of[r]
     f00, f01, f02 = frames[f, 0, 0], frames[f, 0, 1], frames[f, 0, 2]
     f10, f11, f12 = frames[f, 1, 0], frames[f, 1, 1], frames[f, 1, 2]
@@ -169,9 +191,10 @@ def _refined_bound(r: int, c: int, slab: np.ndarray, geometry: np.ndarray, frame
     p1y = vx * f01 + vy * f11 + vz * f21
     p1z = vx * f02 + vy * f12 + vz * f22
     inflate = radius[kk, c] + geometry[r, 6]
-    lower = _segment_bound_s(p0x, p0y, p0z, p1x, p1y, p1z, geometry[r, 3], geometry[r, 4], geometry[r, 5],
-                             iterations, inflate + band)
-    return lower - inflate
+    ax, ay, az = geometry[r, 3], geometry[r, 4], geometry[r, 5]
+    if current <= 0.0 and _surely_within_s(p0x, p0y, p0z, p1x, p1y, p1z, ax, ay, az, inflate):
+        return current  # no separating plane can exist: refining would still say contact
+    return _segment_bound_s(p0x, p0y, p0z, p1x, p1y, p1z, ax, ay, az, iterations, inflate + band) - inflate
 
 
 @_jit
@@ -222,8 +245,8 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
                 if not refined[i, c]:
                     if sep[i, c] <= limit:
                         refined[i, c] = True
-                        sep[i, c] = max(sep[i, c], _refined_bound(near[i], c, slab, geometry, frame_of, frames, a, b,
-                                                                  radius, iterations, band))
+                        sep[i, c] = max(sep[i, c], _refined_bound(near[i], c, sep[i, c], slab, geometry, frame_of,
+                                                                  frames, a, b, radius, iterations, band))
                     else:
                         unrefined = min(unrefined, sep[i, c])
                 current = min(current, sep[i, c])
@@ -256,41 +279,43 @@ def _occupancy_s(start: float, end: float, timing: np.ndarray) -> tuple[float, f
 
 
 @_jit
-def _upper_index(times: np.ndarray, first: int, count: int, t: float, left: bool) -> int:
-    """np.searchsorted(times[first:first+count], t, side="left" if left else "right")."""
-    lo, hi = 0, count
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if times[first + mid] < t or (not left and times[first + mid] == t):
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
-
-
-@_jit
-def _sample_at(times: np.ndarray, table: np.ndarray, first: int, count: int, t: float, k: int) -> float:
-    """`ObstaclePrediction.centre_and_extents` column k (0-2 centre, 3-5 extents) at time t."""
-    if count == 1:
-        return table[first, k]
-    tc = min(max(t, times[first]), times[first + count - 1])
-    i = min(max(_upper_index(times, first, count, tc, False) - 1, 0), count - 2) + first
-    alpha = (tc - times[i]) / (times[i + 1] - times[i])
-    return table[i, k] + alpha * (table[i + 1, k] - table[i, k])
+def _after(times: np.ndarray, first: int, count: int, t: float, guess: int) -> int:
+    """np.searchsorted(times[first:first+count], t, side="right"), walking from guess (usually right already)."""
+    g = min(max(guess, 0), count)
+    while g > 0 and times[first + g - 1] > t:
+        g -= 1
+    while g < count and times[first + g] <= t:
+        g += 1
+    return g
 
 
 @_jit
 def _interval_bounds(times: np.ndarray, table: np.ndarray, first: int, count: int, rate: float, t0: float,
-                     t1: float, geometry: np.ndarray) -> float:
-    """`conservative._obstacle_bounds` over [t0, t1] (one obstacle interval): centre (3), semi-axes (3) and
-    added distance into geometry (7,); returns the radius of the ball about the centre it contains."""
+                     t1: float, j: int, geometry: np.ndarray) -> float:
+    """`conservative._obstacle_bounds` over [t0, t1] within obstacle interval j: centre (3), semi-axes (3)
+    and added distance into geometry (7,); returns the radius of a ball about the centre it contains.
+
+    Centre and extents at t0 and t1 as `ObstaclePrediction.centre_and_extents` has them (the same
+    clamping, sample index and arithmetic, so the same values to the bit)."""
     tm = 0.5 * (t0 + t1)
     start = times[first]
     grown = rate * max(tm - start, 0.0)
+    i0, i1, a0, a1 = first, first, 0.0, 0.0
+    if count > 1:
+        last = times[first + count - 1]
+        tc0, tc1 = min(max(t0, start), last), min(max(t1, start), last)
+        i0 = min(max(_after(times, first, count, tc0, j) - 1, 0), count - 2) + first
+        i1 = min(max(_after(times, first, count, tc1, j) - 1, 0), count - 2) + first
+        a0 = (tc0 - times[i0]) / (times[i0 + 1] - times[i0])
+        a1 = (tc1 - times[i1]) / (times[i1 + 1] - times[i1])
     motion2, smallest = 0.0, np.inf
     for k in range(3):
-        c0, c1 = _sample_at(times, table, first, count, t0, k), _sample_at(times, table, first, count, t1, k)
-        e0, e1 = _sample_at(times, table, first, count, t0, k + 3), _sample_at(times, table, first, count, t1, k + 3)
+        c0, c1, e0, e1 = table[i0, k], table[i1, k], table[i0, k + 3], table[i1, k + 3]
+        if count > 1:
+            c0 += a0 * (table[i0 + 1, k] - table[i0, k])
+            c1 += a1 * (table[i1 + 1, k] - table[i1, k])
+            e0 += a0 * (table[i0 + 1, k + 3] - table[i0, k + 3])
+            e1 += a1 * (table[i1 + 1, k + 3] - table[i1, k + 3])
         geometry[k] = 0.5 * (c0 + c1)
         geometry[k + 3] = 0.5 * max(e0, e1) + grown
         motion2 += (c1 - c0) * (c1 - c0)
@@ -334,54 +359,54 @@ def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np
         first, count = sample_first[o], sample_first[o + 1] - sample_first[o]
         frame0, frame_count = frame_first[o], frame_first[o + 1] - frame_first[o]
         rate = growth_rate[o]
-        for sweep_pass in range(2):  # first count the close pairs (refuse before expanding), then write
-            close = 0
-            for blk in range(blocks):
-                block_lo, block_hi, live = _occupancy_s(block_start[blk], block_end[blk], timing)
-                if not live:
+        close = 0  # slabs of the close block pairs: past max_rows the obstacle is refused (counted, not expanded)
+        j_first = 0
+        for blk in range(blocks):
+            block_lo, block_hi, live = _occupancy_s(block_start[blk], block_end[blk], timing)
+            if not live:
+                continue
+            j_first = _after(times, first, count, block_lo, j_first)  # blocks come in time order: a good guess
+            j_last = max(_after(times, first, count, block_hi, j_first), j_first)
+            if j_last > j_first and times[first + j_last - 1] == block_hi:
+                j_last -= 1  # side="left" for the interval holding block_hi
+            j_last = max(j_last, j_first)
+            for j in range(j_first, j_last + 1):
+                edge_lo = -np.inf if j == 0 else times[first + j - 1]
+                edge_hi = np.inf if j == count else times[first + j]
+                t0, t1 = max(block_lo, edge_lo), min(block_hi, edge_hi)
+                inner = _interval_bounds(times, table, first, count, rate, t0, t1, j, box)
+                gx, gy = block_centre[blk, 0] - box[0], block_centre[blk, 1] - box[1]
+                gz = block_centre[blk, 2] - box[2]
+                gap = np.sqrt(gx * gx + gy * gy + gz * gz)
+                coarse = gap - block_radius[blk] - max(box[3], max(box[4], box[5])) - box[6]
+                if not coarse <= horizon:
+                    if n_far < far.shape[0]:
+                        far[n_far, 0], far[n_far, 1], far[n_far, 2] = t0, t1, coarse
+                    n_far += 1
                     continue
-                j_first = _upper_index(times, first, count, block_lo, False)
-                j_last = max(_upper_index(times, first, count, block_hi, True), j_first)
-                for j in range(j_first, j_last + 1):
-                    edge_lo = -np.inf if j == 0 else times[first + j - 1]
-                    edge_hi = np.inf if j == count else times[first + j]
-                    t0, t1 = max(block_lo, edge_lo), min(block_hi, edge_hi)
-                    inner = _interval_bounds(times, table, first, count, rate, t0, t1, box)
-                    gx, gy = block_centre[blk, 0] - box[0], block_centre[blk, 1] - box[1]
-                    gz = block_centre[blk, 2] - box[2]
-                    gap = np.sqrt(gx * gx + gy * gy + gz * gz)
-                    coarse = gap - block_radius[blk] - max(box[3], max(box[4], box[5])) - box[6]
-                    is_far = not coarse <= horizon
-                    is_inside = not is_far and gap + block_radius[blk] <= inner
-                    if sweep_pass == 0:
-                        if not is_far and not is_inside:
-                            close += block_count[blk]
+                if gap + block_radius[blk] <= inner:  # a block inside the obstacle throughout: contact
+                    if n_inside < inside.shape[0]:
+                        inside[n_inside, 0], inside[n_inside, 1] = t0, t1
+                        inside[n_inside, 2], inside[n_inside, 3] = blk, coarse
+                    n_inside += 1
+                    continue
+                close += block_count[blk]
+                if close > max_rows:
+                    continue
+                for kk in range(block_first[blk], block_first[blk] + block_count[blk]):
+                    slab_lo, slab_hi, slab_live = _occupancy_s(slab_start[kk], slab_end[kk], timing)
+                    r0, r1 = max(slab_lo, edge_lo), min(slab_hi, edge_hi)
+                    if not (slab_live and r0 <= r1):
                         continue
-                    if is_far:
-                        if n_far < far.shape[0]:
-                            far[n_far, 0], far[n_far, 1], far[n_far, 2] = t0, t1, coarse
-                        n_far += 1
-                        continue
-                    if is_inside:
-                        if n_inside < inside.shape[0]:
-                            inside[n_inside, 0], inside[n_inside, 1] = t0, t1
-                            inside[n_inside, 2], inside[n_inside, 3] = blk, coarse
-                        n_inside += 1
-                        continue
-                    for kk in range(block_first[blk], block_first[blk] + block_count[blk]):
-                        slab_lo, slab_hi, slab_live = _occupancy_s(slab_start[kk], slab_end[kk], timing)
-                        r0, r1 = max(slab_lo, edge_lo), min(slab_hi, edge_hi)
-                        if not (slab_live and r0 <= r1):
-                            continue
-                        if n_rows < rows.shape[0]:
-                            rows[n_rows, 0], rows[n_rows, 1] = r0, r1
-                            row_slab[n_rows] = kk
-                            frame_of[n_rows] = frame0 + min(max(j - 1, 0), frame_count - 1)
-                            _interval_bounds(times, table, first, count, rate, r0, r1, geometry[n_rows])
-                        n_rows += 1
-            if sweep_pass == 0 and close > max_rows:
-                needed[0], needed[1] = o, close
-                return 2
+                    if n_rows < rows.shape[0]:
+                        rows[n_rows, 0], rows[n_rows, 1] = r0, r1
+                        row_slab[n_rows] = kk
+                        frame_of[n_rows] = frame0 + min(max(j - 1, 0), frame_count - 1)
+                        _interval_bounds(times, table, first, count, rate, r0, r1, j, geometry[n_rows])
+                    n_rows += 1
+        if close > max_rows:
+            needed[0], needed[1] = o, close
+            return 2
         ends[o, 0], ends[o, 1], ends[o, 2] = n_rows, n_far, n_inside
     if n_rows > max_rows:
         needed[0] = n_rows
@@ -687,6 +712,9 @@ def narrow_rows_numpy(sweep: ConservativeSweep, k: np.ndarray, frames: np.ndarra
             rel_a = ((sweep.a[kk, cand_c] - centre[cand_s])[:, None, :] @ rot)[:, 0]
             rel_b = ((sweep.b[kk, cand_c] - centre[cand_s])[:, None, :] @ rot)[:, 0]
             inflate = sweep.radius[kk, cand_c] + extra[cand_s]
+            # possible contacts the segment surely is within reach of stay as they are (refining cannot clear them)
+            todo = ~((sep[cand_s, cand_c] <= 0.0) & surely_within_numpy(rel_a, rel_b, semi[cand_s], inflate))
+            cand_s, cand_c, rel_a, rel_b, inflate = cand_s[todo], cand_c[todo], rel_a[todo], rel_b[todo], inflate[todo]
             lower = segment_ellipsoid_lower_bound_numpy(rel_a, rel_b, semi[cand_s], sweep.settings.refine_iterations,
                                                         inflate + band)
             sep[cand_s, cand_c] = np.maximum(sep[cand_s, cand_c], lower - inflate)
@@ -697,6 +725,19 @@ def narrow_rows_numpy(sweep: ConservativeSweep, k: np.ndarray, frames: np.ndarra
             break
         limit = np.where(open_, np.minimum(horizon, current + STEP_BAND), -np.inf)  # generous steps: few rounds
     return sep.min(axis=1), np.argmin(sep, axis=1)
+
+
+def surely_within_numpy(p0: np.ndarray, p1: np.ndarray, semi: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """`_surely_within_s` for P segments: is each surely within reach of its axis-aligned ellipsoid?"""
+    d = p1 - p0
+    s0, ds = p0 / semi, d / semi
+    u = np.clip(-_dot(s0, ds) / np.maximum(_dot(ds, ds), 1e-18), 0.0, 1.0)
+    c = s0 + u[:, None] * ds
+    scaled = np.sqrt(_dot(c, c))
+    p = p0 + u[:, None] * d
+    with np.errstate(divide="ignore"):
+        upper = np.sqrt(_dot(p, p)) * (1.0 - 1.0 / scaled)
+    return (scaled <= 1.0) | (upper <= reach)
 
 
 def segment_ellipsoid_lower_bound_numpy(p0: np.ndarray, p1: np.ndarray, semi: np.ndarray, iterations: int,
