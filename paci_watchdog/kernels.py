@@ -1,13 +1,16 @@
-"""The conservative method's hot path as one compiled kernel (numba), with its numpy original as fallback.
+"""The conservative check as one compiled kernel (numba), with its numpy original as fallback.
 
-Why: the numpy narrow phase spends its time in ~150 calls of fixed cost (a few microseconds each), not
-in the work (a few thousand capsule-ellipsoid pairs). One compiled pass over the rows does the same
-arithmetic in tens of microseconds.
+Why: the numpy check spends its time in ~100 calls of fixed cost (a few microseconds each: occupancy
+under the timing model, obstacle intervals x slab blocks, the block cut, the rows, the robot's
+sphere, the narrow phase, the verdict), not in the work (a few thousand capsule-ellipsoid pairs).
+`_check_kernel` does all of it in one pass over the rows, so the cost follows the work.
 
-Both paths compute the same valid lower bound on the separation of every (obstacle, sub-slab) row from
-the robot, with the same "refine only where it can matter" rounds; the numpy path is kept as the
-fallback (numba missing, or still compiling in the background) and as the reference the tests and
-benchmarks compare against.
+Both paths produce the same rows in the same order with the same valid lower bound on the separation
+of every (slab, obstacle interval) row from the robot (to rounding: the same arithmetic in the same
+order), with the same "refine only where it can matter" rounds; the numpy path is kept as the
+fallback (numba missing, or still compiling in the background) and as the reference the tests
+(test_kernels.py: both against each other on random plans, obstacles and timing, and the bound
+against coal and a dense truth) and benchmarks compare against.
 
 Start-up: the kernel is cached on disk (numba `cache=True`: the package's __pycache__, else the
 user's cache directory, else a temporary one when neither is writable). The node calls

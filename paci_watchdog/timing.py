@@ -43,7 +43,7 @@ class Timing:
     @staticmethod
     def nominal(now: float, window: tuple[float, float]) -> Timing:
         """The robot exactly on schedule: at plan time now (its first pose before the window)."""
-        progress = float(np.clip(now, window[0], window[1]))
+        progress = min(max(float(now), float(window[0])), float(window[1]))  # scalar: np.clip costs 8 us
         return Timing(float(now), progress, progress)
 
     @staticmethod
