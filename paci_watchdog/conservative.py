@@ -182,6 +182,7 @@ class ConservativeVerdict:
     min_separation: float
     hits: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))  # (M, 4) start, end, capsule, slab
     rows: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))  # (R, 3) start, end, separation per row
+    row_slab: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))  # (R,) each row's slab
     far: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))  # (F, 3) block pairs settled as far
     inside: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))  # (G, 4) start, end, block, separation
 
@@ -336,7 +337,7 @@ def check_obstacles(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePredic
         verdicts.append(ConservativeVerdict(
             collision, float(summary[o, 1]) if collision else None,
             (np.flatnonzero(found.flags[o]) - offset).tolist() if collision else [], float(summary[o, 0]),
-            found.hits[h0:h1], found.rows[r0:r1], found.far[f0:f1], found.inside[g0:g1]))
+            found.hits[h0:h1], found.rows[r0:r1], found.row_slab[r0:r1], found.far[f0:f1], found.inside[g0:g1]))
         previous = ends[o]
     return verdicts
 
@@ -383,7 +384,7 @@ def _verdict(sweep: ConservativeSweep, found: _Rows, sep: np.ndarray, capsule: n
     smallest = float(min(sep.min(initial=np.inf), found.far[:, 2].min(initial=np.inf),
                          found.inside_separation.min(initial=np.inf)))
     if not hit.any() and len(block) == 0:
-        return ConservativeVerdict(False, None, [], smallest, np.empty((0, 4)), rows, found.far, inside)
+        return ConservativeVerdict(False, None, [], smallest, np.empty((0, 4)), rows, found.k, found.far, inside)
     # a contained block flags every segment of its (consecutive) slabs
     first, last = sweep.block_first[block], sweep.block_first[block] + sweep.block_count[block] - 1
     spans = [np.arange(lo, hi + 1) for lo, hi in zip(sweep.slab_segment[first], sweep.slab_segment[last],
@@ -391,4 +392,5 @@ def _verdict(sweep: ConservativeSweep, found: _Rows, sep: np.ndarray, capsule: n
     segments = np.unique(np.concatenate([sweep.slab_segment[found.k[hit]], *spans]).astype(int)).tolist()
     hits = np.vstack([np.column_stack([found.t0[hit], found.t1[hit], capsule[hit], found.k[hit]]),
                       np.column_stack([inside[:, :2], np.zeros(len(block)), first])])
-    return ConservativeVerdict(True, float(hits[:, 0].min()), segments, smallest, hits, rows, found.far, inside)
+    return ConservativeVerdict(True, float(hits[:, 0].min()), segments, smallest, hits, rows, found.k, found.far,
+                               inside)

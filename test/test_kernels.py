@@ -403,3 +403,100 @@ def test_temporary_cache_directory_is_private(tmp_path, monkeypatch):
     os.chmod(path, 0o777)  # as if prepared by someone else for everyone
     other = kernels._private_cache_dir()
     assert other != path and stat.S_IMODE(os.stat(other).st_mode) & 0o077 == 0
+
+
+# ------------------------------------------------------- the whole check against the truth, degenerate sweeps
+
+def _synthetic_sweep(rng, settings_: WatchdogSettings) -> conservative.ConservativeSweep:
+    """A sweep of static capsules per slab drawn at random, degenerate ones included (zero length: a sphere;
+    zero radius: a segment), with the derived spheres and blocks computed as build_sweep documents them."""
+    slabs, capsules = int(rng.integers(1, 60)), int(rng.integers(1, 6))
+    start = np.cumsum(rng.uniform(0.01, 0.1, slabs)) - 0.05
+    end = start + rng.uniform(0.01, 0.1, slabs)
+    end[:-1] = np.minimum(end[:-1], start[1:])
+    start[1:] = end[:-1]
+    a = rng.uniform(-0.8, 0.8, (slabs, capsules, 3)) + np.array([0.0, 0.0, 0.6])
+    b = a + rng.normal(size=(slabs, capsules, 3)) * rng.choice([0.0, 0.0, 0.05, 0.4], (slabs, capsules, 1))
+    radius = rng.choice([0.0, 0.02, 0.08], (slabs, capsules))
+    centre = 0.5 * (a + b)
+    sphere_radius = 0.5 * np.linalg.norm(b - a, axis=-1) + radius
+    robot_centre = 0.5 * (centre.min(axis=1) + centre.max(axis=1))
+    robot_radius = (np.linalg.norm(centre - robot_centre[:, None, :], axis=-1) + sphere_radius).max(axis=1)
+    sweep = conservative.ConservativeSweep(
+        start, end, np.arange(slabs) // 4 - (1 if rng.random() < 0.5 else 0), a, b, radius, centre, sphere_radius,
+        np.zeros(slabs), 0.5 * (b - a), robot_centre, robot_radius, np.concatenate([start, end[-1:]]), settings_)
+    conservative._add_blocks(sweep)
+    return sweep
+
+
+def _random_spec(rng) -> dict:
+    """An obstacle in the scenario format (for the reference's own reading of it): standing, still or moving,
+    a person, a pole, a needle or a pancake, resized per sample, rolled, growing."""
+    samples = int(rng.choice([1, 2, 5, 20]))
+    times = np.cumsum(rng.uniform(0.02, 0.5, samples)) - 0.3
+    start, velocity = rng.uniform(-1.0, 1.0, 3) + np.array([0.0, 0.0, 0.6]), rng.uniform(-1.5, 1.5, 3)
+    if rng.random() < 0.3:
+        velocity[:] = 0.0
+    positions = start + velocity * (times - times[0])[:, None]
+    size = {k: float(v) for k, v in zip(("depth", "width", "height"), rng.choice([0.3, 0.6, 1e-3, 1e-4, 1.2], 3),
+                                        strict=True)}
+    spec = {"id": "o", "size": size, "growth_rate": float(rng.choice([0.0, 0.1, 0.5])),
+            "roll": float(rng.uniform(-1.5, 1.5)),
+            "samples": [{"t": float(t), "position": [float(x) for x in p]} for t, p in zip(times, positions,
+                                                                                           strict=True)]}
+    if rng.random() < 0.5:
+        for sample in spec["samples"]:
+            sample["size"] = {k: float(v * rng.uniform(0.3, 2.0)) for k, v in size.items()}
+    return spec
+
+
+def _capsule_distance(p0, p1, radius, rotation, centre, semi) -> float:
+    """coal's distance between a capsule and an ellipsoid (0 when they meet)."""
+    d = p1 - p0
+    length = float(np.linalg.norm(d))
+    z = d / length if length > 0 else np.array([0.0, 0.0, 1.0])
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    request, result = coal.DistanceRequest(), coal.DistanceResult()
+    request.gjk_tolerance = 1e-10
+    request.gjk_max_iterations = 1000
+    coal.distance(coal.Capsule(float(radius), length), coal.Transform3s(np.column_stack([x, np.cross(z, x), z]),
+                                                                        0.5 * (p0 + p1)),
+                  coal.Ellipsoid(*map(float, semi)), coal.Transform3s(rotation, centre), request, result)
+    return max(float(result.min_distance), 0.0)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**31 - 1))
+def test_whole_check_never_exceeds_the_true_distance_on_degenerate_sweeps(seed):
+    """The compiled check's every row: its separation bound is at most the true (coal) distance between
+    the row's capsules and the obstacle as the reference reads it, at instants across the row's wall
+    interval; rows of true contact are flagged; and the numpy original gives the same rows."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
+    import reference  # the benchmarks' independent reading of the scenario semantics
+
+    rng = np.random.default_rng(seed)
+    sweep = _synthetic_sweep(rng, WatchdogSettings(safety_margin=0.0))
+    spec = _random_spec(rng)
+    truth = reference.obstacle_of(spec)
+    size = spec["size"]
+    obstacle = make_obstacle("o", size["width"], size["height"], size["depth"],
+                             [s["t"] for s in spec["samples"]], [s["position"] for s in spec["samples"]],
+                             growth_rate=spec["growth_rate"], roll=spec["roll"],
+                             extents=[[s.get("size", size)[k] for k in ("depth", "width", "height")]
+                                      for s in spec["samples"]])
+    window = (float(sweep.slab_start[0]), float(sweep.slab_end[-1]))
+    timing = _random_timing(rng, window) if rng.random() < 0.5 else Timing.whole_window(window)
+    got = _verdicts(sweep, [obstacle], timing, compiled=True)
+    _assert_same_decisions(got, _verdicts(sweep, [obstacle], timing, compiled=False), seed)
+    verdict = got[0]
+    for (t0, t1, bound), slab in zip(verdict.rows, verdict.row_slab, strict=True):
+        instants = np.unique(np.clip(np.array([t0, t1, 0.5 * (t0 + t1), *rng.uniform(t0, t1, 2)]), -1e3, 1e3))
+        rotation, centre, semi = truth.at(instants)
+        for r, c, s in zip(rotation, centre, semi, strict=True):
+            distance = min(_capsule_distance(sweep.a[slab, i], sweep.b[slab, i], sweep.radius[slab, i], r, c, s)
+                           for i in range(sweep.a.shape[1]))
+            assert bound <= distance + 1e-6, (seed, t0, t1, slab, bound, distance)
+            if distance == 0.0:
+                assert verdict.collision and bound <= 0.0
