@@ -21,6 +21,7 @@ from types import SimpleNamespace
 from common import CORPUS, GENERATED, family, family_cell, load_corpus, score, score_by_family, write
 from reference import label_data, read, waypoint_times
 
+from paci_watchdog import kernels
 from paci_watchdog.watchdog import Watchdog, WatchdogSettings
 
 RESOLUTIONS = (5, 10, 15, 20, 30, 50, 100)
@@ -107,6 +108,7 @@ def show(name: str, rows: list[dict]) -> None:
 def main() -> None:
     corpora = [Path(p) for p in sys.argv[1:]] or [CORPUS] + ([GENERATED] if (GENERATED / "labels.json").exists()
                                                             else [])
+    kernels.ready()  # load (or compile) the kernel before anything is timed
     start = time.perf_counter()
     results, rejected = {}, {}
     for corpus in corpora:
