@@ -32,7 +32,7 @@ from . import kernels
 from .errors import InputError
 from .model import RobotModel
 from .obstacles import ObstaclePrediction
-from .plan import Plan
+from .plan import DEGREE, Plan, bernstein, subdivide
 from .settings import WatchdogSettings
 from .timing import Timing
 
@@ -86,29 +86,35 @@ class ConservativeSweep:
 
 
 PATH_SAMPLES = 8  # sub-steps per piece used to estimate joint path length when choosing the subdivision
+# q(u_(i+1)) - q(u_i) = sum_k (u_(i+1)^k - u_i^k) e_k at u_i = i / PATH_SAMPLES: the sub-steps from a piece's
+# power coefficients in u (Plan.unit_coefficients)
+_PATH_STEPS = np.diff(np.linspace(0.0, 1.0, PATH_SAMPLES + 1)[:, None] ** np.arange(DEGREE + 1)[None, :], axis=0)
 
 
-def _slab_counts(robot: RobotModel, plan: Plan, reach: np.ndarray, settings: WatchdogSettings) -> np.ndarray:
+def _slab_counts(robot: RobotModel, plan: Plan, reach: np.ndarray, settings: WatchdogSettings,
+                 unit: np.ndarray | None = None) -> np.ndarray:
     """Slabs per piece: the motion bound over each slab about <= interpolation_tolerance, each slab
-    <= max_slab_duration. Only the subdivision depends on this estimate; the bound itself is exact."""
+    <= max_slab_duration. Only the subdivision depends on this estimate; the bound itself is exact.
+    unit: the plan's `unit_coefficients()` when the caller has them."""
+    unit = plan.unit_coefficients() if unit is None else unit
     durations = plan.piece_end - plan.piece_start
-    u = np.linspace(0.0, 1.0, PATH_SAMPLES + 1)
-    t = plan.piece_start[:, None] + durations[:, None] * u[None, :]  # (M, S+1)
-    q = plan.positions_at(t.reshape(-1)).reshape(len(durations), PATH_SAMPLES + 1, -1)[:, :, robot.joint_q_index]
-    path = np.abs(np.diff(q, axis=1)).sum(axis=1)  # (M, J) joint path length per piece
-    estimate = 0.5 * (path @ reach).max(axis=1)
+    moves = np.tensordot(_PATH_STEPS, unit[:, robot.joint_q_index], axes=1)  # (S, J, M) per sub-step
+    path = np.abs(moves).sum(axis=0)  # (J, M) joint path length per piece
+    estimate = 0.5 * (reach.T @ path).max(axis=0)
     tol = max(settings.interpolation_tolerance, 1e-6)
     return np.maximum.reduce([np.ones(len(durations)), np.ceil(estimate / tol),
                               np.ceil(durations / max(settings.max_slab_duration, 1e-6))]).astype(np.int64)
 
 
-def _plan_reach(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> np.ndarray:
-    """Reach (J, C) over the coordinate range the controller's pieces span (overshoot included),
-    widened by the prismatic uncertainty: a prismatic joint's travel comes from the plan itself."""
-    lo, hi = plan.coordinate_range(np.arange(len(plan.piece_start)), plan.piece_start, plan.piece_end)
+def _plan_reach(robot: RobotModel, plan: Plan, settings: WatchdogSettings,
+                unit: np.ndarray | None = None) -> np.ndarray:
+    """Reach (J, C) over the coordinate range the controller's pieces span (overshoot included: the
+    Bernstein range of each whole piece), widened by the prismatic uncertainty: a prismatic joint's
+    travel comes from the plan itself. unit: the plan's `unit_coefficients()` when the caller has them."""
+    control = bernstein(plan.unit_coefficients() if unit is None else unit)  # (6, ncoord, M)
     widen = np.zeros(robot.ncoord)
     widen[robot.joint_q_index[robot.joint_is_prismatic]] = settings.prismatic_uncertainty
-    return robot.capsule_reach_for(lo.min(axis=0) - widen, hi.max(axis=0) + widen)[1:]
+    return robot.capsule_reach_for(control.min(axis=(0, 2)) - widen, control.max(axis=(0, 2)) + widen)[1:]
 
 
 def build_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> ConservativeSweep:
@@ -118,11 +124,15 @@ def build_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> Co
     value the controller passes through (overshoot included): the capsule is placed at the middle
     of that box and inflated by 0.5 * sum_j (hi_j - lo_j) * reach_j, which bounds how far any point
     of the link can be from there anywhere in the box.
+
+    Computed coordinate-major ((..., K) rows over the K slabs) so that every step is one operation on
+    whole rows; the fields are transposed to their (K, ...) layout at the end.
     """
     if not robot.capsules:
         raise InputError(f"robot '{robot.name}' has no collision geometry: the conservative method needs it")
-    reach = _plan_reach(robot, plan, settings)
-    pieces = _slab_counts(robot, plan, reach, settings)
+    unit = plan.unit_coefficients()  # (6, ncoord, M): each piece as a polynomial on u in [0, 1]
+    reach = _plan_reach(robot, plan, settings, unit)
+    pieces = _slab_counts(robot, plan, reach, settings, unit)
     total = int(pieces.sum())
     if total > settings.max_slabs:
         raise InputError(f"plan needs {total} slabs at interpolation_tolerance={settings.interpolation_tolerance} m"
@@ -131,24 +141,38 @@ def build_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> Co
     piece = np.repeat(np.arange(len(pieces)), pieces)
     first = np.cumsum(pieces) - pieces
     local = np.arange(total) - np.repeat(first, pieces)
+    count = pieces[piece]
     p_start, duration = plan.piece_start[piece], (plan.piece_end - plan.piece_start)[piece]
-    start = p_start + duration * local / pieces[piece]
-    end = p_start + duration * (local + 1) / pieces[piece]
+    start = p_start + duration * local / count
+    end = p_start + duration * (local + 1) / count
     end[np.cumsum(pieces) - 1] = plan.piece_end  # exact piece ends
     boundaries = np.concatenate([start, end[-1:]])
-    lo, hi = plan.coordinate_range(piece, start, end)
-    a, b = robot.capsule_segments(0.5 * (lo + hi))
-    motion = 0.5 * ((hi - lo)[:, robot.joint_q_index] @ reach)  # (K, C)
+    # slab k is u in [local / count, (local + 1) / count] of its piece: its Bernstein range per coordinate
+    control = bernstein(subdivide(unit[:, :, piece], local / count, 1.0 / count))  # (6, ncoord, K)
+    lo, hi = control.min(axis=0), control.max(axis=0)  # (ncoord, K)
+    a, b = robot.capsule_ends(0.5 * (lo + hi))  # (3, C, K)
+    motion = 0.5 * (reach.T @ (hi - lo)[robot.joint_q_index])  # (C, K)
     uncertainty = robot.uncertainty_radius(reach, settings.joint_uncertainty, settings.prismatic_uncertainty)
-    radius = robot.capsule_radius[None, :] + motion + uncertainty[None, :] + settings.safety_margin
+    radius = robot.capsule_radius[:, None] + motion + uncertainty[:, None] + settings.safety_margin
     centre = 0.5 * (a + b)
-    sphere_radius = 0.5 * np.linalg.norm(b - a, axis=-1) + radius
-    robot_centre = 0.5 * (centre.min(axis=1) + centre.max(axis=1))
-    robot_radius = (np.linalg.norm(centre - robot_centre[:, None, :], axis=-1) + sphere_radius).max(axis=1)
-    sweep = ConservativeSweep(start, end, plan.piece_segment[piece], a, b, radius, centre, sphere_radius,
-                              motion.max(axis=1), 0.5 * (b - a), robot_centre, robot_radius, boundaries, settings)
+    half = 0.5 * (b - a)
+    sphere_radius = _norm3(half) + radius  # (C, K)
+    robot_centre = 0.5 * (centre.min(axis=1) + centre.max(axis=1))  # (3, K)
+    robot_radius = (_norm3(centre - robot_centre[:, None, :]) + sphere_radius).max(axis=0)
+
+    def rows(x: np.ndarray) -> np.ndarray:  # (3, C, K) or (C, K) -> (K, C, 3) or (K, C), C-contiguous
+        return np.ascontiguousarray(x.T)
+
+    sweep = ConservativeSweep(start, end, plan.piece_segment[piece], rows(a), rows(b), rows(radius), rows(centre),
+                              rows(sphere_radius), motion.max(axis=0), rows(half), rows(robot_centre), robot_radius,
+                              boundaries, settings)
     _add_blocks(sweep)
     return sweep
+
+
+def _norm3(v: np.ndarray) -> np.ndarray:
+    """Euclidean norm over the first axis (of length 3), in np.linalg.norm's order of summation."""
+    return np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
 
 BLOCK = 16  # slabs per block of the first cut

@@ -49,6 +49,19 @@ class Mimic:
     offset: float
 
 
+@dataclass(frozen=True)
+class _FkStep:
+    """One joint of `RobotModel.capsule_ends`: constant vectors (3, Q) in its parent's frame."""
+
+    joint: int
+    parent: int
+    coordinate: int  # index of its coordinate (-1 for the universe)
+    prismatic: bool
+    has_children: bool
+    vectors: np.ndarray
+    capsule_rows: np.ndarray  # rows of (a of each capsule, then b of each) that move with this joint
+
+
 @dataclass
 class RobotModel:
     """A pinocchio model with what the sweeps need precomputed at load time."""
@@ -228,12 +241,45 @@ class RobotModel:
 
     def capsule_segments(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World endpoints A, B (P, C, 3) of every bounding capsule at coordinates (P, ncoord)."""
-        rot, pos = self.joint_placements(q)
-        joints = self.capsule_joint
-        r = rot[:, joints]
-        a = pos[:, joints] + np.einsum("pcij,cj->pci", r, self.capsule_a)
-        b = pos[:, joints] + np.einsum("pcij,cj->pci", r, self.capsule_b)
-        return a, b
+        a, b = self.capsule_ends(self._coords(q).T)
+        return np.ascontiguousarray(a.transpose(2, 1, 0)), np.ascontiguousarray(b.transpose(2, 1, 0))
+
+    def capsule_ends(self, coords: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World endpoints A, B (3, C, P) of every capsule for coordinates given as (ncoord, P).
+
+        The sweep's FK, coordinate-major so that every step is a whole-array operation over the P
+        configurations. Per joint, one matrix product of constant vectors (`_build_fk_steps`) with the
+        parent's placement and its rotation weighted by cos q and sin q (revolute) or q (prismatic) gives
+        the joint's placement and its capsule points at once. The same transforms as `joint_placements`
+        (rounding aside), without its (P, J, 3, 3) stack.
+        """
+        coords = np.asarray(coords, dtype=float)
+        if coords.ndim != 2 or coords.shape[0] != self.ncoord:
+            raise InputError(f"coordinates have shape {coords.shape}, expected ({self.ncoord}, points) for model "
+                             f"'{self.name}'")
+        count = coords.shape[1]
+        ends = np.empty((3, 2 * len(self.capsules), count))
+        # world placement per joint: (3, 4, P) rotation columns then origin
+        placement = {0: np.broadcast_to(np.eye(3, 4)[:, :, None], (3, 4, count))}
+        for step in self._fk_steps:
+            if step.joint == 0:  # capsules fixed to the universe
+                ends[:, step.capsule_rows] = step.vectors[:, :, None]
+                continue
+            parent, qi = placement[step.parent], coords[step.coordinate]
+            terms = np.empty((3, step.vectors.shape[0], count))  # [R_p, o_p, weight * R_p...]
+            terms[:, :4] = parent
+            if step.prismatic:
+                np.multiply(parent[:, :3], qi, out=terms[:, 4:7])
+            else:
+                np.multiply(parent[:, :3], np.cos(qi), out=terms[:, 4:7])
+                np.multiply(parent[:, :3], np.sin(qi), out=terms[:, 7:10])
+            world = np.matmul(step.vectors.T, terms)  # (3, Q, P)
+            first = 4 if step.has_children else 0
+            if step.has_children:
+                placement[step.joint] = world[:, :4]
+            ends[:, step.capsule_rows] = world[:, first:]
+        half = len(self.capsules)
+        return ends[:, :half], ends[:, half:]
 
     # ------------------------------------------------------------ motion bound
     def capsule_reach_for(self, q_lo: np.ndarray, q_hi: np.ndarray) -> np.ndarray:
@@ -357,6 +403,57 @@ class RobotModel:
         for mimic in self.mimic.values():
             scale[self.model.getJointId(mimic.follower) - 1] = max(1.0, abs(mimic.multiplier))
         self._mimic_scale = scale
+        self._fk_steps = self._build_fk_steps()
+
+    def _build_fk_steps(self) -> list[_FkStep]:
+        """Per joint (parents first) the constant matrix of `capsule_ends`: world = terms @ vectors.
+
+        terms are the parent's world rotation R_p (3 columns), origin o_p, and R_p weighted per joint.
+        Revolute i (unit axis a, K = [a]x, placement rotation L and offset p): its rotation is
+        L Rod(q) with Rod(q) = aa' + cos q (I - aa') + sin q K, so its rotation columns and every point x
+        of its capsules, o_p + R_p (p + L Rod(q) x), are linear in [R_p, o_p, cos q R_p, sin q R_p].
+        Prismatic i: origin o_p + R_p (p + q L axis), rotation R_p L: linear in [R_p, o_p, q R_p].
+        Columns: the joint's rotation and origin (only when it has children), then its capsule points.
+        """
+        njoints, count = self.model.njoints, len(self.capsules)
+        has_children = np.zeros(njoints, dtype=bool)
+        has_children[self.parents[1:]] = True
+        steps = []
+        for i in range(njoints):
+            rows = np.flatnonzero(self.capsule_joint == i)
+            points = np.concatenate([self.capsule_a[rows], self.capsule_b[rows]]).T  # (3, 2m)
+            rows = np.concatenate([rows, rows + count])
+            if i == 0:
+                if len(rows):
+                    steps.append(_FkStep(0, 0, -1, False, False, points, rows))
+                continue
+            local_r, local_p = self._local_R[i], self._local_p[i][:, None]
+            prismatic = self._kind[i] == "prismatic"
+            if prismatic:
+                weighted = [local_r @ self._axis[i][:, None]]  # q R_p (L axis), for the origin and the points
+                fixed = local_r
+                rot_weighted = [np.zeros((3, 3))]
+                point_weighted = [np.repeat(weighted[0], points.shape[1], axis=1)]
+                origin_weighted = weighted
+                point_fixed = local_p + local_r @ points
+            else:
+                axis = self._axis[i] / np.linalg.norm(self._axis[i])
+                along = np.outer(axis, axis)
+                cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+                fixed = local_r @ along
+                rot_weighted = [local_r @ (np.eye(3) - along), local_r @ cross]
+                point_weighted = [w @ points for w in rot_weighted]
+                origin_weighted = [np.zeros((3, 1)), np.zeros((3, 1))]
+                point_fixed = local_p + fixed @ points
+            # rows: R_p (3), o_p (1), then 3 per weight; one column per output vector
+            columns = [np.vstack([point_fixed, np.ones((1, points.shape[1])), *point_weighted])]
+            if has_children[i]:
+                columns.insert(0, np.vstack([np.hstack([fixed, local_p]), [[0.0, 0.0, 0.0, 1.0]],
+                                             *(np.hstack([r, o]) for r, o in zip(rot_weighted, origin_weighted,
+                                                                                 strict=True))]))
+            steps.append(_FkStep(i, int(self.parents[i]), int(self.joint_q_index[i - 1]), prismatic,
+                                 bool(has_children[i]), np.ascontiguousarray(np.hstack(columns)), rows))
+        return steps
 
 
 def _parse_mimic(urdf_xml: str | None) -> list[Mimic]:

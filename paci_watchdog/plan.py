@@ -112,10 +112,44 @@ class Plan:
         b = np.einsum("ik,nkc->nic", BERNSTEIN, e)  # (K, 6, n) Bernstein control values
         return b.min(axis=1), b.max(axis=1)
 
+    def unit_coefficients(self) -> np.ndarray:
+        """(DEGREE + 1, ncoord, M) power coefficients of every piece in u = (t - piece_start) / duration,
+        u in [0, 1], coefficient-major (row k holds the u^k coefficients): e_k = c_k * duration^k."""
+        h = self.piece_end - self.piece_start
+        scale = h[None, :] ** np.arange(DEGREE + 1)[:, None]  # (6, M)
+        return self.coeffs.transpose(1, 2, 0) * scale[:, None, :]
+
     def remaining_segments(self, t: float) -> list[int]:
         """Segments not yet fully executed at plan time t (at least the last one)."""
         first = int(self.piece_at(np.array([t]))[0])
         return [int(s) for s in self.piece_segment[first:]]
+
+
+def bernstein(unit: np.ndarray) -> np.ndarray:
+    """Bernstein control values (DEGREE + 1, ...) of polynomials on u in [0, 1] given by their power
+    coefficients (DEGREE + 1, ...) (coefficient-major): b_i = sum_k C(i, k) / C(DEGREE, k) e_k, i.e.
+    BERNSTEIN @ e, as scalings and running sums (Pascal's triangle) of whole rows: no matrix product."""
+    b = unit / np.array([comb(DEGREE, k) for k in range(DEGREE + 1)]).reshape((-1,) + (1,) * (unit.ndim - 1))
+    for j in range(DEGREE):  # applies the lower Pascal matrix C(i, k): DEGREE rounds of b_i += b_(i-1)
+        for i in range(DEGREE, j, -1):
+            b[i] += b[i - 1]
+    return b
+
+
+def subdivide(unit: np.ndarray, start: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """Power coefficients (DEGREE + 1, ..., K) of polynomials on [start, start + width] (per column)
+    re-parametrised to [0, 1]: a Taylor shift to `start` (Horner's scheme on whole rows), then scaled
+    by width^k. unit: (DEGREE + 1, ..., K) power coefficients, one polynomial per last-axis column."""
+    d = unit.copy()
+    for j in range(DEGREE):  # Taylor shift: d(u) <- d(u + start)
+        for k in range(DEGREE - 1, j - 1, -1):
+            d[k] += start * d[k + 1]
+    power = width.copy()
+    for k in range(1, DEGREE + 1):
+        d[k] *= power
+        if k < DEGREE:
+            power = power * width
+    return d
 
 
 def _optional_rows(rows: Sequence[Sequence[float] | None] | np.ndarray | None, count: int, width: int,
