@@ -98,9 +98,10 @@ def _slab_counts(robot: RobotModel, plan: Plan, reach: np.ndarray, settings: Wat
     unit: the plan's `unit_coefficients()` when the caller has them."""
     unit = plan.unit_coefficients() if unit is None else unit
     durations = plan.piece_end - plan.piece_start
-    moves = np.tensordot(_PATH_STEPS, unit[:, robot.joint_q_index], axes=1)  # (S, J, M) per sub-step
-    path = np.abs(moves).sum(axis=0)  # (J, M) joint path length per piece
-    estimate = 0.5 * (reach.T @ path).max(axis=0)
+    # einsum, not a matrix product: one over all pieces would be large enough for a multi-threaded BLAS call
+    moves = np.einsum("sk,knm->snm", _PATH_STEPS, unit)  # (S, ncoord, M) per sub-step
+    path = np.abs(moves).sum(axis=0)[robot.joint_q_index]  # (J, M) joint path length per piece
+    estimate = 0.5 * np.einsum("jc,jm->cm", reach, path).max(axis=0)
     tol = max(settings.interpolation_tolerance, 1e-6)
     return np.maximum.reduce([np.ones(len(durations)), np.ceil(estimate / tol),
                               np.ceil(durations / max(settings.max_slab_duration, 1e-6))]).astype(np.int64)
@@ -114,7 +115,8 @@ def _plan_reach(robot: RobotModel, plan: Plan, settings: WatchdogSettings,
     control = bernstein(plan.unit_coefficients() if unit is None else unit)  # (6, ncoord, M)
     widen = np.zeros(robot.ncoord)
     widen[robot.joint_q_index[robot.joint_is_prismatic]] = settings.prismatic_uncertainty
-    return robot.capsule_reach_for(control.min(axis=(0, 2)) - widen, control.max(axis=(0, 2)) + widen)[1:]
+    lo, hi = control.min(axis=0).min(axis=1), control.max(axis=0).max(axis=1)
+    return robot.capsule_reach_for(lo - widen, hi + widen)[1:]
 
 
 def build_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> ConservativeSweep:
@@ -124,9 +126,6 @@ def build_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> Co
     value the controller passes through (overshoot included): the capsule is placed at the middle
     of that box and inflated by 0.5 * sum_j (hi_j - lo_j) * reach_j, which bounds how far any point
     of the link can be from there anywhere in the box.
-
-    Computed coordinate-major ((..., K) rows over the K slabs) so that every step is one operation on
-    whole rows; the fields are transposed to their (K, ...) layout at the end.
     """
     if not robot.capsules:
         raise InputError(f"robot '{robot.name}' has no collision geometry: the conservative method needs it")
@@ -147,27 +146,72 @@ def build_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> Co
     end = p_start + duration * (local + 1) / count
     end[np.cumsum(pieces) - 1] = plan.piece_end  # exact piece ends
     boundaries = np.concatenate([start, end[-1:]])
-    # slab k is u in [local / count, (local + 1) / count] of its piece: its Bernstein range per coordinate
-    control = bernstein(subdivide(unit[:, :, piece], local / count, 1.0 / count))  # (6, ncoord, K)
-    lo, hi = control.min(axis=0), control.max(axis=0)  # (ncoord, K)
-    a, b = robot.capsule_ends(0.5 * (lo + hi))  # (3, C, K)
-    motion = 0.5 * (reach.T @ (hi - lo)[robot.joint_q_index])  # (C, K)
     uncertainty = robot.uncertainty_radius(reach, settings.joint_uncertainty, settings.prismatic_uncertainty)
-    radius = robot.capsule_radius[:, None] + motion + uncertainty[:, None] + settings.safety_margin
-    centre = 0.5 * (a + b)
-    half = 0.5 * (b - a)
-    sphere_radius = _norm3(half) + radius  # (C, K)
-    robot_centre = 0.5 * (centre.min(axis=1) + centre.max(axis=1))  # (3, K)
-    robot_radius = (_norm3(centre - robot_centre[:, None, :]) + sphere_radius).max(axis=0)
-
-    def rows(x: np.ndarray) -> np.ndarray:  # (3, C, K) or (C, K) -> (K, C, 3) or (K, C), C-contiguous
-        return np.ascontiguousarray(x.T)
-
-    sweep = ConservativeSweep(start, end, plan.piece_segment[piece], rows(a), rows(b), rows(radius), rows(centre),
-                              rows(sphere_radius), motion.max(axis=0), rows(half), rows(robot_centre), robot_radius,
+    caps = len(robot.capsules)
+    out = _SlabCapsules(np.empty((total, caps, 3)), np.empty((total, caps, 3)), np.empty((total, caps)),
+                        np.empty((total, caps, 3)), np.empty((total, caps)), np.empty(total),
+                        np.empty((total, caps, 3)), np.empty((total, 3)), np.empty(total))
+    x0, width = local / count, 1.0 / count  # slab k is u in [x0, x0 + width] of its piece
+    step = _chunk(robot)
+    for first_slab in range(0, total, step):
+        chunk = slice(first_slab, first_slab + step)
+        _slab_capsules(robot, unit[:, :, piece[chunk]], x0[chunk], width[chunk], reach, uncertainty, settings,
+                       out, chunk)
+    sweep = ConservativeSweep(start, end, plan.piece_segment[piece], out.a, out.b, out.radius, out.sphere_centre,
+                              out.sphere_radius, out.motion_bound, out.half_axis, out.robot_centre, out.robot_radius,
                               boundaries, settings)
     _add_blocks(sweep)
     return sweep
+
+
+# Slabs per pass of the per-slab work (about 0.2 ms of fixed cost per pass): its temporaries stay in
+# cache, and its matrix products stay small enough for OpenBLAS to run them on the calling thread
+# (m * n * k <= 2^18; a multi-threaded product on a loaded 2-core machine waits for its second thread,
+# whose spinning then slows the rest of the build down too: 2-3 times slower builds were measured).
+CHUNK = 1024
+SINGLE_THREAD_PRODUCT = 2**18
+
+
+def _chunk(robot: RobotModel) -> int:
+    """Slabs per pass: CHUNK, fewer for a robot whose products per slab are wide (many capsules)."""
+    per_slab = max(robot.fk_product_size, len(robot.capsules) * len(robot.joint_q_index))
+    return int(np.clip(SINGLE_THREAD_PRODUCT // max(per_slab, 1), 64, CHUNK))
+
+
+@dataclass
+class _SlabCapsules:
+    """The per-slab fields of a ConservativeSweep, filled a chunk of slabs at a time."""
+
+    a: np.ndarray
+    b: np.ndarray
+    radius: np.ndarray
+    sphere_centre: np.ndarray
+    sphere_radius: np.ndarray
+    motion_bound: np.ndarray
+    half_axis: np.ndarray
+    robot_centre: np.ndarray
+    robot_radius: np.ndarray
+
+
+def _slab_capsules(robot: RobotModel, unit: np.ndarray, x0: np.ndarray, width: np.ndarray, reach: np.ndarray,
+                   uncertainty: np.ndarray, settings: WatchdogSettings, out: _SlabCapsules, rows: slice) -> None:
+    """Capsules of the slabs `rows`: unit (6, ncoord, R) their pieces' coefficients in u, each slab
+    u in [x0, x0 + width]. Coordinate-major ((..., R) rows over the slabs), so that every step is one
+    operation on whole rows; written to `out` in the sweep's (K, ...) layout."""
+    control = bernstein(subdivide(unit, x0, width))  # (6, ncoord, R) Bernstein control values per slab
+    lo, hi = control.min(axis=0), control.max(axis=0)  # (ncoord, R)
+    a, b = robot.capsule_ends(0.5 * (lo + hi))  # (3, C, R)
+    motion = 0.5 * (reach.T @ (hi - lo)[robot.joint_q_index])  # (C, R)
+    radius = robot.capsule_radius[:, None] + motion + uncertainty[:, None] + settings.safety_margin
+    centre = 0.5 * (a + b)
+    half = 0.5 * (b - a)
+    sphere_radius = _norm3(half) + radius  # (C, R)
+    robot_centre = 0.5 * (centre.min(axis=1) + centre.max(axis=1))  # (3, R)
+    out.robot_radius[rows] = (_norm3(centre - robot_centre[:, None, :]) + sphere_radius).max(axis=0)
+    out.motion_bound[rows] = motion.max(axis=0)
+    for name, value in (("a", a), ("b", b), ("radius", radius), ("sphere_centre", centre),
+                        ("sphere_radius", sphere_radius), ("half_axis", half), ("robot_centre", robot_centre)):
+        getattr(out, name)[rows] = value.T
 
 
 def _norm3(v: np.ndarray) -> np.ndarray:
@@ -189,7 +233,7 @@ def _add_blocks(sweep: ConservativeSweep) -> None:
     hi = np.maximum.reduceat(sweep.robot_centre + sweep.robot_radius[:, None], first, axis=0)
     centre = 0.5 * (lo + hi)
     owner = np.repeat(np.arange(len(first)), count)
-    reach = np.linalg.norm(sweep.robot_centre - centre[owner], axis=1) + sweep.robot_radius
+    reach = _norm3((sweep.robot_centre - centre[owner]).T) + sweep.robot_radius
     sweep.block_first, sweep.block_count, sweep.block_centre = first, count, centre
     sweep.block_radius = np.maximum.reduceat(reach, first)
     sweep.block_start, sweep.block_end = sweep.slab_start[first], sweep.slab_end[first + count - 1]

@@ -56,7 +56,7 @@ class _FkStep:
     joint: int
     parent: int
     coordinate: int  # index of its coordinate (-1 for the universe)
-    prismatic: bool
+    weights: int  # 2 for revolute joints (cos q, sin q), 1 for prismatic (q)
     has_children: bool
     vectors: np.ndarray
     capsule_rows: np.ndarray  # rows of (a of each capsule, then b of each) that move with this joint
@@ -261,18 +261,19 @@ class RobotModel:
         ends = np.empty((3, 2 * len(self.capsules), count))
         # world placement per joint: (3, 4, P) rotation columns then origin
         placement = {0: np.broadcast_to(np.eye(3, 4)[:, :, None], (3, 4, count))}
+        # per coordinate the weights of its joint: (cos q, sin q) for revolute, (q, q) for prismatic joints
+        weights = np.stack([np.cos(coords), np.sin(coords)], axis=1)  # (ncoord, 2, P)
+        weights[self._prismatic_coords] = coords[self._prismatic_coords, None, :]
         for step in self._fk_steps:
             if step.joint == 0:  # capsules fixed to the universe
                 ends[:, step.capsule_rows] = step.vectors[:, :, None]
                 continue
-            parent, qi = placement[step.parent], coords[step.coordinate]
+            parent = placement[step.parent]
             terms = np.empty((3, step.vectors.shape[0], count))  # [R_p, o_p, weight * R_p...]
             terms[:, :4] = parent
-            if step.prismatic:
-                np.multiply(parent[:, :3], qi, out=terms[:, 4:7])
-            else:
-                np.multiply(parent[:, :3], np.cos(qi), out=terms[:, 4:7])
-                np.multiply(parent[:, :3], np.sin(qi), out=terms[:, 7:10])
+            # (3, W, 3, P): the parent's rotation times each of the W weights (1 prismatic, 2 revolute)
+            np.multiply(parent[:, None, :3], weights[step.coordinate, :step.weights, None, :],
+                        out=terms[:, 4:].reshape(3, step.weights, 3, count))
             world = np.matmul(step.vectors.T, terms)  # (3, Q, P)
             first = 4 if step.has_children else 0
             if step.has_children:
@@ -404,6 +405,9 @@ class RobotModel:
             scale[self.model.getJointId(mimic.follower) - 1] = max(1.0, abs(mimic.multiplier))
         self._mimic_scale = scale
         self._fk_steps = self._build_fk_steps()
+        # multiply-adds per configuration of capsule_ends' largest matrix product
+        self.fk_product_size = max((s.vectors.size for s in self._fk_steps), default=0)
+        self._prismatic_coords = self.joint_q_index[self.joint_is_prismatic]
 
     def _build_fk_steps(self) -> list[_FkStep]:
         """Per joint (parents first) the constant matrix of `capsule_ends`: world = terms @ vectors.
@@ -425,7 +429,7 @@ class RobotModel:
             rows = np.concatenate([rows, rows + count])
             if i == 0:
                 if len(rows):
-                    steps.append(_FkStep(0, 0, -1, False, False, points, rows))
+                    steps.append(_FkStep(0, 0, -1, 0, False, points, rows))
                 continue
             local_r, local_p = self._local_R[i], self._local_p[i][:, None]
             prismatic = self._kind[i] == "prismatic"
@@ -451,7 +455,7 @@ class RobotModel:
                 columns.insert(0, np.vstack([np.hstack([fixed, local_p]), [[0.0, 0.0, 0.0, 1.0]],
                                              *(np.hstack([r, o]) for r, o in zip(rot_weighted, origin_weighted,
                                                                                  strict=True))]))
-            steps.append(_FkStep(i, int(self.parents[i]), int(self.joint_q_index[i - 1]), prismatic,
+            steps.append(_FkStep(i, int(self.parents[i]), int(self.joint_q_index[i - 1]), 1 if prismatic else 2,
                                  bool(has_children[i]), np.ascontiguousarray(np.hstack(columns)), rows))
         return steps
 

@@ -117,7 +117,8 @@ class Plan:
         u in [0, 1], coefficient-major (row k holds the u^k coefficients): e_k = c_k * duration^k."""
         h = self.piece_end - self.piece_start
         scale = h[None, :] ** np.arange(DEGREE + 1)[:, None]  # (6, M)
-        return self.coeffs.transpose(1, 2, 0) * scale[:, None, :]
+        return np.multiply(self.coeffs.transpose(1, 2, 0), scale[:, None, :], out=np.empty(
+            (DEGREE + 1, self.coeffs.shape[2], len(h))))
 
     def remaining_segments(self, t: float) -> list[int]:
         """Segments not yet fully executed at plan time t (at least the last one)."""
