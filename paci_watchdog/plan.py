@@ -153,6 +153,19 @@ def subdivide(unit: np.ndarray, start: np.ndarray, width: np.ndarray) -> np.ndar
     return d
 
 
+def _table(rows: object, count: int) -> np.ndarray | None:
+    """rows (a list, tuple or array of `count` rows) as a new (count, width) float array when every row
+    has the same number of values, else None (ragged, not numeric): the whole table in one conversion,
+    the row by row checks only for what is not one."""
+    if not isinstance(rows, (list, tuple, np.ndarray)) or len(rows) != count:
+        return None
+    try:
+        table = np.array(rows, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    return table if table.ndim == 2 and table.shape[0] == count else None
+
+
 def _optional_rows(rows: Sequence[Sequence[float] | None] | np.ndarray | None, count: int, width: int,
                    what: str) -> np.ndarray:
     """(count, width) with NaN rows where a point carries none (None or empty); InputError on a wrong length."""
@@ -161,7 +174,12 @@ def _optional_rows(rows: Sequence[Sequence[float] | None] | np.ndarray | None, c
         return out
     if len(rows) != count:
         raise InputError(f"plan has {count} points but {len(rows)} {what} entries")
-    for i, row in enumerate(rows):
+    table = _table(rows, count)
+    if table is not None and table.shape[1] == 0:  # no point carries any
+        return out
+    if table is not None and table.shape[1] == width and np.isfinite(table).all():
+        return table
+    for i, row in enumerate(rows):  # mixed rows, or an error to name: row by row
         if row is None or len(row) == 0:
             continue
         if len(row) != width:
@@ -221,18 +239,20 @@ def make_plan(robot: RobotModel, joint_names: Sequence[str], times: ArrayLike, p
     if not joint_names:
         raise InputError("plan has no joint names")
     times_arr = np.asarray(times, dtype=float).reshape(-1)
-    rows = [list(row) for row in cast(Sequence[Sequence[float]], positions)]
-    if len(rows) != len(times_arr):
-        raise InputError(f"plan has {len(times_arr)} times but {len(rows)} position rows")
-    if len(rows) == 0:
-        raise InputError("plan has no points")
-    for i, row in enumerate(rows):
-        if len(row) != len(joint_names):
-            raise InputError(f"plan point {i} has {len(row)} positions for {len(joint_names)} joint names")
-    try:
-        pos = np.asarray(rows, dtype=float).reshape(len(rows), len(joint_names))
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"plan positions are not numeric: {exc}") from exc
+    pos = _table(positions, len(times_arr)) if len(times_arr) else None
+    if pos is None or pos.shape[1] != len(joint_names):  # not a (points, joints) table: find the problem
+        rows = [list(row) for row in cast(Sequence[Sequence[float]], positions)]
+        if len(rows) != len(times_arr):
+            raise InputError(f"plan has {len(times_arr)} times but {len(rows)} position rows")
+        if len(rows) == 0:
+            raise InputError("plan has no points")
+        for i, row in enumerate(rows):
+            if len(row) != len(joint_names):
+                raise InputError(f"plan point {i} has {len(row)} positions for {len(joint_names)} joint names")
+        try:
+            pos = np.asarray(rows, dtype=float).reshape(len(rows), len(joint_names))
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"plan positions are not numeric: {exc}") from exc
     if not np.all(np.isfinite(times_arr)):
         raise InputError(f"plan time of point {int(np.argmin(np.isfinite(times_arr)))} is not finite")
     if times_arr[0] < 0:

@@ -246,3 +246,39 @@ def test_subdivide_and_bernstein_are_their_definitions():
     dense = np.linspace(0.0, 1.0, 201)
     values = np.einsum("kcm,vk->vcm", shifted, dense[:, None] ** np.arange(DEGREE + 1))
     assert (values >= control.min(axis=0) - 1e-12).all() and (values <= control.max(axis=0) + 1e-12).all()
+
+
+def test_make_plan_reads_tables_and_rows_alike(ur5):
+    """A whole (points, joints) table is converted at once; rows of mixed kinds still row by row."""
+    rng = np.random.default_rng(8)
+    t = np.linspace(0.0, 2.0, 9)
+    q, v, acc = rng.normal(size=(3, 9, 6))
+    names = ur5.joint_names
+    as_table = make_plan(ur5, names, t, q, velocities=v, accelerations=acc)
+    as_lists = make_plan(ur5, names, t.tolist(), q.tolist(), velocities=v.tolist(), accelerations=acc.tolist())
+    as_tuples = make_plan(ur5, names, t, tuple(map(tuple, q)), velocities=[tuple(r) for r in v],
+                          accelerations=list(acc))
+    for plan in (as_lists, as_tuples):
+        for name in ("times", "q", "positions", "piece_start", "piece_end", "coeffs", "velocities", "accelerations"):
+            np.testing.assert_array_equal(getattr(plan, name), getattr(as_table, name), err_msg=name)
+    assert as_table.positions is not q and as_table.velocities is not v  # copies, not the caller's arrays
+    # no point carrying any (the message's empty lists), and some carrying them
+    none = make_plan(ur5, names, t, q, velocities=[[] for _ in t], accelerations=[[] for _ in t])
+    assert none.velocities is None and none.accelerations is None
+    np.testing.assert_array_equal(none.coeffs, make_plan(ur5, names, t, q).coeffs)
+    some = make_plan(ur5, names, t, q, velocities=[list(r) if i % 2 else [] for i, r in enumerate(v)])
+    assert np.isnan(some.velocities[0]).all() and np.array_equal(some.velocities[1], v[1])
+    from paci_watchdog.errors import InputError
+
+    with pytest.raises(InputError, match="plan point 4 has 5 positions for 6 joint names"):
+        make_plan(ur5, names, t, [r[:5] if i == 4 else r for i, r in enumerate(q.tolist())])
+    with pytest.raises(InputError, match="plan point 0 has 7 positions for 6 joint names"):
+        make_plan(ur5, names, t, np.zeros((9, 7)))
+    with pytest.raises(InputError, match="plan has 9 times but 8 position rows"):
+        make_plan(ur5, names, t, q[:8])
+    with pytest.raises(InputError, match="plan point 3 has a NaN or infinite position"):
+        make_plan(ur5, names, t, np.where(np.arange(9)[:, None] == 3, np.inf, q))
+    with pytest.raises(InputError, match="plan point 2 has a NaN or infinite value in its velocities"):
+        make_plan(ur5, names, t, q, velocities=np.where(np.arange(9)[:, None] == 2, np.nan, v))
+    with pytest.raises(InputError, match="plan point 5 velocities are not numeric"):
+        make_plan(ur5, names, t, q, velocities=[["x"] * 6 if i == 5 else list(r) for i, r in enumerate(v)])
