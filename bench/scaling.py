@@ -1,7 +1,7 @@
 """Speed and scaling, as distributions, with the alternatives measured in the same run.
 
 usage: .venv/bin/python bench/scaling.py   (writes bench/results/scaling.json)
-- plan ingest (sweep build) and re-check vs plan length (10 -> 1000 waypoints, 0.05 s apart);
+- plan ingest (sweep build) and re-check vs plan length (10 -> 10 000 waypoints, 0.05 s apart);
 - re-check vs number of obstacles (1 -> 50), numpy narrow phase vs the compiled kernel in the same run,
   and vs prediction horizon (1 -> 10 s);
 - the same inputs through the exact reference (2 ms coal distances) and the waypoint baseline
@@ -64,13 +64,13 @@ def raw_scenario(robot, waypoints: int, offset: float) -> dict:
 def main() -> None:
     robot = cached_robot("ur5", None, ())
     rows = {"plan_length": [], "obstacles": [], "horizon": [], "alternatives": []}
-    for n in (10, 30, 100, 300, 1000):
+    for n in (10, 30, 100, 300, 1000, 10000):
         plan = plan_of(robot, n)
         dog = Watchdog(robot, WatchdogSettings())
         build = distribution(lambda p=plan, d=dog: d.set_plan(p), 20)
         dog.set_plan(plan)
         obstacles = [walker(0.4, float(plan.times[-1]))]
-        check = distribution(lambda d=dog, o=obstacles: d.check(o), 100)
+        check = distribution(lambda d=dog, o=obstacles: d.check(o), 100 if n <= 1000 else 20)
         rows["plan_length"].append({"waypoints": n, "duration_s": float(plan.times[-1]), "slabs": dog.resolution,
                                     "build": build, "check": check, "sweep_bytes": dog.sweep.nbytes})
     plan = plan_of(robot, 100)
