@@ -32,7 +32,7 @@ from . import kernels
 from .errors import InputError
 from .model import RobotModel
 from .obstacles import ObstaclePrediction
-from .plan import Plan
+from .plan import DEGREE, Plan, bernstein, subdivide
 from .settings import WatchdogSettings
 from .timing import Timing
 
@@ -87,29 +87,37 @@ class ConservativeSweep:
 
 
 PATH_SAMPLES = 8  # sub-steps per piece used to estimate joint path length when choosing the subdivision
+# q(u_(i+1)) - q(u_i) = sum_k (u_(i+1)^k - u_i^k) e_k at u_i = i / PATH_SAMPLES: the sub-steps from a piece's
+# power coefficients in u (Plan.unit_coefficients)
+_PATH_STEPS = np.diff(np.linspace(0.0, 1.0, PATH_SAMPLES + 1)[:, None] ** np.arange(DEGREE + 1)[None, :], axis=0)
 
 
-def _slab_counts(robot: RobotModel, plan: Plan, reach: np.ndarray, settings: WatchdogSettings) -> np.ndarray:
+def _slab_counts(robot: RobotModel, plan: Plan, reach: np.ndarray, settings: WatchdogSettings,
+                 unit: np.ndarray | None = None) -> np.ndarray:
     """Slabs per piece: the motion bound over each slab about <= interpolation_tolerance, each slab
-    <= max_slab_duration. Only the subdivision depends on this estimate; the bound itself is exact."""
+    <= max_slab_duration. Only the subdivision depends on this estimate; the bound itself is exact.
+    unit: the plan's `unit_coefficients()` when the caller has them."""
+    unit = plan.unit_coefficients() if unit is None else unit
     durations = plan.piece_end - plan.piece_start
-    u = np.linspace(0.0, 1.0, PATH_SAMPLES + 1)
-    t = plan.piece_start[:, None] + durations[:, None] * u[None, :]  # (M, S+1)
-    q = plan.positions_at(t.reshape(-1)).reshape(len(durations), PATH_SAMPLES + 1, -1)[:, :, robot.joint_q_index]
-    path = np.abs(np.diff(q, axis=1)).sum(axis=1)  # (M, J) joint path length per piece
-    estimate = 0.5 * (path @ reach).max(axis=1)
+    # einsum, not a matrix product: one over all pieces would be large enough for a multi-threaded BLAS call
+    moves = np.einsum("sk,knm->snm", _PATH_STEPS, unit)  # (S, ncoord, M) per sub-step
+    path = np.abs(moves).sum(axis=0)[robot.joint_q_index]  # (J, M) joint path length per piece
+    estimate = 0.5 * np.einsum("jc,jm->cm", reach, path).max(axis=0)
     tol = max(settings.interpolation_tolerance, 1e-6)
     return np.maximum.reduce([np.ones(len(durations)), np.ceil(estimate / tol),
                               np.ceil(durations / max(settings.max_slab_duration, 1e-6))]).astype(np.int64)
 
 
-def _plan_reach(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> np.ndarray:
-    """Reach (J, C) over the coordinate range the controller's pieces span (overshoot included),
-    widened by the prismatic uncertainty: a prismatic joint's travel comes from the plan itself."""
-    lo, hi = plan.coordinate_range(np.arange(len(plan.piece_start)), plan.piece_start, plan.piece_end)
+def _plan_reach(robot: RobotModel, plan: Plan, settings: WatchdogSettings,
+                unit: np.ndarray | None = None) -> np.ndarray:
+    """Reach (J, C) over the coordinate range the controller's pieces span (overshoot included: the
+    Bernstein range of each whole piece), widened by the prismatic uncertainty: a prismatic joint's
+    travel comes from the plan itself. unit: the plan's `unit_coefficients()` when the caller has them."""
+    control = bernstein(plan.unit_coefficients() if unit is None else unit)  # (6, ncoord, M)
     widen = np.zeros(robot.ncoord)
     widen[robot.joint_q_index[robot.joint_is_prismatic]] = settings.prismatic_uncertainty
-    return robot.capsule_reach_for(lo.min(axis=0) - widen, hi.max(axis=0) + widen)[1:]
+    lo, hi = control.min(axis=0).min(axis=1), control.max(axis=0).max(axis=1)
+    return robot.capsule_reach_for(lo - widen, hi + widen)[1:]
 
 
 def build_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> ConservativeSweep:
@@ -122,8 +130,9 @@ def build_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> Co
     """
     if not robot.capsules:
         raise InputError(f"robot '{robot.name}' has no collision geometry: the conservative method needs it")
-    reach = _plan_reach(robot, plan, settings)
-    pieces = _slab_counts(robot, plan, reach, settings)
+    unit = plan.unit_coefficients()  # (6, ncoord, M): each piece as a polynomial on u in [0, 1]
+    reach = _plan_reach(robot, plan, settings, unit)
+    pieces = _slab_counts(robot, plan, reach, settings, unit)
     total = int(pieces.sum())
     if total > settings.max_slabs:
         raise InputError(f"plan needs {total} slabs at interpolation_tolerance={settings.interpolation_tolerance} m"
@@ -132,24 +141,83 @@ def build_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> Co
     piece = np.repeat(np.arange(len(pieces)), pieces)
     first = np.cumsum(pieces) - pieces
     local = np.arange(total) - np.repeat(first, pieces)
+    count = pieces[piece]
     p_start, duration = plan.piece_start[piece], (plan.piece_end - plan.piece_start)[piece]
-    start = p_start + duration * local / pieces[piece]
-    end = p_start + duration * (local + 1) / pieces[piece]
+    start = p_start + duration * local / count
+    end = p_start + duration * (local + 1) / count
     end[np.cumsum(pieces) - 1] = plan.piece_end  # exact piece ends
     boundaries = np.concatenate([start, end[-1:]])
-    lo, hi = plan.coordinate_range(piece, start, end)
-    a, b = robot.capsule_segments(0.5 * (lo + hi))
-    motion = 0.5 * ((hi - lo)[:, robot.joint_q_index] @ reach)  # (K, C)
     uncertainty = robot.uncertainty_radius(reach, settings.joint_uncertainty, settings.prismatic_uncertainty)
-    radius = robot.capsule_radius[None, :] + motion + uncertainty[None, :] + settings.safety_margin
-    centre = 0.5 * (a + b)
-    sphere_radius = 0.5 * np.linalg.norm(b - a, axis=-1) + radius
-    robot_centre = 0.5 * (centre.min(axis=1) + centre.max(axis=1))
-    robot_radius = (np.linalg.norm(centre - robot_centre[:, None, :], axis=-1) + sphere_radius).max(axis=1)
-    sweep = ConservativeSweep(start, end, plan.piece_segment[piece], a, b, radius, centre, sphere_radius,
-                              motion.max(axis=1), 0.5 * (b - a), robot_centre, robot_radius, boundaries, settings)
+    caps = len(robot.capsules)
+    out = _SlabCapsules(np.empty((total, caps, 3)), np.empty((total, caps, 3)), np.empty((total, caps)),
+                        np.empty((total, caps, 3)), np.empty((total, caps)), np.empty(total),
+                        np.empty((total, caps, 3)), np.empty((total, 3)), np.empty(total))
+    x0, width = local / count, 1.0 / count  # slab k is u in [x0, x0 + width] of its piece
+    step = _chunk(robot)
+    for first_slab in range(0, total, step):
+        chunk = slice(first_slab, first_slab + step)
+        _slab_capsules(robot, unit[:, :, piece[chunk]], x0[chunk], width[chunk], reach, uncertainty, settings,
+                       out, chunk)
+    sweep = ConservativeSweep(start, end, plan.piece_segment[piece], out.a, out.b, out.radius, out.sphere_centre,
+                              out.sphere_radius, out.motion_bound, out.half_axis, out.robot_centre, out.robot_radius,
+                              boundaries, settings)
     _add_blocks(sweep)
     return sweep
+
+
+# Slabs per pass of the per-slab work (about 0.2 ms of fixed cost per pass): its temporaries stay in
+# cache, and its matrix products stay small enough for OpenBLAS to run them on the calling thread
+# (m * n * k <= 2^18; a multi-threaded product on a loaded 2-core machine waits for its second thread,
+# whose spinning then slows the rest of the build down too: 2-3 times slower builds were measured).
+CHUNK = 1024
+SINGLE_THREAD_PRODUCT = 2**18
+
+
+def _chunk(robot: RobotModel) -> int:
+    """Slabs per pass: CHUNK, fewer for a robot whose products per slab are wide (many capsules)."""
+    per_slab = max(robot.fk_product_size, len(robot.capsules) * len(robot.joint_q_index))
+    return int(np.clip(SINGLE_THREAD_PRODUCT // max(per_slab, 1), 64, CHUNK))
+
+
+@dataclass
+class _SlabCapsules:
+    """The per-slab fields of a ConservativeSweep, filled a chunk of slabs at a time."""
+
+    a: np.ndarray
+    b: np.ndarray
+    radius: np.ndarray
+    sphere_centre: np.ndarray
+    sphere_radius: np.ndarray
+    motion_bound: np.ndarray
+    half_axis: np.ndarray
+    robot_centre: np.ndarray
+    robot_radius: np.ndarray
+
+
+def _slab_capsules(robot: RobotModel, unit: np.ndarray, x0: np.ndarray, width: np.ndarray, reach: np.ndarray,
+                   uncertainty: np.ndarray, settings: WatchdogSettings, out: _SlabCapsules, rows: slice) -> None:
+    """Capsules of the slabs `rows`: unit (6, ncoord, R) their pieces' coefficients in u, each slab
+    u in [x0, x0 + width]. Coordinate-major ((..., R) rows over the slabs), so that every step is one
+    operation on whole rows; written to `out` in the sweep's (K, ...) layout."""
+    control = bernstein(subdivide(unit, x0, width))  # (6, ncoord, R) Bernstein control values per slab
+    lo, hi = control.min(axis=0), control.max(axis=0)  # (ncoord, R)
+    a, b = robot.capsule_ends(0.5 * (lo + hi))  # (3, C, R)
+    motion = 0.5 * (reach.T @ (hi - lo)[robot.joint_q_index])  # (C, R)
+    radius = robot.capsule_radius[:, None] + motion + uncertainty[:, None] + settings.safety_margin
+    centre = 0.5 * (a + b)
+    half = 0.5 * (b - a)
+    sphere_radius = _norm3(half) + radius  # (C, R)
+    robot_centre = 0.5 * (centre.min(axis=1) + centre.max(axis=1))  # (3, R)
+    out.robot_radius[rows] = (_norm3(centre - robot_centre[:, None, :]) + sphere_radius).max(axis=0)
+    out.motion_bound[rows] = motion.max(axis=0)
+    for name, value in (("a", a), ("b", b), ("radius", radius), ("sphere_centre", centre),
+                        ("sphere_radius", sphere_radius), ("half_axis", half), ("robot_centre", robot_centre)):
+        getattr(out, name)[rows] = value.T
+
+
+def _norm3(v: np.ndarray) -> np.ndarray:
+    """Euclidean norm over the first axis (of length 3), in np.linalg.norm's order of summation."""
+    return np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
 
 BLOCK = 16  # slabs per block of the first cut
@@ -166,7 +234,7 @@ def _add_blocks(sweep: ConservativeSweep) -> None:
     hi = np.maximum.reduceat(sweep.robot_centre + sweep.robot_radius[:, None], first, axis=0)
     centre = 0.5 * (lo + hi)
     owner = np.repeat(np.arange(len(first)), count)
-    reach = np.linalg.norm(sweep.robot_centre - centre[owner], axis=1) + sweep.robot_radius
+    reach = _norm3((sweep.robot_centre - centre[owner]).T) + sweep.robot_radius
     sweep.block_first, sweep.block_count, sweep.block_centre = first, count, centre
     sweep.block_radius = np.maximum.reduceat(reach, first)
     sweep.block_start, sweep.block_end = sweep.slab_start[first], sweep.slab_end[first + count - 1]

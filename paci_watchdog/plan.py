@@ -112,10 +112,58 @@ class Plan:
         b = np.einsum("ik,nkc->nic", BERNSTEIN, e)  # (K, 6, n) Bernstein control values
         return b.min(axis=1), b.max(axis=1)
 
+    def unit_coefficients(self) -> np.ndarray:
+        """(DEGREE + 1, ncoord, M) power coefficients of every piece in u = (t - piece_start) / duration,
+        u in [0, 1], coefficient-major (row k holds the u^k coefficients): e_k = c_k * duration^k."""
+        h = self.piece_end - self.piece_start
+        scale = h[None, :] ** np.arange(DEGREE + 1)[:, None]  # (6, M)
+        return np.multiply(self.coeffs.transpose(1, 2, 0), scale[:, None, :], out=np.empty(
+            (DEGREE + 1, self.coeffs.shape[2], len(h))))
+
     def remaining_segments(self, t: float) -> list[int]:
         """Segments not yet fully executed at plan time t (at least the last one)."""
         first = int(self.piece_at(np.array([t]))[0])
         return [int(s) for s in self.piece_segment[first:]]
+
+
+def bernstein(unit: np.ndarray) -> np.ndarray:
+    """Bernstein control values (DEGREE + 1, ...) of polynomials on u in [0, 1] given by their power
+    coefficients (DEGREE + 1, ...) (coefficient-major): b_i = sum_k C(i, k) / C(DEGREE, k) e_k, i.e.
+    BERNSTEIN @ e, as scalings and running sums (Pascal's triangle) of whole rows: no matrix product."""
+    b = unit / np.array([comb(DEGREE, k) for k in range(DEGREE + 1)]).reshape((-1,) + (1,) * (unit.ndim - 1))
+    for j in range(DEGREE):  # applies the lower Pascal matrix C(i, k): DEGREE rounds of b_i += b_(i-1)
+        for i in range(DEGREE, j, -1):
+            b[i] += b[i - 1]
+    return b
+
+
+def subdivide(unit: np.ndarray, start: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """Power coefficients (DEGREE + 1, ..., K) of polynomials on [start, start + width] (per column)
+    re-parametrised to [0, 1]: a Taylor shift to `start` (Horner's scheme on whole rows), then scaled
+    by width^k. unit: (DEGREE + 1, ..., K) power coefficients, one polynomial per last-axis column."""
+    d = unit.copy()
+    for j in range(DEGREE):  # Taylor shift: d(u) <- d(u + start)
+        for k in range(DEGREE - 1, j - 1, -1):
+            d[k] += start * d[k + 1]
+    power = width.copy()
+    for k in range(1, DEGREE + 1):
+        d[k] *= power
+        if k < DEGREE:
+            power = power * width
+    return d
+
+
+def _table(rows: object, count: int) -> np.ndarray | None:
+    """rows (a list, tuple or array of `count` rows) as a new (count, width) float array when every row
+    has the same number of values, else None (ragged, not numeric): the whole table in one conversion,
+    the row by row checks only for what is not one."""
+    if not isinstance(rows, (list, tuple, np.ndarray)) or len(rows) != count:
+        return None
+    try:
+        table = np.array(rows, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    return table if table.ndim == 2 and table.shape[0] == count else None
 
 
 def _optional_rows(rows: Sequence[Sequence[float] | None] | np.ndarray | None, count: int, width: int,
@@ -126,7 +174,12 @@ def _optional_rows(rows: Sequence[Sequence[float] | None] | np.ndarray | None, c
         return out
     if len(rows) != count:
         raise InputError(f"plan has {count} points but {len(rows)} {what} entries")
-    for i, row in enumerate(rows):
+    table = _table(rows, count)
+    if table is not None and table.shape[1] == 0:  # no point carries any
+        return out
+    if table is not None and table.shape[1] == width and np.isfinite(table).all():
+        return table
+    for i, row in enumerate(rows):  # mixed rows, or an error to name: row by row
         if row is None or len(row) == 0:
             continue
         if len(row) != width:
@@ -186,18 +239,20 @@ def make_plan(robot: RobotModel, joint_names: Sequence[str], times: ArrayLike, p
     if not joint_names:
         raise InputError("plan has no joint names")
     times_arr = np.asarray(times, dtype=float).reshape(-1)
-    rows = [list(row) for row in cast(Sequence[Sequence[float]], positions)]
-    if len(rows) != len(times_arr):
-        raise InputError(f"plan has {len(times_arr)} times but {len(rows)} position rows")
-    if len(rows) == 0:
-        raise InputError("plan has no points")
-    for i, row in enumerate(rows):
-        if len(row) != len(joint_names):
-            raise InputError(f"plan point {i} has {len(row)} positions for {len(joint_names)} joint names")
-    try:
-        pos = np.asarray(rows, dtype=float).reshape(len(rows), len(joint_names))
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"plan positions are not numeric: {exc}") from exc
+    pos = _table(positions, len(times_arr)) if len(times_arr) else None
+    if pos is None or pos.shape[1] != len(joint_names):  # not a (points, joints) table: find the problem
+        rows = [list(row) for row in cast(Sequence[Sequence[float]], positions)]
+        if len(rows) != len(times_arr):
+            raise InputError(f"plan has {len(times_arr)} times but {len(rows)} position rows")
+        if len(rows) == 0:
+            raise InputError("plan has no points")
+        for i, row in enumerate(rows):
+            if len(row) != len(joint_names):
+                raise InputError(f"plan point {i} has {len(row)} positions for {len(joint_names)} joint names")
+        try:
+            pos = np.asarray(rows, dtype=float).reshape(len(rows), len(joint_names))
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"plan positions are not numeric: {exc}") from exc
     if not np.all(np.isfinite(times_arr)):
         raise InputError(f"plan time of point {int(np.argmin(np.isfinite(times_arr)))} is not finite")
     if times_arr[0] < 0:
