@@ -61,9 +61,18 @@ def raw_scenario(robot, waypoints: int, offset: float) -> dict:
                                        for ti, pi in zip(st, sp, strict=True)]}]}
 
 
+def build_and_check(robot, plan, duration: float) -> dict:
+    """Sweep build and re-check (one person walking across the plan's whole duration) distributions."""
+    dog = Watchdog(robot, WatchdogSettings())
+    build = distribution(lambda: dog.set_plan(plan), 20)
+    dog.set_plan(plan)
+    obstacles = [walker(0.4, duration, speed=5.0 / max(duration, 1e-9))]
+    return {"slabs": dog.resolution, "build": build, "check": distribution(lambda: dog.check(obstacles), 100)}
+
+
 def main() -> None:
     robot = cached_robot("ur5", None, ())
-    rows = {"plan_length": [], "obstacles": [], "horizon": [], "alternatives": []}
+    rows = {"plan_length": [], "duration": [], "spline": [], "obstacles": [], "horizon": [], "alternatives": []}
     for n in (10, 30, 100, 300, 1000, 10000):
         plan = plan_of(robot, n)
         dog = Watchdog(robot, WatchdogSettings())
@@ -73,6 +82,15 @@ def main() -> None:
         check = distribution(lambda d=dog, o=obstacles: d.check(o), 100 if n <= 1000 else 20)
         rows["plan_length"].append({"waypoints": n, "duration_s": float(plan.times[-1]), "slabs": dog.resolution,
                                     "build": build, "check": check, "sweep_bytes": dog.sweep.nbytes})
+    for duration in (1.0, 5.0, 20.0, 100.0):  # the same 100 waypoints, slower or faster
+        plan = plan_of(robot, 100, dt=duration / 99)
+        rows["duration"].append({"duration_s": duration, **build_and_check(robot, plan, duration)})
+    t, q = plan_arrays(100)
+    velocity = np.gradient(q, t, axis=0)
+    for kind, extra in (("linear", {}), ("cubic", {"velocities": velocity}),
+                        ("quintic", {"velocities": velocity, "accelerations": np.gradient(velocity, t, axis=0)})):
+        plan = make_plan(robot, robot.joint_names, t, q, **extra)
+        rows["spline"].append({"kind": kind, **build_and_check(robot, plan, float(t[-1]))})
     plan = plan_of(robot, 100)
     dog = Watchdog(robot, WatchdogSettings())
     dog.set_plan(plan)
@@ -109,6 +127,10 @@ def main() -> None:
     for r in rows["plan_length"]:
         print(f"  {r['waypoints']:>9} {r['slabs']:>6} {r['build']['p50_ms']:>8.2f}/{r['build']['p99_ms']:<8.2f} "
               f"{r['check']['p50_ms']:>8.2f}/{r['check']['p99_ms']:<8.2f} {r['sweep_bytes'] / 1024:>9.0f}")
+    for key, name, unit in (("duration", "duration_s", " s"), ("spline", "kind", "")):
+        print(f"100 waypoints by {key}: " + "  ".join(
+            f"{r[name]}{unit}: {r['slabs']} slabs, build {r['build']['p50_ms']:.2f} ms, check "
+            f"{r['check']['p50_ms']:.2f}/{r['check']['p99_ms']:.2f} ms" for r in rows[key]))
     print("obstacles (100-waypoint plan), re-check p50/p99 ms, numpy original -> compiled kernel:")
     for r in rows["obstacles"]:
         b = r["by_path"]

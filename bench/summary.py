@@ -98,6 +98,12 @@ def main() -> None:
         for r in scaling["plan_length"]:
             out.append(f"| {r['waypoints']} | {r['slabs']} | {r['build']['p50_ms']:.2f} / {r['build']['p99_ms']:.2f} "
                        f"| {r['check']['p50_ms']:.2f} / {r['check']['p99_ms']:.2f} | {r['sweep_bytes'] / 1024:.0f} |")
+        for key, name, unit in (("duration", "duration_s", " s"), ("spline", "kind", "")):
+            if scaling.get(key):
+                out += ["", f"| 100 waypoints, {key} | slabs | build p50/p99 ms | check p50/p99 ms |",
+                        "|---|---|---|---|"]
+                out += [f"| {r[name]}{unit} | {r['slabs']} | {r['build']['p50_ms']:.2f} / {r['build']['p99_ms']:.2f} | "
+                        f"{r['check']['p50_ms']:.2f} / {r['check']['p99_ms']:.2f} |" for r in scaling[key]]
         out += ["", "| obstacles | check p50/p99 ms, compiled kernel | numpy original |", "|---|---|---|"]
         for r in scaling["obstacles"]:
             b = r.get("by_path")
