@@ -431,6 +431,8 @@ class RobotModel:
                 if len(rows):
                     steps.append(_FkStep(0, 0, -1, 0, False, points, rows))
                 continue
+            if not len(rows) and not has_children[i]:  # a leaf without geometry: nothing to place
+                continue
             local_r, local_p = self._local_R[i], self._local_p[i][:, None]
             prismatic = self._kind[i] == "prismatic"
             if prismatic:
