@@ -6,6 +6,7 @@ conversion of input raises InputError naming the problem, so the node can fail s
 
 from __future__ import annotations
 
+import itertools
 import math
 import operator
 import os
@@ -248,15 +249,62 @@ def _walk_mesh(data: bytes, p: int) -> int:
     n = u32(data, p)[0]  # mesh_file.data, then mesh_use_embedded_materials
     return p + 5 + n
 _MIN_MARKER_BYTES = 160  # below any Marker in CDR (221 bytes with empty strings and sequences)
-_STAMP_BYTES, _INT_BYTES, _FLOAT_BYTES = np.arange(8), np.arange(12), np.arange(80)
+_INT_WORDS, _FLOAT_WORDS = np.arange(3), np.arange(10)
+# A plain marker's fields read by the walker, as word offsets past its tail and its mesh fields (see _PLAIN_TAIL,
+# _PLAIN_MESH), and the values they have in every plain marker.
+_TAIL_WORDS, _MESH_WORDS = np.array([0, 1, 2, 6, 8, 10, 11]), np.array([0, 2, 4])
+_RUN_MIN = 8  # markers left before a run is tried; after a run shorter than this, walk _RUN_BACKOFF first
+_RUN_BACKOFF = 32
+
+
+@dataclass(frozen=True)
+class _Plain:
+    """Where a plain marker's fields are, relative to its start (bytes), and its string lengths (with NUL)."""
+
+    ns_at: int
+    int_at: int
+    tail_at: int
+    mesh_at: int
+    frame_n: int
+    ns_n: int
+    text_n: int
+
+
+def _run_length(words: np.ndarray, base: int, m: _Plain, stride: int, repeats: int) -> int:
+    """How many markers from byte `base`, `stride` apart, have the layout of m: the same string lengths and
+    empty sequences where the walk reads them (stride is a multiple of 8: the same alignment too)."""
+    offsets = [8, m.ns_at, *(m.tail_at + 4 * _TAIL_WORDS), m.tail_at + 48, *(m.mesh_at + 4 * _MESH_WORDS)]
+    expected = [m.frame_n, m.ns_n, *_PLAIN_TAIL_VALUES, m.text_n, *_PLAIN_MESH_VALUES]
+    at = (base + stride * np.arange(repeats))[:, None] + np.array(offsets)
+    same = np.all(words[at >> 2] == np.array(expected, dtype=np.uint32), axis=1)
+    return repeats if same.all() else int(np.argmin(same))
+
+
+def _run_strings(data: bytes, first: int, stride: int, n: int, out: np.ndarray, rows: slice) -> None:
+    """out[rows] = the strings of n bytes (with the NUL) at byte first, stride apart: one decode per stretch of
+    equal strings (a run's markers mostly repeat theirs)."""
+    if n <= 1:
+        out[rows] = ""
+        return
+    count = rows.stop - rows.start
+    chars = np.ndarray((count, n - 1), dtype=np.uint8, buffer=data, offset=first, strides=(stride, 1))
+    if count == 1 or not (chars != chars[0]).any():
+        out[rows] = chars[0].tobytes().decode()
+        return
+    edges = np.flatnonzero((chars[1:] != chars[:-1]).any(axis=1)) + 1
+    for a, b in itertools.pairwise([0, *edges.tolist(), count]):
+        out[rows.start + a:rows.start + b] = chars[a].tobytes().decode()
 
 
 def read_marker_array_cdr(data: bytes, max_markers: int = 100_000) -> MarkerColumns:
     """Columns of a serialized visualization_msgs/MarkerArray (little-endian CDR, as DDS delivers it).
 
-    Only the variable-length fields are walked in Python (to find where each marker starts);
-    the numbers are gathered for all markers at once with numpy. Raises InputError on bytes that
-    are not a whole MarkerArray, and before walking when the marker count is over max_markers.
+    Only the variable-length fields are walked in Python (to find where each marker starts), and not
+    even those where markers repeat one layout: after a plain marker (no points, colors, texture, uv
+    or mesh), the following markers are checked at once for the same string lengths and empty
+    sequences at the same alignment (every field the walk would read), and all that match are taken
+    as a run. The numbers are gathered for all markers at once with numpy. Raises InputError on
+    bytes that are not a whole MarkerArray, and before walking when the marker count is over max_markers.
     """
     data = bytes(data)
     if len(data) < 8:
@@ -275,60 +323,93 @@ def read_marker_array_cdr(data: bytes, max_markers: int = 100_000) -> MarkerColu
     if count * _MIN_MARKER_BYTES > len(data) - 8:
         raise InputError(f"obstacle message is truncated: {count} markers cannot fit in {len(data)} bytes")
     u32, plain_tail, plain_mesh, size = _U32, _PLAIN_TAIL.unpack_from, _PLAIN_MESH.unpack_from, len(data)
-    heads: list[int] = []
-    ints: list[int] = []
-    frames: list[bytes] = []
-    names: list[bytes] = []
-    texts: list[bytes] = []
-    add_head, add_int, add_frame, add_name, add_text = (heads.append, ints.append, frames.append, names.append,
-                                                        texts.append)
-    p = 8  # buffer offsets; CDR aligns relative to the payload after the 4-byte encapsulation header
+    words = np.frombuffer(data, dtype="<u4", count=size // 4)
+    heads = np.empty(count, dtype=np.int64)
+    ints = np.empty(count, dtype=np.int64)
+    frames = np.empty(count, dtype=object)
+    names = np.empty(count, dtype=object)
+    texts = np.empty(count, dtype=object)
+    walked_texts: list[bytes] = []  # _walk_tail reports the text of the marker it walks here
+    i, p, try_from = 0, 8, 0  # p: buffer offset; CDR aligns relative to the payload (after 4 bytes)
     try:
-        for _ in range(count):
+        while i < count:
             p += -p & 3
-            add_head(p)  # header.stamp
+            start = p
+            heads[i] = p  # header.stamp
             n = u32(data, p + 8)[0]
-            add_frame(data[p + 12:p + 11 + n])  # string lengths count the terminating NUL
+            frame_n = n
+            frame = data[p + 12:p + 11 + n]  # string lengths count the terminating NUL
             p += 12 + n
             p += -p & 3
-            n = u32(data, p)[0]
-            add_name(data[p + 4:p + 3 + n])
+            ns_at, n = p, u32(data, p)[0]
+            ns_n = n
+            name = data[p + 4:p + 3 + n]
             p += 4 + n
             p += -p & 3
-            add_int(p)  # id, type, action
+            ints[i] = p  # id, type, action
+            int_at = p
             p += 12
             p += ((4 - p) & 7) + 108  # pose, scale (float64), color, lifetime, frame_locked: 105 bytes
-            if p + _PLAIN_TAIL.size <= size:
-                tail = plain_tail(data, p)
-                if tail[:7] == _PLAIN_TAIL_VALUES:  # no points, colors, texture, uv: only the text varies
-                    n = tail[7]
-                    add_text(data[p + 52:p + 51 + n])
-                    p += 52 + n
-                    p += -p & 3
-                    if p + _PLAIN_MESH.size <= size and plain_mesh(data, p) == _PLAIN_MESH_VALUES:
-                        p += 21  # no mesh; mesh_use_embedded_materials
-                        continue
+            plain = None
+            tail = plain_tail(data, p) if p + _PLAIN_TAIL.size <= size else None
+            if tail is not None and tail[:7] == _PLAIN_TAIL_VALUES:  # no points, colors, texture, uv: only the text
+                tail_at, n = p, tail[7]
+                text = data[p + 52:p + 51 + n]
+                p += 52 + n
+                p += -p & 3
+                if p + _PLAIN_MESH.size <= size and plain_mesh(data, p) == _PLAIN_MESH_VALUES:
+                    plain = (tail_at, n, p)
+                    p += 21  # no mesh; mesh_use_embedded_materials
+                else:
                     p = _walk_mesh(data, p)
-                    continue
-            p = _walk_tail(data, p, add_text)
+            else:
+                p = _walk_tail(data, p, walked_texts.append)
+                text = walked_texts.pop()
+            try:
+                frames[i], names[i], texts[i] = frame.decode(), name.decode(), text.decode()
+            except UnicodeDecodeError as exc:
+                raise InputError(f"obstacle message has a string that is not UTF-8: {exc}") from None
+            i += 1
+            if plain is None or count - i < _RUN_MIN or i < try_from:
+                continue
+            tail_at, text_n, mesh_at = plain
+            length = p + (-p & 3) - start  # to the next marker's start
+            if length % 8:  # the next marker, 4 bytes off the 8-byte alignment, pads differently: it is the template
+                continue
+            template = _Plain(ns_at - start, int_at - start, tail_at - start, mesh_at - start, frame_n, ns_n, text_n)
+            base = start + length
+            repeats = min(count - i, (size - base) // length)
+            found = _run_length(words, base, template, length, repeats) if repeats > 0 else 0
+            if found < _RUN_MIN:
+                try_from = i + _RUN_BACKOFF
+            if not found:
+                continue
+            rows = slice(i, i + found)
+            starts = base + length * np.arange(found)
+            heads[rows] = starts
+            ints[rows] = starts + template.int_at
+            try:
+                _run_strings(data, base + 12, length, frame_n, frames, rows)
+                _run_strings(data, base + template.ns_at + 4, length, ns_n, names, rows)
+                _run_strings(data, base + template.tail_at + 52, length, text_n, texts, rows)
+            except UnicodeDecodeError as exc:
+                raise InputError(f"obstacle message has a string that is not UTF-8: {exc}") from None
+            i += found
+            p = base + length * found
     except struct.error:
-        raise InputError(f"obstacle message is truncated or malformed: marker {len(heads) - 1} of {count} runs "
+        raise InputError(f"obstacle message is truncated or malformed: marker {i} of {count} runs "
                          f"past its {size} bytes") from None
     if p > size:
         raise InputError(f"obstacle message is truncated: {count} markers need {p} bytes, got {size}")
-    buf = np.frombuffer(data, dtype=np.uint8)
-    head = np.array(heads, dtype=np.int64)
-    at = np.array(ints, dtype=np.int64)
-    stamp = buf[head[:, None] + _STAMP_BYTES].view("<i4").astype(np.int64)
-    numbers = buf[at[:, None] + _INT_BYTES].view("<i4").astype(np.int64)
-    floats_at = at + 12 + ((-8 - at) & 7)  # the float64 block, aligned to 8 in the payload
-    floats = buf[floats_at[:, None] + _FLOAT_BYTES].view("<f8")
-    try:
-        strings = [_object_array(list(map(bytes.decode, column))) for column in (frames, names, texts)]
-    except UnicodeDecodeError as exc:
-        raise InputError(f"obstacle message has a string that is not UTF-8: {exc}") from None
-    return MarkerColumns(stamp[:, 0] * 1_000_000_000 + (stamp[:, 1] & 0xFFFFFFFF), strings[0], strings[1],
-                         numbers[:, 0], numbers[:, 1], numbers[:, 2], floats[:, :7], floats[:, 7:10], strings[2])
+    signed = words.view("<i4")  # every field gathered here is aligned in the payload, so in the buffer too
+    head = heads >> 2
+    stamps = signed[head].astype(np.int64) * 1_000_000_000 + words[head + 1].astype(np.int64)
+    at = ints >> 2
+    numbers = signed[at[:, None] + _INT_WORDS].astype(np.int64)
+    doubles = np.frombuffer(data, dtype="<f8", offset=4, count=(size - 4) // 8)  # aligned to 8 in the payload
+    floats = doubles[((ints + 12 + ((-8 - ints) & 7) - 4) >> 3)[:, None] + _FLOAT_WORDS]  # pose, scale
+    return MarkerColumns(stamps, frames, names, numbers[:, 0], numbers[:, 1], numbers[:, 2], floats[:, :7],
+                         floats[:, 7:10], texts)
 
 
 def _growth_of(text: str, where: str) -> float | None:

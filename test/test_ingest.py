@@ -210,9 +210,38 @@ def test_cdr_bytes_decode_to_the_message_fields():
                                                    x.pose.orientation.x, x.pose.orientation.y, x.pose.orientation.z,
                                                    x.pose.orientation.w] for x in m])
     np.testing.assert_array_equal(columns.scales, [[x.scale.x, x.scale.y, x.scale.z] for x in m])
-    objects = conv.marker_columns(msg)
+    _columns_equal(columns, conv.marker_columns(msg))
+
+
+def _columns_equal(got, want) -> None:
     for name in ("stamps", "frames", "ns", "ids", "types", "actions", "poses", "scales", "texts"):
-        np.testing.assert_array_equal(getattr(objects, name), getattr(columns, name))
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_markers_repeating_one_layout_decode_as_each_one_does(data):
+    """Runs of markers with one layout (taken at once, not walked) among odd ones: strings of other
+    lengths or contents, markers whose length is not a multiple of 8 (layouts alternate), busy ones."""
+    busy = _busy_markers().markers
+    markers = []
+    for _ in range(data.draw(st.integers(1, 6))):
+        ns = data.draw(st.sampled_from(["p", "p0", "p1", "pp", "person", "", "é"]))
+        frame = data.draw(st.sampled_from(["world", "", "/world", "wor"]))
+        text = data.draw(st.sampled_from(["", "growth_rate=0.05", "growth_rate=0.10", "xyz"]))
+        vary = data.draw(st.sampled_from(["none", "ns", "text"]))
+        for k in range(data.draw(st.integers(1, 40))):
+            m = _marker(ns if vary != "ns" else f"{ns}{k % 3}", k, (k, 0.5, 1.0), (0.3, 0.4, 0.5 + k), frame=frame,
+                        text=text if vary != "text" else f"{text}{k % 2}")
+            markers.append(m)
+        if data.draw(st.booleans()):
+            markers.append(busy[data.draw(st.integers(0, len(busy) - 1))])
+    msg = MarkerArray(markers=markers)
+    raw = serialize_message(msg)
+    _columns_equal(conv.read_marker_array_cdr(raw), conv.marker_columns(msg))
+    cut = data.draw(st.integers(0, len(raw) - 1))
+    with pytest.raises(InputError):
+        conv.read_marker_array_cdr(raw[:cut])
 
 
 def test_big_endian_cdr_is_decoded_too():
