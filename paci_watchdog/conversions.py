@@ -12,7 +12,7 @@ import operator
 import os
 import struct
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
@@ -123,20 +123,64 @@ class ObstacleSnapshot:
     delete_all: bool = False
     ignored_types: set[int] = field(default_factory=set)
 
-    @property
+    @cached_property
     def newest_ns(self) -> int | None:
         return max((int(o.stamps_ns[-1]) for o in self.obstacles), default=None)
 
-    @property
+    @cached_property
     def oldest_ns(self) -> int | None:
         return min((int(o.stamps_ns[0]) for o in self.obstacles), default=None)
 
+    # what every anchoring needs (set by obstacles_from_markers, else found from the obstacles on first use)
+    anchoring: tuple[np.ndarray, np.ndarray, list, bool] | None = field(default=None, init=False, repr=False,
+                                                                          compare=False)
+
+    def _anchoring(self) -> tuple[np.ndarray, np.ndarray, list, bool] | None:
+        if self.anchoring is None:
+            self.anchoring = self._find_anchoring()
+        return self.anchoring
+
+    def _find_anchoring(self) -> tuple[np.ndarray, np.ndarray, list, bool] | None:
+        """All stamps, where an obstacle's next stamp follows, the scalar sizes (depth, width, height), and
+        whether make_obstacle accepts every obstacle whatever the plan's start (None: ask it)."""
+        obs = self.obstacles
+        if not obs or not all(o.stamps_ns.ndim == 1 and len(o.stamps_ns) and o.positions.dtype == o.extents.dtype
+                              == np.float64 and o.positions.shape == o.extents.shape == (len(o.stamps_ns), 3)
+                              for o in obs):
+            return None
+        stamps = np.concatenate([o.stamps_ns for o in obs])
+        ends = np.cumsum([len(o.stamps_ns) for o in obs])
+        follows = np.ones(len(stamps) - 1, dtype=bool)
+        follows[ends[:-1] - 1] = False
+        largest = np.array([o.extents.max(axis=0) for o in obs])
+        accepted = bool(np.isfinite(largest).all() and (largest > 0).all()
+                        and np.isfinite(np.concatenate([o.positions for o in obs])).all()
+                        and np.isfinite(np.concatenate([o.extents for o in obs])).all()
+                        and (np.concatenate([o.extents for o in obs]) > 0).all()
+                        and all(math.isfinite(o.roll) for o in obs))
+        return stamps, follows, largest.tolist(), accepted
+
     def anchored(self, plan_start_ns: int, growth_rate: float) -> list[ObstaclePrediction]:
-        """Predictions on the plan's clock (seconds from the plan's start), extents per step."""
+        """Predictions on the plan's clock (seconds from the plan's start), extents per step.
+
+        What make_obstacle gives (and raises): checked for all obstacles at once, and built directly when
+        they pass (the markers were validated on receipt; only the times depend on the plan)."""
+        anchoring = self._anchoring()
+        rates = [growth_rate if o.growth_rate is None else max(o.growth_rate, 0.0) for o in self.obstacles]
+        if anchoring is not None and anchoring[3] and all(math.isfinite(r) and r >= 0 for r in rates):
+            stamps, follows, largest, _ = anchoring
+            times = (stamps - plan_start_ns) * 1e-9
+            if np.isfinite(times).all() and (np.diff(times)[follows] > 0).all():
+                out, at = [], 0
+                for o, (depth, width, height), rate in zip(self.obstacles, largest, rates, strict=True):
+                    steps = len(o.stamps_ns)
+                    out.append(ObstaclePrediction(o.id, width, height, depth, times[at:at + steps], o.positions,
+                                                  float(rate), float(o.roll), o.extents))
+                    at += steps
+                return out
         out = []
-        for o in self.obstacles:
+        for o, rate in zip(self.obstacles, rates, strict=True):
             depth, width, height = o.largest_extents  # the scalar size: containing every step
-            rate = growth_rate if o.growth_rate is None else max(o.growth_rate, 0.0)
             out.append(make_obstacle(o.id, width, height, depth, (o.stamps_ns - plan_start_ns) * 1e-9, o.positions,
                                      rate, o.roll, extents=o.extents))
         return out
@@ -454,6 +498,9 @@ def _validate_markers(cols: MarkerColumns, rows: np.ndarray, planning_frame: str
             growth_u[k] = np.nan if value is None else value
     position, quat, scale = cols.poses[rows, :3], cols.poses[rows, 3:], cols.scales[rows]
     norm = np.linalg.norm(quat, axis=1)
+    if (frame_ok.all() and text_ok.all() and np.isfinite(position).all() and np.isfinite(scale).all()
+            and (scale > 0).all() and np.isfinite(norm).all() and not (use_marker_orientation and (norm < 1e-9).any())):
+        return growth_u[text_of]  # all good (the usual case); else find the first bad marker below
     problems = np.column_stack([
         ~frame_ok[frame_of],
         ~np.all(np.isfinite(position), axis=1),
@@ -530,8 +577,11 @@ def obstacles_from_markers(msg, planning_frame: str, use_marker_orientation: boo
         raise InputError(f"obstacle message has {len(cols)} markers; the limit is {max_markers}")
     snapshot = ObstacleSnapshot()
     add = cols.actions == Marker.ADD  # DELETE of one marker: a snapshot replaces everything anyway
-    shaped = np.isin(cols.types, OBSTACLE_MARKER_TYPES)
-    snapshot.ignored_types = {int(t) for t in np.unique(cols.types[add & ~shaped])}
+    types = cols.types
+    shaped = (types == OBSTACLE_MARKER_TYPES[0]) | (types == OBSTACLE_MARKER_TYPES[1]) | (
+        types == OBSTACLE_MARKER_TYPES[2])
+    ignored = add & ~shaped
+    snapshot.ignored_types = set(types[ignored].tolist()) if ignored.any() else set()
     clears = np.flatnonzero(cols.actions == Marker.DELETEALL)
     snapshot.delete_all = bool(len(clears))
     rows = np.flatnonzero(add & shaped)
@@ -547,8 +597,8 @@ def obstacles_from_markers(msg, planning_frame: str, use_marker_orientation: boo
     stamps = cols.stamps[rows]
     order = np.lexsort((stamps, group))
     rows, group, stamps, growth = rows[order], group[order], stamps[order], growth[order]
-    starts = np.flatnonzero(np.r_[True, group[1:] != group[:-1]])
-    ends = np.r_[starts[1:], len(rows)]
+    starts = np.flatnonzero(np.concatenate(([True], group[1:] != group[:-1])))
+    ends = np.append(starts[1:], len(rows))
     same = (group[1:] == group[:-1]) & (stamps[1:] == stamps[:-1])
     duplicated = set(group[1:][same].tolist())
     unstamped = set(group[starts][stamps[starts] <= 0].tolist())
@@ -557,32 +607,45 @@ def obstacles_from_markers(msg, planning_frame: str, use_marker_orientation: boo
         if g in duplicated:
             raise InputError(f"obstacle '{ids[g]}' has two predicted steps with the same stamp")
         raise InputError(f"obstacle '{ids[g]}' has a zero or negative stamp: every step needs its absolute time")
-    types = cols.types[rows]
+    types = types[rows]
     factor = np.where(types == Marker.CUBE, SQRT3, np.where(types == Marker.CYLINDER, SQRT2, 1.0))
     extents = cols.scales[rows] * factor[:, None]  # CUBE: through the box's corners; CYLINDER: containing it
     positions = cols.poses[rows, :3]
     quat = cols.poses[rows, 3:]
-    x, y, z, w = quat.T
-    rolls = np.arctan2(2.0 * (w * x + y * z), w * w - x * x - y * y + z * z)  # about x, any quaternion norm
-    counts = ends - starts
-    rolled_apart = np.abs((rolls - np.repeat(rolls[starts], counts) + 0.5 * np.pi) % np.pi - 0.5 * np.pi)
-    rolls_differ = np.maximum.reduceat(rolled_apart, starts) > ROLL_TOLERANCE
+    if (quat.view(np.uint64) == quat[:1].view(np.uint64)).all():  # one orientation (bit for bit) for all: one roll
+        x, y, z, w = quat[:1].T
+        first_rolls = [float(np.arctan2(2.0 * (w * x + y * z), w * w - x * x - y * y + z * z)[0])] * len(starts)
+        rolls_differ = [False] * len(starts)
+    else:
+        x, y, z, w = quat.T
+        rolls = np.arctan2(2.0 * (w * x + y * z), w * w - x * x - y * y + z * z)  # about x, any quaternion norm
+        rolled_apart = np.abs((rolls - np.repeat(rolls[starts], ends - starts) + 0.5 * np.pi) % np.pi - 0.5 * np.pi)
+        first_rolls = rolls[starts].tolist()
+        rolls_differ = (np.maximum.reduceat(rolled_apart, starts) > ROLL_TOLERANCE).tolist()
     rates = np.fmax.reduceat(growth, starts)  # NaN only when no marker of the obstacle gave one
     rotations = _quat_matrices(quat) if use_marker_orientation else None
-    for g, (start, end) in enumerate(zip(starts.tolist(), ends.tolist(), strict=True)):
+    largest = np.maximum.reduceat(extents, starts, axis=0).tolist()  # per obstacle: the scalar size
+    add_obstacle = snapshot.obstacles.append
+    for g, (name, start, end, first_roll, differ, rate) in enumerate(zip(
+            ids, starts.tolist(), ends.tolist(), first_rolls, rolls_differ, rates.tolist(), strict=True)):
         steps = slice(start, end)
-        sizes, roll = extents[steps], float(rolls[start])
+        sizes, roll = extents[steps], first_roll
         if use_marker_orientation:
             found = _orientation_roll(rotations[steps], sizes, positions[steps])
             if found is None:
                 sizes, roll = np.repeat(sizes.max(axis=1, keepdims=True), 3, axis=1), 0.0
+                largest[g] = sizes.max(axis=0).tolist()
             else:
                 roll = found
-        elif rolls_differ[g]:
+        elif differ:
             cross = sizes[:, 1:].max(axis=1, keepdims=True)
             sizes, roll = np.column_stack([sizes[:, :1], cross, cross]), 0.0
-        rate = None if np.isnan(rates[g]) else float(rates[g])
-        snapshot.obstacles.append(MarkerObstacle(str(ids[g]), stamps[steps], positions[steps], sizes, roll, rate))
+            largest[g] = sizes.max(axis=0).tolist()
+        add_obstacle(MarkerObstacle(str(name), stamps[steps], positions[steps], sizes, roll,
+                                    None if math.isnan(rate) else rate))
+    # validated above: finite positions, rolls and rates, stamps strictly increasing per obstacle; the sizes
+    # are finite unless a containing shape overflowed
+    snapshot.anchoring = (stamps, group[1:] == group[:-1], largest, bool(np.isfinite(extents).all()))
     return snapshot
 
 

@@ -101,6 +101,63 @@ def test_per_step_extents_round_trip_through_markers():
     assert back.growth_rate == 0.05
 
 
+def _made(snapshot, plan_start_ns: int, growth_rate: float) -> list:
+    """The predictions make_obstacle makes of a snapshot (what anchored() must give, or raise)."""
+    from paci_watchdog.obstacles import make_obstacle
+
+    out = []
+    for o in snapshot.obstacles:
+        depth, width, height = o.largest_extents
+        rate = growth_rate if o.growth_rate is None else max(o.growth_rate, 0.0)
+        out.append(make_obstacle(o.id, width, height, depth, (o.stamps_ns - plan_start_ns) * 1e-9, o.positions,
+                                 rate, o.roll, extents=o.extents))
+    return out
+
+
+@pytest.mark.parametrize("orientation", [False, True])
+def test_anchored_predictions_are_what_make_obstacle_makes(orientation):
+    rng = np.random.default_rng(3)
+    markers = []
+    for i in range(6):  # rolls equal, differing, or turning (with use_marker_orientation), growth given or not
+        roll = [0.0, 0.3, None][i % 3]
+        for k in range(int(rng.integers(1, 9))):
+            quat = _roll_quat(roll if roll is not None else 0.4 * k)
+            markers.append(_marker(f"o{i}", k, rng.normal(size=3), rng.uniform(0.1, 1.0, 3), quat,
+                                   kind=[Marker.SPHERE, Marker.CUBE, Marker.CYLINDER][k % 3],
+                                   text="growth_rate=0.2" if i % 2 else ""))
+    for raw in (False, True):
+        msg = MarkerArray(markers=markers)
+        snapshot = conv.obstacles_from_markers(conv.read_marker_array_cdr(serialize_message(msg)) if raw else msg,
+                                               "world", orientation)
+        for start in (T0, T0 + 123_456_789, T0 - 10**12):
+            got, want = snapshot.anchored(start, 0.05), _made(snapshot, start, 0.05)
+            assert len(got) == len(want) == 6
+            for g, w in zip(got, want, strict=True):
+                assert (g.id, g.width, g.height, g.depth, g.growth_rate, g.roll) == (
+                    w.id, w.width, w.height, w.depth, w.growth_rate, w.roll)
+                assert all(type(v) is float for v in (g.width, g.height, g.depth, g.growth_rate, g.roll))
+                for name in ("times", "positions", "extents"):
+                    np.testing.assert_array_equal(getattr(g, name), getattr(w, name))
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered")
+def test_anchoring_refuses_what_make_obstacle_refuses():
+    huge = conv.obstacles_from_markers(MarkerArray(markers=[_marker("box", 0, (0, 0, 1), (1.5e308, 0.3, 0.3),
+                                                                    kind=Marker.CUBE)]), "world")
+    with pytest.raises(InputError, match="depth must be a positive finite length"):
+        _made(huge, T0, 0.0)
+    with pytest.raises(InputError, match="depth must be a positive finite length"):
+        huge.anchored(T0, 0.0)  # the containing ellipsoid overflowed
+    close = conv.obstacles_from_markers(MarkerArray(markers=[_marker("p", k, (k, 0, 1), (0.3, 0.3, 0.3),
+                                                                     stamp=T0 + k) for k in range(2)]), "world")
+    far = -10**18  # seen from a plan starting this far away, stamps 1 ns apart are one float
+    with pytest.raises(InputError, match="sample times must increase strictly"):
+        _made(close, far, 0.0)
+    with pytest.raises(InputError, match="sample times must increase strictly"):
+        close.anchored(far, 0.0)
+    assert len(close.anchored(T0, 0.0)[0].times) == 2
+
+
 # ------------------------------------------------------------- 2. roll per marker
 def test_equal_rolls_are_kept_exactly():
     markers = [_marker("p", k, (0.1 * k, 0, 1), (0.3, 0.8, 0.2), _roll_quat(0.4)) for k in range(3)]
