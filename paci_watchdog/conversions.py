@@ -6,6 +6,7 @@ conversion of input raises InputError naming the problem, so the node can fail s
 
 from __future__ import annotations
 
+import array
 import itertools
 import math
 import operator
@@ -735,7 +736,9 @@ def obstacles_to_markers(obstacles: list[ObstaclePrediction], start_ns: int, fra
 
 # ------------------------------------------------------------------- outputs
 def at_risk_msg(segments: list[int]) -> Int32MultiArray:
-    return Int32MultiArray(data=[int(s) for s in segments])
+    msg = Int32MultiArray()
+    msg.data = array.array("i", segments)  # taken as it is (a list is checked value by value)
+    return msg
 
 
 def float_msg(value: float) -> Float64:

@@ -86,6 +86,7 @@ class PaciWatchdogNode(Node):
         self.last_latency_ms = 0.0
         self.last_judgement: Judgement | None = None
         self._warned: dict[str, float] = {}
+        self._hardware_id = self.get_fully_qualified_name()  # the diagnostics' hardware_id
 
         # history, depth, reliability and durability of the inputs can be overridden at start-up, e.g.
         # qos_overrides./plan.subscription.durability:=transient_local to pick up a latched plan
@@ -243,9 +244,12 @@ class PaciWatchdogNode(Node):
 
     # ------------------------------------------------------------- publishing
     def _publish(self, judgement: Judgement, now_ns: int) -> None:
+        """The judgement's outputs that are due (WatchdogSession.output_builders), at-risk segments first:
+        each message is built just before it is published, so the verdict leaves before the rest is built."""
         changed = self.last_judgement is None or self.last_judgement.at_risk_segments != judgement.at_risk_segments
-        for name, msg in self.session.outputs(judgement, now_ns, self.get_fully_qualified_name()).items():
-            self.publishers_by_output[name].publish(msg)
+        publishers = self.publishers_by_output
+        for name, build in self.session.output_builders(judgement, now_ns, self._hardware_id):
+            publishers[name].publish(build())
         if changed and judgement.level == WARN:
             self.get_logger().warn(judgement.message)
         self.last_judgement = judgement

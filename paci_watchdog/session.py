@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import contextlib
 import math
+import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -28,6 +30,13 @@ from .watchdog import Verdict, Watchdog, all_segments, segments_text
 OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
 CLOCK_JUMP_TOLERANCE_NS = 500_000_000  # backward steps smaller than this are jitter, not a jump
 START_STATE_TOLERANCE = 1e-3  # rad or m: a start state that moved less than this keeps the sweep
+DIAGNOSTICS_PERIOD = 1.0  # s between /diagnostics messages while the verdict stays the same (diagnostic_updater's)
+_NUMBERS = re.compile(r"[-+\d.]+")  # a reason's numbers: the same reason with other numbers is no change
+
+
+def _period_over(last_ns: int | None, now_ns: int, period: float) -> bool:
+    """Is a periodic output due: never sent, period passed, or the clock went back (sim time restarted)?"""
+    return last_ns is None or now_ns < last_ns or (now_ns - last_ns) * 1e-9 >= period
 
 
 @dataclass
@@ -116,6 +125,8 @@ class WatchdogSession:
         self.joint_state_error: str | None = None
         self.internal_errors: dict[str, str] = {}  # callback name -> why it failed (cleared when it next works)
         self._last_markers_ns: int | None = None
+        self._last_diagnostics_ns: int | None = None
+        self._diagnostics_key: tuple | None = None  # what the last /diagnostics said, numbers aside
         self._anchored: tuple[tuple, list[ObstaclePrediction]] | None = None  # reused by timer re-checks
         self._predictions_version = 0  # bumped whenever snapshot or path obstacles change
 
@@ -305,23 +316,35 @@ class WatchdogSession:
 
     # --------------------------------------------------------------- outputs
     def outputs(self, judgement: Judgement, now_ns: int, hardware_id: str) -> dict[str, object]:
-        """Every message of one judgement, keyed by output name; 'markers' only when the throttle allows.
+        """Every message due for one judgement, keyed by output name (see output_builders).
 
         The node publishes these and the bag replay records them: both from this one place."""
-        stamp = conv.to_stamp(now_ns)
-        out = {"at_risk_segments": conv.at_risk_msg(judgement.at_risk_segments),
-               "time_to_collision": conv.float_msg(judgement.time_to_collision),
-               "min_separation": conv.float_msg(judgement.min_separation),
-               "diagnostics": conv.diagnostics_msg(judgement, stamp, hardware_id)}
+        return {name: build() for name, build in self.output_builders(judgement, now_ns, hardware_id)}
+
+    def output_builders(self, judgement: Judgement, now_ns: int,
+                        hardware_id: str) -> list[tuple[str, Callable[[], object]]]:
+        """The outputs due for one judgement, at-risk segments first, each message built when called.
+
+        at_risk_segments, time_to_collision and min_separation: every judgement. diagnostics: when the
+        verdict changes (level, at-risk segments, the reason without its numbers, the plan), else once per
+        DIAGNOSTICS_PERIOD, as /diagnostics is read (aggregators, rqt_robot_monitor). markers: at most
+        once per markers_period."""
         cfg = self.config
-        due = self._last_markers_ns is None or (now_ns - self._last_markers_ns) * 1e-9 >= cfg.markers_period
-        if cfg.publish_markers and due:
+        due = [("at_risk_segments", lambda: conv.at_risk_msg(judgement.at_risk_segments)),
+               ("time_to_collision", lambda: conv.float_msg(judgement.time_to_collision)),
+               ("min_separation", lambda: conv.float_msg(judgement.min_separation))]
+        key = (judgement.level, tuple(judgement.at_risk_segments), _NUMBERS.sub("#", judgement.message),
+               judgement.values.get("plan stamp"))
+        if key != self._diagnostics_key or _period_over(self._last_diagnostics_ns, now_ns, DIAGNOSTICS_PERIOD):
+            self._diagnostics_key, self._last_diagnostics_ns = key, now_ns
+            due.append(("diagnostics", lambda: conv.diagnostics_msg(judgement, conv.to_stamp(now_ns), hardware_id)))
+        if cfg.publish_markers and _period_over(self._last_markers_ns, now_ns, cfg.markers_period):
             self._last_markers_ns = now_ns
             state = self.plan_state
             window = state.plan.window if state and state.plan else (0.0, 1.0)
-            out["markers"] = markers_msg(self.watchdog.drawing(judgement.verdict), judgement.obstacles,
-                                         self.planning_frame, stamp, window)
-        return out
+            due.append(("markers", lambda: markers_msg(self.watchdog.drawing(judgement.verdict), judgement.obstacles,
+                                                       self.planning_frame, conv.to_stamp(now_ns), window)))
+        return due
 
     # --------------------------------------------------------------- judging
     def judge(self, now_ns: int) -> Judgement:

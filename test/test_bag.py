@@ -20,7 +20,7 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from paci_watchdog import bag
+from paci_watchdog import bag, session
 from paci_watchdog import conversions as conv
 from paci_watchdog import node as wd
 from paci_watchdog.errors import InputError
@@ -186,9 +186,10 @@ def test_bag_without_its_joint_states_is_timed_nominally(tmp_path):
     with Reader(out) as reader:
         assert "/joint_states" not in {c.topic for c in reader.connections}
         diag = [c for c in reader.connections if c.topic == "/diagnostics"]
-        statuses = [store.deserialize_cdr(d, c.msgtype).status[0] for c, _, d in reader.messages(connections=diag)]
-    judged = [{kv.key: kv.value for kv in s.values} for s in statuses if s.message != "waiting for a plan"]
-    assert len(judged) == len(nominal) and all(values["timing"] == NOMINAL for values in judged)
+        statuses = [(t, store.deserialize_cdr(d, c.msgtype).status[0]) for c, t, d in reader.messages(connections=diag)]
+    judged = [(t, {kv.key: kv.value for kv in s.values}) for t, s in statuses if s.message != "waiting for a plan"]
+    assert judged and {t for t, _ in judged} <= {v.stamp_ns for v in nominal}  # diagnostics: changes, else 1 Hz
+    assert all(values["timing"] == NOMINAL for _, values in judged)
 
 
 def test_out_bag_holds_inputs_and_the_node_outputs(tmp_path):
@@ -205,9 +206,22 @@ def test_out_bag_holds_inputs_and_the_node_outputs(tmp_path):
         conns = [c for c in reader.connections if c.topic == "/paci_watchdog/at_risk_segments"]
         recorded = [list(store.deserialize_cdr(d, c.msgtype).data) for c, _, d in reader.messages(connections=conns)]
         diag = [c for c in reader.connections if c.topic == "/diagnostics"]
-        levels = [store.deserialize_cdr(d, c.msgtype).status[0].level for c, _, d in reader.messages(connections=diag)]
-    assert recorded == [v.at_risk_segments for v in verdicts]
-    assert levels == [v.level for v in verdicts]
+        statuses = [(t, store.deserialize_cdr(d, c.msgtype).status[0]) for c, t, d in reader.messages(connections=diag)]
+    assert recorded == [v.at_risk_segments for v in verdicts]  # the verdict: every judgement
+    # /diagnostics as the node publishes them: at once when the verdict changes, else once per second
+    verdict_at = {v.stamp_ns: v for v in verdicts}
+    assert len(verdict_at) == len(verdicts)
+    for stamp, status in statuses:
+        v = verdict_at[stamp]
+        assert (status.level, status.message) == (v.level, v.message)
+        assert {kv.key: kv.value for kv in status.values}["at-risk segments"] == (
+            ",".join(map(str, v.at_risk_segments)) or "none")
+    published = [stamp for stamp, _ in statuses]
+    changes = [v.stamp_ns for before, v in zip([None, *verdicts], verdicts, strict=False)
+               if before is None or (before.level, before.at_risk_segments) != (v.level, v.at_risk_segments)]
+    assert len(changes) > 2 and set(changes) <= set(published)
+    assert all(any(0 <= v.stamp_ns - t <= session.DIAGNOSTICS_PERIOD * 1e9 for t in published) for v in verdicts)
+    assert len(published) < len(verdicts)
 
 
 def _cli(*args):

@@ -58,7 +58,9 @@ def test_plan_and_obstacles_give_the_offline_verdict_on_every_output(harness):
                 "closest obstacle", "method", "resolution", "last check latency (ms)"):
         assert key in keys
     assert keys["method"] == "conservative" and keys["closest obstacle"] == "obstacle_0"
-    # time to collision counts down on the timer, without new input
+    # time to collision counts down on the timer, without new input (the topics arrive in any order: wait for
+    # this verdict's, not the 0 of the fail-safe judgements before the obstacles came)
+    assert harness.spin_until(lambda: harness.ttc and 0.0 < harness.ttc[-1] < math.inf)
     first_ttc = harness.ttc[-1]
     harness.spin(0.5)
     assert harness.ttc[-1] < first_ttc

@@ -177,3 +177,49 @@ def test_a_frame_change_keeps_failing_safe_for_a_path_until_it_publishes_again(u
     session.on_obstacles(MarkerArray(), NOW)
     j = session.judge(NOW)
     assert j.level == WARN and j.at_risk_segments == expected.at_risk_segments
+
+
+# ------------------------------------------------------------ output policy
+def _due(session: WatchdogSession, now_ns: int) -> list[str]:
+    judgement = session.judge(now_ns)
+    return [name for name, _ in session.output_builders(judgement, now_ns, "/paci_watchdog")]
+
+
+def test_diagnostics_follow_every_change_of_verdict_at_once_and_are_periodic_otherwise(ur5, colliding):
+    scenario, expected = colliding
+    start = NOW + 20 * 10**9
+    session = _session(ur5, scenario, start, publish_markers=False)
+    assert session.judge(NOW).level == ERROR  # no predictions yet
+    verdict = ["at_risk_segments", "time_to_collision", "min_separation"]
+    assert _due(session, NOW) == [*verdict, "diagnostics"]  # the first
+    assert _due(session, NOW + 10**8) == verdict  # the same verdict (its numbers aside): not yet
+    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, start), NOW + 2 * 10**8)
+    assert _due(session, NOW + 2 * 10**8) == [*verdict, "diagnostics"]  # ERROR -> WARN: at once
+    for k in range(3, 12):  # time to collision counts down: every judgement; the diagnostics stay
+        assert _due(session, NOW + k * 10**8) == verdict
+    assert _due(session, NOW + 12 * 10**8) == [*verdict, "diagnostics"]  # a second since the last
+    session.on_obstacles(MarkerArray(), NOW + 13 * 10**8)  # everybody gone: clear
+    assert _due(session, NOW + 13 * 10**8) == [*verdict, "diagnostics"]
+    assert _due(session, NOW + 14 * 10**8) == verdict
+    session.on_plan(conv.plan_to_msg(scenario.plan, start + 10**9), NOW + 15 * 10**8)  # another plan: said at once
+    assert _due(session, NOW + 15 * 10**8) == [*verdict, "diagnostics"]
+    # the clock went back (a bag looping): fail safe, said at once
+    assert _due(session, NOW - 60 * 10**9)[-1] == "diagnostics"
+    # every message built is the verdict of its judgement (plan and predictions sent again after the jump)
+    start = NOW - 40 * 10**9
+    session.on_plan(conv.plan_to_msg(scenario.plan, start), NOW - 60 * 10**9)
+    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, start), NOW - 60 * 10**9)
+    judgement = session.judge(NOW - 59 * 10**9)
+    outputs = session.outputs(judgement, NOW - 59 * 10**9, "/paci_watchdog")
+    assert next(iter(outputs)) == "at_risk_segments"
+    assert outputs["at_risk_segments"].data.tolist() == judgement.at_risk_segments == expected.at_risk_segments
+
+
+def test_markers_are_throttled(ur5, colliding):
+    scenario, _ = colliding
+    session = _session(ur5, scenario, NOW + 20 * 10**9, markers_period=0.5)
+    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, NOW + 20 * 10**9), NOW)
+    assert "markers" in _due(session, NOW)
+    assert "markers" not in _due(session, NOW + 4 * 10**8)
+    assert "markers" in _due(session, NOW + 5 * 10**8)
+    assert "markers" in _due(session, NOW - 10**9)  # the clock went back: not silent until it catches up
