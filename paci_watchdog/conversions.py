@@ -351,6 +351,20 @@ def read_marker_array_cdr(data: bytes, max_markers: int = 100_000) -> MarkerColu
     as a run. The numbers are gathered for all markers at once with numpy. Raises InputError on
     bytes that are not a whole MarkerArray, and before walking when the marker count is over max_markers.
     """
+    return _read_cdr(data, max_markers)[0]
+
+
+@dataclass(frozen=True, eq=False)
+class _Places:
+    """Where the fields of a message's markers are (byte offsets), all plain markers (read_marker_array_cdr)."""
+
+    heads: np.ndarray  # (M,) header.stamp
+    ints: np.ndarray  # (M,) id, type, action
+    plain: np.ndarray  # (M, 6) ns length, tail, mesh fields; frame, ns and text lengths (with the NUL)
+
+
+def _read_cdr(data: bytes, max_markers: int) -> tuple[MarkerColumns, _Places | None]:
+    """read_marker_array_cdr, and where each marker's fields are when every marker is plain (else None)."""
     data = bytes(data)
     if len(data) < 8:
         raise InputError(f"obstacle message is not a MarkerArray: {len(data)} bytes")
@@ -361,7 +375,7 @@ def read_marker_array_cdr(data: bytes, max_markers: int = 100_000) -> MarkerColu
             raise InputError(f"obstacle message could not be decoded: {exc}") from exc
         if len(msg.markers) > max_markers:
             raise InputError(f"obstacle message has {len(msg.markers)} markers; the limit is {max_markers}")
-        return marker_columns(msg)
+        return marker_columns(msg), None
     (count,) = _U32(data, 4)
     if count > max_markers:
         raise InputError(f"obstacle message has {count} markers; the limit is {max_markers}")
@@ -371,6 +385,8 @@ def read_marker_array_cdr(data: bytes, max_markers: int = 100_000) -> MarkerColu
     words = np.frombuffer(data, dtype="<u4", count=size // 4)
     heads = np.empty(count, dtype=np.int64)
     ints = np.empty(count, dtype=np.int64)
+    places = np.empty((count, 6), dtype=np.int64)  # plain markers: ns_at, tail_at, mesh_at and the string lengths
+    all_plain = True
     frames = np.empty(count, dtype=object)
     names = np.empty(count, dtype=object)
     texts = np.empty(count, dtype=object)
@@ -414,10 +430,15 @@ def read_marker_array_cdr(data: bytes, max_markers: int = 100_000) -> MarkerColu
                 frames[i], names[i], texts[i] = frame.decode(), name.decode(), text.decode()
             except UnicodeDecodeError as exc:
                 raise InputError(f"obstacle message has a string that is not UTF-8: {exc}") from None
-            i += 1
-            if plain is None or count - i < _RUN_MIN or i < try_from:
+            if plain is None:
+                all_plain = False
+                i += 1
                 continue
             tail_at, text_n, mesh_at = plain
+            places[i] = ns_at, tail_at, mesh_at, frame_n, ns_n, text_n
+            i += 1
+            if count - i < _RUN_MIN or i < try_from:
+                continue
             length = p + (-p & 3) - start  # to the next marker's start
             if length % 8:  # the next marker, 4 bytes off the 8-byte alignment, pads differently: it is the template
                 continue
@@ -433,6 +454,8 @@ def read_marker_array_cdr(data: bytes, max_markers: int = 100_000) -> MarkerColu
             starts = base + length * np.arange(found)
             heads[rows] = starts
             ints[rows] = starts + template.int_at
+            places[rows] = np.array([template.ns_at, template.tail_at, template.mesh_at, 0, 0, 0]) + np.column_stack(
+                [starts, starts, starts, np.full((found, 3), (frame_n, ns_n, text_n))])
             try:
                 _run_strings(data, base + 12, length, frame_n, frames, rows)
                 _run_strings(data, base + template.ns_at + 4, length, ns_n, names, rows)
@@ -453,8 +476,9 @@ def read_marker_array_cdr(data: bytes, max_markers: int = 100_000) -> MarkerColu
     numbers = signed[at[:, None] + _INT_WORDS].astype(np.int64)
     doubles = np.frombuffer(data, dtype="<f8", offset=4, count=(size - 4) // 8)  # aligned to 8 in the payload
     floats = doubles[((ints + 12 + ((-8 - ints) & 7) - 4) >> 3)[:, None] + _FLOAT_WORDS]  # pose, scale
-    return MarkerColumns(stamps, frames, names, numbers[:, 0], numbers[:, 1], numbers[:, 2], floats[:, :7],
-                         floats[:, 7:10], texts)
+    columns = MarkerColumns(stamps, frames, names, numbers[:, 0], numbers[:, 1], numbers[:, 2], floats[:, :7],
+                            floats[:, 7:10], texts)
+    return columns, _Places(heads, ints, places) if all_plain else None
 
 
 def _growth_of(text: str, where: str) -> float | None:
@@ -576,31 +600,57 @@ def obstacles_from_markers(msg, planning_frame: str, use_marker_orientation: boo
         cols = marker_columns(msg)
     if len(cols) > max_markers:
         raise InputError(f"obstacle message has {len(cols)} markers; the limit is {max_markers}")
-    snapshot = ObstacleSnapshot()
+    grouping = _group(cols, planning_frame, use_marker_orientation)
+    rows = grouping.rows
+    return _assemble(grouping, cols.stamps[rows], cols.poses[rows, :3], cols.poses[rows, 3:], cols.scales[rows],
+                     use_marker_orientation)
+
+
+@dataclass(frozen=True, eq=False)
+class _Grouping:
+    """A snapshot's obstacles as everything but the markers' numbers decides them (types, actions, names,
+    frames, texts), and the order of their steps; the markers' numbers are valid."""
+
+    checked: np.ndarray  # the obstacle markers, validated (also those a later DELETEALL clears)
+    rows: np.ndarray  # the markers kept, by obstacle in order of appearance, each obstacle's in stamp order
+    ids: list  # obstacle names
+    starts: np.ndarray  # each obstacle's first position in rows
+    ends: np.ndarray
+    follows: np.ndarray  # (len(rows) - 1,): the next row is the same obstacle's
+    factor: np.ndarray  # per row: the containing ellipsoid's scale factor (CUBE, CYLINDER)
+    rates: np.ndarray  # per obstacle: growth rate from the markers' texts, NaN: none given
+    ignored_types: set[int]
+    delete_all: bool
+
+
+def _group(cols: MarkerColumns, planning_frame: str, use_marker_orientation: bool) -> _Grouping:
+    """Validate a snapshot's markers and group them into obstacles; InputError naming the first bad one."""
     add = cols.actions == Marker.ADD  # DELETE of one marker: a snapshot replaces everything anyway
     types = cols.types
     shaped = (types == OBSTACLE_MARKER_TYPES[0]) | (types == OBSTACLE_MARKER_TYPES[1]) | (
         types == OBSTACLE_MARKER_TYPES[2])
     ignored = add & ~shaped
-    snapshot.ignored_types = set(types[ignored].tolist()) if ignored.any() else set()
+    ignored_types = set(types[ignored].tolist()) if ignored.any() else set()
     clears = np.flatnonzero(cols.actions == Marker.DELETEALL)
-    snapshot.delete_all = bool(len(clears))
-    rows = np.flatnonzero(add & shaped)
+    checked = rows = np.flatnonzero(add & shaped)
     growth = _validate_markers(cols, rows, planning_frame, use_marker_orientation)  # even markers cleared later
     if len(clears):
         kept = rows > clears[-1]
         rows, growth = rows[kept], growth[kept]
     if not len(rows):
-        return snapshot
+        nothing = np.empty(0, dtype=np.int64)
+        return _Grouping(checked, nothing, [], nothing, nothing, np.empty(0, dtype=bool), np.empty(0), np.empty(0),
+                         ignored_types, bool(len(clears)))
     names = cols.ns[rows]
     names[names == ""] = "obstacle"
     group, ids = _factorize(names)  # obstacle index, in order of first appearance
     stamps = cols.stamps[rows]
     order = np.lexsort((stamps, group))
     rows, group, stamps, growth = rows[order], group[order], stamps[order], growth[order]
-    starts = np.flatnonzero(np.concatenate(([True], group[1:] != group[:-1])))
+    follows = group[1:] == group[:-1]
+    starts = np.flatnonzero(np.concatenate(([True], ~follows)))
     ends = np.append(starts[1:], len(rows))
-    same = (group[1:] == group[:-1]) & (stamps[1:] == stamps[:-1])
+    same = follows & (stamps[1:] == stamps[:-1])
     duplicated = set(group[1:][same].tolist())
     unstamped = set(group[starts][stamps[starts] <= 0].tolist())
     if duplicated or unstamped:
@@ -610,9 +660,19 @@ def obstacles_from_markers(msg, planning_frame: str, use_marker_orientation: boo
         raise InputError(f"obstacle '{ids[g]}' has a zero or negative stamp: every step needs its absolute time")
     types = types[rows]
     factor = np.where(types == Marker.CUBE, SQRT3, np.where(types == Marker.CYLINDER, SQRT2, 1.0))
-    extents = cols.scales[rows] * factor[:, None]  # CUBE: through the box's corners; CYLINDER: containing it
-    positions = cols.poses[rows, :3]
-    quat = cols.poses[rows, 3:]
+    rates = np.fmax.reduceat(growth, starts)  # NaN only when no marker of the obstacle gave one
+    return _Grouping(checked, rows, ids, starts, ends, follows, factor, rates, ignored_types, bool(len(clears)))
+
+
+def _assemble(grouping: _Grouping, stamps: np.ndarray, positions: np.ndarray, quat: np.ndarray, scales: np.ndarray,
+              use_marker_orientation: bool) -> ObstacleSnapshot:
+    """The snapshot of grouped markers from their numbers (grouping.rows' stamps, positions, quaternions x, y,
+    z, w and scales), containing shapes applied (obstacles_from_markers)."""
+    snapshot = ObstacleSnapshot(delete_all=grouping.delete_all, ignored_types=set(grouping.ignored_types))
+    if not len(stamps):
+        return snapshot
+    starts, ends = grouping.starts, grouping.ends
+    extents = scales * grouping.factor[:, None]  # CUBE: through the box's corners; CYLINDER: containing it
     if (quat.view(np.uint64) == quat[:1].view(np.uint64)).all():  # one orientation (bit for bit) for all: one roll
         x, y, z, w = quat[:1].T
         first_rolls = [float(np.arctan2(2.0 * (w * x + y * z), w * w - x * x - y * y + z * z)[0])] * len(starts)
@@ -623,12 +683,12 @@ def obstacles_from_markers(msg, planning_frame: str, use_marker_orientation: boo
         rolled_apart = np.abs((rolls - np.repeat(rolls[starts], ends - starts) + 0.5 * np.pi) % np.pi - 0.5 * np.pi)
         first_rolls = rolls[starts].tolist()
         rolls_differ = (np.maximum.reduceat(rolled_apart, starts) > ROLL_TOLERANCE).tolist()
-    rates = np.fmax.reduceat(growth, starts)  # NaN only when no marker of the obstacle gave one
     rotations = _quat_matrices(quat) if use_marker_orientation else None
     largest = np.maximum.reduceat(extents, starts, axis=0).tolist()  # per obstacle: the scalar size
     add_obstacle = snapshot.obstacles.append
     for g, (name, start, end, first_roll, differ, rate) in enumerate(zip(
-            ids, starts.tolist(), ends.tolist(), first_rolls, rolls_differ, rates.tolist(), strict=True)):
+            grouping.ids, starts.tolist(), ends.tolist(), first_rolls, rolls_differ, grouping.rates.tolist(),
+            strict=True)):
         steps = slice(start, end)
         sizes, roll = extents[steps], first_roll
         if use_marker_orientation:
@@ -644,10 +704,90 @@ def obstacles_from_markers(msg, planning_frame: str, use_marker_orientation: boo
             largest[g] = sizes.max(axis=0).tolist()
         add_obstacle(MarkerObstacle(str(name), stamps[steps], positions[steps], sizes, roll,
                                     None if math.isnan(rate) else rate))
-    # validated above: finite positions, rolls and rates, stamps strictly increasing per obstacle; the sizes
-    # are finite unless a containing shape overflowed
-    snapshot.anchoring = (stamps, group[1:] == group[:-1], largest, bool(np.isfinite(extents).all()))
+    # validated: finite positions, rolls and rates, stamps strictly increasing per obstacle; the sizes are
+    # finite unless a containing shape overflowed
+    snapshot.anchoring = (stamps, grouping.follows, largest, bool(np.isfinite(extents).all()))
     return snapshot
+
+
+class MarkerArrayReader:
+    """Obstacle snapshots from CDR bytes, as read_marker_array_cdr and obstacles_from_markers give them (and
+    raise), for a stream of messages: a message laid out as the previous one, byte for byte but for the
+    markers' stamps, poses and scales (a predictor sending the same people and steps again), is not walked,
+    validated and grouped again; only its numbers are read, checked and assembled."""
+
+    def __init__(self) -> None:
+        self._layout: _Layout | None = None
+
+    def read(self, data: bytes, planning_frame: str, use_marker_orientation: bool = False) -> ObstacleSnapshot:
+        data = bytes(data)
+        layout = self._layout
+        if layout is not None and layout.options == (planning_frame, use_marker_orientation):
+            snapshot = layout.reread(data)
+            if snapshot is not None:
+                return snapshot
+        self._layout = None
+        cols, places = _read_cdr(data, 100_000)
+        grouping = _group(cols, planning_frame, use_marker_orientation)
+        rows = grouping.rows
+        snapshot = _assemble(grouping, cols.stamps[rows], cols.poses[rows, :3], cols.poses[rows, 3:],
+                             cols.scales[rows], use_marker_orientation)
+        if places is not None:
+            self._layout = _Layout(data, places, grouping, (planning_frame, use_marker_orientation))
+        return snapshot
+
+
+class _Layout:
+    """Where a decoded message's numbers are, and what everything else in it decided (MarkerArrayReader).
+
+    "Laid out the same" compares exactly the bytes the decoder reads apart from the numbers: the marker
+    count, the string lengths and contents (frame, ns, text), id, type and action, and the counts and
+    lengths that make a marker plain. Padding (which serializers leave uninitialized), colours, lifetimes
+    and the other fields the decoder skips may differ."""
+
+    def __init__(self, data: bytes, places: _Places, grouping: _Grouping, options: tuple[str, bool]) -> None:
+        self.options, self.grouping, self.size = options, grouping, len(data)
+        heads, ints, plain = places.heads, places.ints, places.plain
+        ns_at, tail_at, mesh_at = plain[:, 0], plain[:, 1], plain[:, 2]
+        words = [heads + 8, ns_at, ints, ints + 4, ints + 8, *(tail_at[:, None] + 4 * _TAIL_WORDS).T,
+                 tail_at + 48, *(mesh_at[:, None] + 4 * _MESH_WORDS).T]
+        self.word_at = np.concatenate([np.array([4]), np.stack(words, axis=1).ravel()]) >> 2  # with the count
+        strings = [(heads + 12, plain[:, 3]), (ns_at + 4, plain[:, 4]), (tail_at + 52, plain[:, 5])]
+        starts = np.concatenate([at for at, _ in strings])
+        lengths = np.maximum(np.concatenate([n for _, n in strings]) - 1, 0)
+        offsets = np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+        self.byte_at = np.concatenate([np.array([0, 1]), np.repeat(starts, lengths) + offsets])  # with the encoding
+        self.word_values = np.frombuffer(data, dtype="<u4", count=self.size // 4)[self.word_at]
+        self.byte_values = np.frombuffer(data, dtype=np.uint8)[self.byte_at]
+        floats_at = ints + 12 + ((-8 - ints) & 7)  # each marker's pose and scale (float64, aligned in the payload)
+        doubles_at = ((floats_at - 4) >> 3)[:, None] + np.arange(10)  # in the float64 view from byte 4
+        self.checked_floats = doubles_at[grouping.checked]
+        self.rows_in_checked = np.searchsorted(grouping.checked, grouping.rows)  # rows: some of checked, reordered
+        self.stamp_words = heads[grouping.rows] >> 2
+
+    def reread(self, data: bytes) -> ObstacleSnapshot | None:
+        """The snapshot of data if it is laid out as this message and all its numbers are valid, else None."""
+        size = self.size
+        if len(data) != size:
+            return None
+        words = np.frombuffer(data, dtype="<u4", count=size // 4)
+        if not (np.array_equal(words[self.word_at], self.word_values)
+                and np.array_equal(np.frombuffer(data, dtype=np.uint8)[self.byte_at], self.byte_values)):
+            return None
+        grouping = self.grouping
+        floats = np.frombuffer(data, dtype="<f8", offset=4, count=(size - 4) // 8)[self.checked_floats]
+        quat = floats[:, 3:7]
+        norm = np.sqrt(np.add.reduce(quat * quat, axis=1))
+        if not (np.isfinite(floats).all() and (floats[:, 7:] > 0).all() and np.isfinite(norm).all()
+                and not (self.options[1] and (norm < 1e-9).any())):
+            return None  # read again in full: it says which marker is bad
+        signed = words.view("<i4")
+        stamps = signed[self.stamp_words].astype(np.int64) * 1_000_000_000 + words[self.stamp_words + 1]
+        if len(stamps) and not ((np.diff(stamps)[grouping.follows] > 0).all()
+                                and (stamps[grouping.starts] > 0).all()):
+            return None  # steps in another order, repeated or unstamped: grouped again in full
+        kept = self.rows_in_checked
+        return _assemble(grouping, stamps, floats[kept, :3], floats[kept, 3:7], floats[kept, 7:], self.options[1])
 
 
 _POSE_NUMBERS = operator.attrgetter("header.stamp.sec", "header.stamp.nanosec", "pose.position.x", "pose.position.y",

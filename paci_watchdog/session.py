@@ -129,6 +129,7 @@ class WatchdogSession:
         self._diagnostics_key: tuple | None = None  # what the last /diagnostics said, numbers aside
         self._anchored: tuple[tuple, list[ObstaclePrediction]] | None = None  # reused by timer re-checks
         self._predictions_version = 0  # bumped whenever snapshot or path obstacles change
+        self._marker_reader = conv.MarkerArrayReader()
 
     @property
     def planning_frame(self) -> str:
@@ -287,9 +288,10 @@ class WatchdogSession:
             self.snapshot, self.snapshot_error = None, "obstacle prediction rejected: message could not be decoded"
             return
         try:
-            if isinstance(msg, (bytes, bytearray, memoryview)):
-                msg = conv.read_marker_array_cdr(msg)
-            snapshot = conv.obstacles_from_markers(msg, self.planning_frame, self.config.use_marker_orientation)
+            if isinstance(msg, (bytes, bytearray, memoryview)):  # a message laid out as the last is read faster
+                snapshot = self._marker_reader.read(msg, self.planning_frame, self.config.use_marker_orientation)
+            else:
+                snapshot = conv.obstacles_from_markers(msg, self.planning_frame, self.config.use_marker_orientation)
         except InputError as exc:
             self.snapshot, self.snapshot_error = None, f"obstacle prediction rejected: {exc}"
             return

@@ -7,6 +7,7 @@ contain the one that was sent.
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -299,6 +300,86 @@ def test_markers_repeating_one_layout_decode_as_each_one_does(data):
     cut = data.draw(st.integers(0, len(raw) - 1))
     with pytest.raises(InputError):
         conv.read_marker_array_cdr(raw[:cut])
+
+
+def _snapshot_or_reason(decode):
+    try:
+        snapshot = decode()
+    except InputError as exc:
+        return str(exc)
+    obstacles = [(o.id, o.stamps_ns.tolist(), o.positions.tolist(), o.extents.tolist(), o.roll, o.growth_rate)
+                 for o in snapshot.obstacles]
+    anchored = [(p.width, p.height, p.depth, p.times.tolist()) for p in snapshot.anchored(T0, 0.05)]
+    return obstacles, anchored, snapshot.ignored_types, snapshot.delete_all
+
+
+NUMBER_CHANGES = {
+    "moved": lambda m, rng: setattr(m.pose.position, "x", float(rng.normal())),
+    "resized": lambda m, rng: setattr(m.scale, "y", float(rng.uniform(0.1, 2.0))),
+    "turned": lambda m, rng: setattr(m.pose.orientation, "x", float(rng.normal())),
+    "restamped": lambda m, rng: setattr(m.header, "stamp", conv.to_stamp(T0 + int(rng.integers(-5, 5)) * STEP_NS)),
+    "later": lambda m, rng: setattr(m.header.stamp, "sec", m.header.stamp.sec + 1),
+    "nan": lambda m, rng: setattr(m.pose.position, "z", math.nan),
+    "flat": lambda m, rng: setattr(m.scale, "z", 0.0),
+    "huge quaternion": lambda m, rng: setattr(m.pose.orientation, "w", 1e200),
+    "no quaternion": lambda m, rng: [setattr(m.pose.orientation, a, 0.0) for a in "xyzw"],
+    "unstamped": lambda m, rng: setattr(m.header, "stamp", conv.to_stamp(0)),
+    "renamed": lambda m, rng: setattr(m, "ns", m.ns + "x"),
+    "retyped": lambda m, rng: setattr(m, "type", Marker.CUBE if m.type != Marker.CUBE else Marker.ARROW),
+    "cleared": lambda m, rng: setattr(m, "action", Marker.DELETEALL),
+    "other frame": lambda m, rng: setattr(m.header, "frame_id", "camera"),
+    "recoloured": lambda m, rng: setattr(m.color, "g", 0.5),
+}
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered")  # the huge quaternion
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_a_stream_of_snapshots_decodes_as_each_message_alone(data):
+    """MarkerArrayReader reuses the layout of the last message for the next one laid out the same: every
+    message of a stream must give what decoding it alone gives, its snapshot or its reason."""
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
+    orientation = data.draw(st.booleans())
+    markers = [_marker(f"p{i}", k, rng.normal(size=3), rng.uniform(0.1, 1.0, 3), _roll_quat(0.1 * i),
+                       kind=[Marker.SPHERE, Marker.CUBE, Marker.CYLINDER][(i + k) % 3],
+                       text="growth_rate=0.1" if i == 1 else "")
+               for i in range(data.draw(st.integers(1, 4))) for k in range(data.draw(st.integers(1, 12)))]
+    reader = conv.MarkerArrayReader()
+    for _ in range(8):  # the people move on (numbers only); now and then one message is odd
+        for _ in range(data.draw(st.integers(0, 3))):
+            change = data.draw(st.sampled_from(["moved", "resized", "turned", "later"]))
+            NUMBER_CHANGES[change](markers[data.draw(st.integers(0, len(markers) - 1))], rng)
+        sent = markers
+        if data.draw(st.integers(0, 3)) == 0:
+            sent = [copy.deepcopy(m) for m in markers]
+            change = data.draw(st.sampled_from(sorted(NUMBER_CHANGES)))
+            NUMBER_CHANGES[change](sent[data.draw(st.integers(0, len(sent) - 1))], rng)
+        raw = serialize_message(MarkerArray(markers=sent))
+        if data.draw(st.integers(0, 9)) == 0:
+            raw = raw[:data.draw(st.integers(0, len(raw) - 1))]
+        alone = _snapshot_or_reason(lambda raw=raw: conv.obstacles_from_markers(conv.read_marker_array_cdr(raw),
+                                                                                 "world", orientation))
+        assert _snapshot_or_reason(lambda raw=raw: reader.read(raw, "world", orientation)) == alone
+
+
+def test_a_message_laid_out_as_the_last_is_not_walked_again(monkeypatch):
+    markers = [_marker(f"p{i}", k, (k, i, 1.0), (0.3, 0.4, 0.5), text="growth_rate=0.1") for i in range(3)
+               for k in range(20)]
+    walks = []
+    read_cdr = conv._read_cdr
+    monkeypatch.setattr(conv, "_read_cdr", lambda *args: walks.append(1) or read_cdr(*args))
+    reader = conv.MarkerArrayReader()
+    first = reader.read(serialize_message(MarkerArray(markers=markers)), "world")
+    for m in markers:  # everybody moved and was predicted again: other numbers, the same layout
+        m.pose.position.x += 0.5
+        m.header.stamp.sec += 1
+    again = reader.read(serialize_message(MarkerArray(markers=markers)), "world")
+    assert len(walks) == 1
+    np.testing.assert_array_equal(again.obstacles[2].positions[:, 0], first.obstacles[2].positions[:, 0] + 0.5)
+    assert again.obstacles[0].stamps_ns[0] == first.obstacles[0].stamps_ns[0] + 10**9
+    markers[5].ns = "q0"  # another name: walked again
+    reader.read(serialize_message(MarkerArray(markers=markers)), "world")
+    assert len(walks) == 2
 
 
 def test_big_endian_cdr_is_decoded_too():
