@@ -17,6 +17,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -87,17 +88,23 @@ class PaciWatchdogNode(Node):
         self.last_judgement: Judgement | None = None
         self._warned: dict[str, float] = {}
         self._hardware_id = self.get_fully_qualified_name()  # the diagnostics' hardware_id
+        self._last_evaluated_ns: int | None = None
 
         # history, depth, reliability and durability of the inputs can be overridden at start-up, e.g.
         # qos_overrides./plan.subscription.durability:=transient_local to pick up a latched plan
         overrides = QoSOverridingOptions([QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH, QoSPolicyKind.RELIABILITY,
                                           QoSPolicyKind.DURABILITY])
+        # No QoS event handlers on the outputs: each is a waitable the executor re-adds to its wait set on every
+        # message (about 4 us each); a subscriber requesting an incompatible QoS or type is told on its side.
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)
         self.publishers_by_output = {  # keyed like WatchdogSession.outputs; at-risk segments first
-            "at_risk_segments": self.create_publisher(Int32MultiArray, "~/at_risk_segments", LATCHED_VERDICT_QOS),
-            "time_to_collision": self.create_publisher(Float64, "~/time_to_collision", STREAM_QOS),
-            "min_separation": self.create_publisher(Float64, "~/min_separation", STREAM_QOS),
-            "diagnostics": self.create_publisher(DiagnosticArray, "/diagnostics", STREAM_QOS),
-            "markers": self.create_publisher(MarkerArray, "~/markers", STREAM_QOS),
+            "at_risk_segments": self.create_publisher(Int32MultiArray, "~/at_risk_segments", LATCHED_VERDICT_QOS,
+                                                      event_callbacks=quiet),
+            "time_to_collision": self.create_publisher(Float64, "~/time_to_collision", STREAM_QOS,
+                                                       event_callbacks=quiet),
+            "min_separation": self.create_publisher(Float64, "~/min_separation", STREAM_QOS, event_callbacks=quiet),
+            "diagnostics": self.create_publisher(DiagnosticArray, "/diagnostics", STREAM_QOS, event_callbacks=quiet),
+            "markers": self.create_publisher(MarkerArray, "~/markers", STREAM_QOS, event_callbacks=quiet),
         }
         self.create_subscription(JointTrajectory, "plan", self._guarded("plan", self._on_plan), PLAN_QOS,
                                  qos_overriding_options=overrides)
@@ -224,6 +231,11 @@ class PaciWatchdogNode(Node):
 
     # --------------------------------------------------------------- judging
     def _on_timer(self) -> None:
+        """Judge without new input (time to collision counts down, inputs that stopped fail safe); not when
+        an input was judged within the last half period (snapshots at a higher rate keep the verdict fresh)."""
+        last = self._last_evaluated_ns
+        if last is not None and 0 <= self._now_ns() - last < 0.5e9 / self.config.check_rate:
+            return
         self._evaluate()
 
     def _now_ns(self) -> int:
@@ -232,7 +244,7 @@ class PaciWatchdogNode(Node):
     def _evaluate(self) -> None:
         """Judge the current plan now and publish everything from this one judgement."""
         start = time.perf_counter()
-        now = self._now_ns()
+        now = self._last_evaluated_ns = self._now_ns()
         judgement = self.session.judge(now)
         self.last_latency_ms = (time.perf_counter() - start) * 1e3
         judgement.values["last check latency (ms)"] = f"{self.last_latency_ms:.3f}"
