@@ -1,14 +1,21 @@
 """End-to-end latency of the running node: obstacle message published -> at_risk_segments received.
 
 usage: .venv/bin/python bench/latency.py [--seconds 10] [--rate 100] [--runs 3] [--people 1 10]
-                                         (writes bench/results/latency.json)
+                                         [--variants ...] [--baseline DIR]   (writes bench/results/latency.json)
 Starts the node, sends a UR5 100-waypoint plan over 5 s, then obstacle snapshots at --rate Hz that
 alternate between people in the arm's way and people passing by, so every message changes the
-verdict; the time until the changed verdict arrives is the latency. Variants, run in turns (so that
-machine load spreads over all of them), each --runs times per number of people:
+verdict; the time until the changed verdict arrives is the latency. The snapshots are published as
+their serialized bytes (what rclpy would send for the message objects: serializing 510 markers in
+this process took longer than the 10 ms period). Variants, run in turns (so that machine load
+spreads over all of them), each --runs times per number of people:
   single, numpy   rclpy's SingleThreadedExecutor, numpy narrow phase (PACI_WATCHDOG_NUMBA=0): before
   single          SingleThreadedExecutor, compiled kernel
   events          rclpy.experimental.EventsExecutor, compiled kernel
+  single, cached check   SingleThreadedExecutor, Watchdog.check answered from a cache after its first
+                  call per snapshot content (the plan starts far ahead, so its verdicts stand): the
+                  node's time without the check
+--baseline DIR adds "baseline" and "baseline, cached check": the same, run from another source tree
+(e.g. `git archive <rev> | tar -x -C DIR`, with PYTHONPATH=DIR), in turns with the others.
 The node runs as `node.main()` does (bench/node_variant.py picks the executor).
 """
 
@@ -17,10 +24,12 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 from common import REPO, running_node, write
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.serialization import serialize_message
 from std_msgs.msg import Int32MultiArray
 from timing import person, smooth_plan
 from trajectory_msgs.msg import JointTrajectory
@@ -31,7 +40,7 @@ from paci_watchdog import node as wd
 from paci_watchdog.scenario import cached_robot
 
 VARIANTS = {"single, numpy": ("single", {"PACI_WATCHDOG_NUMBA": "0"}), "single": ("single", {}),
-            "events": ("events", {})}
+            "events": ("events", {}), "single, cached check": ("single", {"PACI_BENCH_CACHED_CHECK": "1"})}
 
 
 def people(count: int, near: bool) -> list:
@@ -46,15 +55,21 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=100.0)
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--people", type=int, nargs="+", default=[1, 10])
-    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    ap.add_argument("--variants", nargs="+", default=["single, numpy", "single", "events"], choices=list(VARIANTS))
+    ap.add_argument("--baseline", type=Path, help="a source tree to run as the baseline variants, in turns")
     args = ap.parse_args()
-    runs: dict[str, dict[int, list[dict]]] = {v: {n: [] for n in args.people} for v in args.variants}
+    variants = {v: (*VARIANTS[v], REPO, {}) for v in args.variants}
+    if args.baseline:
+        tree = {"PYTHONPATH": str(args.baseline.resolve())}
+        variants["baseline"] = (*VARIANTS["single"], args.baseline, tree)
+        variants["baseline, cached check"] = (*VARIANTS["single, cached check"], args.baseline, tree)
+    runs: dict[str, dict[int, list[dict]]] = {v: {n: [] for n in args.people} for v in variants}
     for _ in range(args.runs):
         for count in args.people:
-            for variant in args.variants:
-                executor, env = VARIANTS[variant]
-                command = [sys.executable, str(REPO / "bench" / "node_variant.py"), executor, "background"]
-                with running_node("paci_latency_probe", "check_rate:=1.0", command=command, env=env) as (_proc, peer):
+            for variant, (executor, env, root, tree) in variants.items():
+                command = [sys.executable, str(root / "bench" / "node_variant.py"), executor, "background"]
+                with running_node("paci_latency_probe", "check_rate:=1.0", command=command,
+                                  env={**env, **tree}) as (_proc, peer):
                     result = _run(args, peer, count)
                 runs[variant][count].append(result)
                 print(f"{variant:<14} {count:>2} people: p50 {result['p50_ms']:.2f} ms, p99 {result['p99_ms']:.2f} ms, "
@@ -73,7 +88,8 @@ def main() -> None:
     for r in rows:
         (a, b), (c, d) = r["p50_ms_range"], r["p99_ms_range"]
         print(f"  {r['variant']:<14} {r['people']:>2} people: p50 {a:.2f}-{b:.2f} ms, p99 {c:.2f}-{d:.2f} ms")
-    write("latency", {"rate_hz": args.rate, "seconds_per_run": args.seconds, "rows": rows})
+    write("latency", {"rate_hz": args.rate, "seconds_per_run": args.seconds, "command": " ".join(sys.argv[1:]),
+                      "rows": rows})
 
 
 def _run(args, peer, count: int) -> dict:
@@ -91,8 +107,8 @@ def _run(args, peer, count: int) -> dict:
     plan = smooth_plan(robot)
     start = peer.get_clock().now().nanoseconds + int(40e9)  # ahead: nothing executes meanwhile
     plan_pub.publish(conv.plan_to_msg(plan, start))
-    near = conv.obstacles_to_markers(people(count, True), start)
-    far = conv.obstacles_to_markers(people(count, False), start)
+    near = serialize_message(conv.obstacles_to_markers(people(count, True), start))
+    far = serialize_message(conv.obstacles_to_markers(people(count, False), start))
     settle = time.monotonic() + 2.0  # the kernel is loaded in the background meanwhile (warm cache)
     while time.monotonic() < settle:
         obstacles_pub.publish(far)

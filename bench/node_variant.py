@@ -8,6 +8,7 @@ not at all, so the first check loads (or compiles) the kernel itself.
 
 from __future__ import annotations
 
+import os
 import sys
 
 import rclpy
@@ -18,8 +19,27 @@ from paci_watchdog import kernels
 from paci_watchdog.node import PaciWatchdogNode, run
 
 
+def cache_checks() -> None:
+    """PACI_BENCH_CACHED_CHECK=1: Watchdog.check answers a snapshot it has seen from a cache (bench/latency.py:
+    the node's time without the check; right only while the verdicts cannot change, the plan far ahead)."""
+    from paci_watchdog.watchdog import Watchdog
+
+    check, seen = Watchdog.check, {}
+
+    def cached(self, obstacles, timing=None):
+        obstacles = list(obstacles)
+        key = tuple((o.id, o.times.tobytes(), o.positions.tobytes(), o.extents.tobytes()) for o in obstacles)
+        if key not in seen:
+            seen[key] = check(self, obstacles, timing)
+        return seen[key]
+
+    Watchdog.check = cached
+
+
 def main() -> None:
     kind, warm_up, args = sys.argv[1], sys.argv[2], sys.argv[3:]
+    if os.environ.get("PACI_BENCH_CACHED_CHECK") == "1":
+        cache_checks()
 
     def spin(node: PaciWatchdogNode) -> None:
         if warm_up == "after-node":

@@ -1,21 +1,27 @@
-"""Soak the running node: obstacle snapshots at up to 1 kHz and plans at 10 Hz for a fixed time.
+"""Soak the running node: obstacle snapshots at --rate (1 kHz) and plans at 10 Hz for a fixed time.
 
-usage: .venv/bin/python bench/soak.py [--seconds 60]   (writes bench/results/soak.json)
+usage: .venv/bin/python bench/soak.py [--seconds 60] [--rate 1000] [--baseline DIR]
+                                      (writes bench/results/soak.json)
 Prints the verdict latency (the person is moved in and out of the arm's way every 50 ms inside the
-1 kHz stream; latency = first publish of the new state -> changed ~/at_risk_segments), dropped
-plans (sent vs the node's own count), predictions processed vs sent (the node keeps only the
-newest), and the node's RSS over time.
+stream; latency = first publish of the new state -> changed ~/at_risk_segments), dropped plans
+(sent vs the node's own count), predictions processed vs sent (the node keeps only the newest),
+and the node's RSS over time. Snapshots are sent on a fixed schedule (catching up after a late
+one) as their serialized bytes: serializing the message objects took 0.8 ms each in this process,
+which held the stream below 800/s. --baseline DIR: the same soak, in turns, with the node run from
+another source tree (PYTHONPATH=DIR, as bench/latency.py --baseline); --runs: turns of each.
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
-from common import running_node, write
+from common import REPO, running_node, write
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.serialization import serialize_message
 from std_msgs.msg import Int32MultiArray
 from timing import person, smooth_plan
 from trajectory_msgs.msg import JointTrajectory
@@ -36,12 +42,33 @@ def rss_kib(pid: int) -> int:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--rate", type=float, default=1000.0, help="obstacle snapshots per second")
+    ap.add_argument("--runs", type=int, default=1)
+    ap.add_argument("--baseline", type=Path, help="a source tree to soak as well, in turns")
+    ap.add_argument("--cached-check", action="store_true",
+                    help="also each variant with Watchdog.check cached (bench/latency.py): the node without the check")
     args = ap.parse_args()
-    with running_node("paci_soak") as (proc, peer):
-        _run(args, proc, peer)
+    trees = {"node": (REPO, {})}
+    if args.baseline:
+        trees["baseline"] = (args.baseline.resolve(), {"PYTHONPATH": str(args.baseline.resolve())})
+    variants = {}
+    for name, (root, env) in trees.items():
+        variants[name] = (root, env)
+        if args.cached_check:
+            variants[f"{name}, cached check"] = (root, {**env, "PACI_BENCH_CACHED_CHECK": "1"})
+    results: dict[str, list[dict]] = {name: [] for name in variants}
+    for _ in range(args.runs):
+        for name, (root, env) in variants.items():
+            command = [sys.executable, str(root / "bench" / "node_variant.py"), "single", "background"]
+            print(f"== {name}", flush=True)
+            with running_node("paci_soak", command=command, env=env) as (proc, peer):
+                results[name].append(_run(args, proc, peer))
+    write("soak", {"command": " ".join(sys.argv[1:]), **results["node"][-1],
+                   "runs": {name: [{k: v for k, v in r.items() if k != "rss_kib"} for r in rs]
+                            for name, rs in results.items()}})
 
 
-def _run(args, proc, peer) -> None:
+def _run(args, proc, peer) -> dict:
     verdicts: list[tuple[float, bool]] = []
     status: list[dict] = []
     plan_pub = peer.create_publisher(JointTrajectory, "plan", wd.PLAN_QOS)
@@ -61,14 +88,19 @@ def _run(args, proc, peer) -> None:
     plan = smooth_plan(robot)
     start = peer.get_clock().now().nanoseconds + int(50e9)
     plan_msg = conv.plan_to_msg(plan, start)
-    near = conv.obstacles_to_markers([person(0.3)], start)
-    far = conv.obstacles_to_markers([person(3.0)], start)
+    near = serialize_message(conv.obstacles_to_markers([person(0.3)], start))
+    far = serialize_message(conv.obstacles_to_markers([person(3.0)], start))
     plans_sent = obstacles_sent = 0
     latencies, rss = [], [(0.0, rss_kib(proc.pid))]
     state, toggled_at, waiting = False, None, False
     t0 = time.monotonic()
-    next_plan = next_toggle = next_rss = t0
+    next_plan = next_toggle = next_rss = next_send = t0
+    period = 1.0 / args.rate
     while (now := time.monotonic()) - t0 < args.seconds:
+        if now < next_send:
+            time.sleep(min(next_send - now, 0.0005))
+            continue
+        next_send += period
         if now >= next_plan:
             plan_msg.header.stamp = conv.to_stamp(start)  # the same plan start: re-sent plans stay judged
             plan_pub.publish(plan_msg)
@@ -86,7 +118,6 @@ def _run(args, proc, peer) -> None:
         if now >= next_rss:
             rss.append((now - t0, rss_kib(proc.pid)))
             next_rss += 1.0
-        time.sleep(max(0.0, 0.001 - (time.monotonic() - now)))
     end = time.monotonic() + 10
     while time.monotonic() < end and not (status and status[-1].get("plans received") == str(plans_sent)):
         executor.spin_once(timeout_sec=0.05)
@@ -105,7 +136,7 @@ def _run(args, proc, peer) -> None:
           f"{result['latency_p99_ms']:.1f} ms, max {result['latency_max_ms']:.1f} ms ({len(a)} changes)")
     print(f"node RSS: start {rss[0][1] / 1024:.1f} MiB, end {rss[-1][1] / 1024:.1f} MiB, "
           f"max {max(r for _, r in rss) / 1024:.1f} MiB")
-    write("soak", result)
+    return result
 
 
 if __name__ == "__main__":

@@ -1,0 +1,252 @@
+"""Where the node's time goes per obstacle message: the node in-process, its stages timed one by one.
+
+usage: .venv/bin/python bench/node_stages.py [--seconds 5] [--people 1 10] [--markers] [--profile N]
+                                             (writes bench/results/node_stages.json)
+The node runs in this process with its own rclpy Context, as in the latency benchmark: a UR5
+100-waypoint plan, obstacle snapshots (serialized MarkerArrays, as the raw subscription takes them)
+alternating between people in the arm's way and people passing by, so every message changes the
+verdict. Two loops, per number of people:
+
+  direct  the obstacle subscription's callback called with the CDR bytes: the node's Python work
+          alone, split into stages by timing wrappers around the functions of each stage
+  spin    a peer node in the same Context publishes the bytes over DDS (loopback) and the node's
+          executor runs (spin_once) until the callback ran: adds the executor's wait set, the take
+          and the time the message takes to arrive
+
+Stages (exclusive times; `callback, rest` is what no named stage covers):
+  take           executor: the raw message taken from the middleware (spin loop only)
+  decode         CDR bytes -> columns (read_marker_array_cdr) -> ObstacleSnapshot (obstacles_from_markers)
+  on_obstacles   the rest of WatchdogSession.on_obstacles (bookkeeping)
+  check          Watchdog.check (the core check: not this benchmark's subject)
+  anchor         _obstacles_on_plan_clock; timing: _timing
+  judge, rest    the rest of WatchdogSession.judge (the judgement's fields and values)
+  outputs        building the messages (session.outputs / node's message builders)
+  publish <name> each publisher's publish
+--profile N: also cProfile N direct callbacks of the first count and print the top functions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import pstats
+import time
+from collections import defaultdict
+
+import numpy as np
+import rclpy
+from common import write
+from latency import people
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
+from timing import smooth_plan
+from visualization_msgs.msg import MarkerArray
+
+from paci_watchdog import conversions as conv
+from paci_watchdog import node as wd
+from paci_watchdog.scenario import cached_robot
+from paci_watchdog.watchdog import Watchdog
+
+
+class Stages:
+    """Inclusive times of wrapped calls per message; exclusive times derived from the nesting."""
+
+    def __init__(self) -> None:
+        self.current: dict[str, float] = defaultdict(float)
+        self.stack: list[str] = []
+        self.child: dict[str, float] = defaultdict(float)
+        self.rows: list[dict[str, float]] = []
+
+    def wrap(self, owner, attr: str, name: str) -> None:
+        original = getattr(owner, attr)
+
+        def timed(*args, **kwargs):
+            parent = self.stack[-1] if self.stack else None
+            self.stack.append(name)
+            start = time.perf_counter()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                spent = time.perf_counter() - start
+                self.stack.pop()
+                self.current[name] += spent
+                if parent is not None:
+                    self.child[parent] += spent
+
+        setattr(owner, attr, timed)
+
+    def finish(self) -> None:
+        row = {name: (total - self.child.get(name, 0.0)) * 1e3 for name, total in self.current.items()}
+        self.rows.append(row)
+        self.current, self.child = defaultdict(float), defaultdict(float)
+
+    def discard(self) -> None:
+        self.current, self.child = defaultdict(float), defaultdict(float)
+
+    def summary(self) -> dict[str, dict[str, float]]:
+        names = sorted({n for r in self.rows for n in r}, key=lambda n: -np.median([r.get(n, 0.0) for r in self.rows]))
+        out = {}
+        for n in names:
+            a = np.array([r.get(n, 0.0) for r in self.rows])
+            out[n] = {"p50_ms": round(float(np.percentile(a, 50)), 4), "mean_ms": round(float(a.mean()), 4),
+                      "p99_ms": round(float(np.percentile(a, 99)), 4)}
+        return out
+
+
+def instrument(node: wd.PaciWatchdogNode, stages: Stages, executor: SingleThreadedExecutor | None) -> None:
+    session = node.session
+    sub = next(s for s in node.subscriptions if s.topic_name.endswith("/obstacles"))
+    stages.wrap(sub, "callback", "callback, rest")
+    stages.wrap(conv, "read_marker_array_cdr", "decode")
+    stages.wrap(conv, "obstacles_from_markers", "decode")
+    if hasattr(session, "_marker_reader"):  # after the change: the layout-reusing reader
+        stages.wrap(session._marker_reader, "read", "decode")
+    stages.wrap(session, "on_obstacles", "on_obstacles")
+    stages.wrap(session, "judge", "judge, rest")
+    stages.wrap(session, "_obstacles_on_plan_clock", "anchor")
+    stages.wrap(session, "_timing", "timing")
+    stages.wrap(Watchdog, "check", "check")
+    for owner, attr in ((session, "outputs"), (session, "output_builders"), (conv, "diagnostics_msg"),
+                        (conv, "at_risk_msg"), (conv, "float_msg"), (conv, "to_stamp")):
+        if hasattr(owner, attr):  # the node before and after the change: both are timed
+            stages.wrap(owner, attr, "outputs")
+    for name, pub in node.publishers_by_output.items():
+        stages.wrap(pub, "publish", f"publish {name}")
+    if executor is not None:
+        stages.wrap(executor, "_take_subscription", "take")
+
+
+def start(people_count: int, markers: bool):
+    context = rclpy.Context()
+    rclpy.init(context=context, args=["node_stages", "--ros-args", "--log-level", "error"])  # as the benchmarks
+    node = wd.PaciWatchdogNode(context=context, parameter_overrides=[
+        Parameter("publish_markers", value=markers), Parameter("prediction_timeout", value=30.0),
+        Parameter("check_rate", value=1.0)])
+    robot = cached_robot("ur5", None, ())
+    plan_start = node.get_clock().now().nanoseconds + int(40e9)
+    node._on_plan(conv.plan_to_msg(smooth_plan(robot), plan_start))
+    near = serialize_message(conv.obstacles_to_markers(people(people_count, True), plan_start))
+    far = serialize_message(conv.obstacles_to_markers(people(people_count, False), plan_start))
+    return context, node, (near, far)
+
+
+def direct(args, count: int) -> tuple[dict, Stages]:
+    context, node, messages = start(count, args.markers)
+    try:
+        stages = Stages()
+        instrument(node, stages, None)
+        callback = next(s for s in node.subscriptions if s.topic_name.endswith("/obstacles")).callback
+        totals = []
+        for i in range(200):  # warm up: kernel, caches
+            callback(messages[i % 2])
+        stages.discard()
+        end = time.monotonic() + args.seconds
+        i = 0
+        while time.monotonic() < end:
+            t = time.perf_counter()
+            callback(messages[i % 2])
+            totals.append((time.perf_counter() - t) * 1e3)
+            stages.finish()
+            i += 1
+            time.sleep(0.002)  # not back to back, as at 100 Hz: caches cool a little between messages
+        assert bool(node.last_judgement.at_risk_segments) == (i % 2 == 1)
+        return {"messages": len(totals), **_dist(totals)}, stages
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def spin(args, count: int) -> tuple[dict, Stages]:
+    context, node, messages = start(count, args.markers)
+    peer = rclpy.create_node("paci_stages_peer", context=context)
+    try:
+        pub = peer.create_publisher(MarkerArray, "obstacles", wd.OBSTACLES_QOS)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        deadline = time.monotonic() + 10
+        while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        stages = Stages()
+        instrument(node, stages, executor)
+        before = node.session.snapshots_received
+        totals, lost = [], 0
+        end = time.monotonic() + args.seconds + 1.0
+        warm_until = time.monotonic() + 1.0
+        i = 0
+        while time.monotonic() < end:
+            want = node.session.snapshots_received + 1
+            t = time.perf_counter()
+            pub.publish(messages[i % 2])  # bytes: rclpy publishes serialized messages as they are
+            while node.session.snapshots_received < want and time.perf_counter() - t < 0.05:
+                executor.spin_once(timeout_sec=0.01)
+            if node.session.snapshots_received < want:
+                lost += 1
+                stages.discard()
+            elif time.monotonic() < warm_until:
+                stages.discard()
+            else:
+                totals.append((time.perf_counter() - t) * 1e3)
+                stages.finish()
+            i += 1
+            time.sleep(0.005)
+        executor.shutdown()
+        assert node.session.snapshots_received > before
+        return {"messages": len(totals), "lost": lost, **_dist(totals)}, stages
+    finally:
+        peer.destroy_node()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def _dist(ms: list[float]) -> dict:
+    a = np.array(ms)
+    return {"p50_ms": round(float(np.percentile(a, 50)), 4), "p99_ms": round(float(np.percentile(a, 99)), 4),
+            "mean_ms": round(float(a.mean()), 4)}
+
+
+def profile(args, count: int) -> str:
+    context, node, messages = start(count, args.markers)
+    try:
+        callback = next(s for s in node.subscriptions if s.topic_name.endswith("/obstacles")).callback
+        for i in range(200):
+            callback(messages[i % 2])
+        prof = cProfile.Profile()
+        prof.enable()
+        for i in range(args.profile):
+            callback(messages[i % 2])
+        prof.disable()
+        out = io.StringIO()
+        pstats.Stats(prof, stream=out).sort_stats("tottime").print_stats(35)
+        return out.getvalue()
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument("--people", type=int, nargs="+", default=[1, 10])
+    ap.add_argument("--markers", action="store_true", help="publish_markers:=true (the benchmarks turn it off)")
+    ap.add_argument("--profile", type=int, default=0, help="cProfile this many direct callbacks")
+    ap.add_argument("--label", default="", help="stored with the results")
+    args = ap.parse_args()
+    rows = []
+    for count in args.people:
+        for loop in (direct, spin):
+            total, stages = loop(args, count)
+            summary = stages.summary()
+            rows.append({"people": count, "loop": loop.__name__, "total": total, "stages": summary})
+            print(f"{count:>2} people, {loop.__name__:<6}: p50 {total['p50_ms']:.3f} ms, p99 {total['p99_ms']:.3f} "
+                  f"ms, mean {total['mean_ms']:.3f} ms over {total['messages']} messages", flush=True)
+            for name, s in summary.items():
+                print(f"      {name:<28} p50 {s['p50_ms']:.3f}  mean {s['mean_ms']:.3f}  p99 {s['p99_ms']:.3f}")
+    if args.profile:
+        print(profile(args, args.people[0]))
+    write("node_stages", {"label": args.label, "markers": args.markers, "seconds": args.seconds, "rows": rows})
+
+
+if __name__ == "__main__":
+    main()
