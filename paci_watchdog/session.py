@@ -12,7 +12,7 @@ import contextlib
 import math
 import re
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -32,6 +32,20 @@ CLOCK_JUMP_TOLERANCE_NS = 500_000_000  # backward steps smaller than this are ji
 START_STATE_TOLERANCE = 1e-3  # rad or m: a start state that moved less than this keeps the sweep
 DIAGNOSTICS_PERIOD = 1.0  # s between /diagnostics messages while the verdict stays the same (diagnostic_updater's)
 _NUMBERS = re.compile(r"[-+\d.]+")  # a reason's numbers: the same reason with other numbers is no change
+
+
+def _same_plan(a: Plan | None, b: Plan) -> bool:
+    """Are two plans the same, bit for bit (so the same sweep)?"""
+    if a is None:
+        return False
+    for f in fields(Plan):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, np.ndarray) and isinstance(y, np.ndarray):
+            if x.shape != y.shape or x.dtype != y.dtype or x.tobytes() != y.tobytes():
+                return False
+        elif isinstance(x, np.ndarray) or isinstance(y, np.ndarray) or x != y:
+            return False
+    return True
 
 
 def _period_over(last_ns: int | None, now_ns: int, period: float) -> bool:
@@ -232,7 +246,10 @@ class WatchdogSession:
             return
         try:
             plan = conv.plan_from_msg(state.raw, self.robot, self.config.fixed_joints, state.initial_positions)
-            self.watchdog.set_plan(plan)
+            if _same_plan(self.watchdog.plan, plan):
+                plan = self.watchdog.plan  # the plan re-sent as it was (by a planner's latch, say): its sweep stands
+            else:
+                self.watchdog.set_plan(plan)
             state.plan, state.error = plan, None
             state.tracker = ProgressTracker(plan, np.array([self.robot.idx_q[n] for n in plan.joint_names]))
         except InputError as exc:

@@ -223,3 +223,24 @@ def test_markers_are_throttled(ur5, colliding):
     assert "markers" not in _due(session, NOW + 4 * 10**8)
     assert "markers" in _due(session, NOW + 5 * 10**8)
     assert "markers" in _due(session, NOW - 10**9)  # the clock went back: not silent until it catches up
+
+
+def test_a_plan_sent_again_keeps_its_sweep_and_a_changed_one_gets_a_new_one(ur5, colliding, monkeypatch):
+    scenario, expected = colliding
+    start = NOW + 20 * 10**9
+    session = _session(ur5, scenario, start)
+    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, start), NOW)
+    first = session.judge(NOW)
+    built = []
+    set_plan = session.watchdog.set_plan
+    monkeypatch.setattr(session.watchdog, "set_plan", lambda plan: built.append(plan) or set_plan(plan))
+    sweep = session.watchdog.sweep
+    session.on_plan(conv.plan_to_msg(scenario.plan, start), NOW + 10**8)  # the same plan again (a latch, a loop)
+    again = session.judge(NOW + 10**8)
+    assert built == [] and session.watchdog.sweep is sweep and session.plans_received == 2
+    assert (again.level, again.at_risk_segments) == (first.level, first.at_risk_segments) == (
+        WARN, expected.at_risk_segments)
+    moved = conv.plan_to_msg(scenario.plan, start)
+    moved.points[3].positions[0] += 0.01  # one joint of one point
+    session.on_plan(moved, NOW + 2 * 10**8)
+    assert len(built) == 1 and session.watchdog.sweep is not sweep
