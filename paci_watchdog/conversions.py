@@ -6,12 +6,14 @@ conversion of input raises InputError naming the problem, so the node can fail s
 
 from __future__ import annotations
 
+import array
+import itertools
 import math
 import operator
 import os
 import struct
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
@@ -122,20 +124,64 @@ class ObstacleSnapshot:
     delete_all: bool = False
     ignored_types: set[int] = field(default_factory=set)
 
-    @property
+    @cached_property
     def newest_ns(self) -> int | None:
         return max((int(o.stamps_ns[-1]) for o in self.obstacles), default=None)
 
-    @property
+    @cached_property
     def oldest_ns(self) -> int | None:
         return min((int(o.stamps_ns[0]) for o in self.obstacles), default=None)
 
+    # what every anchoring needs (set by obstacles_from_markers, else found from the obstacles on first use)
+    anchoring: tuple[np.ndarray, np.ndarray, list, bool] | None = field(default=None, init=False, repr=False,
+                                                                          compare=False)
+
+    def _anchoring(self) -> tuple[np.ndarray, np.ndarray, list, bool] | None:
+        if self.anchoring is None:
+            self.anchoring = self._find_anchoring()
+        return self.anchoring
+
+    def _find_anchoring(self) -> tuple[np.ndarray, np.ndarray, list, bool] | None:
+        """All stamps, where an obstacle's next stamp follows, the scalar sizes (depth, width, height), and
+        whether make_obstacle accepts every obstacle whatever the plan's start (None: ask it)."""
+        obs = self.obstacles
+        if not obs or not all(o.stamps_ns.ndim == 1 and len(o.stamps_ns) and o.positions.dtype == o.extents.dtype
+                              == np.float64 and o.positions.shape == o.extents.shape == (len(o.stamps_ns), 3)
+                              for o in obs):
+            return None
+        stamps = np.concatenate([o.stamps_ns for o in obs])
+        ends = np.cumsum([len(o.stamps_ns) for o in obs])
+        follows = np.ones(len(stamps) - 1, dtype=bool)
+        follows[ends[:-1] - 1] = False
+        largest = np.array([o.extents.max(axis=0) for o in obs])
+        accepted = bool(np.isfinite(largest).all() and (largest > 0).all()
+                        and np.isfinite(np.concatenate([o.positions for o in obs])).all()
+                        and np.isfinite(np.concatenate([o.extents for o in obs])).all()
+                        and (np.concatenate([o.extents for o in obs]) > 0).all()
+                        and all(math.isfinite(o.roll) for o in obs))
+        return stamps, follows, largest.tolist(), accepted
+
     def anchored(self, plan_start_ns: int, growth_rate: float) -> list[ObstaclePrediction]:
-        """Predictions on the plan's clock (seconds from the plan's start), extents per step."""
+        """Predictions on the plan's clock (seconds from the plan's start), extents per step.
+
+        What make_obstacle gives (and raises): checked for all obstacles at once, and built directly when
+        they pass (the markers were validated on receipt; only the times depend on the plan)."""
+        anchoring = self._anchoring()
+        rates = [growth_rate if o.growth_rate is None else max(o.growth_rate, 0.0) for o in self.obstacles]
+        if anchoring is not None and anchoring[3] and all(math.isfinite(r) and r >= 0 for r in rates):
+            stamps, follows, largest, _ = anchoring
+            times = (stamps - plan_start_ns) * 1e-9
+            if np.isfinite(times).all() and (np.diff(times)[follows] > 0).all():
+                out, at = [], 0
+                for o, (depth, width, height), rate in zip(self.obstacles, largest, rates, strict=True):
+                    steps = len(o.stamps_ns)
+                    out.append(ObstaclePrediction(o.id, width, height, depth, times[at:at + steps], o.positions,
+                                                  float(rate), float(o.roll), o.extents))
+                    at += steps
+                return out
         out = []
-        for o in self.obstacles:
+        for o, rate in zip(self.obstacles, rates, strict=True):
             depth, width, height = o.largest_extents  # the scalar size: containing every step
-            rate = growth_rate if o.growth_rate is None else max(o.growth_rate, 0.0)
             out.append(make_obstacle(o.id, width, height, depth, (o.stamps_ns - plan_start_ns) * 1e-9, o.positions,
                                      rate, o.roll, extents=o.extents))
         return out
@@ -248,16 +294,77 @@ def _walk_mesh(data: bytes, p: int) -> int:
     n = u32(data, p)[0]  # mesh_file.data, then mesh_use_embedded_materials
     return p + 5 + n
 _MIN_MARKER_BYTES = 160  # below any Marker in CDR (221 bytes with empty strings and sequences)
-_STAMP_BYTES, _INT_BYTES, _FLOAT_BYTES = np.arange(8), np.arange(12), np.arange(80)
+_INT_WORDS, _FLOAT_WORDS = np.arange(3), np.arange(10)
+# A plain marker's fields read by the walker, as word offsets past its tail and its mesh fields (see _PLAIN_TAIL,
+# _PLAIN_MESH), and the values they have in every plain marker.
+_TAIL_WORDS, _MESH_WORDS = np.array([0, 1, 2, 6, 8, 10, 11]), np.array([0, 2, 4])
+_RUN_MIN = 8  # markers left before a run is tried; after a run shorter than this, walk _RUN_BACKOFF first
+_RUN_BACKOFF = 32
+
+
+@dataclass(frozen=True)
+class _Plain:
+    """Where a plain marker's fields are, relative to its start (bytes), and its string lengths (with NUL)."""
+
+    ns_at: int
+    int_at: int
+    tail_at: int
+    mesh_at: int
+    frame_n: int
+    ns_n: int
+    text_n: int
+
+
+def _run_length(words: np.ndarray, base: int, m: _Plain, stride: int, repeats: int) -> int:
+    """How many markers from byte `base`, `stride` apart, have the layout of m: the same string lengths and
+    empty sequences where the walk reads them (stride is a multiple of 8: the same alignment too)."""
+    offsets = [8, m.ns_at, *(m.tail_at + 4 * _TAIL_WORDS), m.tail_at + 48, *(m.mesh_at + 4 * _MESH_WORDS)]
+    expected = [m.frame_n, m.ns_n, *_PLAIN_TAIL_VALUES, m.text_n, *_PLAIN_MESH_VALUES]
+    at = (base + stride * np.arange(repeats))[:, None] + np.array(offsets)
+    same = np.all(words[at >> 2] == np.array(expected, dtype=np.uint32), axis=1)
+    return repeats if same.all() else int(np.argmin(same))
+
+
+def _run_strings(data: bytes, first: int, stride: int, n: int, out: np.ndarray, rows: slice) -> None:
+    """out[rows] = the strings of n bytes (with the NUL) at byte first, stride apart: one decode per stretch of
+    equal strings (a run's markers mostly repeat theirs)."""
+    if n <= 1:
+        out[rows] = ""
+        return
+    count = rows.stop - rows.start
+    chars = np.ndarray((count, n - 1), dtype=np.uint8, buffer=data, offset=first, strides=(stride, 1))
+    if count == 1 or not (chars != chars[0]).any():
+        out[rows] = chars[0].tobytes().decode()
+        return
+    edges = np.flatnonzero((chars[1:] != chars[:-1]).any(axis=1)) + 1
+    for a, b in itertools.pairwise([0, *edges.tolist(), count]):
+        out[rows.start + a:rows.start + b] = chars[a].tobytes().decode()
 
 
 def read_marker_array_cdr(data: bytes, max_markers: int = 100_000) -> MarkerColumns:
     """Columns of a serialized visualization_msgs/MarkerArray (little-endian CDR, as DDS delivers it).
 
-    Only the variable-length fields are walked in Python (to find where each marker starts);
-    the numbers are gathered for all markers at once with numpy. Raises InputError on bytes that
-    are not a whole MarkerArray, and before walking when the marker count is over max_markers.
+    Only the variable-length fields are walked in Python (to find where each marker starts), and not
+    even those where markers repeat one layout: after a plain marker (no points, colors, texture, uv
+    or mesh), the following markers are checked at once for the same string lengths and empty
+    sequences at the same alignment (every field the walk would read), and all that match are taken
+    as a run. The numbers are gathered for all markers at once with numpy. Raises InputError on
+    bytes that are not a whole MarkerArray, and before walking when the marker count is over max_markers.
     """
+    return _read_cdr(data, max_markers)[0]
+
+
+@dataclass(frozen=True, eq=False)
+class _Places:
+    """Where the fields of a message's markers are (byte offsets), all plain markers (read_marker_array_cdr)."""
+
+    heads: np.ndarray  # (M,) header.stamp
+    ints: np.ndarray  # (M,) id, type, action
+    plain: np.ndarray  # (M, 6) ns length, tail, mesh fields; frame, ns and text lengths (with the NUL)
+
+
+def _read_cdr(data: bytes, max_markers: int) -> tuple[MarkerColumns, _Places | None]:
+    """read_marker_array_cdr, and where each marker's fields are when every marker is plain (else None)."""
     data = bytes(data)
     if len(data) < 8:
         raise InputError(f"obstacle message is not a MarkerArray: {len(data)} bytes")
@@ -268,67 +375,110 @@ def read_marker_array_cdr(data: bytes, max_markers: int = 100_000) -> MarkerColu
             raise InputError(f"obstacle message could not be decoded: {exc}") from exc
         if len(msg.markers) > max_markers:
             raise InputError(f"obstacle message has {len(msg.markers)} markers; the limit is {max_markers}")
-        return marker_columns(msg)
+        return marker_columns(msg), None
     (count,) = _U32(data, 4)
     if count > max_markers:
         raise InputError(f"obstacle message has {count} markers; the limit is {max_markers}")
     if count * _MIN_MARKER_BYTES > len(data) - 8:
         raise InputError(f"obstacle message is truncated: {count} markers cannot fit in {len(data)} bytes")
     u32, plain_tail, plain_mesh, size = _U32, _PLAIN_TAIL.unpack_from, _PLAIN_MESH.unpack_from, len(data)
-    heads: list[int] = []
-    ints: list[int] = []
-    frames: list[bytes] = []
-    names: list[bytes] = []
-    texts: list[bytes] = []
-    add_head, add_int, add_frame, add_name, add_text = (heads.append, ints.append, frames.append, names.append,
-                                                        texts.append)
-    p = 8  # buffer offsets; CDR aligns relative to the payload after the 4-byte encapsulation header
+    words = np.frombuffer(data, dtype="<u4", count=size // 4)
+    heads = np.empty(count, dtype=np.int64)
+    ints = np.empty(count, dtype=np.int64)
+    places = np.empty((count, 6), dtype=np.int64)  # plain markers: ns_at, tail_at, mesh_at and the string lengths
+    all_plain = True
+    frames = np.empty(count, dtype=object)
+    names = np.empty(count, dtype=object)
+    texts = np.empty(count, dtype=object)
+    walked_texts: list[bytes] = []  # _walk_tail reports the text of the marker it walks here
+    i, p, try_from = 0, 8, 0  # p: buffer offset; CDR aligns relative to the payload (after 4 bytes)
     try:
-        for _ in range(count):
+        while i < count:
             p += -p & 3
-            add_head(p)  # header.stamp
+            start = p
+            heads[i] = p  # header.stamp
             n = u32(data, p + 8)[0]
-            add_frame(data[p + 12:p + 11 + n])  # string lengths count the terminating NUL
+            frame_n = n
+            frame = data[p + 12:p + 11 + n]  # string lengths count the terminating NUL
             p += 12 + n
             p += -p & 3
-            n = u32(data, p)[0]
-            add_name(data[p + 4:p + 3 + n])
+            ns_at, n = p, u32(data, p)[0]
+            ns_n = n
+            name = data[p + 4:p + 3 + n]
             p += 4 + n
             p += -p & 3
-            add_int(p)  # id, type, action
+            ints[i] = p  # id, type, action
+            int_at = p
             p += 12
             p += ((4 - p) & 7) + 108  # pose, scale (float64), color, lifetime, frame_locked: 105 bytes
-            if p + _PLAIN_TAIL.size <= size:
-                tail = plain_tail(data, p)
-                if tail[:7] == _PLAIN_TAIL_VALUES:  # no points, colors, texture, uv: only the text varies
-                    n = tail[7]
-                    add_text(data[p + 52:p + 51 + n])
-                    p += 52 + n
-                    p += -p & 3
-                    if p + _PLAIN_MESH.size <= size and plain_mesh(data, p) == _PLAIN_MESH_VALUES:
-                        p += 21  # no mesh; mesh_use_embedded_materials
-                        continue
+            plain = None
+            tail = plain_tail(data, p) if p + _PLAIN_TAIL.size <= size else None
+            if tail is not None and tail[:7] == _PLAIN_TAIL_VALUES:  # no points, colors, texture, uv: only the text
+                tail_at, n = p, tail[7]
+                text = data[p + 52:p + 51 + n]
+                p += 52 + n
+                p += -p & 3
+                if p + _PLAIN_MESH.size <= size and plain_mesh(data, p) == _PLAIN_MESH_VALUES:
+                    plain = (tail_at, n, p)
+                    p += 21  # no mesh; mesh_use_embedded_materials
+                else:
                     p = _walk_mesh(data, p)
-                    continue
-            p = _walk_tail(data, p, add_text)
+            else:
+                p = _walk_tail(data, p, walked_texts.append)
+                text = walked_texts.pop()
+            try:
+                frames[i], names[i], texts[i] = frame.decode(), name.decode(), text.decode()
+            except UnicodeDecodeError as exc:
+                raise InputError(f"obstacle message has a string that is not UTF-8: {exc}") from None
+            if plain is None:
+                all_plain = False
+                i += 1
+                continue
+            tail_at, text_n, mesh_at = plain
+            places[i] = ns_at, tail_at, mesh_at, frame_n, ns_n, text_n
+            i += 1
+            if count - i < _RUN_MIN or i < try_from:
+                continue
+            length = p + (-p & 3) - start  # to the next marker's start
+            if length % 8:  # the next marker, 4 bytes off the 8-byte alignment, pads differently: it is the template
+                continue
+            template = _Plain(ns_at - start, int_at - start, tail_at - start, mesh_at - start, frame_n, ns_n, text_n)
+            base = start + length
+            repeats = min(count - i, (size - base) // length)
+            found = _run_length(words, base, template, length, repeats) if repeats > 0 else 0
+            if found < _RUN_MIN:
+                try_from = i + _RUN_BACKOFF
+            if not found:
+                continue
+            rows = slice(i, i + found)
+            starts = base + length * np.arange(found)
+            heads[rows] = starts
+            ints[rows] = starts + template.int_at
+            places[rows] = np.array([template.ns_at, template.tail_at, template.mesh_at, 0, 0, 0]) + np.column_stack(
+                [starts, starts, starts, np.full((found, 3), (frame_n, ns_n, text_n))])
+            try:
+                _run_strings(data, base + 12, length, frame_n, frames, rows)
+                _run_strings(data, base + template.ns_at + 4, length, ns_n, names, rows)
+                _run_strings(data, base + template.tail_at + 52, length, text_n, texts, rows)
+            except UnicodeDecodeError as exc:
+                raise InputError(f"obstacle message has a string that is not UTF-8: {exc}") from None
+            i += found
+            p = base + length * found
     except struct.error:
-        raise InputError(f"obstacle message is truncated or malformed: marker {len(heads) - 1} of {count} runs "
+        raise InputError(f"obstacle message is truncated or malformed: marker {i} of {count} runs "
                          f"past its {size} bytes") from None
     if p > size:
         raise InputError(f"obstacle message is truncated: {count} markers need {p} bytes, got {size}")
-    buf = np.frombuffer(data, dtype=np.uint8)
-    head = np.array(heads, dtype=np.int64)
-    at = np.array(ints, dtype=np.int64)
-    stamp = buf[head[:, None] + _STAMP_BYTES].view("<i4").astype(np.int64)
-    numbers = buf[at[:, None] + _INT_BYTES].view("<i4").astype(np.int64)
-    floats_at = at + 12 + ((-8 - at) & 7)  # the float64 block, aligned to 8 in the payload
-    floats = buf[floats_at[:, None] + _FLOAT_BYTES].view("<f8")
-    try:
-        strings = [_object_array(list(map(bytes.decode, column))) for column in (frames, names, texts)]
-    except UnicodeDecodeError as exc:
-        raise InputError(f"obstacle message has a string that is not UTF-8: {exc}") from None
-    return MarkerColumns(stamp[:, 0] * 1_000_000_000 + (stamp[:, 1] & 0xFFFFFFFF), strings[0], strings[1],
-                         numbers[:, 0], numbers[:, 1], numbers[:, 2], floats[:, :7], floats[:, 7:10], strings[2])
+    signed = words.view("<i4")  # every field gathered here is aligned in the payload, so in the buffer too
+    head = heads >> 2
+    stamps = signed[head].astype(np.int64) * 1_000_000_000 + words[head + 1].astype(np.int64)
+    at = ints >> 2
+    numbers = signed[at[:, None] + _INT_WORDS].astype(np.int64)
+    doubles = np.frombuffer(data, dtype="<f8", offset=4, count=(size - 4) // 8)  # aligned to 8 in the payload
+    floats = doubles[((ints + 12 + ((-8 - ints) & 7) - 4) >> 3)[:, None] + _FLOAT_WORDS]  # pose, scale
+    columns = MarkerColumns(stamps, frames, names, numbers[:, 0], numbers[:, 1], numbers[:, 2], floats[:, :7],
+                            floats[:, 7:10], texts)
+    return columns, _Places(heads, ints, places) if all_plain else None
 
 
 def _growth_of(text: str, where: str) -> float | None:
@@ -373,6 +523,9 @@ def _validate_markers(cols: MarkerColumns, rows: np.ndarray, planning_frame: str
             growth_u[k] = np.nan if value is None else value
     position, quat, scale = cols.poses[rows, :3], cols.poses[rows, 3:], cols.scales[rows]
     norm = np.linalg.norm(quat, axis=1)
+    if (frame_ok.all() and text_ok.all() and np.isfinite(position).all() and np.isfinite(scale).all()
+            and (scale > 0).all() and np.isfinite(norm).all() and not (use_marker_orientation and (norm < 1e-9).any())):
+        return growth_u[text_of]  # all good (the usual case); else find the first bad marker below
     problems = np.column_stack([
         ~frame_ok[frame_of],
         ~np.all(np.isfinite(position), axis=1),
@@ -447,28 +600,57 @@ def obstacles_from_markers(msg, planning_frame: str, use_marker_orientation: boo
         cols = marker_columns(msg)
     if len(cols) > max_markers:
         raise InputError(f"obstacle message has {len(cols)} markers; the limit is {max_markers}")
-    snapshot = ObstacleSnapshot()
+    grouping = _group(cols, planning_frame, use_marker_orientation)
+    rows = grouping.rows
+    return _assemble(grouping, cols.stamps[rows], cols.poses[rows, :3], cols.poses[rows, 3:], cols.scales[rows],
+                     use_marker_orientation)
+
+
+@dataclass(frozen=True, eq=False)
+class _Grouping:
+    """A snapshot's obstacles as everything but the markers' numbers decides them (types, actions, names,
+    frames, texts), and the order of their steps; the markers' numbers are valid."""
+
+    checked: np.ndarray  # the obstacle markers, validated (also those a later DELETEALL clears)
+    rows: np.ndarray  # the markers kept, by obstacle in order of appearance, each obstacle's in stamp order
+    ids: list  # obstacle names
+    starts: np.ndarray  # each obstacle's first position in rows
+    ends: np.ndarray
+    follows: np.ndarray  # (len(rows) - 1,): the next row is the same obstacle's
+    factor: np.ndarray  # per row: the containing ellipsoid's scale factor (CUBE, CYLINDER)
+    rates: np.ndarray  # per obstacle: growth rate from the markers' texts, NaN: none given
+    ignored_types: set[int]
+    delete_all: bool
+
+
+def _group(cols: MarkerColumns, planning_frame: str, use_marker_orientation: bool) -> _Grouping:
+    """Validate a snapshot's markers and group them into obstacles; InputError naming the first bad one."""
     add = cols.actions == Marker.ADD  # DELETE of one marker: a snapshot replaces everything anyway
-    shaped = np.isin(cols.types, OBSTACLE_MARKER_TYPES)
-    snapshot.ignored_types = {int(t) for t in np.unique(cols.types[add & ~shaped])}
+    types = cols.types
+    shaped = (types == OBSTACLE_MARKER_TYPES[0]) | (types == OBSTACLE_MARKER_TYPES[1]) | (
+        types == OBSTACLE_MARKER_TYPES[2])
+    ignored = add & ~shaped
+    ignored_types = set(types[ignored].tolist()) if ignored.any() else set()
     clears = np.flatnonzero(cols.actions == Marker.DELETEALL)
-    snapshot.delete_all = bool(len(clears))
-    rows = np.flatnonzero(add & shaped)
+    checked = rows = np.flatnonzero(add & shaped)
     growth = _validate_markers(cols, rows, planning_frame, use_marker_orientation)  # even markers cleared later
     if len(clears):
         kept = rows > clears[-1]
         rows, growth = rows[kept], growth[kept]
     if not len(rows):
-        return snapshot
+        nothing = np.empty(0, dtype=np.int64)
+        return _Grouping(checked, nothing, [], nothing, nothing, np.empty(0, dtype=bool), np.empty(0), np.empty(0),
+                         ignored_types, bool(len(clears)))
     names = cols.ns[rows]
     names[names == ""] = "obstacle"
     group, ids = _factorize(names)  # obstacle index, in order of first appearance
     stamps = cols.stamps[rows]
     order = np.lexsort((stamps, group))
     rows, group, stamps, growth = rows[order], group[order], stamps[order], growth[order]
-    starts = np.flatnonzero(np.r_[True, group[1:] != group[:-1]])
-    ends = np.r_[starts[1:], len(rows)]
-    same = (group[1:] == group[:-1]) & (stamps[1:] == stamps[:-1])
+    follows = group[1:] == group[:-1]
+    starts = np.flatnonzero(np.concatenate(([True], ~follows)))
+    ends = np.append(starts[1:], len(rows))
+    same = follows & (stamps[1:] == stamps[:-1])
     duplicated = set(group[1:][same].tolist())
     unstamped = set(group[starts][stamps[starts] <= 0].tolist())
     if duplicated or unstamped:
@@ -476,33 +658,136 @@ def obstacles_from_markers(msg, planning_frame: str, use_marker_orientation: boo
         if g in duplicated:
             raise InputError(f"obstacle '{ids[g]}' has two predicted steps with the same stamp")
         raise InputError(f"obstacle '{ids[g]}' has a zero or negative stamp: every step needs its absolute time")
-    types = cols.types[rows]
+    types = types[rows]
     factor = np.where(types == Marker.CUBE, SQRT3, np.where(types == Marker.CYLINDER, SQRT2, 1.0))
-    extents = cols.scales[rows] * factor[:, None]  # CUBE: through the box's corners; CYLINDER: containing it
-    positions = cols.poses[rows, :3]
-    quat = cols.poses[rows, 3:]
-    x, y, z, w = quat.T
-    rolls = np.arctan2(2.0 * (w * x + y * z), w * w - x * x - y * y + z * z)  # about x, any quaternion norm
-    counts = ends - starts
-    rolled_apart = np.abs((rolls - np.repeat(rolls[starts], counts) + 0.5 * np.pi) % np.pi - 0.5 * np.pi)
-    rolls_differ = np.maximum.reduceat(rolled_apart, starts) > ROLL_TOLERANCE
     rates = np.fmax.reduceat(growth, starts)  # NaN only when no marker of the obstacle gave one
+    return _Grouping(checked, rows, ids, starts, ends, follows, factor, rates, ignored_types, bool(len(clears)))
+
+
+def _assemble(grouping: _Grouping, stamps: np.ndarray, positions: np.ndarray, quat: np.ndarray, scales: np.ndarray,
+              use_marker_orientation: bool) -> ObstacleSnapshot:
+    """The snapshot of grouped markers from their numbers (grouping.rows' stamps, positions, quaternions x, y,
+    z, w and scales), containing shapes applied (obstacles_from_markers)."""
+    snapshot = ObstacleSnapshot(delete_all=grouping.delete_all, ignored_types=set(grouping.ignored_types))
+    if not len(stamps):
+        return snapshot
+    starts, ends = grouping.starts, grouping.ends
+    extents = scales * grouping.factor[:, None]  # CUBE: through the box's corners; CYLINDER: containing it
+    if (quat.view(np.uint64) == quat[:1].view(np.uint64)).all():  # one orientation (bit for bit) for all: one roll
+        x, y, z, w = quat[:1].T
+        first_rolls = [float(np.arctan2(2.0 * (w * x + y * z), w * w - x * x - y * y + z * z)[0])] * len(starts)
+        rolls_differ = [False] * len(starts)
+    else:
+        x, y, z, w = quat.T
+        rolls = np.arctan2(2.0 * (w * x + y * z), w * w - x * x - y * y + z * z)  # about x, any quaternion norm
+        rolled_apart = np.abs((rolls - np.repeat(rolls[starts], ends - starts) + 0.5 * np.pi) % np.pi - 0.5 * np.pi)
+        first_rolls = rolls[starts].tolist()
+        rolls_differ = (np.maximum.reduceat(rolled_apart, starts) > ROLL_TOLERANCE).tolist()
     rotations = _quat_matrices(quat) if use_marker_orientation else None
-    for g, (start, end) in enumerate(zip(starts.tolist(), ends.tolist(), strict=True)):
+    largest = np.maximum.reduceat(extents, starts, axis=0).tolist()  # per obstacle: the scalar size
+    add_obstacle = snapshot.obstacles.append
+    for g, (name, start, end, first_roll, differ, rate) in enumerate(zip(
+            grouping.ids, starts.tolist(), ends.tolist(), first_rolls, rolls_differ, grouping.rates.tolist(),
+            strict=True)):
         steps = slice(start, end)
-        sizes, roll = extents[steps], float(rolls[start])
+        sizes, roll = extents[steps], first_roll
         if use_marker_orientation:
             found = _orientation_roll(rotations[steps], sizes, positions[steps])
             if found is None:
                 sizes, roll = np.repeat(sizes.max(axis=1, keepdims=True), 3, axis=1), 0.0
+                largest[g] = sizes.max(axis=0).tolist()
             else:
                 roll = found
-        elif rolls_differ[g]:
+        elif differ:
             cross = sizes[:, 1:].max(axis=1, keepdims=True)
             sizes, roll = np.column_stack([sizes[:, :1], cross, cross]), 0.0
-        rate = None if np.isnan(rates[g]) else float(rates[g])
-        snapshot.obstacles.append(MarkerObstacle(str(ids[g]), stamps[steps], positions[steps], sizes, roll, rate))
+            largest[g] = sizes.max(axis=0).tolist()
+        add_obstacle(MarkerObstacle(str(name), stamps[steps], positions[steps], sizes, roll,
+                                    None if math.isnan(rate) else rate))
+    # validated: finite positions, rolls and rates, stamps strictly increasing per obstacle; the sizes are
+    # finite unless a containing shape overflowed
+    snapshot.anchoring = (stamps, grouping.follows, largest, bool(np.isfinite(extents).all()))
     return snapshot
+
+
+class MarkerArrayReader:
+    """Obstacle snapshots from CDR bytes, as read_marker_array_cdr and obstacles_from_markers give them (and
+    raise), for a stream of messages: a message laid out as the previous one, byte for byte but for the
+    markers' stamps, poses and scales (a predictor sending the same people and steps again), is not walked,
+    validated and grouped again; only its numbers are read, checked and assembled."""
+
+    def __init__(self) -> None:
+        self._layout: _Layout | None = None
+
+    def read(self, data: bytes, planning_frame: str, use_marker_orientation: bool = False) -> ObstacleSnapshot:
+        data = bytes(data)
+        layout = self._layout
+        if layout is not None and layout.options == (planning_frame, use_marker_orientation):
+            snapshot = layout.reread(data)
+            if snapshot is not None:
+                return snapshot
+        self._layout = None
+        cols, places = _read_cdr(data, 100_000)
+        grouping = _group(cols, planning_frame, use_marker_orientation)
+        rows = grouping.rows
+        snapshot = _assemble(grouping, cols.stamps[rows], cols.poses[rows, :3], cols.poses[rows, 3:],
+                             cols.scales[rows], use_marker_orientation)
+        if places is not None:
+            self._layout = _Layout(data, places, grouping, (planning_frame, use_marker_orientation))
+        return snapshot
+
+
+class _Layout:
+    """Where a decoded message's numbers are, and what everything else in it decided (MarkerArrayReader).
+
+    "Laid out the same" compares exactly the bytes the decoder reads apart from the numbers: the marker
+    count, the string lengths and contents (frame, ns, text), id, type and action, and the counts and
+    lengths that make a marker plain. Padding (which serializers leave uninitialized), colours, lifetimes
+    and the other fields the decoder skips may differ."""
+
+    def __init__(self, data: bytes, places: _Places, grouping: _Grouping, options: tuple[str, bool]) -> None:
+        self.options, self.grouping, self.size = options, grouping, len(data)
+        heads, ints, plain = places.heads, places.ints, places.plain
+        ns_at, tail_at, mesh_at = plain[:, 0], plain[:, 1], plain[:, 2]
+        words = [heads + 8, ns_at, ints, ints + 4, ints + 8, *(tail_at[:, None] + 4 * _TAIL_WORDS).T,
+                 tail_at + 48, *(mesh_at[:, None] + 4 * _MESH_WORDS).T]
+        self.word_at = np.concatenate([np.array([4]), np.stack(words, axis=1).ravel()]) >> 2  # with the count
+        strings = [(heads + 12, plain[:, 3]), (ns_at + 4, plain[:, 4]), (tail_at + 52, plain[:, 5])]
+        starts = np.concatenate([at for at, _ in strings])
+        lengths = np.maximum(np.concatenate([n for _, n in strings]) - 1, 0)
+        offsets = np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths, lengths)
+        self.byte_at = np.concatenate([np.array([0, 1]), np.repeat(starts, lengths) + offsets])  # with the encoding
+        self.word_values = np.frombuffer(data, dtype="<u4", count=self.size // 4)[self.word_at]
+        self.byte_values = np.frombuffer(data, dtype=np.uint8)[self.byte_at]
+        floats_at = ints + 12 + ((-8 - ints) & 7)  # each marker's pose and scale (float64, aligned in the payload)
+        doubles_at = ((floats_at - 4) >> 3)[:, None] + np.arange(10)  # in the float64 view from byte 4
+        self.checked_floats = doubles_at[grouping.checked]
+        self.rows_in_checked = np.searchsorted(grouping.checked, grouping.rows)  # rows: some of checked, reordered
+        self.stamp_words = heads[grouping.rows] >> 2
+
+    def reread(self, data: bytes) -> ObstacleSnapshot | None:
+        """The snapshot of data if it is laid out as this message and all its numbers are valid, else None."""
+        size = self.size
+        if len(data) != size:
+            return None
+        words = np.frombuffer(data, dtype="<u4", count=size // 4)
+        if not (np.array_equal(words[self.word_at], self.word_values)
+                and np.array_equal(np.frombuffer(data, dtype=np.uint8)[self.byte_at], self.byte_values)):
+            return None
+        grouping = self.grouping
+        floats = np.frombuffer(data, dtype="<f8", offset=4, count=(size - 4) // 8)[self.checked_floats]
+        quat = floats[:, 3:7]
+        norm = np.sqrt(np.add.reduce(quat * quat, axis=1))
+        if not (np.isfinite(floats).all() and (floats[:, 7:] > 0).all() and np.isfinite(norm).all()
+                and not (self.options[1] and (norm < 1e-9).any())):
+            return None  # read again in full: it says which marker is bad
+        signed = words.view("<i4")
+        stamps = signed[self.stamp_words].astype(np.int64) * 1_000_000_000 + words[self.stamp_words + 1]
+        if len(stamps) and not ((np.diff(stamps)[grouping.follows] > 0).all()
+                                and (stamps[grouping.starts] > 0).all()):
+            return None  # steps in another order, repeated or unstamped: grouped again in full
+        kept = self.rows_in_checked
+        return _assemble(grouping, stamps, floats[kept, :3], floats[kept, 3:7], floats[kept, 7:], self.options[1])
 
 
 _POSE_NUMBERS = operator.attrgetter("header.stamp.sec", "header.stamp.nanosec", "pose.position.x", "pose.position.y",
@@ -591,7 +876,9 @@ def obstacles_to_markers(obstacles: list[ObstaclePrediction], start_ns: int, fra
 
 # ------------------------------------------------------------------- outputs
 def at_risk_msg(segments: list[int]) -> Int32MultiArray:
-    return Int32MultiArray(data=[int(s) for s in segments])
+    msg = Int32MultiArray()
+    msg.data = array.array("i", segments)  # taken as it is (a list is checked value by value)
+    return msg
 
 
 def float_msg(value: float) -> Float64:

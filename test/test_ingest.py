@@ -7,6 +7,7 @@ contain the one that was sent.
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -99,6 +100,63 @@ def test_per_step_extents_round_trip_through_markers():
     (back,) = conv.obstacles_from_markers(conv.obstacles_to_markers([sent], T0), "world").anchored(T0, 0.0)
     np.testing.assert_allclose(back.extents, sizes)
     assert back.growth_rate == 0.05
+
+
+def _made(snapshot, plan_start_ns: int, growth_rate: float) -> list:
+    """The predictions make_obstacle makes of a snapshot (what anchored() must give, or raise)."""
+    from paci_watchdog.obstacles import make_obstacle
+
+    out = []
+    for o in snapshot.obstacles:
+        depth, width, height = o.largest_extents
+        rate = growth_rate if o.growth_rate is None else max(o.growth_rate, 0.0)
+        out.append(make_obstacle(o.id, width, height, depth, (o.stamps_ns - plan_start_ns) * 1e-9, o.positions,
+                                 rate, o.roll, extents=o.extents))
+    return out
+
+
+@pytest.mark.parametrize("orientation", [False, True])
+def test_anchored_predictions_are_what_make_obstacle_makes(orientation):
+    rng = np.random.default_rng(3)
+    markers = []
+    for i in range(6):  # rolls equal, differing, or turning (with use_marker_orientation), growth given or not
+        roll = [0.0, 0.3, None][i % 3]
+        for k in range(int(rng.integers(1, 9))):
+            quat = _roll_quat(roll if roll is not None else 0.4 * k)
+            markers.append(_marker(f"o{i}", k, rng.normal(size=3), rng.uniform(0.1, 1.0, 3), quat,
+                                   kind=[Marker.SPHERE, Marker.CUBE, Marker.CYLINDER][k % 3],
+                                   text="growth_rate=0.2" if i % 2 else ""))
+    for raw in (False, True):
+        msg = MarkerArray(markers=markers)
+        snapshot = conv.obstacles_from_markers(conv.read_marker_array_cdr(serialize_message(msg)) if raw else msg,
+                                               "world", orientation)
+        for start in (T0, T0 + 123_456_789, T0 - 10**12):
+            got, want = snapshot.anchored(start, 0.05), _made(snapshot, start, 0.05)
+            assert len(got) == len(want) == 6
+            for g, w in zip(got, want, strict=True):
+                assert (g.id, g.width, g.height, g.depth, g.growth_rate, g.roll) == (
+                    w.id, w.width, w.height, w.depth, w.growth_rate, w.roll)
+                assert all(type(v) is float for v in (g.width, g.height, g.depth, g.growth_rate, g.roll))
+                for name in ("times", "positions", "extents"):
+                    np.testing.assert_array_equal(getattr(g, name), getattr(w, name))
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered")
+def test_anchoring_refuses_what_make_obstacle_refuses():
+    huge = conv.obstacles_from_markers(MarkerArray(markers=[_marker("box", 0, (0, 0, 1), (1.5e308, 0.3, 0.3),
+                                                                    kind=Marker.CUBE)]), "world")
+    with pytest.raises(InputError, match="depth must be a positive finite length"):
+        _made(huge, T0, 0.0)
+    with pytest.raises(InputError, match="depth must be a positive finite length"):
+        huge.anchored(T0, 0.0)  # the containing ellipsoid overflowed
+    close = conv.obstacles_from_markers(MarkerArray(markers=[_marker("p", k, (k, 0, 1), (0.3, 0.3, 0.3),
+                                                                     stamp=T0 + k) for k in range(2)]), "world")
+    far = -10**18  # seen from a plan starting this far away, stamps 1 ns apart are one float
+    with pytest.raises(InputError, match="sample times must increase strictly"):
+        _made(close, far, 0.0)
+    with pytest.raises(InputError, match="sample times must increase strictly"):
+        close.anchored(far, 0.0)
+    assert len(close.anchored(T0, 0.0)[0].times) == 2
 
 
 # ------------------------------------------------------------- 2. roll per marker
@@ -210,9 +268,118 @@ def test_cdr_bytes_decode_to_the_message_fields():
                                                    x.pose.orientation.x, x.pose.orientation.y, x.pose.orientation.z,
                                                    x.pose.orientation.w] for x in m])
     np.testing.assert_array_equal(columns.scales, [[x.scale.x, x.scale.y, x.scale.z] for x in m])
-    objects = conv.marker_columns(msg)
+    _columns_equal(columns, conv.marker_columns(msg))
+
+
+def _columns_equal(got, want) -> None:
     for name in ("stamps", "frames", "ns", "ids", "types", "actions", "poses", "scales", "texts"):
-        np.testing.assert_array_equal(getattr(objects, name), getattr(columns, name))
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_markers_repeating_one_layout_decode_as_each_one_does(data):
+    """Runs of markers with one layout (taken at once, not walked) among odd ones: strings of other
+    lengths or contents, markers whose length is not a multiple of 8 (layouts alternate), busy ones."""
+    busy = _busy_markers().markers
+    markers = []
+    for _ in range(data.draw(st.integers(1, 6))):
+        ns = data.draw(st.sampled_from(["p", "p0", "p1", "pp", "person", "", "é"]))
+        frame = data.draw(st.sampled_from(["world", "", "/world", "wor"]))
+        text = data.draw(st.sampled_from(["", "growth_rate=0.05", "growth_rate=0.10", "xyz"]))
+        vary = data.draw(st.sampled_from(["none", "ns", "text"]))
+        for k in range(data.draw(st.integers(1, 40))):
+            m = _marker(ns if vary != "ns" else f"{ns}{k % 3}", k, (k, 0.5, 1.0), (0.3, 0.4, 0.5 + k), frame=frame,
+                        text=text if vary != "text" else f"{text}{k % 2}")
+            markers.append(m)
+        if data.draw(st.booleans()):
+            markers.append(busy[data.draw(st.integers(0, len(busy) - 1))])
+    msg = MarkerArray(markers=markers)
+    raw = serialize_message(msg)
+    _columns_equal(conv.read_marker_array_cdr(raw), conv.marker_columns(msg))
+    cut = data.draw(st.integers(0, len(raw) - 1))
+    with pytest.raises(InputError):
+        conv.read_marker_array_cdr(raw[:cut])
+
+
+def _snapshot_or_reason(decode):
+    try:
+        snapshot = decode()
+    except InputError as exc:
+        return str(exc)
+    obstacles = [(o.id, o.stamps_ns.tolist(), o.positions.tolist(), o.extents.tolist(), o.roll, o.growth_rate)
+                 for o in snapshot.obstacles]
+    anchored = [(p.width, p.height, p.depth, p.times.tolist()) for p in snapshot.anchored(T0, 0.05)]
+    return obstacles, anchored, snapshot.ignored_types, snapshot.delete_all
+
+
+NUMBER_CHANGES = {
+    "moved": lambda m, rng: setattr(m.pose.position, "x", float(rng.normal())),
+    "resized": lambda m, rng: setattr(m.scale, "y", float(rng.uniform(0.1, 2.0))),
+    "turned": lambda m, rng: setattr(m.pose.orientation, "x", float(rng.normal())),
+    "restamped": lambda m, rng: setattr(m.header, "stamp", conv.to_stamp(T0 + int(rng.integers(-5, 5)) * STEP_NS)),
+    "later": lambda m, rng: setattr(m.header.stamp, "sec", m.header.stamp.sec + 1),
+    "nan": lambda m, rng: setattr(m.pose.position, "z", math.nan),
+    "flat": lambda m, rng: setattr(m.scale, "z", 0.0),
+    "huge quaternion": lambda m, rng: setattr(m.pose.orientation, "w", 1e200),
+    "no quaternion": lambda m, rng: [setattr(m.pose.orientation, a, 0.0) for a in "xyzw"],
+    "unstamped": lambda m, rng: setattr(m.header, "stamp", conv.to_stamp(0)),
+    "renamed": lambda m, rng: setattr(m, "ns", m.ns + "x"),
+    "retyped": lambda m, rng: setattr(m, "type", Marker.CUBE if m.type != Marker.CUBE else Marker.ARROW),
+    "cleared": lambda m, rng: setattr(m, "action", Marker.DELETEALL),
+    "other frame": lambda m, rng: setattr(m.header, "frame_id", "camera"),
+    "recoloured": lambda m, rng: setattr(m.color, "g", 0.5),
+}
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered")  # the huge quaternion
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_a_stream_of_snapshots_decodes_as_each_message_alone(data):
+    """MarkerArrayReader reuses the layout of the last message for the next one laid out the same: every
+    message of a stream must give what decoding it alone gives, its snapshot or its reason."""
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
+    orientation = data.draw(st.booleans())
+    markers = [_marker(f"p{i}", k, rng.normal(size=3), rng.uniform(0.1, 1.0, 3), _roll_quat(0.1 * i),
+                       kind=[Marker.SPHERE, Marker.CUBE, Marker.CYLINDER][(i + k) % 3],
+                       text="growth_rate=0.1" if i == 1 else "")
+               for i in range(data.draw(st.integers(1, 4))) for k in range(data.draw(st.integers(1, 12)))]
+    reader = conv.MarkerArrayReader()
+    for _ in range(8):  # the people move on (numbers only); now and then one message is odd
+        for _ in range(data.draw(st.integers(0, 3))):
+            change = data.draw(st.sampled_from(["moved", "resized", "turned", "later"]))
+            NUMBER_CHANGES[change](markers[data.draw(st.integers(0, len(markers) - 1))], rng)
+        sent = markers
+        if data.draw(st.integers(0, 3)) == 0:
+            sent = [copy.deepcopy(m) for m in markers]
+            change = data.draw(st.sampled_from(sorted(NUMBER_CHANGES)))
+            NUMBER_CHANGES[change](sent[data.draw(st.integers(0, len(sent) - 1))], rng)
+        raw = serialize_message(MarkerArray(markers=sent))
+        if data.draw(st.integers(0, 9)) == 0:
+            raw = raw[:data.draw(st.integers(0, len(raw) - 1))]
+        alone = _snapshot_or_reason(lambda raw=raw: conv.obstacles_from_markers(conv.read_marker_array_cdr(raw),
+                                                                                 "world", orientation))
+        assert _snapshot_or_reason(lambda raw=raw: reader.read(raw, "world", orientation)) == alone
+
+
+def test_a_message_laid_out_as_the_last_is_not_walked_again(monkeypatch):
+    markers = [_marker(f"p{i}", k, (k, i, 1.0), (0.3, 0.4, 0.5), text="growth_rate=0.1") for i in range(3)
+               for k in range(20)]
+    walks = []
+    read_cdr = conv._read_cdr
+    monkeypatch.setattr(conv, "_read_cdr", lambda *args: walks.append(1) or read_cdr(*args))
+    reader = conv.MarkerArrayReader()
+    first = reader.read(serialize_message(MarkerArray(markers=markers)), "world")
+    for m in markers:  # everybody moved and was predicted again: other numbers, the same layout
+        m.pose.position.x += 0.5
+        m.header.stamp.sec += 1
+    again = reader.read(serialize_message(MarkerArray(markers=markers)), "world")
+    assert len(walks) == 1
+    np.testing.assert_array_equal(again.obstacles[2].positions[:, 0], first.obstacles[2].positions[:, 0] + 0.5)
+    assert again.obstacles[0].stamps_ns[0] == first.obstacles[0].stamps_ns[0] + 10**9
+    markers[5].ns = "q0"  # another name: walked again
+    reader.read(serialize_message(MarkerArray(markers=markers)), "world")
+    assert len(walks) == 2
 
 
 def test_big_endian_cdr_is_decoded_too():
