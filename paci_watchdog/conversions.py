@@ -674,8 +674,8 @@ def _assemble(grouping: _Grouping, stamps: np.ndarray, positions: np.ndarray, qu
     starts, ends = grouping.starts, grouping.ends
     extents = scales * grouping.factor[:, None]  # CUBE: through the box's corners; CYLINDER: containing it
     if (quat.view(np.uint64) == quat[:1].view(np.uint64)).all():  # one orientation (bit for bit) for all: one roll
-        x, y, z, w = quat[:1].T
-        first_rolls = [float(np.arctan2(2.0 * (w * x + y * z), w * w - x * x - y * y + z * z)[0])] * len(starts)
+        x, y, z, w = quat[0].tolist()  # the same arithmetic as below, on one marker's floats
+        first_rolls = [float(np.arctan2(2.0 * (w * x + y * z), w * w - x * x - y * y + z * z))] * len(starts)
         rolls_differ = [False] * len(starts)
     else:
         x, y, z, w = quat.T
@@ -771,8 +771,8 @@ class _Layout:
         if len(data) != size:
             return None
         words = np.frombuffer(data, dtype="<u4", count=size // 4)
-        if not (np.array_equal(words[self.word_at], self.word_values)
-                and np.array_equal(np.frombuffer(data, dtype=np.uint8)[self.byte_at], self.byte_values)):
+        if not ((words[self.word_at] == self.word_values).all()
+                and (np.frombuffer(data, dtype=np.uint8)[self.byte_at] == self.byte_values).all()):
             return None
         grouping = self.grouping
         floats = np.frombuffer(data, dtype="<f8", offset=4, count=(size - 4) // 8)[self.checked_floats]
