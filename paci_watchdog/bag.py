@@ -351,7 +351,7 @@ class _OutputWriter:
 
     def outputs(self, judgement, stamp: int, session: WatchdogSession) -> None:
         for name, msg in session.outputs(judgement, stamp, "/paci_watchdog").items():
-            self.writer.write(self.out[name], stamp, _serialize(msg))
+            self.writer.write(self.out[name], stamp, msg if isinstance(msg, bytes) else _serialize(msg))
 
     def close(self) -> None:
         self.writer.close()

@@ -18,7 +18,7 @@ import numpy as np
 
 from . import conversions as conv
 from .errors import InputError
-from .markers import markers_msg
+from .markers import markers_cdr
 from .model import RobotModel, load_robot
 from .obstacles import ObstaclePrediction, make_obstacle
 from .plan import APPROACH, Plan
@@ -347,7 +347,7 @@ class WatchdogSession:
         at_risk_segments, time_to_collision and min_separation: every judgement. diagnostics: when the
         verdict changes (level, at-risk segments, the reason without its numbers, the plan), else once per
         DIAGNOSTICS_PERIOD, as /diagnostics is read (aggregators, rqt_robot_monitor). markers: at most
-        once per markers_period."""
+        once per markers_period, as serialized bytes (markers_cdr)."""
         cfg = self.config
         due = [("at_risk_segments", lambda: conv.at_risk_msg(judgement.at_risk_segments)),
                ("time_to_collision", lambda: conv.float_msg(judgement.time_to_collision)),
@@ -361,8 +361,8 @@ class WatchdogSession:
             self._last_markers_ns = now_ns
             state = self.plan_state
             window = state.plan.window if state and state.plan else (0.0, 1.0)
-            due.append(("markers", lambda: markers_msg(self.watchdog.drawing(judgement.verdict), judgement.obstacles,
-                                                       self.planning_frame, conv.to_stamp(now_ns), window)))
+            due.append(("markers", lambda: markers_cdr(self.watchdog.drawing(judgement.verdict), judgement.obstacles,
+                                                       self.planning_frame, now_ns, window)))
         return due
 
     # --------------------------------------------------------------- judging

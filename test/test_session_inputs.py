@@ -244,3 +244,30 @@ def test_a_plan_sent_again_keeps_its_sweep_and_a_changed_one_gets_a_new_one(ur5,
     moved.points[3].positions[0] += 0.01  # one joint of one point
     session.on_plan(moved, NOW + 2 * 10**8)
     assert len(built) == 1 and session.watchdog.sweep is not sweep
+
+
+@pytest.mark.parametrize("method", ["conservative", "paper"])
+def test_the_marker_bytes_are_the_marker_messages(ur5, colliding, method):
+    """markers_cdr (what the node publishes and the bag records) is markers_msg, serialized."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from paci_watchdog.markers import markers_cdr, markers_msg
+    from paci_watchdog.settings import WatchdogSettings
+
+    scenario, _ = colliding
+    start = NOW + 20 * 10**9
+    session = WatchdogSession(ur5, SessionConfig(settings=WatchdogSettings(method=method)))
+    session.on_plan(conv.plan_to_msg(scenario.plan, start), NOW)
+    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, start), NOW)
+    judgement = session.judge(NOW + 123_456_789)
+    assert judgement.level == WARN
+    window = session.plan_state.plan.window
+    for drawing, obstacles in ((session.watchdog.drawing(judgement.verdict), judgement.obstacles),
+                               (session.watchdog.drawing(None), []), (None, judgement.obstacles), (None, [])):
+        raw = markers_cdr(drawing, obstacles, "wörld", NOW + 123_456_789, window)
+        msg = markers_msg(drawing, obstacles, "wörld", conv.to_stamp(NOW + 123_456_789), window)
+        assert deserialize_message(raw, MarkerArray) == deserialize_message(serialize_message(msg), MarkerArray)
+        assert conv.jazzy_typestore().deserialize_cdr(raw, "visualization_msgs/msg/MarkerArray").markers
+    raw = markers_cdr(session.watchdog.drawing(judgement.verdict), judgement.obstacles, "world", NOW, window)
+    hits = [m for m in deserialize_message(raw, MarkerArray).markers if m.ns == "collisions"]
+    assert hits[0].points and (hits[0].color.r, hits[0].color.a) == (1.0, 1.0)
