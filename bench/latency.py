@@ -1,7 +1,8 @@
 """End-to-end latency of the running node: obstacle message published -> at_risk_segments received.
 
 usage: .venv/bin/python bench/latency.py [--seconds 10] [--rate 100] [--runs 3] [--people 1 10]
-                                         [--variants ...] [--baseline DIR]   (writes bench/results/latency.json)
+                                         [--variants ...] [--baseline DIR] [--param NAME:=VALUE]
+                                         (writes bench/results/latency.json)
 Starts the node, sends a UR5 100-waypoint plan over 5 s, then obstacle snapshots at --rate Hz that
 alternate between people in the arm's way and people passing by, so every message changes the
 verdict; the time until the changed verdict arrives is the latency. The snapshots are published as
@@ -57,6 +58,8 @@ def main() -> None:
     ap.add_argument("--people", type=int, nargs="+", default=[1, 10])
     ap.add_argument("--variants", nargs="+", default=["single, numpy", "single", "events"], choices=list(VARIANTS))
     ap.add_argument("--baseline", type=Path, help="a source tree to run as the baseline variants, in turns")
+    ap.add_argument("--param", action="append", default=[],
+                    help="a node parameter, e.g. publish_markers:=true (the default here is false)")
     args = ap.parse_args()
     variants = {v: (*VARIANTS[v], REPO, {}) for v in args.variants}
     if args.baseline:
@@ -68,7 +71,7 @@ def main() -> None:
         for count in args.people:
             for variant, (executor, env, root, tree) in variants.items():
                 command = [sys.executable, str(root / "bench" / "node_variant.py"), executor, "background"]
-                with running_node("paci_latency_probe", "check_rate:=1.0", command=command,
+                with running_node("paci_latency_probe", "check_rate:=1.0", *args.param, command=command,
                                   env={**env, **tree}) as (_proc, peer):
                     result = _run(args, peer, count)
                 runs[variant][count].append(result)
