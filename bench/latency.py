@@ -16,7 +16,8 @@ spreads over all of them), each --runs times per number of people:
                   call per snapshot content (the plan starts far ahead, so its verdicts stand): the
                   node's time without the check
 --baseline DIR adds "baseline" and "baseline, cached check": the same, run from another source tree
-(e.g. `git archive <rev> | tar -x -C DIR`, with PYTHONPATH=DIR), in turns with the others.
+(e.g. `git archive <rev> | tar -x -C DIR`, with PYTHONPATH=DIR), in turns with the others; --tree
+NAME=DIR (repeatable) adds NAME and "NAME, cached check" likewise.
 The node runs as `node.main()` does (bench/node_variant.py picks the executor).
 """
 
@@ -58,14 +59,17 @@ def main() -> None:
     ap.add_argument("--people", type=int, nargs="+", default=[1, 10])
     ap.add_argument("--variants", nargs="+", default=["single, numpy", "single", "events"], choices=list(VARIANTS))
     ap.add_argument("--baseline", type=Path, help="a source tree to run as the baseline variants, in turns")
+    ap.add_argument("--tree", action="append", default=[], metavar="NAME=DIR",
+                    help="another source tree to run in turns, as variants NAME and NAME, cached check")
     ap.add_argument("--param", action="append", default=[],
                     help="a node parameter, e.g. publish_markers:=true (the default here is false)")
     args = ap.parse_args()
     variants = {v: (*VARIANTS[v], REPO, {}) for v in args.variants}
-    if args.baseline:
-        tree = {"PYTHONPATH": str(args.baseline.resolve())}
-        variants["baseline"] = (*VARIANTS["single"], args.baseline, tree)
-        variants["baseline, cached check"] = (*VARIANTS["single, cached check"], args.baseline, tree)
+    trees = [f"baseline={args.baseline}"] if args.baseline else []
+    for name, root in (t.split("=", 1) for t in trees + args.tree):
+        tree = {"PYTHONPATH": str(Path(root).resolve())}
+        variants[name] = (*VARIANTS["single"], Path(root), tree)
+        variants[f"{name}, cached check"] = (*VARIANTS["single, cached check"], Path(root), tree)
     runs: dict[str, dict[int, list[dict]]] = {v: {n: [] for n in args.people} for v in variants}
     for _ in range(args.runs):
         for count in args.people:

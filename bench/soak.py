@@ -7,8 +7,9 @@ stream; latency = first publish of the new state -> changed ~/at_risk_segments),
 (sent vs the node's own count), predictions processed vs sent (the node keeps only the newest),
 and the node's RSS over time. Snapshots are sent on a fixed schedule (catching up after a late
 one) as their serialized bytes: serializing the message objects took 0.8 ms each in this process,
-which held the stream below 800/s. --baseline DIR: the same soak, in turns, with the node run from
-another source tree (PYTHONPATH=DIR, as bench/latency.py --baseline); --runs: turns of each.
+which held the stream below 800/s. --baseline DIR / --tree NAME=DIR: the same soak, in turns, with
+the node run from another source tree (PYTHONPATH=DIR, as bench/latency.py --baseline); --runs: turns
+of each; --cached-check: each also with Watchdog.check cached (the node without the check).
 """
 
 from __future__ import annotations
@@ -45,12 +46,13 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=1000.0, help="obstacle snapshots per second")
     ap.add_argument("--runs", type=int, default=1)
     ap.add_argument("--baseline", type=Path, help="a source tree to soak as well, in turns")
+    ap.add_argument("--tree", action="append", default=[], metavar="NAME=DIR", help="another source tree, likewise")
     ap.add_argument("--cached-check", action="store_true",
                     help="also each variant with Watchdog.check cached (bench/latency.py): the node without the check")
     args = ap.parse_args()
     trees = {"node": (REPO, {})}
-    if args.baseline:
-        trees["baseline"] = (args.baseline.resolve(), {"PYTHONPATH": str(args.baseline.resolve())})
+    for name, root in (t.split("=", 1) for t in ([f"baseline={args.baseline}"] if args.baseline else []) + args.tree):
+        trees[name] = (Path(root).resolve(), {"PYTHONPATH": str(Path(root).resolve())})
     variants = {}
     for name, (root, env) in trees.items():
         variants[name] = (root, env)
