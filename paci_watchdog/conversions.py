@@ -170,8 +170,9 @@ class ObstacleSnapshot:
         rates = [growth_rate if o.growth_rate is None else max(o.growth_rate, 0.0) for o in self.obstacles]
         if anchoring is not None and anchoring[3] and all(math.isfinite(r) and r >= 0 for r in rates):
             stamps, follows, largest, _ = anchoring
-            times = (stamps - plan_start_ns) * 1e-9
-            if np.isfinite(times).all() and (np.diff(times)[follows] > 0).all():
+            times = (stamps - plan_start_ns) * 1e-9  # finite: from integers
+            steps = np.diff(times)[follows]  # strictly increasing, unless the plan is so far away they round
+            if not len(steps) or steps.min() > 0:
                 out, at = [], 0
                 for o, (depth, width, height), rate in zip(self.obstacles, largest, rates, strict=True):
                     steps = len(o.stamps_ns)
@@ -763,10 +764,15 @@ class _Layout:
         doubles_at = ((floats_at - 4) >> 3)[:, None] + np.arange(10)  # in the float64 view from byte 4
         self.checked_floats = doubles_at[grouping.checked]
         self.rows_in_checked = np.searchsorted(grouping.checked, grouping.rows)  # rows: some of checked, reordered
+        self.kept_in_order = bool(np.array_equal(self.rows_in_checked, np.arange(len(grouping.checked))))
+        self.position_at = doubles_at[grouping.rows][:, :3]
         self.stamp_words = heads[grouping.rows] >> 2
+        self.nanosec_words = self.stamp_words + 1
+        self.follows = None if grouping.follows.all() else grouping.follows  # None: one obstacle
 
     def reread(self, data: bytes) -> ObstacleSnapshot | None:
-        """The snapshot of data if it is laid out as this message and all its numbers are valid, else None."""
+        """The snapshot of data if it is laid out as this message and all its numbers are valid, else None
+        (as few array calls as can be: this runs for every snapshot, its caches mostly cold)."""
         size = self.size
         if len(data) != size:
             return None
@@ -774,20 +780,29 @@ class _Layout:
         if not ((words[self.word_at] == self.word_values).all()
                 and (np.frombuffer(data, dtype=np.uint8)[self.byte_at] == self.byte_values).all()):
             return None
+        doubles = np.frombuffer(data, dtype="<f8", offset=4, count=(size - 4) // 8)
+        floats = doubles[self.checked_floats]
+        if len(floats):
+            # every number finite (a sum is, only then), every scale positive, every quaternion's norm finite
+            # (its squares' sum is); else, and for numbers so large their sum is not, read again in full: it
+            # says which marker is bad
+            quat = floats[:, 3:7]
+            if not (math.isfinite(floats.sum()) and floats[:, 7:].min() > 0 and math.isfinite((quat * quat).sum())):
+                return None
+            if self.options[1] and (np.sqrt(np.add.reduce(quat * quat, axis=1)) < 1e-9).any():
+                return None
         grouping = self.grouping
-        floats = np.frombuffer(data, dtype="<f8", offset=4, count=(size - 4) // 8)[self.checked_floats]
-        quat = floats[:, 3:7]
-        norm = np.sqrt(np.add.reduce(quat * quat, axis=1))
-        if not (np.isfinite(floats).all() and (floats[:, 7:] > 0).all() and np.isfinite(norm).all()
-                and not (self.options[1] and (norm < 1e-9).any())):
-            return None  # read again in full: it says which marker is bad
-        signed = words.view("<i4")
-        stamps = signed[self.stamp_words].astype(np.int64) * 1_000_000_000 + words[self.stamp_words + 1]
-        if len(stamps) and not ((np.diff(stamps)[grouping.follows] > 0).all()
-                                and (stamps[grouping.starts] > 0).all()):
-            return None  # steps in another order, repeated or unstamped: grouped again in full
-        kept = self.rows_in_checked
-        return _assemble(grouping, stamps, floats[kept, :3], floats[kept, 3:7], floats[kept, 7:], self.options[1])
+        stamps = words.view("<i4")[self.stamp_words].astype(np.int64) * 1_000_000_000 + words[self.nanosec_words]
+        if len(stamps) > 1:  # steps in another order, repeated or unstamped: grouped again in full
+            steps = np.diff(stamps)
+            if self.follows is not None:
+                steps = steps[self.follows]
+            if (len(steps) and steps.min() <= 0) or stamps.min() <= 0:
+                return None
+        elif len(stamps) and stamps[0] <= 0:
+            return None
+        kept = floats if self.kept_in_order else floats[self.rows_in_checked]
+        return _assemble(grouping, stamps, doubles[self.position_at], kept[:, 3:7], kept[:, 7:], self.options[1])
 
 
 _POSE_NUMBERS = operator.attrgetter("header.stamp.sec", "header.stamp.nanosec", "pose.position.x", "pose.position.y",

@@ -344,11 +344,17 @@ def test_a_stream_of_snapshots_decodes_as_each_message_alone(data):
                        kind=[Marker.SPHERE, Marker.CUBE, Marker.CYLINDER][(i + k) % 3],
                        text="growth_rate=0.1" if i == 1 else "")
                for i in range(data.draw(st.integers(1, 4))) for k in range(data.draw(st.integers(1, 12)))]
+    if data.draw(st.booleans()):  # steps out of stamp order, obstacles interleaved
+        markers = markers[::-1] if data.draw(st.booleans()) else markers[::2] + markers[1::2]
+    if data.draw(st.booleans()):  # what comes before a DELETEALL is checked, not kept
+        markers.insert(data.draw(st.integers(0, len(markers))), Marker(action=Marker.DELETEALL))
     reader = conv.MarkerArrayReader()
     for _ in range(8):  # the people move on (numbers only); now and then one message is odd
         for _ in range(data.draw(st.integers(0, 3))):
             change = data.draw(st.sampled_from(["moved", "resized", "turned", "later"]))
-            NUMBER_CHANGES[change](markers[data.draw(st.integers(0, len(markers) - 1))], rng)
+            marker = markers[data.draw(st.integers(0, len(markers) - 1))]
+            if marker.action == Marker.ADD:
+                NUMBER_CHANGES[change](marker, rng)
         sent = markers
         if data.draw(st.integers(0, 3)) == 0:
             sent = [copy.deepcopy(m) for m in markers]
