@@ -133,15 +133,15 @@ class ObstacleSnapshot:
         return min((int(o.stamps_ns[0]) for o in self.obstacles), default=None)
 
     # what every anchoring needs (set by obstacles_from_markers, else found from the obstacles on first use)
-    anchoring: tuple[np.ndarray, np.ndarray, list, bool] | None = field(default=None, init=False, repr=False,
+    anchoring: tuple[np.ndarray, np.ndarray | None, list, bool] | None = field(default=None, init=False, repr=False,
                                                                           compare=False)
 
-    def _anchoring(self) -> tuple[np.ndarray, np.ndarray, list, bool] | None:
+    def _anchoring(self) -> tuple[np.ndarray, np.ndarray | None, list, bool] | None:
         if self.anchoring is None:
             self.anchoring = self._find_anchoring()
         return self.anchoring
 
-    def _find_anchoring(self) -> tuple[np.ndarray, np.ndarray, list, bool] | None:
+    def _find_anchoring(self) -> tuple[np.ndarray, np.ndarray | None, list, bool] | None:
         """All stamps, where an obstacle's next stamp follows, the scalar sizes (depth, width, height), and
         whether make_obstacle accepts every obstacle whatever the plan's start (None: ask it)."""
         obs = self.obstacles
@@ -171,7 +171,9 @@ class ObstacleSnapshot:
         if anchoring is not None and anchoring[3] and all(math.isfinite(r) and r >= 0 for r in rates):
             stamps, follows, largest, _ = anchoring
             times = (stamps - plan_start_ns) * 1e-9  # finite: from integers
-            steps = np.diff(times)[follows]  # strictly increasing, unless the plan is so far away they round
+            steps = np.diff(times)  # strictly increasing, unless the plan is so far away they round
+            if follows is not None:
+                steps = steps[follows]
             if not len(steps) or steps.min() > 0:
                 out, at = [], 0
                 for o, (depth, width, height), rate in zip(self.obstacles, largest, rates, strict=True):
@@ -618,8 +620,8 @@ class _Grouping:
     starts: np.ndarray  # each obstacle's first position in rows
     ends: np.ndarray
     follows: np.ndarray  # (len(rows) - 1,): the next row is the same obstacle's
-    factor: np.ndarray  # per row: the containing ellipsoid's scale factor (CUBE, CYLINDER)
-    rates: np.ndarray  # per obstacle: growth rate from the markers' texts, NaN: none given
+    factor: np.ndarray  # (rows, 1): the containing ellipsoid's scale factor (CUBE, CYLINDER), else 1
+    rates: list[float]  # per obstacle: growth rate from the markers' texts, NaN: none given
     ignored_types: set[int]
     delete_all: bool
 
@@ -640,7 +642,7 @@ def _group(cols: MarkerColumns, planning_frame: str, use_marker_orientation: boo
         rows, growth = rows[kept], growth[kept]
     if not len(rows):
         nothing = np.empty(0, dtype=np.int64)
-        return _Grouping(checked, nothing, [], nothing, nothing, np.empty(0, dtype=bool), np.empty(0), np.empty(0),
+        return _Grouping(checked, nothing, [], nothing, nothing, np.empty(0, dtype=bool), np.empty((0, 1)), [],
                          ignored_types, bool(len(clears)))
     names = cols.ns[rows]
     names[names == ""] = "obstacle"
@@ -660,8 +662,8 @@ def _group(cols: MarkerColumns, planning_frame: str, use_marker_orientation: boo
             raise InputError(f"obstacle '{ids[g]}' has two predicted steps with the same stamp")
         raise InputError(f"obstacle '{ids[g]}' has a zero or negative stamp: every step needs its absolute time")
     types = types[rows]
-    factor = np.where(types == Marker.CUBE, SQRT3, np.where(types == Marker.CYLINDER, SQRT2, 1.0))
-    rates = np.fmax.reduceat(growth, starts)  # NaN only when no marker of the obstacle gave one
+    factor = np.where(types == Marker.CUBE, SQRT3, np.where(types == Marker.CYLINDER, SQRT2, 1.0))[:, None]
+    rates = np.fmax.reduceat(growth, starts).tolist()  # NaN only when no marker of the obstacle gave one
     return _Grouping(checked, rows, ids, starts, ends, follows, factor, rates, ignored_types, bool(len(clears)))
 
 
@@ -673,8 +675,9 @@ def _assemble(grouping: _Grouping, stamps: np.ndarray, positions: np.ndarray, qu
     if not len(stamps):
         return snapshot
     starts, ends = grouping.starts, grouping.ends
-    extents = scales * grouping.factor[:, None]  # CUBE: through the box's corners; CYLINDER: containing it
-    if (quat.view(np.uint64) == quat[:1].view(np.uint64)).all():  # one orientation (bit for bit) for all: one roll
+    extents = scales * grouping.factor  # CUBE: through the box's corners; CYLINDER: containing it
+    raw = quat.tobytes()
+    if raw == raw[:32] * len(quat):  # one orientation (bit for bit) for all markers: one roll
         x, y, z, w = quat[0].tolist()  # the same arithmetic as below, on one marker's floats
         first_rolls = [float(np.arctan2(2.0 * (w * x + y * z), w * w - x * x - y * y + z * z))] * len(starts)
         rolls_differ = [False] * len(starts)
@@ -688,8 +691,7 @@ def _assemble(grouping: _Grouping, stamps: np.ndarray, positions: np.ndarray, qu
     largest = np.maximum.reduceat(extents, starts, axis=0).tolist()  # per obstacle: the scalar size
     add_obstacle = snapshot.obstacles.append
     for g, (name, start, end, first_roll, differ, rate) in enumerate(zip(
-            grouping.ids, starts.tolist(), ends.tolist(), first_rolls, rolls_differ, grouping.rates.tolist(),
-            strict=True)):
+            grouping.ids, starts.tolist(), ends.tolist(), first_rolls, rolls_differ, grouping.rates, strict=True)):
         steps = slice(start, end)
         sizes, roll = extents[steps], first_roll
         if use_marker_orientation:
@@ -707,7 +709,8 @@ def _assemble(grouping: _Grouping, stamps: np.ndarray, positions: np.ndarray, qu
                                     None if math.isnan(rate) else rate))
     # validated: finite positions, rolls and rates, stamps strictly increasing per obstacle; the sizes are
     # finite unless a containing shape overflowed
-    snapshot.anchoring = (stamps, grouping.follows, largest, bool(np.isfinite(extents).all()))
+    follows = None if len(starts) == 1 else grouping.follows  # None: one obstacle, every step follows
+    snapshot.anchoring = (stamps, follows, largest, bool(np.isfinite(extents).all()))
     return snapshot
 
 
@@ -783,12 +786,11 @@ class _Layout:
         doubles = np.frombuffer(data, dtype="<f8", offset=4, count=(size - 4) // 8)
         floats = doubles[self.checked_floats]
         if len(floats):
-            # every number finite (a sum is, only then), every scale positive, every quaternion's norm finite
-            # (its squares' sum is); else, and for numbers so large their sum is not, read again in full: it
-            # says which marker is bad
-            quat = floats[:, 3:7]
-            if not (math.isfinite(floats.sum()) and floats[:, 7:].min() > 0 and math.isfinite((quat * quat).sum())):
+            # every number finite and below 1e150 (so every quaternion's norm is finite too), every scale
+            # positive; else read again in full: it says which marker is bad (or takes the huge numbers)
+            if not (floats.min() > -1e150 and floats.max() < 1e150 and floats[:, 7:].min() > 0):
                 return None
+            quat = floats[:, 3:7]
             if self.options[1] and (np.sqrt(np.add.reduce(quat * quat, axis=1)) < 1e-9).any():
                 return None
         grouping = self.grouping
