@@ -7,7 +7,10 @@ usage: .venv/bin/python bench/ingest.py [--old-rev REV] [--seconds S]   (writes 
   gather  rosbags' deserializer, then columns gathered from the objects (marker_columns) and the
           numpy validation and grouping
   new     the bytes parsed with numpy given the CDR layout (read_marker_array_cdr: only the
-          variable-length fields are walked), then the same numpy validation and grouping: the node's path
+          variable-length fields are walked, runs of markers laid out alike are taken at once), then
+          the same numpy validation and grouping
+  reader  MarkerArrayReader, as the node reads a stream: after the first message, one laid out the
+          same (here: the same message again) has only its numbers read, checked and assembled
 
 Messages: 1, 10, 50 obstacles x 50 steps, SPHERE markers with a growth_rate text, as rclpy serializes
 them (what the node's raw subscription receives). Every variant must give the same snapshot.
@@ -89,10 +92,12 @@ def main() -> None:
     args = parser.parse_args()
     old = old_conversions(args.old_rev)
     store = conv.jazzy_typestore()
+    reader = conv.MarkerArrayReader()
     variants = {
         "old": lambda data: old.obstacles_from_markers(store.deserialize_cdr(data, MARKERS_TYPE), "world"),
         "gather": lambda data: conv.obstacles_from_markers(store.deserialize_cdr(data, MARKERS_TYPE), "world"),
         "new": lambda data: conv.obstacles_from_markers(conv.read_marker_array_cdr(data), "world"),
+        "reader": lambda data: reader.read(data, "world"),
     }
     rows = []
     for count in (1, 10, 50):
@@ -103,10 +108,12 @@ def main() -> None:
             assert summary(fn(data)) == reference, f"{name} decodes a different snapshot"
             row[name] = timed(lambda fn=fn, data=data: fn(data), args.seconds)
         row["speedup_new_vs_old"] = round(row["old"]["median_ms"] / row["new"]["median_ms"], 1)
+        row["speedup_reader_vs_old"] = round(row["old"]["median_ms"] / row["reader"]["median_ms"], 1)
         rows.append(row)
         print(f"{count:3d} obstacles x {args.steps} steps ({len(data)} B): old {row['old']['median_ms']:.3f} ms, "
               f"gather {row['gather']['median_ms']:.3f} ms, new {row['new']['median_ms']:.3f} ms "
-              f"(x{row['speedup_new_vs_old']})")
+              f"(x{row['speedup_new_vs_old']}), reader {row['reader']['median_ms']:.3f} ms "
+              f"(x{row['speedup_reader_vs_old']})")
     path = write("ingest", {"old_rev": args.old_rev, "command": "bench/ingest.py " + " ".join(sys.argv[1:]),
                             "what": "MarkerArray CDR bytes -> ObstacleSnapshot (decode, validate, group), median "
                                     "of repeated runs, one process", "results": rows})
