@@ -109,6 +109,18 @@ def _support_s(nx: float, ny: float, nz: float, s2x: float, s2y: float, s2z: flo
 
 
 @_jit
+def _scaled_closest_s(p0x: float, p0y: float, p0z: float, dx: float, dy: float, dz: float, ax: float, ay: float,
+                      az: float) -> tuple[float, float, float, float]:
+    """The point p0 + u d of a segment closest to the centre in the ellipsoid's scaled space (where it is
+    the unit ball): u and that point, scaled."""
+    s0x, s0y, s0z = p0x / ax, p0y / ay, p0z / az
+    dsx, dsy, dsz = dx / ax, dy / ay, dz / az
+    u = -(s0x * dsx + s0y * dsy + s0z * dsz) / max(dsx * dsx + dsy * dsy + dsz * dsz, 1e-18)
+    u = min(max(u, 0.0), 1.0)
+    return u, s0x + u * dsx, s0y + u * dsy, s0z + u * dsz
+
+
+@_jit
 def _segment_bound_s(p0x: float, p0y: float, p0z: float, p1x: float, p1y: float, p1z: float, ax: float, ay: float,
                      az: float, iterations: int, need: float) -> float:
     """Lower bound on the distance from segment p0-p1 to the axis-aligned ellipsoid with semi-axes a.
@@ -118,11 +130,7 @@ def _segment_bound_s(p0x: float, p0y: float, p0z: float, p1x: float, p1y: float,
     Zero or negative when they meet. The same candidates, in the same order, as the numpy original.
     """
     dx, dy, dz = p1x - p0x, p1y - p0y, p1z - p0z
-    s0x, s0y, s0z = p0x / ax, p0y / ay, p0z / az
-    dsx, dsy, dsz = dx / ax, dy / ay, dz / az
-    u = -(s0x * dsx + s0y * dsy + s0z * dsz) / max(dsx * dsx + dsy * dsy + dsz * dsz, 1e-18)
-    u = min(max(u, 0.0), 1.0)
-    cx, cy, cz = s0x + u * dsx, s0y + u * dsy, s0z + u * dsz
+    _, cx, cy, cz = _scaled_closest_s(p0x, p0y, p0z, dx, dy, dz, ax, ay, az)
     inside = cx * cx + cy * cy + cz * cz <= 1.0
     s2x, s2y, s2z = ax * ax, ay * ay, az * az
     best = _plane_bound_s(cx / ax, cy / ay, cz / az, p0x, p0y, p0z, p1x, p1y, p1z, s2x, s2y, s2z)
@@ -161,11 +169,7 @@ def _surely_within_s(p0x: float, p0y: float, p0z: float, p1x: float, p1y: float,
     is the unit ball) is at |p| (1 - 1/s) from the boundary point p / s, s = |p / a|. When that is within
     reach, no lower bound can exceed reach: refining such a possible contact cannot clear it."""
     dx, dy, dz = p1x - p0x, p1y - p0y, p1z - p0z
-    s0x, s0y, s0z = p0x / ax, p0y / ay, p0z / az
-    dsx, dsy, dsz = dx / ax, dy / ay, dz / az
-    u = -(s0x * dsx + s0y * dsy + s0z * dsz) / max(dsx * dsx + dsy * dsy + dsz * dsz, 1e-18)
-    u = min(max(u, 0.0), 1.0)
-    cx, cy, cz = s0x + u * dsx, s0y + u * dsy, s0z + u * dsz
+    u, cx, cy, cz = _scaled_closest_s(p0x, p0y, p0z, dx, dy, dz, ax, ay, az)
     scaled = np.sqrt(cx * cx + cy * cy + cz * cz)
     if scaled <= 1.0:
         return True

@@ -76,19 +76,7 @@ def dense_distance(p0: np.ndarray, p1: np.ndarray, semi: np.ndarray) -> np.ndarr
 
 def coal_distance(p0: np.ndarray, p1: np.ndarray, semi: np.ndarray) -> float:
     """coal's distance between a zero-radius capsule (the segment) and the ellipsoid (0 when they meet)."""
-    d = p1 - p0
-    length = float(np.linalg.norm(d))
-    z = d / length if length > 0 else np.array([0.0, 0.0, 1.0])
-    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, z)
-    x /= np.linalg.norm(x)
-    rotation = np.column_stack([x, np.cross(z, x), z])
-    request, result = coal.DistanceRequest(), coal.DistanceResult()
-    request.gjk_tolerance = 1e-10
-    request.gjk_max_iterations = 1000
-    coal.distance(coal.Capsule(0.0, length), coal.Transform3s(rotation, 0.5 * (p0 + p1)),
-                  coal.Ellipsoid(*map(float, semi)), coal.Transform3s(), request, result)
-    return max(float(result.min_distance), 0.0)
+    return _capsule_distance(p0, p1, 0.0, np.eye(3), np.zeros(3), semi)
 
 
 # -------------------------------------------------------------------------------------- strategies
