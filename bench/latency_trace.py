@@ -1,0 +1,179 @@
+"""Where one obstacle message's end-to-end latency goes: the latency benchmark's probe and the node process,
+timestamped on the one monotonic clock both share (time.perf_counter).
+
+usage: .venv/bin/python bench/latency_trace.py [--seconds 6] [--people 1] [--cached-check] [--tree DIR]
+The probe runs bench/latency.py's loop (100 Hz, verdict changing every message); the node runs as
+node_variant.py single does, with wrappers that record: the executor's wait returning (rclpy's WaitSet
+is wrapped: bench only), the take, the callback, WatchdogSession.on_obstacles / judge / _timing /
+_obstacles_on_plan_clock, Watchdog.check, and the at-risk segments' publish. Per message, p50/p90/p99 of:
+  sent->woke     probe's publish returned -> the node's wait returned (DDS, the wake-up)
+  woke->take     rclpy's executor after the wait (ready entities, its task) -> the take starts
+  take, take->cb the raw take; the executor until the callback runs
+  cb->pub        the callback until the at-risk segments are published (decode, judge, check)
+  pub            that publish (a RELIABLE, TRANSIENT_LOCAL write to the probe)
+  pub_end->got   -> the probe's subscription callback (DDS, the probe's executor)
+--tree DIR runs the node from another source tree (PYTHONPATH=DIR).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+import types
+from pathlib import Path
+
+import numpy as np
+
+
+def node_main() -> None:
+    """The node side (run with TRACE_OUT=path): node_variant.py single, timed."""
+    import node_variant
+    import rclpy.executors as executors
+    from rclpy.executors import SingleThreadedExecutor
+
+    from paci_watchdog.node import run
+    from paci_watchdog.watchdog import Watchdog
+
+    if os.environ.get("PACI_BENCH_CACHED_CHECK") == "1":
+        node_variant.cache_checks()
+    clock, records = time.perf_counter, []
+    wait_set_class = executors._rclpy.WaitSet
+
+    class TimedWaitSet:
+        def __init__(self, *args) -> None:
+            self._wait_set = wait_set_class(*args)
+
+        def wait(self, timeout) -> None:
+            self._wait_set.wait(timeout)
+            records.append(("woke", clock(), 0.0))
+
+        def __getattr__(self, name):
+            return getattr(self._wait_set, name)
+
+    module = types.SimpleNamespace(**{k: getattr(executors._rclpy, k) for k in dir(executors._rclpy)
+                                      if not k.startswith("__")})
+    module.WaitSet = TimedWaitSet
+    executors._rclpy = module
+
+    def timed(owner, attr: str, name: str) -> None:
+        inner = getattr(owner, attr)
+
+        def wrapper(*args, **kwargs):
+            start = clock()
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                records.append((name, start, clock()))
+
+        setattr(owner, attr, wrapper)
+
+    def spin(node) -> None:
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        take = executor._take_subscription
+
+        def timed_take(sub):
+            start = clock()
+            handler = take(sub)
+            if sub.topic_name.endswith("/obstacles"):
+                records.append(("take", start, clock()))
+            return handler
+
+        executor._take_subscription = timed_take
+        sub = next(s for s in node.subscriptions if s.topic_name.endswith("/obstacles"))
+        timed(sub, "callback", "cb")
+        for attr in ("on_obstacles", "judge", "_timing", "_obstacles_on_plan_clock"):
+            timed(node.session, attr, attr)
+        timed(Watchdog, "check", "check")
+        timed(node.publishers_by_output["at_risk_segments"], "publish", "pub")
+        try:
+            executor.spin()
+        finally:
+            Path(os.environ["TRACE_OUT"]).write_text(json.dumps(records))
+
+    run(spin, [sys.argv[0], *sys.argv[2:]])
+
+
+def main() -> None:
+    from common import REPO, running_node
+    from latency import _run
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seconds", type=float, default=6.0)
+    ap.add_argument("--people", type=int, default=1)
+    ap.add_argument("--cached-check", action="store_true")
+    ap.add_argument("--tree", type=Path)
+    args = ap.parse_args()
+    out = Path(tempfile.mkdtemp()) / "node.json"
+    env = {"TRACE_OUT": str(out), **({"PACI_BENCH_CACHED_CHECK": "1"} if args.cached_check else {}),
+           **({"PYTHONPATH": f"{args.tree.resolve()}{os.pathsep}{REPO / 'bench'}"} if args.tree
+              else {"PYTHONPATH": str(REPO / "bench")})}
+    probe: list[tuple[str, float]] = []
+    command = [sys.executable, str(Path(__file__).resolve()), "node"]
+    with running_node("paci_latency_probe", "check_rate:=1.0", command=command, env=env) as (_proc, peer):
+        create_publisher, create_subscription = peer.create_publisher, peer.create_subscription
+
+        def publisher(kind, topic, qos):
+            pub = create_publisher(kind, topic, qos)
+            if topic == "obstacles":
+                publish = pub.publish
+                pub.publish = lambda m: (publish(m), probe.append(("sent", time.perf_counter())))
+            return pub
+
+        def subscription(kind, topic, callback, qos):
+            return create_subscription(kind, topic, lambda m: (probe.append(("got", time.perf_counter())),
+                                                               callback(m)), qos)
+
+        peer.create_publisher, peer.create_subscription = publisher, subscription
+        result = _run(types.SimpleNamespace(seconds=args.seconds, rate=100.0), peer, args.people)
+    for _ in range(50):
+        if out.exists():
+            break
+        time.sleep(0.1)
+    node = json.loads(out.read_text())
+    starts = {k: np.array(sorted(s for n, s, _ in node if n == k)) for k in ("woke", "take", "cb", "pub")}
+    ends = {k: np.array(sorted(e for n, _, e in node if n == k)) for k in ("take", "pub")}
+    got = np.array(sorted(t for n, t in probe if n == "got"))
+    spans: dict[str, list[float]] = {k: [] for k in ("sent->woke", "woke->take", "take", "take->cb", "cb->pub", "pub",
+                                                     "pub_end->got")}
+
+    def after(values: np.ndarray, t: float) -> float | None:
+        i = np.searchsorted(values, t)
+        return float(values[i]) if i < len(values) else None
+
+    sent = [t for n, t in probe if n == "sent"]
+    for s in sent[len(sent) // 4:]:  # past the settling
+        take = after(starts["take"], s)
+        woke = after(starts["woke"], s)
+        if take is None or woke is None or woke > take:
+            continue
+        take_end = after(ends["take"], take)
+        cb = after(starts["cb"], take_end)
+        pub = after(starts["pub"], cb) if cb else None
+        pub_end = after(ends["pub"], pub) if pub else None
+        receipt = after(got, pub_end) if pub_end else None
+        if receipt is None:
+            continue
+        for key, value in (("sent->woke", woke - s), ("woke->take", take - woke), ("take", take_end - take),
+                           ("take->cb", cb - take_end), ("cb->pub", pub - cb), ("pub", pub_end - pub),
+                           ("pub_end->got", receipt - pub_end)):
+            spans[key].append(value * 1e3)
+    print(f"end to end: p50 {result['p50_ms']:.2f} ms, p99 {result['p99_ms']:.2f} ms ({result['messages']} messages)")
+    for name in ("on_obstacles", "judge", "check", "_obstacles_on_plan_clock", "_timing"):
+        spans[name] = [(e - s) * 1e3 for n, s, e in node if n == name][len(sent) // 4:]
+    for name, values in spans.items():
+        a = np.array(values)
+        print(f"  {name:<26} p50 {np.percentile(a, 50):.3f} ms  p90 {np.percentile(a, 90):.3f}  "
+              f"p99 {np.percentile(a, 99):.3f}")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) > 1 and sys.argv[1] == "node":
+        node_main()
+    else:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        main()
