@@ -9,7 +9,7 @@ verdict; the time until the changed verdict arrives is the latency. The snapshot
 their serialized bytes (what rclpy would send for the message objects: serializing 510 markers in
 this process took longer than the 10 ms period). Variants, run in turns (so that machine load
 spreads over all of them), each --runs times per number of people:
-  single, numpy   rclpy's SingleThreadedExecutor, numpy narrow phase (PACI_WATCHDOG_NUMBA=0): before
+  single, numpy   rclpy's SingleThreadedExecutor, numpy check (PACI_WATCHDOG_NUMBA=0): before
   single          SingleThreadedExecutor, compiled kernel
   events          rclpy.experimental.EventsExecutor, compiled kernel
   single, cached check   SingleThreadedExecutor, Watchdog.check answered from a cache after its first

@@ -2,7 +2,7 @@
 
 usage: .venv/bin/python bench/scaling.py   (writes bench/results/scaling.json)
 - plan ingest (sweep build) and re-check vs plan length (10 -> 10 000 waypoints, 0.05 s apart);
-- re-check vs number of obstacles (1 -> 50), numpy narrow phase vs the compiled kernel in the same run,
+- re-check vs number of obstacles (1 -> 50), the numpy check vs the compiled kernel in the same run,
   and vs prediction horizon (1 -> 10 s);
 - the same inputs through the exact reference (2 ms coal distances) and the waypoint baseline
   (coal at the plan's points only): the ratio of their time to the conservative re-check.

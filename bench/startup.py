@@ -5,7 +5,7 @@ A probe publishes a UR5 100-waypoint plan latched (TRANSIENT_LOCAL; the node sub
 durability override) and a person in the arm's way at 20 Hz, then starts the node and times the
 first non-empty ~/at_risk_segments: the first verdict that judged plan and person. Variants, in
 turns so that machine load spreads over all of them:
-  numpy        PACI_WATCHDOG_NUMBA=0 (the numpy narrow phase: before)
+  numpy        PACI_WATCHDOG_NUMBA=0 (the numpy check: before)
   cold cache   a fresh NUMBA_CACHE_DIR: the kernel compiles (in the background: numpy answers meanwhile)
   warm cache   the same NUMBA_CACHE_DIR again: the kernel loads from it
   cold, first check compiles   no background warm-up: the first check waits for the compilation

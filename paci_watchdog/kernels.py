@@ -682,7 +682,7 @@ def segment_ellipsoid_lower_bound(p0: np.ndarray, p1: np.ndarray, semi: np.ndarr
 
 
 # --------------------------------------------------------------------------------------------------
-# numpy original (was conservative._narrow_rows and its helpers): fallback and reference
+# numpy original of the narrow phase (used by conservative.check_obstacles_numpy): fallback and reference
 
 
 def narrow_rows_numpy(sweep: ConservativeSweep, k: np.ndarray, frames: np.ndarray, centre: np.ndarray,
