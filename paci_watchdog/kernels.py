@@ -20,6 +20,7 @@ path answers.
 
 from __future__ import annotations
 
+import math
 import os
 import stat
 import tempfile
@@ -36,7 +37,8 @@ if TYPE_CHECKING:
     from .conservative import ConservativeSweep
     from .obstacles import ObstaclePrediction
 
-FIRST_BAND = 0.15  # first narrow-phase round: every pair within this of the obstacle's smallest broad bound
+FIRST_BAND = 0.15  # first narrow-phase round without a possible contact: every pair within this of the smallest
+# broad bound (with one, the first round refines the possible contacts only: a contact that stands decides)
 STEP_BAND = 0.2  # later rounds: generous steps above the current minimum, so few rounds are needed
 MAX_ROUNDS = 8
 
@@ -208,55 +210,71 @@ def _refined_bound(r: int, c: int, current: float, slab: np.ndarray, geometry: n
 def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray,
                   frames: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray, sphere_centre: np.ndarray,
                   sphere_radius: np.ndarray, half_axis: np.ndarray, horizon: float, iterations: int, band: float,
-                  sep: np.ndarray, refined: np.ndarray, out: np.ndarray, closest: np.ndarray) -> None:
+                  sep: np.ndarray, pairs: np.ndarray, out: np.ndarray, closest: np.ndarray) -> None:
     """One obstacle's rows near[:count] (robot slab, obstacle bounds): the smallest separation lower bound
     over capsules into out[row], and that capsule into closest[row].
 
-    Broad phase for every pair (bounding spheres; the ellipsoid's box as separating axes), then the
-    narrow-phase rounds of the numpy original: every possible contact and every pair within FIRST_BAND
-    of the obstacle's smallest bound, then rounds of STEP_BAND above the current minimum while an
-    unrefined pair could still be below it. sep and refined (count, C) are scratch.
+    Broad phase for every pair (bounding spheres; the ellipsoid's box as separating axes, unless the
+    spheres alone put the pair beyond the horizon), then the narrow-phase rounds of the numpy original:
+    every possible contact (only those, when there is one: if one stands, refining the others would change
+    no decision, nor the smallest separation), else every pair within FIRST_BAND of the obstacle's smallest
+    bound; then, while no contact stands, rounds of STEP_BAND above the current minimum while an unrefined
+    pair could still be below it. Only pairs
+    within the horizon take part in the rounds (those beyond are never refined and never the minimum
+    that decides another round), so the rounds scan a short list instead of every pair.
+    sep (count, C) and pairs (count * C, 2: row, capsule, the capsule as -1 - c once refined) are scratch.
     geometry[row]: centre (3), semi-axes (3), added distance; frame_of[row]: its frame in frames.
     """
     caps = a.shape[1]
     smallest = np.inf
+    n_pairs = 0
     for i in range(count):
         r = near[i]
         kk, f = slab[r], frame_of[r]
-        f00, f01, f02 = frames[f, 0, 0], frames[f, 0, 1], frames[f, 0, 2]
-        f10, f11, f12 = frames[f, 1, 0], frames[f, 1, 1], frames[f, 1, 2]
-        f20, f21, f22 = frames[f, 2, 0], frames[f, 2, 1], frames[f, 2, 2]
         ox, oy, oz = geometry[r, 0], geometry[r, 1], geometry[r, 2]
-        ex, ey, ez = geometry[r, 3], geometry[r, 4], geometry[r, 5]
+        ex, ey, ez, extra = geometry[r, 3], geometry[r, 4], geometry[r, 5], geometry[r, 6]
         emax = max(ex, max(ey, ez))
         for c in range(caps):
             dx, dy, dz = sphere_centre[kk, c, 0] - ox, sphere_centre[kk, c, 1] - oy, sphere_centre[kk, c, 2] - oz
-            lx = dx * f00 + dy * f10 + dz * f20
-            ly = dx * f01 + dy * f11 + dz * f21
-            lz = dx * f02 + dy * f12 + dz * f22
-            hx, hy, hz = half_axis[kk, c, 0], half_axis[kk, c, 1], half_axis[kk, c, 2]
-            px = abs(hx * f00 + hy * f10 + hz * f20)
-            py = abs(hx * f01 + hy * f11 + hz * f21)
-            pz = abs(hx * f02 + hy * f12 + hz * f22)
-            by_sphere = np.sqrt(lx * lx + ly * ly + lz * lz) - emax - sphere_radius[kk, c]
-            by_box = max(max(abs(lx) - px - ex, abs(ly) - py - ey), abs(lz) - pz - ez) - radius[kk, c]
-            sep[i, c] = max(by_sphere, by_box) - geometry[r, 6]
-            refined[i, c] = False
-            smallest = min(smallest, sep[i, c])
-    limit = max(0.0, min(horizon, smallest + FIRST_BAND))
-    for _ in range(MAX_ROUNDS):
+            by_sphere = np.sqrt(dx * dx + dy * dy + dz * dz) - emax - sphere_radius[kk, c]
+            value = by_sphere - extra
+            if value <= horizon:
+                f00, f01, f02 = frames[f, 0, 0], frames[f, 0, 1], frames[f, 0, 2]
+                f10, f11, f12 = frames[f, 1, 0], frames[f, 1, 1], frames[f, 1, 2]
+                f20, f21, f22 = frames[f, 2, 0], frames[f, 2, 1], frames[f, 2, 2]
+                lx = dx * f00 + dy * f10 + dz * f20
+                ly = dx * f01 + dy * f11 + dz * f21
+                lz = dx * f02 + dy * f12 + dz * f22
+                hx, hy, hz = half_axis[kk, c, 0], half_axis[kk, c, 1], half_axis[kk, c, 2]
+                px = abs(hx * f00 + hy * f10 + hz * f20)
+                py = abs(hx * f01 + hy * f11 + hz * f21)
+                pz = abs(hx * f02 + hy * f12 + hz * f22)
+                by_box = max(max(abs(lx) - px - ex, abs(ly) - py - ey), abs(lz) - pz - ez) - radius[kk, c]
+                value = max(by_sphere, by_box) - extra
+                if value <= horizon:
+                    pairs[n_pairs, 0], pairs[n_pairs, 1] = i, c
+                    n_pairs += 1
+            sep[i, c] = value
+            smallest = min(smallest, value)
+    limit = 0.0 if smallest <= 0.0 else min(horizon, smallest + FIRST_BAND)
+    for _ in range(MAX_ROUNDS if n_pairs else 0):
         # one pass: refine the candidates, and find the new minimum and the smallest unrefined bound
         current, unrefined = np.inf, np.inf
-        for i in range(count):
-            for c in range(caps):
-                if not refined[i, c]:
-                    if sep[i, c] <= limit:
-                        refined[i, c] = True
-                        sep[i, c] = max(sep[i, c], _refined_bound(near[i], c, sep[i, c], slab, geometry, frame_of,
-                                                                  frames, a, b, radius, iterations, band))
-                    else:
-                        unrefined = min(unrefined, sep[i, c])
-                current = min(current, sep[i, c])
+        standing = -1  # the last row with a contact that stands: its other possible contacts are not refined
+        for q in range(n_pairs):
+            i, c = pairs[q, 0], pairs[q, 1]
+            if c >= 0:
+                if sep[i, c] <= limit and not (sep[i, c] <= 0.0 and i == standing):
+                    pairs[q, 1] = -1 - c
+                    sep[i, c] = max(sep[i, c], _refined_bound(near[i], c, sep[i, c], slab, geometry, frame_of,
+                                                              frames, a, b, radius, iterations, band))
+                    if sep[i, c] <= 0.0:
+                        standing = i
+                else:
+                    unrefined = min(unrefined, sep[i, c])
+            else:
+                c = -1 - c
+            current = min(current, sep[i, c])
         # an unrefined pair at or below the minimum could still lower it: another round, if it matters
         if not (unrefined <= current and current > 0.0 and current < horizon):
             break
@@ -333,21 +351,70 @@ def _interval_bounds(times: np.ndarray, table: np.ndarray, first: int, count: in
 
 
 @_jit
+def _step_s(table: np.ndarray, row: int) -> tuple[float, float, float, float]:
+    """The step from position row to row + 1 of a sample table, and its length."""
+    dx, dy, dz = table[row + 1, 0] - table[row, 0], table[row + 1, 1] - table[row, 1], table[row + 1, 2] - table[row, 2]
+    return dx, dy, dz, np.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@_jit
+def _segment_frames_into(table: np.ndarray, first: int, count: int, c: float, s: float, frames: np.ndarray,
+                         frame0: int) -> None:
+    """`obstacles.segment_frames` of the positions table[first:first+count, :3] into frames[frame0:...]
+    (max(count-1, 1) frames), rolled by the angle whose cosine and sine are c and s (math.cos and math.sin,
+    as there): the same fills and arithmetic in the same order, so the same frames. In the kernel because
+    the numpy original costs about 0.1 ms per obstacle, and every snapshot brings new obstacles."""
+    segments = max(count - 1, 1)
+    first_moving = -1  # for the segments before it: the nearest later moving segment
+    for i in range(segments if count >= 2 else 0):
+        if _step_s(table, first + i)[3] > 1e-12:
+            first_moving = i
+            break
+    source = first_moving
+    for i in range(segments):
+        if count >= 2 and i > first_moving and _step_s(table, first + i)[3] > 1e-12:
+            source = i  # else the nearest earlier moving segment's
+        tx, ty, tz = 1.0, 0.0, 0.0
+        if source >= 0:
+            dx, dy, dz, length = _step_s(table, first + source)
+            tx, ty, tz = dx / length, dy / length, dz / length
+        # N = normalize(z x T), +x when T is vertical (np.cross's products, z = (0, 0, 1)); B = T x N
+        nx, ny, nz = 0.0 * tz - 1.0 * ty, 1.0 * tx - 0.0 * tz, 0.0 * ty - 0.0 * tx
+        n_len = np.sqrt(nx * nx + ny * ny + nz * nz)
+        if n_len < 1e-9:
+            nx, ny, nz = 1.0, 0.0, 0.0
+        else:
+            nx, ny, nz = nx / n_len, ny / n_len, nz / n_len
+        bx, by, bz = ty * nz - tz * ny, tz * nx - tx * nz, tx * ny - ty * nx
+        f = frame0 + i
+        frames[f, 0, 0], frames[f, 1, 0], frames[f, 2, 0] = tx, ty, tz
+        frames[f, 0, 1], frames[f, 1, 1], frames[f, 2, 1] = c * nx + s * bx, c * ny + s * by, c * nz + s * bz
+        frames[f, 0, 2], frames[f, 1, 2], frames[f, 2, 2] = -s * nx + c * bx, -s * ny + c * by, -s * nz + c * bz
+
+
+@_jit
+def _segment_frames_kernel(positions: np.ndarray, c: float, s: float, frames: np.ndarray) -> None:
+    """_segment_frames_into for one polyline (for the tests: the compiled frames against the numpy ones)."""
+    _segment_frames_into(positions, 0, positions.shape[0], c, s, frames, 0)
+
+
+@_jit
 def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.ndarray, robot_centre: np.ndarray,
                   robot_radius: np.ndarray, block_first: np.ndarray, block_count: np.ndarray,
                   block_centre: np.ndarray, block_radius: np.ndarray, block_start: np.ndarray, block_end: np.ndarray,
                   a: np.ndarray, b: np.ndarray, radius: np.ndarray, sphere_centre: np.ndarray,
                   sphere_radius: np.ndarray, half_axis: np.ndarray, timing: np.ndarray, sample_first: np.ndarray,
-                  times: np.ndarray, table: np.ndarray, frame_first: np.ndarray, frames: np.ndarray,
-                  growth_rate: np.ndarray, horizon: float, iterations: int, band: float, max_rows: int,
+                  times: np.ndarray, table: np.ndarray, frame_first: np.ndarray, turn: np.ndarray,
+                  growth_rate: np.ndarray, frames: np.ndarray, horizon: float, iterations: int, band: float, max_rows: int,
                   segment_offset: int, rows: np.ndarray, row_slab: np.ndarray, row_capsule: np.ndarray,
                   geometry: np.ndarray, frame_of: np.ndarray, near: np.ndarray, sep: np.ndarray,
-                  refined: np.ndarray, box: np.ndarray, far: np.ndarray, inside: np.ndarray, hits: np.ndarray,
+                  pairs: np.ndarray, box: np.ndarray, far: np.ndarray, inside: np.ndarray, hits: np.ndarray,
                   flags: np.ndarray, ends: np.ndarray, summary: np.ndarray, needed: np.ndarray) -> int:
     """The whole conservative check of every obstacle in one compiled pass (`conservative.check_obstacles_numpy`
     step by step, in the same order, so the same rows and the same bounds come out).
 
-    Per obstacle o (samples sample_first[o]:sample_first[o+1] of times/table, frames from frame_first[o]):
+    Per obstacle o (samples sample_first[o]:sample_first[o+1] of times/table; its intrinsic frames, rolled by
+    the angle of cosine and sine turn[o], written into frames from frame_first[o]):
     (slab block, obstacle interval) pairs under the timing model, settled at block level when far (-> far)
     or inside the obstacle throughout (-> inside), else expanded to (slab, interval) rows (-> rows: start,
     end, separation; row_slab, row_capsule); then the robot's sphere per row, the narrow phase of the near
@@ -356,7 +423,7 @@ def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np
 
     Returns 0, or 1 when a buffer is too small (needed = the sizes of rows, far, inside; nothing judged),
     2 when obstacle needed[0] alone needs needed[1] > max_rows close pairs, 3 when all obstacles together
-    need needed[0] > max_rows rows. Scratch: geometry, frame_of, near, sep, refined, box.
+    need needed[0] > max_rows rows. Scratch: geometry, frame_of, near, sep, pairs, box.
     """
     obstacles = growth_rate.shape[0]
     blocks = block_first.shape[0]
@@ -366,6 +433,7 @@ def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np
         first, count = sample_first[o], sample_first[o + 1] - sample_first[o]
         frame0, frame_count = frame_first[o], frame_first[o + 1] - frame_first[o]
         rate = growth_rate[o]
+        _segment_frames_into(table, first, count, turn[o, 0], turn[o, 1], frames, frame0)
         close = 0  # slabs of the close block pairs: past max_rows the obstacle is refused (counted, not expanded)
         j_first = 0
         for blk in range(blocks):
@@ -440,7 +508,7 @@ def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np
                 count += 1
         if count:
             _narrow_group(near, count, row_slab, geometry, frame_of, frames, a, b, radius, sphere_centre,
-                          sphere_radius, half_axis, horizon, iterations, band, sep, refined, rows[:, 2], row_capsule)
+                          sphere_radius, half_axis, horizon, iterations, band, sep, pairs, rows[:, 2], row_capsule)
         smallest, first_hit = np.inf, np.inf
         for r in range(row_lo, ends[o, 0]):
             smallest = min(smallest, rows[r, 2])
@@ -485,19 +553,21 @@ def _check_signature(numba):
     sweep = (array(f8, 1), array(f8, 1), array(i8, 1), array(f8, 2), array(f8, 1), array(i8, 1), array(i8, 1),
              array(f8, 2), array(f8, 1), array(f8, 1), array(f8, 1), array(f8, 3), array(f8, 3), array(f8, 2),
              array(f8, 3), array(f8, 2), array(f8, 3))
-    obstacles = (array(f8, 1), array(i8, 1), array(f8, 1), array(f8, 2), array(i8, 1), array(f8, 3), array(f8, 1))
-    scalars = (f8, i8, f8, i8, i8)
-
     def out(dtype, ndim: int):
         return array(dtype, ndim, False)
 
+    obstacles = (array(f8, 1), array(i8, 1), array(f8, 1), array(f8, 2), array(i8, 1), array(f8, 2), array(f8, 1),
+                 out(f8, 3))
+    scalars = (f8, i8, f8, i8, i8)
+
     buffers = (out(f8, 2), out(i8, 1), out(i8, 1), out(f8, 2), out(i8, 1), out(i8, 1), out(f8, 2),
-               out(t.boolean, 2), out(f8, 1), out(f8, 2), out(f8, 2), out(f8, 2), out(t.uint8, 2), out(i8, 2),
+               out(i8, 2), out(f8, 1), out(f8, 2), out(f8, 2), out(f8, 2), out(t.uint8, 2), out(i8, 2),
                out(f8, 2), out(i8, 1))
     return i8(*sweep, *obstacles, *scalars, *buffers)
 
 
 _SEGMENT_SIGNATURE = "void(float64[:, :], float64[:, :], float64[:, :], int64, float64[:], float64[:])"
+_FRAMES_SIGNATURE = "void(float64[:, :], float64, float64, float64[:, :, :])"
 
 _lock = threading.Lock()
 _ready = threading.Event()
@@ -592,7 +662,7 @@ class _Workspace(threading.local):
     def buffers(self, rows: int, capsules: int) -> tuple[np.ndarray, ...]:
         if not self.scratch or self.scratch[0].shape[0] < rows or self.scratch[3].shape[1] != capsules:
             self.scratch = (np.empty((rows, 7)), np.empty(rows, dtype=np.int64), np.empty(rows, dtype=np.int64),
-                            np.empty((rows, capsules)), np.empty((rows, capsules), dtype=np.bool_), np.empty(7))
+                            np.empty((rows, capsules)), np.empty((rows * capsules, 2), dtype=np.int64), np.empty(7))
         return self.scratch
 
 
@@ -616,19 +686,23 @@ def _sweep_inputs(sweep: ConservativeSweep) -> tuple:
 
 
 def _packed(obstacles: Sequence[ObstaclePrediction]) -> tuple[np.ndarray, ...]:
-    """Every obstacle's samples, sample table and frames end to end, with where each starts."""
+    """Every obstacle's samples and sample table end to end, with where each starts; where its frames go
+    (the kernel computes them: `_segment_frames_into`), their roll's cosine and sine, the growth rates, and
+    the buffer for the frames."""
     i8 = np.int64
     if len(obstacles) == 1:
         o = obstacles[0]
-        return (np.array([0, len(o.times)], dtype=i8), o.times, o.sample_table,
-                np.array([0, len(o.frames)], dtype=i8), o.frames, np.array([o.growth_rate]))
+        frames = max(len(o.times) - 1, 1)
+        return (np.array([0, len(o.times)], dtype=i8), o.times, o.sample_table, np.array([0, frames], dtype=i8),
+                np.array([[math.cos(o.roll), math.sin(o.roll)]]), np.array([o.growth_rate]), np.empty((frames, 3, 3)))
     sample_first = np.zeros(len(obstacles) + 1, dtype=i8)
     sample_first[1:] = np.cumsum([len(o.times) for o in obstacles])
     frame_first = np.zeros(len(obstacles) + 1, dtype=i8)
-    frame_first[1:] = np.cumsum([len(o.frames) for o in obstacles])
+    frame_first[1:] = np.cumsum([max(len(o.times) - 1, 1) for o in obstacles])
     return (sample_first, np.concatenate([o.times for o in obstacles]),
             np.concatenate([o.sample_table for o in obstacles]), frame_first,
-            np.concatenate([o.frames for o in obstacles]), np.array([o.growth_rate for o in obstacles]))
+            np.array([[math.cos(o.roll), math.sin(o.roll)] for o in obstacles]),
+            np.array([o.growth_rate for o in obstacles]), np.empty((int(frame_first[-1]), 3, 3)))
 
 
 def check(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], timing_terms: np.ndarray,
@@ -681,6 +755,21 @@ def segment_ellipsoid_lower_bound(p0: np.ndarray, p1: np.ndarray, semi: np.ndarr
     return out
 
 
+def segment_frames(positions: np.ndarray, roll: float = 0.0) -> np.ndarray:
+    """Compiled `obstacles.segment_frames` (the frames the compiled check uses), for the tests."""
+    positions = np.ascontiguousarray(positions, dtype=np.float64).reshape(-1, 3)
+    if not ready():
+        from .obstacles import segment_frames as numpy_frames
+
+        return numpy_frames(positions, roll)
+    out = np.empty((max(len(positions) - 1, 1), 3, 3))
+    with _lock:
+        if not cast(Any, _segment_frames_kernel).signatures:  # compiled on first use only: the node never needs it
+            cast(Any, _segment_frames_kernel).compile(_FRAMES_SIGNATURE)
+    _segment_frames_kernel(positions, math.cos(roll), math.sin(roll), out)
+    return out
+
+
 # --------------------------------------------------------------------------------------------------
 # numpy original of the narrow phase (used by conservative.check_obstacles_numpy): fallback and reference
 
@@ -691,16 +780,21 @@ def narrow_rows_numpy(sweep: ConservativeSweep, k: np.ndarray, frames: np.ndarra
     """Per row (obstacle, sub-slab) near the robot: separation lower bound and the closest capsule."""
     # Broad phase, two valid lower bounds: bounding spheres, and the ellipsoid's own bounding box
     # (a capsule sphere beyond the box along one ellipsoid axis cannot touch it).
-    local = (sweep.sphere_centre[k] - centre[:, None, :]) @ frames  # (S, C, 3) in the ellipsoid frames
+    world = sweep.sphere_centre[k] - centre[:, None, :]  # (S, C, 3)
+    wx, wy, wz = world[..., 0], world[..., 1], world[..., 2]
+    by_sphere = np.sqrt(wx * wx + wy * wy + wz * wz) - semi.max(axis=1)[:, None] - sweep.sphere_radius[k]
+    local = world @ frames  # in the ellipsoid frames
     half = np.abs(sweep.half_axis[k] @ frames)  # the capsule's half axis, projected on each ellipsoid axis
     lx, ly, lz = local[..., 0], local[..., 1], local[..., 2]
-    by_sphere = np.sqrt(lx * lx + ly * ly + lz * lz) - semi.max(axis=1)[:, None] - sweep.sphere_radius[k]
     # separating axes along the ellipsoid's own axes (its bounding box) against the capsule itself;
     # elementwise maxima: reductions over a length-3 last axis are slow in numpy
     by_box = np.maximum(np.maximum(np.abs(lx) - half[..., 0] - semi[:, None, 0],
                                    np.abs(ly) - half[..., 1] - semi[:, None, 1]),
                         np.abs(lz) - half[..., 2] - semi[:, None, 2]) - sweep.radius[k]
-    sep = np.maximum(by_sphere, by_box) - extra[:, None]
+    # a pair the spheres alone put beyond the horizon keeps that bound (the compiled check skips its box)
+    by_spheres = by_sphere - extra[:, None]
+    sep = np.where(by_spheres > sweep.settings.distance_horizon, by_spheres,
+                   np.maximum(by_sphere, by_box) - extra[:, None])
     present = np.unique(owner_row)
     starts = np.searchsorted(owner_row, present)
     group = np.searchsorted(present, owner_row)  # row -> index among the obstacles present
@@ -708,23 +802,31 @@ def narrow_rows_numpy(sweep: ConservativeSweep, k: np.ndarray, frames: np.ndarra
     # any pair whose broad bound is still below the smallest separation found for its obstacle.
     horizon = sweep.settings.distance_horizon
     refined = np.zeros(sep.shape, dtype=bool)
-    # first round: possible contacts, and everything within 15 cm of the smallest broad bound
-    limit = np.maximum(0.0, np.minimum(horizon, np.minimum.reduceat(sep.min(axis=1), starts) + FIRST_BAND))
+    # first round: the possible contacts if there are any, else everything within 15 cm of the smallest broad bound
+    smallest = np.minimum.reduceat(sep.min(axis=1), starts)
+    limit = np.where(smallest <= 0.0, 0.0, np.minimum(horizon, smallest + FIRST_BAND))
     for _ in range(MAX_ROUNDS):
         cand_s, cand_c = np.nonzero(~refined & (sep <= limit[group][:, None]))
         if len(cand_s):
-            refined[cand_s, cand_c] = True
             kk = k[cand_s]
             rot = frames[cand_s]
             rel_a = ((sweep.a[kk, cand_c] - centre[cand_s])[:, None, :] @ rot)[:, 0]
             rel_b = ((sweep.b[kk, cand_c] - centre[cand_s])[:, None, :] @ rot)[:, 0]
             inflate = sweep.radius[kk, cand_c] + extra[cand_s]
+            broad = sep[cand_s, cand_c]
             # possible contacts the segment surely is within reach of stay as they are (refining cannot clear them)
-            todo = ~((sep[cand_s, cand_c] <= 0.0) & surely_within_numpy(rel_a, rel_b, semi[cand_s], inflate))
-            cand_s, cand_c, rel_a, rel_b, inflate = cand_s[todo], cand_c[todo], rel_a[todo], rel_b[todo], inflate[todo]
-            lower = segment_ellipsoid_lower_bound_numpy(rel_a, rel_b, semi[cand_s], sweep.settings.refine_iterations,
-                                                        inflate + band)
-            sep[cand_s, cand_c] = np.maximum(sep[cand_s, cand_c], lower - inflate)
+            todo = ~((broad <= 0.0) & surely_within_numpy(rel_a, rel_b, semi[cand_s], inflate))
+            found = broad.copy()
+            lower = segment_ellipsoid_lower_bound_numpy(rel_a[todo], rel_b[todo], semi[cand_s[todo]],
+                                                        sweep.settings.refine_iterations, inflate[todo] + band)
+            found[todo] = np.maximum(broad[todo], lower - inflate[todo])
+            # the compiled check's order: in a row, the possible contacts after the first one that stands (in
+            # capsule order) are left as they are; they change no decision (computed here, then dropped)
+            first = np.full(len(sep), sep.shape[1])
+            np.minimum.at(first, cand_s[found <= 0.0], cand_c[found <= 0.0])
+            kept = ~((broad <= 0.0) & (cand_c > first[cand_s]))
+            refined[cand_s[kept], cand_c[kept]] = True
+            sep[cand_s[kept], cand_c[kept]] = found[kept]
         current = np.minimum.reduceat(sep.min(axis=1), starts)
         pending = np.logical_or.reduceat((~refined & (sep <= current[group][:, None])).any(axis=1), starts)
         open_ = pending & (current > 0.0) & (current < horizon)

@@ -9,6 +9,7 @@ Per-sample extents are interpolated linearly between samples and held outside th
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -166,7 +167,7 @@ def segment_frames(positions: np.ndarray, roll: float = 0.0) -> np.ndarray:
     normal[vertical] = np.array([1.0, 0.0, 0.0])
     normal[~vertical] /= n_len[~vertical, None]
     binormal = np.cross(tangent, normal)
-    c, s = np.cos(roll), np.sin(roll)
+    c, s = math.cos(roll), math.sin(roll)  # as the compiled check has them (kernels._segment_frames_into)
     normal_r = c * normal + s * binormal
     binormal_r = -s * normal + c * binormal
     return np.stack([tangent, normal_r, binormal_r], axis=-1)

@@ -245,6 +245,33 @@ def test_random_plans_people_and_timing_give_the_numpy_decisions(ur5, seed):
     _assert_same_decisions(got, ref, seed)
 
 
+@st.composite
+def polyline(draw):
+    """Positions with runs of standing samples, vertical steps and tiny steps around the 1e-12 m threshold."""
+    count = draw(st.integers(1, 12))
+    rng = np.random.default_rng(draw(st.integers(0, 2**31 - 1)))
+    points = [rng.normal(size=3)]
+    for _ in range(count - 1):
+        kind = draw(st.sampled_from(["move", "stand", "vertical", "tiny"]))
+        step = {"move": rng.normal(size=3), "stand": np.zeros(3), "vertical": np.array([0.0, 0.0, rng.normal()]),
+                "tiny": rng.normal(size=3) * draw(st.sampled_from([1e-13, 1e-12, 1e-11]))}[kind]
+        points.append(points[-1] + step)
+    return np.array(points)
+
+
+@settings(max_examples=300, deadline=None)
+@given(polyline(), st.one_of(st.just(0.0), st.floats(-10.0, 10.0)))
+def test_compiled_frames_are_the_numpy_frames(positions, roll):
+    """The compiled check computes each obstacle's intrinsic frames itself: they must be the numpy
+    original's (segment_frames, tested against the semantics in test_geometry.py), bit for bit."""
+    from paci_watchdog.obstacles import segment_frames
+
+    expected = segment_frames(positions, roll)
+    got = kernels.segment_frames(positions, roll)
+    assert got.shape == expected.shape
+    assert np.array_equal(got, expected), np.abs(got - expected).max()
+
+
 def test_buffers_grow_to_what_a_check_needs(ur5, monkeypatch):
     """A check needing more rows than the kernel's buffers hold is judged again with larger ones, and
     gives the numpy result, not a truncated one."""
