@@ -405,8 +405,8 @@ def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np
                   a: np.ndarray, b: np.ndarray, radius: np.ndarray, sphere_centre: np.ndarray,
                   sphere_radius: np.ndarray, half_axis: np.ndarray, timing: np.ndarray, sample_first: np.ndarray,
                   times: np.ndarray, table: np.ndarray, frame_first: np.ndarray, turn: np.ndarray,
-                  growth_rate: np.ndarray, frames: np.ndarray, horizon: float, iterations: int, band: float, max_rows: int,
-                  segment_offset: int, rows: np.ndarray, row_slab: np.ndarray, row_capsule: np.ndarray,
+                  growth_rate: np.ndarray, frames: np.ndarray, horizon: float, iterations: int, band: float,
+                  max_rows: int, segment_offset: int, rows: np.ndarray, row_slab: np.ndarray, row_capsule: np.ndarray,
                   geometry: np.ndarray, frame_of: np.ndarray, near: np.ndarray, sep: np.ndarray,
                   pairs: np.ndarray, box: np.ndarray, far: np.ndarray, inside: np.ndarray, hits: np.ndarray,
                   flags: np.ndarray, ends: np.ndarray, summary: np.ndarray, needed: np.ndarray) -> int:
