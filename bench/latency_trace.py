@@ -12,6 +12,7 @@ _obstacles_on_plan_clock, Watchdog.check, and the at-risk segments' publish. Per
   cb->pub        the callback until the at-risk segments are published (decode, judge, check)
   pub            that publish (a RELIABLE, TRANSIENT_LOCAL write to the probe)
   pub_end->got   -> the probe's subscription callback (DDS, the probe's executor)
+  sent->got      the whole chain of the messages traced (the end-to-end figure above is over all messages)
 --tree DIR runs the node from another source tree (PYTHONPATH=DIR).
 """
 
@@ -146,7 +147,8 @@ def main() -> None:
         return float(values[i]) if i < len(values) else None
 
     sent = [t for n, t in probe if n == "sent"]
-    for s in sent[len(sent) // 4:]:  # past the settling
+    measured = sent[-result["messages"]:]  # the measurement's messages (the settling sends many more, faster)
+    for s in measured:
         take = after(starts["take"], s)
         woke = after(starts["woke"], s)
         if take is None or woke is None or woke > take:
@@ -160,15 +162,17 @@ def main() -> None:
             continue
         for key, value in (("sent->woke", woke - s), ("woke->take", take - woke), ("take", take_end - take),
                            ("take->cb", cb - take_end), ("cb->pub", pub - cb), ("pub", pub_end - pub),
-                           ("pub_end->got", receipt - pub_end)):
-            spans[key].append(value * 1e3)
-    print(f"end to end: p50 {result['p50_ms']:.2f} ms, p99 {result['p99_ms']:.2f} ms ({result['messages']} messages)")
+                           ("pub_end->got", receipt - pub_end), ("sent->got", receipt - s)):
+            spans.setdefault(key, []).append(value * 1e3)
+    print(f"end to end: p50 {result['p50_ms']:.2f} ms, p99 {result['p99_ms']:.2f} ms ({result['messages']} messages, "
+          f"{len(spans['sent->got'])} of them traced: the node's wait returned after the message was sent and "
+          "before its take)")
     for name in ("on_obstacles", "judge", "check", "_obstacles_on_plan_clock", "_timing"):
-        spans[name] = [(e - s) * 1e3 for n, s, e in node if n == name][len(sent) // 4:]
+        spans[name] = [(e - s) * 1e3 for n, s, e in node if n == name and s >= measured[0]]
     for name, values in spans.items():
         a = np.array(values)
         print(f"  {name:<26} p50 {np.percentile(a, 50):.3f} ms  p90 {np.percentile(a, 90):.3f}  "
-              f"p99 {np.percentile(a, 99):.3f}")
+              f"p99 {np.percentile(a, 99):.3f}  mean {a.mean():.3f}")
 
 
 if __name__ == "__main__":
