@@ -284,8 +284,9 @@ def replay(path: str, robot: RobotModel | None, config: SessionConfig, plan_topi
                         undecodable.append(f"at {stamp}: {exc}")
                         msg = data
                 else:
-                    try:
-                        msg = store.deserialize_cdr(data, conn.msgtype)
+                    try:  # a plan decoded as the node decodes it (its CDR bytes, without a loop over points)
+                        msg = (conv.plan_message(data) if conn.topic == plan_topic
+                               else store.deserialize_cdr(data, conn.msgtype))
                     except Exception as exc:
                         raise InputError(f"bag {path}: message on {conn.topic} at {stamp} cannot be decoded: "
                                          f"{exc}") from exc

@@ -59,24 +59,204 @@ def duration_s(d: Duration) -> float:
 
 
 # ---------------------------------------------------------------------- plan
-def plan_from_msg(msg: JointTrajectory, robot: RobotModel, fixed_joints: dict[str, float] | None = None,
+@dataclass(frozen=True, eq=False)
+class PlanMessage:
+    """A trajectory_msgs/JointTrajectory as the watchdog reads it. The per-point rows are (points, n) arrays
+    when every point has the same lengths (how a message's CDR bytes are decoded, without a loop over
+    points), else lists of rows (make_plan names the point that is wrong)."""
+
+    stamp_ns: int
+    frame_id: str
+    joint_names: tuple[str, ...]
+    times: np.ndarray  # (P,) time_from_start, s
+    positions: np.ndarray | list
+    velocities: np.ndarray | list
+    accelerations: np.ndarray | list
+
+    @property
+    def point_count(self) -> int:
+        return len(self.times)
+
+
+PlanInput = JointTrajectory | PlanMessage | bytes | bytearray | memoryview
+
+
+def plan_message(msg: PlanInput) -> PlanMessage:
+    """A plan from a message object (rclpy's or rosbags'), its CDR bytes (the node's raw subscription and
+    the bag replay: the same decoder) or a PlanMessage. InputError when bytes cannot be decoded."""
+    if isinstance(msg, PlanMessage):
+        return msg
+    if isinstance(msg, (bytes, bytearray, memoryview)):
+        return read_joint_trajectory_cdr(bytes(msg))
+    points = msg.points
+    return PlanMessage(stamp_ns(msg.header.stamp), str(msg.header.frame_id), tuple(msg.joint_names),
+                       np.array([duration_s(p.time_from_start) for p in points], dtype=float).reshape(-1),
+                       [list(p.positions) for p in points], [list(p.velocities) for p in points],
+                       [list(p.accelerations) for p in points])
+
+
+def plan_from_msg(msg: PlanInput, robot: RobotModel, fixed_joints: dict[str, float] | None = None,
                   initial_positions: np.ndarray | None = None) -> Plan:
     """A JointTrajectory as a core Plan (times = time_from_start), velocities and accelerations kept:
     the controller's polynomials depend on them. initial_positions (plan joint order): the measured
     state when the plan arrived, the start of the approach segment. Raises InputError on bad input."""
-    if not msg.points:
+    record = plan_message(msg)
+    if not record.point_count:
         raise InputError("plan has no points")
-    times = [duration_s(p.time_from_start) for p in msg.points]
-    positions = []
-    for i, point in enumerate(msg.points):
-        if len(point.positions) != len(msg.joint_names):
-            raise InputError(f"plan point {i} has {len(point.positions)} positions for "
-                             f"{len(msg.joint_names)} joint names")
-        positions.append(list(point.positions))
-    velocities = [list(p.velocities) for p in msg.points]
-    accelerations = [list(p.accelerations) for p in msg.points]
-    return make_plan(robot, list(msg.joint_names), times, positions, fixed_joints, velocities, accelerations,
-                     initial_positions)
+    return make_plan(robot, list(record.joint_names), record.times, record.positions, fixed_joints,
+                     record.velocities, record.accelerations, initial_positions)
+
+
+_STAMP = struct.Struct("<iI")
+_POINT_SEQUENCES = 4  # positions, velocities, accelerations, effort; then time_from_start
+
+
+def read_joint_trajectory_cdr(data: bytes) -> PlanMessage:
+    """A JointTrajectory's CDR bytes (little-endian, as the middleware and bags carry it) as a PlanMessage.
+
+    The header and joint names are read field by field. Points whose sequences all have the first point's
+    lengths are read as arrays: their offsets follow from those lengths (CDR aligns doubles to 8 bytes of
+    the payload, so at most two layouts alternate), and every length word on that walk is checked, which
+    proves the walk is the message's. Points of differing lengths are walked one by one."""
+    if len(data) < 8:
+        raise InputError(f"plan message is not a JointTrajectory: {len(data)} bytes")
+    if data[:2] != b"\x00\x01":  # not little-endian CDR: rosbags' general deserializer
+        try:
+            return plan_message(jazzy_typestore().deserialize_cdr(data, "trajectory_msgs/msg/JointTrajectory"))
+        except Exception as exc:
+            raise InputError(f"plan message could not be decoded: {exc}") from exc
+    try:
+        sec, nanosec = _STAMP.unpack_from(data, 4)
+        frame, p = _cdr_string(data, 12)
+        p += -p & 3
+        (count,) = _U32(data, p)
+        if count * 5 > len(data) - p:
+            raise InputError(f"plan message is truncated: {count} joint names cannot fit in {len(data)} bytes")
+        p += 4
+        names = []
+        for _ in range(count):
+            p += -p & 3
+            name, p = _cdr_string(data, p)
+            names.append(name)
+        p += -p & 3
+        (points,) = _U32(data, p)
+        p += 4
+        if points * 4 * (_POINT_SEQUENCES + 2) > len(data) - p:
+            raise InputError(f"plan message is truncated: {points} points cannot fit in {len(data)} bytes")
+        rows = _regular_points(data, p, points) if points else None
+        if rows is None:
+            rows = _walked_points(data, p, points)
+    except struct.error as exc:
+        raise InputError(f"plan message is truncated: {exc}") from None
+    times, positions, velocities, accelerations = rows
+    return PlanMessage(int(sec) * 1_000_000_000 + int(nanosec), frame, tuple(names), times, positions, velocities,
+                       accelerations)
+
+
+def _cdr_string(data: bytes, p: int) -> tuple[str, int]:
+    """The string whose length word is at p (the length counts the terminating NUL), and the offset after it."""
+    (n,) = _U32(data, p)
+    if p + 4 + n > len(data):
+        raise InputError(f"plan message is truncated: a string of {n} bytes at byte {p}")
+    try:
+        return data[p + 4:p + 3 + n].decode(), p + 4 + n
+    except UnicodeDecodeError as exc:
+        raise InputError(f"plan message has a string that is not UTF-8: {exc}") from None
+
+
+def _point_layout(p: int, lengths: tuple[int, ...]) -> tuple[list[int], list[int], int, int]:
+    """One point starting at p with these sequence lengths: where each length word and each sequence's
+    doubles are, where time_from_start is, and where the point ends (empty sequences are not aligned)."""
+    words, values = [], []
+    for n in lengths:
+        p += -p & 3
+        words.append(p)
+        p += 4
+        if n:
+            p += (4 - p) & 7  # doubles: 8-aligned in the payload, which starts at byte 4
+        values.append(p)
+        p += 8 * n
+    p += -p & 3
+    return words, values, p, p + 8
+
+
+def _regular_points(data: bytes, p: int, points: int) -> tuple[np.ndarray, ...] | None:
+    """Every point's time and rows as arrays when all points have the first point's sequence lengths, else None."""
+    lengths, q = [], p
+    for _ in range(_POINT_SEQUENCES):  # the first point's lengths
+        q += -q & 3
+        (n,) = _U32(data, q)
+        lengths.append(n)
+        q += 4
+        if n:
+            q += (4 - q) & 7
+        q += 8 * n
+    layouts = {phase: _relative_layout(phase, tuple(lengths)) for phase in (0, 4)}
+    starts = _point_starts(p, points, layouts)
+    ends = starts + np.where((starts - 4) & 7, layouts[4][-1], layouts[0][-1])
+    if ends[-1] > len(data):
+        return None  # they cannot all have these lengths
+    table = np.array([layouts[0], layouts[4]], dtype=np.int64)  # per phase: fields' offsets from the start
+    offsets = starts[:, None] + table[((starts - 4) & 7) >> 2]  # (points, fields)
+    words = np.frombuffer(data, dtype="<u4", count=len(data) // 4)
+    if not (words[offsets[:, :_POINT_SEQUENCES] >> 2] == np.array(lengths)).all():
+        return None  # a point of other lengths: walk them one by one
+    time_at = offsets[:, 2 * _POINT_SEQUENCES] >> 2
+    times = words.view("<i4")[time_at].astype(float) + words[time_at + 1].astype(float) * 1e-9
+    doubles = np.frombuffer(data, dtype="<f8", offset=4, count=(len(data) - 4) // 8)
+
+    def rows(j: int) -> np.ndarray:
+        index = ((offsets[:, _POINT_SEQUENCES + j] - 4) >> 3)[:, None] + np.arange(lengths[j])
+        return doubles[index] if lengths[j] else np.empty((points, 0))
+
+    return times, rows(0), rows(1), rows(2)
+
+
+def _relative_layout(phase: int, lengths: tuple[int, ...]) -> tuple[int, ...]:
+    """_point_layout of a point starting `phase` bytes past an 8-byte boundary of the payload, relative to its
+    start: the length words, the values, time_from_start, and the point's size."""
+    base = 4 + phase
+    words, values, time_at, end = _point_layout(base, lengths)
+    return (*(w - base for w in words), *(v - base for v in values), time_at - base, end - base)
+
+
+def _point_starts(p: int, points: int, layouts: dict[int, tuple[int, ...]]) -> np.ndarray:
+    """Where each point starts if all have one set of lengths: a point's size depends only on its phase
+    (0 or 4 past 8-byte alignment), so one size repeats, or two alternate, or one follows the first."""
+    k = np.arange(points, dtype=np.int64)
+    phase = (p - 4) & 7
+    size = layouts[phase][-1]
+    if size % 8 == 0:
+        return p + k * size
+    other = layouts[4 - phase][-1]
+    if other % 8 == 0:  # the second point starts at the other phase, and every later one too
+        return np.where(k == 0, p, p + size + (k - 1) * other)
+    return p + (k // 2) * (size + other) + (k % 2) * size
+
+
+def _walked_points(data: bytes, p: int, points: int) -> tuple[np.ndarray, list, list, list]:
+    """Points of differing lengths, one by one (a plan whose points differ is rare: usually an invalid one)."""
+    times: list[float] = []
+    rows: tuple[list, list, list] = ([], [], [])
+    for _ in range(points):
+        values = []
+        for _ in range(_POINT_SEQUENCES):
+            p += -p & 3
+            (n,) = _U32(data, p)
+            p += 4
+            if n:
+                p += (4 - p) & 7
+            if p + 8 * n > len(data):
+                raise InputError(f"plan message is truncated: a sequence of {n} numbers at byte {p}")
+            values.append(list(struct.unpack_from(f"<{n}d", data, p)))
+            p += 8 * n
+        p += -p & 3
+        sec, nanosec = _STAMP.unpack_from(data, p)
+        p += 8
+        times.append(float(sec) + float(nanosec) * 1e-9)
+        for row, value in zip(rows, values, strict=False):
+            row.append(value)
+    return np.array(times, dtype=float), *rows
 
 
 # -------------------------------------------------------------- joint state

@@ -107,7 +107,7 @@ class PaciWatchdogNode(Node):
             "markers": self.create_publisher(MarkerArray, "~/markers", STREAM_QOS, event_callbacks=quiet),
         }
         self.create_subscription(JointTrajectory, "plan", self._guarded("plan", self._on_plan), PLAN_QOS,
-                                 qos_overriding_options=overrides)
+                                 raw=True, qos_overriding_options=overrides)  # CDR bytes: decoded into arrays
         # Obstacle snapshots arrive at high rates: take the raw CDR bytes and decode them straight into
         # arrays (conversions.read_marker_array_cdr), never into per-marker Python objects (bench/ingest.py).
         self.create_subscription(MarkerArray, "obstacles", self._guarded("obstacles", self._on_obstacles),
@@ -198,7 +198,8 @@ class PaciWatchdogNode(Node):
         """Stored only: judging runs on the timer and on new predictions, not at the joint_states rate."""
         self.session.on_joint_states(msg, self._now_ns())
 
-    def _on_plan(self, msg: JointTrajectory) -> None:
+    def _on_plan(self, msg: bytes | JointTrajectory) -> None:
+        """A plan's CDR bytes (decoded without a loop over its points) or a JointTrajectory object."""
         self.session.on_plan(msg, self._now_ns())
         self._evaluate()
 

@@ -59,7 +59,7 @@ class PlanState:
 
     start_ns: int
     point_count: int
-    raw: object = None  # the message, kept to rebuild the sweep on model or parameter changes
+    raw: conv.PlanMessage | None = None  # the message, kept to rebuild the sweep on model or parameter changes
     frame_error: str | None = None
     plan: Plan | None = None
     error: str | None = None
@@ -182,10 +182,10 @@ class WatchdogSession:
             self.path_obstacles[topic] = PathPrediction(topic, path.received_ns, path.size, np.empty(0, dtype=np.int64),
                                                         np.empty((0, 3)), f"path '{topic}': {reason}")
 
-    def _plan_frame_error(self, msg) -> str | None:
-        frame = msg.header.frame_id.lstrip("/")
+    def _plan_frame_error(self, record: conv.PlanMessage) -> str | None:
+        frame = record.frame_id.lstrip("/")
         if frame and frame != self.planning_frame.lstrip("/"):
-            return f"plan is in frame '{msg.header.frame_id}', expected '{self.planning_frame}'"
+            return f"plan is in frame '{record.frame_id}', expected '{self.planning_frame}'"
         return None
 
     def on_robot_description(self, urdf_xml: str, package_dirs: list[str]) -> str | None:
@@ -221,18 +221,25 @@ class WatchdogSession:
         else:
             self.latest_now_ns = now_ns if self.latest_now_ns is None else max(now_ns, self.latest_now_ns)
 
-    def on_plan(self, msg, now_ns: int) -> None:
-        """A JointTrajectory: header.stamp is the plan's start (zero: on receipt); replaces the old plan."""
+    def on_plan(self, msg: conv.PlanInput, now_ns: int) -> None:
+        """A JointTrajectory (a message object, its CDR bytes or a PlanMessage): header.stamp is the plan's
+        start (zero: on receipt); replaces the old plan. Bytes that cannot be decoded replace it too, with a
+        plan that cannot be judged (fail safe: every segment flagged)."""
         self.observe_clock(now_ns)
         self.plans_received += 1
-        start = conv.stamp_ns(msg.header.stamp) or now_ns
-        state = PlanState(start_ns=start, point_count=len(msg.points), raw=msg,
-                          frame_error=self._plan_frame_error(msg))
+        try:
+            record = conv.plan_message(msg)
+        except InputError as exc:
+            self.plan_state = PlanState(start_ns=now_ns, point_count=0, error=f"invalid plan: {exc}")
+            self.watchdog.clear_plan()
+            return
+        state = PlanState(start_ns=record.stamp_ns or now_ns, point_count=record.point_count, raw=record,
+                          frame_error=self._plan_frame_error(record))
         self.plan_state = state
         sample = self._fresh_joint_state(now_ns)
-        if sample is not None and msg.joint_names:
+        if sample is not None and record.joint_names:
             with contextlib.suppress(InputError):  # the judgement says which joints are missing
-                state.initial_positions = sample.for_joints(tuple(msg.joint_names))
+                state.initial_positions = sample.for_joints(record.joint_names)
         self._rebuild_plan()
 
     def _rebuild_plan(self) -> None:
@@ -269,7 +276,7 @@ class WatchdogSession:
         if sample is None or state.raw is None or not state.raw.joint_names or not self._may_approach(state):
             return
         try:
-            measured = sample.for_joints(tuple(state.raw.joint_names))
+            measured = sample.for_joints(state.raw.joint_names)
         except InputError:
             return  # reported by the judgement: the plan's joints are not all measured
         if state.plan_time(now_ns) >= 0.0:
@@ -451,8 +458,7 @@ class WatchdogSession:
 
     @staticmethod
     def _may_approach(state: PlanState) -> bool:
-        points = getattr(state.raw, "points", None)
-        return bool(points) and conv.duration_s(points[0].time_from_start) > 0
+        return state.raw is not None and state.raw.point_count > 0 and bool(state.raw.times[0] > 0)
 
     def _timing(self, state: PlanState, now_ns: int) -> tuple[Timing, dict[str, str]]:
         """Where the robot can be in its plan from now on: from joint_states when they arrive, else the

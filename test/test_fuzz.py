@@ -15,6 +15,7 @@ import yaml
 from builtin_interfaces.msg import Duration
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from rclpy.serialization import serialize_message
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -78,14 +79,15 @@ def reference():
     return offline(REFERENCE)
 
 
-def _assert_fail_safe_or_judged(session, judgement, now):
+def _assert_fail_safe_or_judged(session, judgement, now, plan_msg):
+    """plan_msg: the JointTrajectory the session was given (the truth for the segments to flag)."""
     state = session.plan_state
     assert judgement.level in (0, 1, 2)
     if judgement.level == ERROR:
         assert judgement.message.startswith("cannot judge: ") and len(judgement.message) > 20
         if state is not None:
             # a first point in the future means an approach from an unknown state: segment -1 too
-            points = state.raw.points if state.raw is not None else []
+            points = plan_msg.points
             first_t = points[0].time_from_start.sec + points[0].time_from_start.nanosec * 1e-9 if points else 0.0
             t_now = (now - state.start_ns) * 1e-9
             if state.plan is None:
@@ -108,14 +110,15 @@ def _assert_recovers(session, scenario, expected, now):
 
 
 @FUZZ
-@given(msg=plans(), offset=st.integers(-10**10, 10**10))
-def test_fuzzed_plans_never_raise_and_fail_safe(ur5, reference, msg, offset):
+@given(msg=plans(), offset=st.integers(-10**10, 10**10), as_bytes=st.booleans())
+def test_fuzzed_plans_never_raise_and_fail_safe(ur5, reference, msg, offset, as_bytes):
+    """As message objects (the bag path before) and as CDR bytes (the node's raw subscription)."""
     scenario, expected = reference
     session = WatchdogSession(ur5, SessionConfig())
     now = NOW + offset
     session.on_obstacles(MarkerArray(), now)  # an empty world: a valid plan is judged, not refused for lack of it
-    session.on_plan(msg, now)
-    _assert_fail_safe_or_judged(session, session.judge(now), now)
+    session.on_plan(serialize_message(msg) if as_bytes else msg, now)
+    _assert_fail_safe_or_judged(session, session.judge(now), now, msg)
     _assert_recovers(session, scenario, expected, now + 10**9)
 
 
@@ -129,7 +132,7 @@ def test_fuzzed_obstacle_snapshots_never_raise_and_fail_safe(ur5, reference, dat
     session.on_plan(plan_msg, NOW)
     session.on_obstacles(data.draw(snapshots(start)), NOW)
     judgement = session.judge(NOW)
-    _assert_fail_safe_or_judged(session, judgement, NOW)
+    _assert_fail_safe_or_judged(session, judgement, NOW, plan_msg)
     if judgement.level == ERROR:
         assert judgement.at_risk_segments == list(range(scenario.plan.segment_count))
     _assert_recovers(session, scenario, expected, NOW + 10**9)
