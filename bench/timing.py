@@ -6,7 +6,9 @@ usage: .venv/bin/python bench/timing.py [--reference-scenarios N]     (writes be
   (alternating blocks in the same run, so machine load spreads over both), and the paper method;
 - per obstacle over the generated version-2 corpus (out/generated: every family, UR5 and Panda; made
   by bench/generate.py if missing) and the labelled corpus, per robot, kernel and numpy, and the exact
-  reference (bench/reference.py: coal distances on 2 ms steps) on the same scenarios in the same run.
+  reference (bench/reference.py: coal distances on 2 ms steps) on the same scenarios in the same run:
+  its time per obstacle against ours one obstacle at a time, and its time per scenario against ours
+  checking the scenario's obstacles in one call (as the node does; the reference labels whole scenarios).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import subprocess
 import sys
 import time
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -119,9 +122,11 @@ def corpus_per_obstacle(corpus: Path, repeat: int, reference_count: int) -> dict
     scenarios, _ = load_corpus(corpus)
     by_robot: dict[str, list] = defaultdict(list)
     owners: dict[str, list[tuple[str, int]]] = defaultdict(list)
+    whole: dict[str, Callable[[], object]] = {}  # scenario -> its every obstacle in one check, as the node checks
     for scenario in scenarios:
         dog = Watchdog(scenario.robot, WatchdogSettings())
         dog.set_plan(scenario.plan)
+        whole[scenario.name] = lambda d=dog, obstacles=scenario.obstacles: d.check(obstacles)
         for obstacle in scenario.obstacles:
             by_robot[scenario.robot.name].append(lambda d=dog, o=obstacle: d.check([o]))
             owners[scenario.robot.name].append((scenario.name, len(scenario.obstacles)))
@@ -136,13 +141,18 @@ def corpus_per_obstacle(corpus: Path, repeat: int, reference_count: int) -> dict
         names = sorted(ours)[:reference_count]
         exact = reference_ms([corpus / f"{name}.yaml" for name in names])
         ratios = [exact[n] / len(ours[n]) / float(np.median(ours[n])) for n in names]
+        with check_path("kernel"):
+            scenario_ms = {n: distribution(whole[n], repeat)["p50_ms"] for n in names}
         result["exact_reference"] = {
             "scenarios": len(names), "obstacles": sum(len(ours[n]) for n in names),
             "reference_ms_per_obstacle_p50": float(np.median([exact[n] / len(ours[n]) for n in names])),
             "ours_ms_per_obstacle_p50": float(np.median([v for n in names for v in ours[n]])),
             "speedup_of_totals": sum(exact[n] for n in names) / sum(sum(ours[n]) for n in names),
             "speedup_per_scenario": {"p50": float(np.median(ratios)), "min": float(np.min(ratios)),
-                                     "max": float(np.max(ratios))}}
+                                     "max": float(np.max(ratios))},
+            # the reference labels a whole scenario; the node checks all its obstacles in one call
+            "ours_ms_per_scenario_p50": float(np.median(list(scenario_ms.values()))),
+            "speedup_of_totals_whole_scenarios": sum(exact[n] for n in names) / sum(scenario_ms.values())}
     return result
 
 
@@ -214,6 +224,9 @@ def main() -> None:
               f"{exact['ours_ms_per_obstacle_p50']:.3f} ms: x{exact['speedup_of_totals']:.0f} in total, per scenario "
               f"x{exact['speedup_per_scenario']['p50']:.0f} p50 (x{exact['speedup_per_scenario']['min']:.0f}-"
               f"x{exact['speedup_per_scenario']['max']:.0f}); target x1000")
+        print(f"  the same scenarios checked whole (all their obstacles in one call, as the node does; the reference "
+              f"labels whole scenarios): {exact['ours_ms_per_scenario_p50']:.3f} ms per scenario (p50), "
+              f"x{exact['speedup_of_totals_whole_scenarios']:.0f} in total")
     path = write("timing", {"plan": "UR5, 100 waypoints, 5 s", "rows": rows, "previous": PREVIOUS,
                             "corpus_per_obstacle": labelled, "generated_per_obstacle": generated})
     print(f"written {path}")
