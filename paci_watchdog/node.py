@@ -175,6 +175,8 @@ class PaciWatchdogNode(Node):
             try:
                 callback(*args)
             except Exception as exc:
+                if not self.context.ok():
+                    return  # SIGINT/SIGTERM shut the context down mid-callback: a clean exit, not a failure
                 reason = f"internal error in the {name} callback: {exc!r}"
                 self.session.internal_errors[name] = reason
                 self.get_logger().error(reason)

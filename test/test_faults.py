@@ -224,3 +224,34 @@ def _rss_kib(pid: int) -> int:
         if line.startswith("VmRSS:"):
             return int(line.split()[1])
     return 0
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_stopping_while_snapshots_stream_in_is_a_quiet_clean_exit(sig):
+    """Stopped mid-stream (a callback is likely judging or publishing as the context shuts down): exit 0, and
+    the shutdown is not logged as an internal error (publishing into a context that is gone)."""
+    domain = DOMAIN_ID + 6
+    scenario, _ = offline(COLLIDING)
+    peer = Peer(domain)
+    proc = _start_node(domain, "qos_overrides./plan.subscription.durability:=transient_local")
+    try:
+        start = peer.node.get_clock().now().nanoseconds + int(60e9)
+        plan_msg, markers = scenario_inputs(scenario, start)
+        peer.plan_pub.publish(plan_msg)
+        assert peer.spin_until(lambda: any(s.get("plan stamp") == conv.stamp_text(start) for s in peer.status), 60.0,
+                               every=lambda: peer.obstacles_pub.publish(markers))
+        for _ in range(3):  # flood, stop in the middle of it, keep flooding while the node shuts down
+            end = time.monotonic() + 0.3
+            while time.monotonic() < end:
+                peer.obstacles_pub.publish(markers)
+        proc.send_signal(sig)
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end and proc.poll() is None:
+            peer.obstacles_pub.publish(markers)
+        code, out = _stop(proc, sig)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        peer.close()
+    assert code == 0, out
+    assert "Traceback" not in out and "internal error" not in out and "context" not in out, out
