@@ -248,7 +248,12 @@ def test_stopping_while_snapshots_stream_in_is_a_quiet_clean_exit(sig):
         end = time.monotonic() + 1.0
         while time.monotonic() < end and proc.poll() is None:
             peer.obstacles_pub.publish(markers)
-        code, out = _stop(proc, sig)
+        try:  # one signal only: a second one, after rclpy gave the default handler back, would kill it
+            out, _ = proc.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, _ = proc.communicate()
+        code = proc.returncode
     finally:
         if proc.poll() is None:
             proc.kill()
