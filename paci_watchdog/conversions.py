@@ -902,6 +902,27 @@ def float_msg(value: float) -> Float64:
     return Float64(data=float(value))
 
 
+# CDR_LE encapsulation, then an empty MultiArrayLayout (no dimensions, data_offset 0).
+_AT_RISK_HEAD = b"\x00\x01\x00\x00" + bytes(8)
+_FLOAT64 = struct.Struct("<d")
+
+
+def at_risk_cdr(segments: list[int]) -> bytes:
+    """at_risk_msg(segments), serialized: the bytes rclpy's serialize_message gives (no trailing padding).
+
+    Published as is (rclpy takes bytes as a serialized message): building and converting the message
+    object took most of the verdict's publish. OverflowError beyond int32, as at_risk_msg."""
+    try:
+        return _AT_RISK_HEAD + struct.pack(f"<I{len(segments)}i", len(segments), *segments)
+    except struct.error as exc:
+        raise OverflowError(f"at-risk segments do not fit int32: {exc}") from None
+
+
+def float64_cdr(value: float) -> bytes:
+    """float_msg(value), serialized (std_msgs/Float64: the encapsulation, then the double)."""
+    return b"\x00\x01\x00\x00" + _FLOAT64.pack(float(value))
+
+
 def diagnostics_msg(judgement, stamp: Time, hardware_id: str) -> DiagnosticArray:
     """A session Judgement as /diagnostics (one status, key-values as strings)."""
     status = DiagnosticStatus(level=bytes([judgement.level]), name=DIAGNOSTIC_NAME, message=judgement.message,

@@ -347,11 +347,13 @@ class WatchdogSession:
         at_risk_segments, time_to_collision and min_separation: every judgement. diagnostics: when the
         verdict changes (level, at-risk segments, the reason without its numbers, the plan), else once per
         DIAGNOSTICS_PERIOD, as /diagnostics is read (aggregators, rqt_robot_monitor). markers: at most
-        once per markers_period, as serialized bytes (markers_cdr)."""
+        once per markers_period. The verdict's three messages and the markers are serialized bytes (CDR, as
+        rclpy publishes and rosbag2 records them: at_risk_cdr, float64_cdr, markers_cdr); diagnostics an
+        object."""
         cfg = self.config
-        due = [("at_risk_segments", lambda: conv.at_risk_msg(judgement.at_risk_segments)),
-               ("time_to_collision", lambda: conv.float_msg(judgement.time_to_collision)),
-               ("min_separation", lambda: conv.float_msg(judgement.min_separation))]
+        due = [("at_risk_segments", lambda: conv.at_risk_cdr(judgement.at_risk_segments)),
+               ("time_to_collision", lambda: conv.float64_cdr(judgement.time_to_collision)),
+               ("min_separation", lambda: conv.float64_cdr(judgement.min_separation))]
         key = (judgement.level, tuple(judgement.at_risk_segments), _NUMBERS.sub("#", judgement.message),
                judgement.values.get("plan stamp"))
         if key != self._diagnostics_key or _period_over(self._last_diagnostics_ns, now_ns, DIAGNOSTICS_PERIOD):

@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
+from rclpy.serialization import deserialize_message
+from std_msgs.msg import Float64, Int32MultiArray
 from visualization_msgs.msg import MarkerArray
 
 from paci_watchdog import conversions as conv
@@ -212,7 +214,10 @@ def test_diagnostics_follow_every_change_of_verdict_at_once_and_are_periodic_oth
     judgement = session.judge(NOW - 59 * 10**9)
     outputs = session.outputs(judgement, NOW - 59 * 10**9, "/paci_watchdog")
     assert next(iter(outputs)) == "at_risk_segments"
-    assert outputs["at_risk_segments"].data.tolist() == judgement.at_risk_segments == expected.at_risk_segments
+    segments = deserialize_message(outputs["at_risk_segments"], Int32MultiArray).data.tolist()
+    assert segments == judgement.at_risk_segments == expected.at_risk_segments
+    assert deserialize_message(outputs["time_to_collision"], Float64).data == judgement.time_to_collision
+    assert deserialize_message(outputs["min_separation"], Float64).data == judgement.min_separation
 
 
 def test_markers_are_throttled(ur5, colliding):
