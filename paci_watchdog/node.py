@@ -31,6 +31,7 @@ from visualization_msgs.msg import MarkerArray
 from . import conversions as conv
 from . import kernels
 from .errors import InputError
+from .executor import NodeExecutor
 from .model import RobotModel, load_robot
 from .session import ERROR, OK, WARN, Judgement, SessionConfig, WatchdogSession
 from .settings import NONE, PARAMETERS, ParameterSpec
@@ -279,7 +280,17 @@ class PaciWatchdogNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of `ros2 run paci_watchdog paci_watchdog`."""
-    run(rclpy.spin, args)
+    run(spin, args)
+
+
+def spin(node: Node) -> None:
+    """Spin the node until shutdown with NodeExecutor (rclpy.spin's SingleThreadedExecutor, leaner per wake)."""
+    executor = NodeExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        executor.spin()
+    finally:
+        executor.shutdown()
 
 
 def run(spin: Callable[[PaciWatchdogNode], None], args: list[str] | None = None, warm_up: bool = True) -> None:

@@ -10,13 +10,13 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Int32MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from paci_watchdog import node as wd
+from paci_watchdog.executor import NodeExecutor
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 DOMAIN_ID = int(os.environ.get("PACI_TEST_DOMAIN_ID", random.Random(os.getpid()).randint(20, 99)))
@@ -42,7 +42,7 @@ class Harness:
         self.peer.create_subscription(Float64, "paci_watchdog/time_to_collision", lambda m: self.ttc.append(m.data),
                                       wd.STREAM_QOS)
         self.peer.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, wd.STREAM_QOS)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = NodeExecutor(context=self.context)  # what node.main() spins
         self.executor.add_node(self.node)
         self.executor.add_node(self.peer)
 

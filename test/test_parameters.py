@@ -9,12 +9,12 @@ import time
 import pytest
 import rclpy
 import yaml
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
 from paci_watchdog import node as wd
 from paci_watchdog import settings as schema
 from paci_watchdog.errors import InputError
+from paci_watchdog.executor import NodeExecutor
 from paci_watchdog.session import WatchdogSession
 from paci_watchdog.settings import PARAMETERS, SessionConfig, WatchdogSettings
 
@@ -157,7 +157,7 @@ class _Node:
         self.context = rclpy.Context()
         rclpy.init(args=args, context=self.context, domain_id=DOMAIN_ID)
         self.node = wd.PaciWatchdogNode(context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = NodeExecutor(context=self.context)  # what node.main() spins
         self.executor.add_node(self.node)
 
     def spin(self, seconds: float) -> None:
