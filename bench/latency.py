@@ -1,24 +1,32 @@
 """End-to-end latency of the running node: obstacle message published -> at_risk_segments received.
 
 usage: .venv/bin/python bench/latency.py [--seconds 10] [--rate 100] [--runs 3] [--people 1 10]
-                                         [--variants ...] [--baseline DIR] [--param NAME:=VALUE]
-                                         (writes bench/results/latency.json)
+                                         [--variants ...] [--baseline DIR] [--tree NAME=DIR] [--param NAME:=VALUE]
+                                         [--probe rclpy lean] [--out latency]
+                                         (writes bench/results/<out>.json)
 Starts the node, sends a UR5 100-waypoint plan over 5 s, then obstacle snapshots at --rate Hz that
 alternate between people in the arm's way and people passing by, so every message changes the
 verdict; the time until the changed verdict arrives is the latency. The snapshots are published as
 their serialized bytes (what rclpy would send for the message objects: serializing 510 markers in
 this process took longer than the 10 ms period). Variants, run in turns (so that machine load
 spreads over all of them), each --runs times per number of people:
+  main            as node.main() runs it (paci_watchdog.executor.NodeExecutor), compiled kernel
   single, numpy   rclpy's SingleThreadedExecutor, numpy check (PACI_WATCHDOG_NUMBA=0): before
   single          SingleThreadedExecutor, compiled kernel
   events          rclpy.experimental.EventsExecutor, compiled kernel
-  single, cached check   SingleThreadedExecutor, Watchdog.check answered from a cache after its first
+  main, cached check / single, cached check   Watchdog.check answered from a cache after its first
                   call per snapshot content (the plan starts far ahead, so its verdicts stand): the
                   node's time without the check
---baseline DIR adds "baseline" and "baseline, cached check": the same, run from another source tree
-(e.g. `git archive <rev> | tar -x -C DIR`, with PYTHONPATH=DIR), in turns with the others; --tree
-NAME=DIR (repeatable) adds NAME and "NAME, cached check" likewise.
-The node runs as `node.main()` does (bench/node_variant.py picks the executor).
+--baseline DIR adds "baseline" and "baseline, cached check": the node as that tree's node.main() runs it,
+from another source tree (e.g. `git archive <rev> | tar -x -C DIR`, with PYTHONPATH=DIR), in turns with
+the others; --tree NAME=DIR (repeatable) adds NAME and "NAME, cached check" likewise.
+bench/node_variant.py (this tree's, for every tree) picks the executor.
+--probe: how the probe receives ~/at_risk_segments (several: each run in turns, every variant with each):
+  rclpy  (the default figure) a subscription deserializing Int32MultiArray, spun by rclpy's
+         SingleThreadedExecutor.spin_once(timeout 1 ms); the time is taken in its callback. It includes
+         the probe's own executor round (it rebuilds its wait set on every call) and the deserialization.
+  lean   a raw subscription, the probe waiting on a wait set holding only it; the time is taken when the
+         take returns. Everything the node does and DDS to the probe is in it; the probe's executor is not.
 """
 
 from __future__ import annotations
@@ -41,8 +49,10 @@ from paci_watchdog import conversions as conv
 from paci_watchdog import node as wd
 from paci_watchdog.scenario import cached_robot
 
-VARIANTS = {"single, numpy": ("single", {"PACI_WATCHDOG_NUMBA": "0"}), "single": ("single", {}),
-            "events": ("events", {}), "single, cached check": ("single", {"PACI_BENCH_CACHED_CHECK": "1"})}
+VARIANTS = {"main": ("main", {}), "single, numpy": ("single", {"PACI_WATCHDOG_NUMBA": "0"}), "single": ("single", {}),
+            "events": ("events", {}), "main, cached check": ("main", {"PACI_BENCH_CACHED_CHECK": "1"}),
+            "single, cached check": ("single", {"PACI_BENCH_CACHED_CHECK": "1"})}
+PROBES = ("rclpy", "lean")
 
 
 def people(count: int, near: bool) -> list:
@@ -57,59 +67,77 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=100.0)
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--people", type=int, nargs="+", default=[1, 10])
-    ap.add_argument("--variants", nargs="+", default=["single, numpy", "single", "events"], choices=list(VARIANTS))
+    ap.add_argument("--variants", nargs="+", default=["main", "single"], choices=list(VARIANTS))
     ap.add_argument("--baseline", type=Path, help="a source tree to run as the baseline variants, in turns")
     ap.add_argument("--tree", action="append", default=[], metavar="NAME=DIR",
                     help="another source tree to run in turns, as variants NAME and NAME, cached check")
     ap.add_argument("--param", action="append", default=[],
                     help="a node parameter, e.g. publish_markers:=true (the default here is false)")
+    ap.add_argument("--probe", nargs="+", default=["rclpy"], choices=PROBES,
+                    help="how the probe receives the verdict (see above); several: each, in turns")
+    ap.add_argument("--no-cached", action="store_true", help="trees without their cached-check variants")
+    ap.add_argument("--out", default="latency", help="results file name in bench/results (without .json)")
     args = ap.parse_args()
-    variants = {v: (*VARIANTS[v], REPO, {}) for v in args.variants}
+    variants = {v: (*VARIANTS[v], {}) for v in args.variants}
     trees = [f"baseline={args.baseline}"] if args.baseline else []
     for name, root in (t.split("=", 1) for t in trees + args.tree):
         tree = {"PYTHONPATH": str(Path(root).resolve())}
-        variants[name] = (*VARIANTS["single"], Path(root), tree)
-        variants[f"{name}, cached check"] = (*VARIANTS["single, cached check"], Path(root), tree)
-    runs: dict[str, dict[int, list[dict]]] = {v: {n: [] for n in args.people} for v in variants}
+        variants[name] = (*VARIANTS["main"], tree)
+        if not args.no_cached:
+            variants[f"{name}, cached check"] = (*VARIANTS["main, cached check"], tree)
+    cells = [(v, p) for v in variants for p in args.probe]
+    label = {cell: cell[0] if len(args.probe) == 1 else f"{cell[0]} [{cell[1]} probe]" for cell in cells}
+    runs: dict[tuple[str, str], dict[int, list[dict]]] = {c: {n: [] for n in args.people} for c in cells}
     for _ in range(args.runs):
         for count in args.people:
-            for variant, (executor, env, root, tree) in variants.items():
-                command = [sys.executable, str(root / "bench" / "node_variant.py"), executor, "background"]
+            for variant, probe in cells:
+                executor, env, tree = variants[variant]
+                command = [sys.executable, str(REPO / "bench" / "node_variant.py"), executor, "background"]
                 with running_node("paci_latency_probe", "check_rate:=1.0", *args.param, command=command,
                                   env={**env, **tree}) as (_proc, peer):
-                    result = _run(args, peer, count)
-                runs[variant][count].append(result)
-                print(f"{variant:<14} {count:>2} people: p50 {result['p50_ms']:.2f} ms, p99 {result['p99_ms']:.2f} ms, "
-                      f"max {result['max_ms']:.2f} ms, {result['no_verdict_within_50ms']} of {result['messages']} "
-                      "without a verdict within 50 ms", flush=True)
+                    result = _run(args, peer, count, probe)
+                runs[variant, probe][count].append(result)
+                print(f"{label[variant, probe]:<14} {count:>2} people: p50 {result['p50_ms']:.2f} ms, "
+                      f"p99 {result['p99_ms']:.2f} ms, max {result['max_ms']:.2f} ms, "
+                      f"{result['no_verdict_within_50ms']} of {result['messages']} without a verdict within 50 ms",
+                      flush=True)
     rows = []
-    for variant, by_count in runs.items():
+    for (variant, probe), by_count in runs.items():
         for count, results in by_count.items():
             p50 = [r["p50_ms"] for r in results]
             p99 = [r["p99_ms"] for r in results]
-            rows.append({"variant": variant, "people": count, "runs": results,
+            rows.append({"variant": variant, "probe": probe, "label": label[variant, probe], "people": count,
+                         "runs": results,
                          "p50_ms_range": [min(p50), max(p50)], "p99_ms_range": [min(p99), max(p99)],
                          "p50_ms_median": float(np.median(p50)), "p99_ms_median": float(np.median(p99))})
     print(f"obstacle message -> at_risk_segments, UR5 100-waypoint plan, {args.rate:.0f} Hz, {args.runs} runs of "
           f"{args.seconds:.0f} s per cell (ranges over runs):")
     for r in rows:
         (a, b), (c, d) = r["p50_ms_range"], r["p99_ms_range"]
-        print(f"  {r['variant']:<14} {r['people']:>2} people: p50 {a:.2f}-{b:.2f} ms, p99 {c:.2f}-{d:.2f} ms")
-    write("latency", {"rate_hz": args.rate, "seconds_per_run": args.seconds, "command": " ".join(sys.argv[1:]),
+        print(f"  {r['label']:<14} {r['people']:>2} people: p50 {a:.2f}-{b:.2f} ms, p99 {c:.2f}-{d:.2f} ms "
+              f"(medians {r['p50_ms_median']:.2f}, {r['p99_ms_median']:.2f})")
+    write(args.out, {"rate_hz": args.rate, "seconds_per_run": args.seconds, "command": " ".join(sys.argv[1:]),
                       "rows": rows})
 
 
-def _run(args, peer, count: int) -> dict:
-    latest: list[tuple[float, list[int]]] = []
+def _run(args, peer, count: int, probe: str = "rclpy") -> dict:
+    latest: list[tuple[float, object]] = []  # (received, data: true when segments are at risk)
     plan_pub = peer.create_publisher(JointTrajectory, "plan", wd.PLAN_QOS)
     obstacles_pub = peer.create_publisher(MarkerArray, "obstacles", wd.OBSTACLES_QOS)
-    peer.create_subscription(Int32MultiArray, "paci_watchdog/at_risk_segments",
-                             lambda m: latest.append((time.perf_counter(), list(m.data))), wd.LATCHED_VERDICT_QOS)
-    executor = SingleThreadedExecutor(context=peer.context)
-    executor.add_node(peer)
+    if probe == "lean":  # the raw CDR: at_risk_cdr's segment count is the uint32 at byte 12
+        sub = peer.create_subscription(Int32MultiArray, "paci_watchdog/at_risk_segments",
+                                       lambda m: latest.append((time.perf_counter(), m[12:16] != bytes(4))),
+                                       wd.LATCHED_VERDICT_QOS, raw=True)
+        receive = _lean_receive(peer, sub)
+    else:
+        peer.create_subscription(Int32MultiArray, "paci_watchdog/at_risk_segments",
+                                 lambda m: latest.append((time.perf_counter(), list(m.data))), wd.LATCHED_VERDICT_QOS)
+        executor = SingleThreadedExecutor(context=peer.context)
+        executor.add_node(peer)
+        receive = executor.spin_once
     deadline = time.monotonic() + 30
     while (plan_pub.get_subscription_count() == 0 or not latest) and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.05)
+        receive(timeout_sec=0.05)
     robot = cached_robot("ur5", None, ())
     plan = smooth_plan(robot)
     start = peer.get_clock().now().nanoseconds + int(40e9)  # ahead: nothing executes meanwhile
@@ -119,7 +147,7 @@ def _run(args, peer, count: int) -> dict:
     settle = time.monotonic() + 2.0  # the kernel is loaded in the background meanwhile (warm cache)
     while time.monotonic() < settle:
         obstacles_pub.publish(far)
-        executor.spin_once(timeout_sec=0.02)
+        receive(timeout_sec=0.02)
     latencies, lost = [], 0
     period = 1.0 / args.rate
     end = time.monotonic() + args.seconds
@@ -132,7 +160,7 @@ def _run(args, peer, count: int) -> dict:
         sent = time.perf_counter()
         got = None
         while time.perf_counter() - sent < 0.05 and got is None:
-            executor.spin_once(timeout_sec=0.001)
+            receive(timeout_sec=0.001)
             for stamp, data in latest:
                 if bool(data) == state:
                     got = stamp
@@ -142,10 +170,31 @@ def _run(args, peer, count: int) -> dict:
         else:
             latencies.append((got - sent) * 1e3)
         time.sleep(max(0.0, period - (time.perf_counter() - tick)))
-    executor.shutdown()
+    if probe != "lean":
+        executor.shutdown()
     a = np.array(latencies)
     return {"messages": len(a) + lost, "no_verdict_within_50ms": lost, "p50_ms": float(np.percentile(a, 50)),
             "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max())}
+
+
+def _lean_receive(peer, sub):
+    """receive(timeout_sec): wait on a wait set holding only the verdict's raw subscription, then take every
+    message there is and pass it to the subscription's callback (which records the time)."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+    with peer.context.handle:
+        wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, peer.context.handle)
+
+    def receive(timeout_sec: float) -> None:
+        with sub.handle:
+            wait_set.clear_entities()
+            wait_set.add_subscription(sub.handle)
+            wait_set.wait(int(timeout_sec * 1e9))
+            if wait_set.get_ready_entities("subscription"):
+                while (taken := sub.handle.take_message(sub.msg_type, True)) is not None:
+                    sub.callback(taken[0])
+
+    return receive
 
 
 if __name__ == "__main__":

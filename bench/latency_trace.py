@@ -2,16 +2,20 @@
 timestamped on the one monotonic clock both share (time.perf_counter).
 
 usage: .venv/bin/python bench/latency_trace.py [--seconds 6] [--people 1] [--cached-check] [--tree DIR]
-The probe runs bench/latency.py's loop (100 Hz, verdict changing every message); the node runs as
-node_variant.py single does, with wrappers that record: the executor's wait returning (rclpy's WaitSet
-is wrapped: bench only), the take, the callback, WatchdogSession.on_obstacles / judge / _timing /
-_obstacles_on_plan_clock, Watchdog.check, and the at-risk segments' publish. Per message, p50/p90/p99 of:
+                                               [--executor main|single|node] [--probe rclpy|lean]
+The probe runs bench/latency.py's loop (100 Hz, verdict changing every message; --probe as there); the node
+runs with the executor --executor names (main: as node.main() spins, NodeExecutor where the tree has it,
+else rclpy's SingleThreadedExecutor; single: rclpy's; node: NodeExecutor), with wrappers that record:
+the executor's wait returning (rclpy's WaitSet is wrapped: bench only), the take, the callback,
+WatchdogSession.on_obstacles / judge / _timing / _obstacles_on_plan_clock, Watchdog.check, and the
+at-risk segments' publish. Per message, p50/p90/p99 of:
   sent->woke     probe's publish returned -> the node's wait returned (DDS, the wake-up)
   woke->take     rclpy's executor after the wait (ready entities, its task) -> the take starts
   take, take->cb the raw take; the executor until the callback runs
   cb->pub        the callback until the at-risk segments are published (decode, judge, check)
   pub            that publish (a RELIABLE, TRANSIENT_LOCAL write to the probe)
-  pub_end->got   -> the probe's subscription callback (DDS, the probe's executor)
+  pub_end->got   -> the probe's subscription callback (DDS, the probe's executor; --probe lean: its take)
+  pub->got       the same from the publish's start (pub_end->got is negative when the probe had it first)
   sent->got      the whole chain of the messages traced (the end-to-end figure above is over all messages)
 --tree DIR runs the node from another source tree (PYTHONPATH=DIR).
 """
@@ -19,6 +23,7 @@ _obstacles_on_plan_clock, Watchdog.check, and the at-risk segments' publish. Per
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import sys
@@ -35,6 +40,14 @@ def node_main() -> None:
     import node_variant
     import rclpy.executors as executors
     from rclpy.executors import SingleThreadedExecutor
+
+    kind = os.environ.get("TRACE_EXECUTOR", "main")
+    if kind == "main":
+        try:
+            import paci_watchdog.executor  # noqa: F401
+            kind = "node"
+        except ImportError:
+            kind = "single"
 
     from paci_watchdog.node import run
     from paci_watchdog.watchdog import Watchdog
@@ -59,6 +72,10 @@ def node_main() -> None:
                                       if not k.startswith("__")})
     module.WaitSet = TimedWaitSet
     executors._rclpy = module
+    if kind == "node":
+        import paci_watchdog.executor as ours
+
+        ours._rclpy = module
 
     def timed(owner, attr: str, name: str) -> None:
         inner = getattr(owner, attr)
@@ -73,9 +90,16 @@ def node_main() -> None:
         setattr(owner, attr, wrapper)
 
     def spin(node) -> None:
-        executor = SingleThreadedExecutor()
+        if kind == "node":
+            from paci_watchdog.executor import NodeExecutor
+
+            executor = NodeExecutor()
+            attr = "_take"
+        else:
+            executor = SingleThreadedExecutor()
+            attr = "_take_subscription"
         executor.add_node(node)
-        take = executor._take_subscription
+        take = getattr(executor, attr)
 
         def timed_take(sub):
             start = clock()
@@ -84,7 +108,7 @@ def node_main() -> None:
                 records.append(("take", start, clock()))
             return handler
 
-        executor._take_subscription = timed_take
+        setattr(executor, attr, timed_take)
         sub = next(s for s in node.subscriptions if s.topic_name.endswith("/obstacles"))
         timed(sub, "callback", "cb")
         for attr in ("on_obstacles", "judge", "_timing", "_obstacles_on_plan_clock"):
@@ -108,9 +132,12 @@ def main() -> None:
     ap.add_argument("--people", type=int, default=1)
     ap.add_argument("--cached-check", action="store_true")
     ap.add_argument("--tree", type=Path)
+    ap.add_argument("--executor", choices=["main", "single", "node"], default="main")
+    ap.add_argument("--probe", choices=["rclpy", "lean"], default="rclpy")
     args = ap.parse_args()
     out = Path(tempfile.mkdtemp()) / "node.json"
-    env = {"TRACE_OUT": str(out), **({"PACI_BENCH_CACHED_CHECK": "1"} if args.cached_check else {}),
+    env = {"TRACE_OUT": str(out), "TRACE_EXECUTOR": args.executor,
+           **({"PACI_BENCH_CACHED_CHECK": "1"} if args.cached_check else {}),
            **({"PYTHONPATH": f"{args.tree.resolve()}{os.pathsep}{REPO / 'bench'}"} if args.tree
               else {"PYTHONPATH": str(REPO / "bench")})}
     probe: list[tuple[str, float]] = []
@@ -122,15 +149,16 @@ def main() -> None:
             pub = create_publisher(kind, topic, qos)
             if topic == "obstacles":
                 publish = pub.publish
-                pub.publish = lambda m: (publish(m), probe.append(("sent", time.perf_counter())))
+                pub.publish = lambda m: (probe.append(("send", time.perf_counter())), publish(m),
+                                         probe.append(("sent", time.perf_counter())))
             return pub
 
-        def subscription(kind, topic, callback, qos):
+        def subscription(kind, topic, callback, qos, **options):
             return create_subscription(kind, topic, lambda m: (probe.append(("got", time.perf_counter())),
-                                                               callback(m)), qos)
+                                                               callback(m)), qos, **options)
 
         peer.create_publisher, peer.create_subscription = publisher, subscription
-        result = _run(types.SimpleNamespace(seconds=args.seconds, rate=100.0), peer, args.people)
+        result = _run(types.SimpleNamespace(seconds=args.seconds, rate=100.0), peer, args.people, args.probe)
     for _ in range(50):
         if out.exists():
             break
@@ -140,35 +168,43 @@ def main() -> None:
     ends = {k: np.array(sorted(e for n, _, e in node if n == k)) for k in ("take", "pub")}
     got = np.array(sorted(t for n, t in probe if n == "got"))
     spans: dict[str, list[float]] = {k: [] for k in ("sent->woke", "woke->take", "take", "take->cb", "cb->pub", "pub",
-                                                     "pub_end->got")}
+                                                     "pub_end->got", "pub->got")}
 
     def after(values: np.ndarray, t: float) -> float | None:
         i = np.searchsorted(values, t)
         return float(values[i]) if i < len(values) else None
 
-    sent = [t for n, t in probe if n == "sent"]
-    measured = sent[-result["messages"]:]  # the measurement's messages (the settling sends many more, faster)
-    for s in measured:
-        take = after(starts["take"], s)
-        woke = after(starts["woke"], s)
-        if take is None or woke is None or woke > take:
+    def before(values: np.ndarray, t: float) -> float | None:
+        i = np.searchsorted(values, t, side="right")
+        return float(values[i - 1]) if i else None
+
+    # Matched from the probe's publish *start*: on the other core the node can wake, take, even publish its
+    # verdict before the probe's publish() returns (then sent->woke, pub_end->got are negative); the spans are
+    # from the publish's return, as the end-to-end figure.
+    pairs = [(a, b) for (na, a), (nb, b) in itertools.pairwise(probe) if na == "send" and nb == "sent"]
+    measured = pairs[-result["messages"]:]  # the measurement's messages (the settling sends many more, faster)
+    for s0, s in measured:
+        take = after(starts["take"], s0)
+        woke = before(starts["woke"], take) if take is not None else None  # the wake that led to the take
+        if take is None or woke is None or woke < s0:
             continue
         take_end = after(ends["take"], take)
         cb = after(starts["cb"], take_end)
         pub = after(starts["pub"], cb) if cb else None
         pub_end = after(ends["pub"], pub) if pub else None
-        receipt = after(got, pub_end) if pub_end else None
+        receipt = after(got, pub) if pub_end else None
         if receipt is None:
             continue
         for key, value in (("sent->woke", woke - s), ("woke->take", take - woke), ("take", take_end - take),
                            ("take->cb", cb - take_end), ("cb->pub", pub - cb), ("pub", pub_end - pub),
-                           ("pub_end->got", receipt - pub_end), ("sent->got", receipt - s)):
+                           ("pub_end->got", receipt - pub_end), ("pub->got", receipt - pub),
+                           ("sent->got", receipt - s)):
             spans.setdefault(key, []).append(value * 1e3)
     print(f"end to end: p50 {result['p50_ms']:.2f} ms, p99 {result['p99_ms']:.2f} ms ({result['messages']} messages, "
-          f"{len(spans['sent->got'])} of them traced: the node's wait returned after the message was sent and "
-          "before its take)")
+          f"{len(spans['sent->got'])} of them traced: the node woke after the probe's publish started; executor "
+          f"{args.executor}, probe {args.probe})")
     for name in ("on_obstacles", "judge", "check", "_obstacles_on_plan_clock", "_timing"):
-        spans[name] = [(e - s) * 1e3 for n, s, e in node if n == name and s >= measured[0]]
+        spans[name] = [(e - s) * 1e3 for n, s, e in node if n == name and s >= measured[0][0]]
     for name, values in spans.items():
         a = np.array(values)
         print(f"  {name:<26} p50 {np.percentile(a, 50):.3f} ms  p90 {np.percentile(a, 90):.3f}  "

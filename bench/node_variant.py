@@ -1,7 +1,10 @@
 """The watchdog node as `paci_watchdog.node.main()` runs it, with the executor and the kernel warm-up chosen.
 
-usage: python bench/node_variant.py {single,events} {background,after-node,first-check} --ros-args ...
+usage: python bench/node_variant.py {main,single,node,events} {background,after-node,first-check} --ros-args ...
 For bench/latency.py and bench/startup.py: alternatives measured against each other in the same run.
+`main` spins as this tree's `node.main()` does (paci_watchdog.node.spin where there is one, else rclpy.spin:
+older trees), `single` rclpy's SingleThreadedExecutor, `node` paci_watchdog.executor.NodeExecutor, `events`
+rclpy.experimental.EventsExecutor.
 `background` warms the kernel up from the start, `after-node` once the node is created, and `first-check`
 not at all, so the first check loads (or compiles) the kernel itself.
 """
@@ -44,7 +47,17 @@ def main() -> None:
     def spin(node: PaciWatchdogNode) -> None:
         if warm_up == "after-node":
             kernels.start_warm_up()
-        executor = EventsExecutor() if kind == "events" else SingleThreadedExecutor()
+        if kind == "main":
+            from paci_watchdog import node as module
+
+            getattr(module, "spin", rclpy.spin)(node)
+            return
+        if kind == "node":
+            from paci_watchdog.executor import NodeExecutor
+
+            executor = NodeExecutor()
+        else:
+            executor = EventsExecutor() if kind == "events" else SingleThreadedExecutor()
         executor.add_node(node)
         try:
             if kind == "events":
