@@ -21,6 +21,8 @@ spreads over all of them), each --runs times per number of people:
 from another source tree (e.g. `git archive <rev> | tar -x -C DIR`, with PYTHONPATH=DIR), in turns with
 the others; --tree NAME=DIR (repeatable) adds NAME and "NAME, cached check" likewise.
 bench/node_variant.py (this tree's, for every tree) picks the executor.
+Each run also gives the node process's CPU time (all threads) per message over the measurement: less
+noisy than the latencies on a shared machine, and what the node costs its cores.
 --probe: how the probe receives ~/at_risk_segments (several: each run in turns, every variant with each):
   rclpy  (the default figure) a subscription deserializing Int32MultiArray, spun by rclpy's
          SingleThreadedExecutor.spin_once(timeout 1 ms); the time is taken in its callback. It includes
@@ -32,6 +34,7 @@ bench/node_variant.py (this tree's, for every tree) picks the executor.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -94,19 +97,21 @@ def main() -> None:
                 executor, env, tree = variants[variant]
                 command = [sys.executable, str(REPO / "bench" / "node_variant.py"), executor, "background"]
                 with running_node("paci_latency_probe", "check_rate:=1.0", *args.param, command=command,
-                                  env={**env, **tree}) as (_proc, peer):
-                    result = _run(args, peer, count, probe)
+                                  env={**env, **tree}) as (proc, peer):
+                    result = _run(args, peer, count, probe, proc.pid)
                 runs[variant, probe][count].append(result)
                 print(f"{label[variant, probe]:<14} {count:>2} people: p50 {result['p50_ms']:.2f} ms, "
                       f"p99 {result['p99_ms']:.2f} ms, max {result['max_ms']:.2f} ms, "
-                      f"{result['no_verdict_within_50ms']} of {result['messages']} without a verdict within 50 ms",
-                      flush=True)
+                      f"{result['no_verdict_within_50ms']} of {result['messages']} without a verdict within 50 ms, "
+                      f"node CPU {result['node_cpu_ms_per_message']:.3f} ms per message", flush=True)
     rows = []
     for (variant, probe), by_count in runs.items():
         for count, results in by_count.items():
             p50 = [r["p50_ms"] for r in results]
             p99 = [r["p99_ms"] for r in results]
-            rows.append({"variant": variant, "probe": probe, "label": label[variant, probe], "people": count,
+            cpu = [r["node_cpu_ms_per_message"] for r in results if "node_cpu_ms_per_message" in r]
+            rows.append({"node_cpu_ms_per_message_median": float(np.median(cpu)) if cpu else None,
+                         "variant": variant, "probe": probe, "label": label[variant, probe], "people": count,
                          "runs": results,
                          "p50_ms_range": [min(p50), max(p50)], "p99_ms_range": [min(p99), max(p99)],
                          "p50_ms_median": float(np.median(p50)), "p99_ms_median": float(np.median(p99))})
@@ -115,12 +120,19 @@ def main() -> None:
     for r in rows:
         (a, b), (c, d) = r["p50_ms_range"], r["p99_ms_range"]
         print(f"  {r['label']:<14} {r['people']:>2} people: p50 {a:.2f}-{b:.2f} ms, p99 {c:.2f}-{d:.2f} ms "
-              f"(medians {r['p50_ms_median']:.2f}, {r['p99_ms_median']:.2f})")
+              f"(medians {r['p50_ms_median']:.2f}, {r['p99_ms_median']:.2f}; node CPU per message, median "
+              f"{r['node_cpu_ms_per_message_median']:.3f} ms)")
     write(args.out, {"rate_hz": args.rate, "seconds_per_run": args.seconds, "command": " ".join(sys.argv[1:]),
                       "rows": rows})
 
 
-def _run(args, peer, count: int, probe: str = "rclpy") -> dict:
+def _cpu_seconds(pid: int) -> float:
+    """User plus system CPU time of a process so far (all its threads: rclpy, DDS)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _run(args, peer, count: int, probe: str = "rclpy", pid: int | None = None) -> dict:
     latest: list[tuple[float, object]] = []  # (received, data: true when segments are at risk)
     plan_pub = peer.create_publisher(JointTrajectory, "plan", wd.PLAN_QOS)
     obstacles_pub = peer.create_publisher(MarkerArray, "obstacles", wd.OBSTACLES_QOS)
@@ -149,6 +161,7 @@ def _run(args, peer, count: int, probe: str = "rclpy") -> dict:
         obstacles_pub.publish(far)
         receive(timeout_sec=0.02)
     latencies, lost = [], 0
+    cpu_start = _cpu_seconds(pid) if pid else 0.0
     period = 1.0 / args.rate
     end = time.monotonic() + args.seconds
     state = False
@@ -172,9 +185,13 @@ def _run(args, peer, count: int, probe: str = "rclpy") -> dict:
         time.sleep(max(0.0, period - (time.perf_counter() - tick)))
     if probe != "lean":
         executor.shutdown()
+    cpu = (_cpu_seconds(pid) - cpu_start) if pid else None
     a = np.array(latencies)
-    return {"messages": len(a) + lost, "no_verdict_within_50ms": lost, "p50_ms": float(np.percentile(a, 50)),
-            "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max())}
+    result = {"messages": len(a) + lost, "no_verdict_within_50ms": lost, "p50_ms": float(np.percentile(a, 50)),
+              "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max())}
+    if cpu is not None:  # the node process's CPU time over the measurement, per message sent
+        result["node_cpu_ms_per_message"] = cpu * 1e3 / result["messages"]
+    return result
 
 
 def _lean_receive(peer, sub):
