@@ -1,7 +1,8 @@
 """Where the node's time goes per obstacle message: the node in-process, its stages timed one by one.
 
 usage: .venv/bin/python bench/node_stages.py [--seconds 5] [--people 1 10] [--markers] [--profile N]
-                                             (writes bench/results/node_stages.json)
+                                             [--executor node single] [--out node_stages]
+                                             (writes bench/results/<out>.json)
 The node runs in this process with its own rclpy Context, as in the latency benchmark: a UR5
 100-waypoint plan, obstacle snapshots (serialized MarkerArrays, as the raw subscription takes them)
 alternating between people in the arm's way and people passing by, so every message changes the
@@ -11,7 +12,8 @@ verdict. Two loops, per number of people:
           alone, split into stages by timing wrappers around the functions of each stage
   spin    a peer node in the same Context publishes the bytes over DDS (loopback) and the node's
           executor runs (spin_once) until the callback ran: adds the executor's wait set, the take
-          and the time the message takes to arrive
+          and the time the message takes to arrive. --executor: node (NodeExecutor, what node.main()
+          spins) and/or single (rclpy's SingleThreadedExecutor); several: a spin loop each, in turns
 
 Stages (exclusive times; `callback, rest` is what no named stage covers):
   take           executor: the raw message taken from the middleware (spin loop only)
@@ -38,7 +40,7 @@ import numpy as np
 import rclpy
 from common import write
 from latency import people
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 from timing import smooth_plan
@@ -46,6 +48,7 @@ from visualization_msgs.msg import MarkerArray
 
 from paci_watchdog import conversions as conv
 from paci_watchdog import node as wd
+from paci_watchdog.executor import NodeExecutor
 from paci_watchdog.scenario import cached_robot
 from paci_watchdog.watchdog import Watchdog
 
@@ -95,7 +98,7 @@ class Stages:
         return out
 
 
-def instrument(node: wd.PaciWatchdogNode, stages: Stages, executor: SingleThreadedExecutor | None) -> None:
+def instrument(node: wd.PaciWatchdogNode, stages: Stages, executor: Executor | None) -> None:
     session = node.session
     sub = next(s for s in node.subscriptions if s.topic_name.endswith("/obstacles"))
     stages.wrap(sub, "callback", "callback, rest")
@@ -115,7 +118,7 @@ def instrument(node: wd.PaciWatchdogNode, stages: Stages, executor: SingleThread
     for name, pub in node.publishers_by_output.items():
         stages.wrap(pub, "publish", f"publish {name}")
     if executor is not None:
-        stages.wrap(executor, "_take_subscription", "take")
+        stages.wrap(executor, "_take" if isinstance(executor, NodeExecutor) else "_take_subscription", "take")
 
 
 def start(people_count: int, markers: bool):
@@ -158,12 +161,12 @@ def direct(args, count: int) -> tuple[dict, Stages]:
         rclpy.try_shutdown(context=context)
 
 
-def spin(args, count: int) -> tuple[dict, Stages]:
+def spin(args, count: int, kind: str = "node") -> tuple[dict, Stages]:
     context, node, messages = start(count, args.markers)
     peer = rclpy.create_node("paci_stages_peer", context=context)
     try:
         pub = peer.create_publisher(MarkerArray, "obstacles", wd.OBSTACLES_QOS)
-        executor = SingleThreadedExecutor(context=context)
+        executor = NodeExecutor(context=context) if kind == "node" else SingleThreadedExecutor(context=context)
         executor.add_node(node)
         deadline = time.monotonic() + 10
         while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
@@ -232,20 +235,26 @@ def main() -> None:
     ap.add_argument("--markers", action="store_true", help="publish_markers:=true (the benchmarks turn it off)")
     ap.add_argument("--profile", type=int, default=0, help="cProfile this many direct callbacks")
     ap.add_argument("--label", default="", help="stored with the results")
+    ap.add_argument("--executor", nargs="+", default=["node"], choices=["node", "single"],
+                    help="the spin loop's executor(s): NodeExecutor (node.main's), rclpy's SingleThreadedExecutor")
+    ap.add_argument("--turns", type=int, default=1, help="the loops this many times, in turns")
+    ap.add_argument("--out", default="node_stages", help="results file name in bench/results (without .json)")
     args = ap.parse_args()
     rows = []
-    for count in args.people:
-        for loop in (direct, spin):
-            total, stages = loop(args, count)
-            summary = stages.summary()
-            rows.append({"people": count, "loop": loop.__name__, "total": total, "stages": summary})
-            print(f"{count:>2} people, {loop.__name__:<6}: p50 {total['p50_ms']:.3f} ms, p99 {total['p99_ms']:.3f} "
-                  f"ms, mean {total['mean_ms']:.3f} ms over {total['messages']} messages", flush=True)
-            for name, s in summary.items():
-                print(f"      {name:<28} p50 {s['p50_ms']:.3f}  mean {s['mean_ms']:.3f}  p99 {s['p99_ms']:.3f}")
+    loops = [("direct", direct), *((f"spin {kind}", lambda a, c, k=kind: spin(a, c, k)) for kind in args.executor)]
+    for _ in range(args.turns):
+        for count in args.people:
+            for name, loop in loops:
+                total, stages = loop(args, count)
+                summary = stages.summary()
+                rows.append({"people": count, "loop": name, "total": total, "stages": summary})
+                print(f"{count:>2} people, {name:<11}: p50 {total['p50_ms']:.3f} ms, p99 {total['p99_ms']:.3f} "
+                      f"ms, mean {total['mean_ms']:.3f} ms over {total['messages']} messages", flush=True)
+                for stage, st in summary.items():
+                    print(f"      {stage:<28} p50 {st['p50_ms']:.3f}  mean {st['mean_ms']:.3f}  p99 {st['p99_ms']:.3f}")
     if args.profile:
         print(profile(args, args.people[0]))
-    write("node_stages", {"label": args.label, "markers": args.markers, "seconds": args.seconds, "rows": rows})
+    write(args.out, {"label": args.label, "markers": args.markers, "seconds": args.seconds, "rows": rows})
 
 
 if __name__ == "__main__":

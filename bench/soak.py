@@ -60,8 +60,9 @@ def main() -> None:
             variants[f"{name}, cached check"] = (root, {**env, "PACI_BENCH_CACHED_CHECK": "1"})
     results: dict[str, list[dict]] = {name: [] for name in variants}
     for _ in range(args.runs):
-        for name, (root, env) in variants.items():
-            command = [sys.executable, str(root / "bench" / "node_variant.py"), "single", "background"]
+        for name, (_root, env) in variants.items():
+            # as node.main() spins (this tree's node_variant.py; the tree's own paci_watchdog by PYTHONPATH)
+            command = [sys.executable, str(REPO / "bench" / "node_variant.py"), "main", "background"]
             print(f"== {name}", flush=True)
             with running_node("paci_soak", command=command, env=env) as (proc, peer):
                 results[name].append(_run(args, proc, peer))

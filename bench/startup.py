@@ -29,7 +29,7 @@ from common import REPO, write
 from timing import person, smooth_plan
 
 EXECUTABLE = str(Path(sys.executable).with_name("paci_watchdog"))
-VARIANT = [sys.executable, str(REPO / "bench" / "node_variant.py"), "single", "first-check"]
+VARIANT = [sys.executable, str(REPO / "bench" / "node_variant.py"), "main", "first-check"]
 
 
 def first_verdict_s(command: list[str], env: dict, timeout: float = 60.0, detail: dict | None = None) -> float | None:
