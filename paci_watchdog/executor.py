@@ -8,11 +8,13 @@ wait returning and its obstacle callback (bench/latency_trace.py: woke->take).
 
 `NodeExecutor` keeps one wait set and the entity lists until an entity or node is added or removed
 (rclpy calls `wake()` then), re-adds the handles to the wait set before each wait (rcl requires it),
-and calls each ready callback directly, in the order rclpy's executor does (waitables, then timers,
-subscriptions, guard conditions, clients, services). Callbacks run one at a time in the spinning
-thread, so callback groups have nothing to exclude and are not consulted; a callback that is a
-coroutine runs as a Task (resumed on later spins until done). Shutdown is rclpy's: `shutdown()`
-ends a spin, and a context shut down (SIGINT, SIGTERM) raises ExternalShutdownException.
+and calls each ready callback directly, in the order rclpy's executor does (timers, subscriptions,
+guard conditions, clients, services) but for waitables (the QoS event handlers): rclpy serves them
+first, this executor last (checking the 10 of them on each wake came before the obstacle take).
+Callbacks run one at a time in the spinning thread, so callback groups have nothing to exclude and
+are not consulted; a callback that is a coroutine runs as a Task (resumed on later spins until
+done). Shutdown is rclpy's: `shutdown()` ends a spin, and a context shut down (SIGINT, SIGTERM)
+raises ExternalShutdownException.
 """
 
 from __future__ import annotations
@@ -163,9 +165,6 @@ class NodeExecutor(Executor):
             return
         if not self._context.ok():
             raise ExternalShutdownException()
-        for waitable in entities.waitables:
-            if waitable.is_ready(wait_set):
-                self._run_waitable(waitable)
         if entities.timers:
             for pointer in wait_set.get_ready_entities("timer"):
                 timer = entities.timers.get(pointer)
@@ -195,6 +194,9 @@ class NodeExecutor(Executor):
                 srv = entities.services.get(pointer)
                 if srv is not None:
                     self._serve(srv)
+        for waitable in entities.waitables:  # last (rclpy: first): QoS events are news, obstacles are urgent
+            if waitable.is_ready(wait_set):
+                self._run_waitable(waitable)
 
     @staticmethod
     def _take(sub: Subscription) -> tuple | None:
