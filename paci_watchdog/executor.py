@@ -25,7 +25,7 @@ from typing import Any
 
 from rclpy.client import Client
 from rclpy.context import Context
-from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException, TimeoutObject
 from rclpy.guard_condition import GuardCondition
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.service import Service
@@ -80,9 +80,10 @@ class NodeExecutor(Executor):
         finally:
             self._release()
 
-    def spin_once_until_future_complete(self, future: Future, timeout_sec: float | None = None) -> None:
+    def spin_once_until_future_complete(self, future: Future,
+                                        timeout_sec: float | TimeoutObject | None = None) -> None:
         future.add_done_callback(lambda _: self.wake())
-        self.spin_once(timeout_sec)
+        self.spin_once(timeout_sec.timeout if isinstance(timeout_sec, TimeoutObject) else timeout_sec)
 
     # ------------------------------------------------------------------ internals
     def _release(self) -> None:
@@ -120,10 +121,11 @@ class NodeExecutor(Executor):
                                      len(services))
             for waitable in waitables:
                 count += waitable.get_num_entities()
-            with self._context.handle:
+            context = self._context.handle
+            assert context is not None  # rclpy.init'ed: an executor needs a live context
+            with context:
                 wait_set = _rclpy.WaitSet(count.num_subscriptions, count.num_guard_conditions, count.num_timers,
-                                          count.num_clients, count.num_services, count.num_events,
-                                          self._context.handle)
+                                          count.num_clients, count.num_services, count.num_events, context)
         except BaseException:
             for handle in reversed(held):
                 handle.__exit__(None, None, None)
@@ -146,16 +148,16 @@ class NodeExecutor(Executor):
             entities = self._entities = self._build()
         wait_set = entities.wait_set
         wait_set.clear_entities()
-        for handle in entities.subscriptions.values():
-            wait_set.add_subscription(handle.handle)
-        for handle in entities.clients.values():
-            wait_set.add_client(handle.handle)
-        for handle in entities.services.values():
-            wait_set.add_service(handle.handle)
-        for handle in entities.timers.values():
-            wait_set.add_timer(handle.handle)
-        for handle in entities.guards.values():
-            wait_set.add_guard_condition(handle.handle)
+        for sub in entities.subscriptions.values():
+            wait_set.add_subscription(sub.handle)
+        for client in entities.clients.values():
+            wait_set.add_client(client.handle)
+        for srv in entities.services.values():
+            wait_set.add_service(srv.handle)
+        for timer in entities.timers.values():
+            wait_set.add_timer(timer.handle)
+        for guard in entities.guards.values():
+            wait_set.add_guard_condition(guard.handle)
         for handle in entities.own:
             wait_set.add_guard_condition(handle)
         for waitable in entities.waitables:
@@ -167,33 +169,33 @@ class NodeExecutor(Executor):
             raise ExternalShutdownException()
         if entities.timers:
             for pointer in wait_set.get_ready_entities("timer"):
-                timer = entities.timers.get(pointer)
-                if timer is not None and timer.handle.is_timer_ready():  # rcl reports cancelled timers ready
-                    timer.handle.call_timer()
-                    self._call(timer.callback)
+                ready_timer = entities.timers.get(pointer)
+                if ready_timer is not None and ready_timer.handle.is_timer_ready():  # rcl: cancelled ones too
+                    ready_timer.handle.call_timer()
+                    self._call(ready_timer.callback)
         for pointer in wait_set.get_ready_entities("subscription"):
-            sub = entities.subscriptions.get(pointer)
-            taken = None if sub is None else self._take(sub)
-            if taken is not None:
-                if sub._callback_type is Subscription.CallbackType.MessageOnly:
-                    self._call(sub.callback, taken[0])
+            ready = entities.subscriptions.get(pointer)
+            taken = None if ready is None else self._take(ready)
+            if ready is not None and taken is not None:
+                if ready._callback_type is Subscription.CallbackType.MessageOnly:
+                    self._call(ready.callback, taken[0])
                 else:
-                    self._call(sub.callback, *taken)
+                    self._call(ready.callback, *taken)
         if entities.guards:
             for pointer in wait_set.get_ready_entities("guard_condition"):
-                guard = entities.guards.get(pointer)
-                if guard is not None and guard.callback is not None:
-                    self._call(guard.callback)
+                ready_guard = entities.guards.get(pointer)
+                if ready_guard is not None and ready_guard.callback is not None:
+                    self._call(ready_guard.callback)
         if entities.clients:
             for pointer in wait_set.get_ready_entities("client"):
-                client = entities.clients.get(pointer)
-                if client is not None:
-                    self._take_response(client)
+                ready_client = entities.clients.get(pointer)
+                if ready_client is not None:
+                    self._take_response(ready_client)
         if entities.services:
             for pointer in wait_set.get_ready_entities("service"):
-                srv = entities.services.get(pointer)
-                if srv is not None:
-                    self._serve(srv)
+                ready_srv = entities.services.get(pointer)
+                if ready_srv is not None:
+                    self._serve(ready_srv)
         for waitable in entities.waitables:  # last (rclpy: first): QoS events are news, obstacles are urgent
             if waitable.is_ready(wait_set):
                 self._run_waitable(waitable)
@@ -230,7 +232,7 @@ class NodeExecutor(Executor):
     @staticmethod
     def _check(task: Task) -> None:
         if task.done() and task.exception() is not None:
-            raise task.exception()  # type: ignore[misc]
+            raise task.exception()
 
     def _run_waitable(self, waitable: Waitable) -> None:
         data = waitable.take_data()
@@ -239,7 +241,8 @@ class NodeExecutor(Executor):
         self._start(waitable.execute(data))
 
     def _take_response(self, client: Client) -> None:
-        header, response = client.handle.take_response(client.srv_type.Response)
+        srv_type: Any = client.srv_type
+        header, response = client.handle.take_response(srv_type.Response)
         if header is None:
             return
         try:
@@ -250,10 +253,11 @@ class NodeExecutor(Executor):
         future.set_result(response)
 
     def _serve(self, srv: Service) -> None:
-        request, header = srv.handle.service_take_request(srv.srv_type.Request)
+        srv_type: Any = srv.srv_type
+        request, header = srv.handle.service_take_request(srv_type.Request)
         if header is None:
             return
-        response = srv.callback(request, srv.srv_type.Response())
+        response = srv.callback(request, srv_type.Response())
         if inspect.iscoroutine(response):
             async def respond(pending=response) -> None:
                 srv.send_response(await pending, header)
