@@ -893,12 +893,14 @@ def obstacles_to_markers(obstacles: list[ObstaclePrediction], start_ns: int, fra
 
 # ------------------------------------------------------------------- outputs
 def at_risk_msg(segments: list[int]) -> Int32MultiArray:
+    """~/at_risk_segments as a message object: what at_risk_cdr's bytes are (the node publishes those)."""
     msg = Int32MultiArray()
     msg.data = array.array("i", segments)  # taken as it is (a list is checked value by value)
     return msg
 
 
 def float_msg(value: float) -> Float64:
+    """A Float64 output as a message object: what float64_cdr's bytes are (the node publishes those)."""
     return Float64(data=float(value))
 
 
