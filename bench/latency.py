@@ -21,6 +21,10 @@ spreads over all of them), each --runs times per number of people:
 from another source tree (e.g. `git archive <rev> | tar -x -C DIR`, with PYTHONPATH=DIR), in turns with
 the others; --tree NAME=DIR (repeatable) adds NAME and "NAME, cached check" likewise.
 bench/node_variant.py (this tree's, for every tree) picks the executor.
+The latency is counted from the probe's publish() returning (the figure as before). On this 2-core
+machine the node often wakes, and even answers, before that publish returns (bench/latency_trace.py:
+the node preempts the probe), so each run also gives it counted from the publish's start
+(from_publish_start_*; the snapshot is already serialized, so that adds only the probe's DDS write).
 Each run also gives the node process's CPU time (all threads) per message over the measurement: less
 noisy than the latencies on a shared machine, and what the node costs its cores.
 --probe: how the probe receives ~/at_risk_segments (several: each run in turns, every variant with each):
@@ -103,14 +107,20 @@ def main() -> None:
                 print(f"{label[variant, probe]:<14} {count:>2} people: p50 {result['p50_ms']:.2f} ms, "
                       f"p99 {result['p99_ms']:.2f} ms, max {result['max_ms']:.2f} ms, "
                       f"{result['no_verdict_within_50ms']} of {result['messages']} without a verdict within 50 ms, "
-                      f"node CPU {result['node_cpu_ms_per_message']:.3f} ms per message", flush=True)
+                      f"node CPU {result['node_cpu_ms_per_message']:.3f} ms per message; from the publish's start "
+                      f"p50 {result['from_publish_start_p50_ms']:.2f} ms, "
+                      f"p99 {result['from_publish_start_p99_ms']:.2f} ms", flush=True)
     rows = []
     for (variant, probe), by_count in runs.items():
         for count, results in by_count.items():
             p50 = [r["p50_ms"] for r in results]
             p99 = [r["p99_ms"] for r in results]
             cpu = [r["node_cpu_ms_per_message"] for r in results if "node_cpu_ms_per_message" in r]
+            start50 = [r["from_publish_start_p50_ms"] for r in results]
+            start99 = [r["from_publish_start_p99_ms"] for r in results]
             rows.append({"node_cpu_ms_per_message_median": float(np.median(cpu)) if cpu else None,
+                         "from_publish_start_p50_ms_median": float(np.median(start50)),
+                         "from_publish_start_p99_ms_median": float(np.median(start99)),
                          "variant": variant, "probe": probe, "label": label[variant, probe], "people": count,
                          "runs": results,
                          "p50_ms_range": [min(p50), max(p50)], "p99_ms_range": [min(p99), max(p99)],
@@ -120,8 +130,9 @@ def main() -> None:
     for r in rows:
         (a, b), (c, d) = r["p50_ms_range"], r["p99_ms_range"]
         print(f"  {r['label']:<14} {r['people']:>2} people: p50 {a:.2f}-{b:.2f} ms, p99 {c:.2f}-{d:.2f} ms "
-              f"(medians {r['p50_ms_median']:.2f}, {r['p99_ms_median']:.2f}; node CPU per message, median "
-              f"{r['node_cpu_ms_per_message_median']:.3f} ms)")
+              f"(medians {r['p50_ms_median']:.2f}, {r['p99_ms_median']:.2f}; from the publish's start "
+              f"{r['from_publish_start_p50_ms_median']:.2f}, {r['from_publish_start_p99_ms_median']:.2f}; node CPU "
+              f"per message {r['node_cpu_ms_per_message_median']:.3f} ms)")
     write(args.out, {"rate_hz": args.rate, "seconds_per_run": args.seconds, "command": " ".join(sys.argv[1:]),
                       "rows": rows})
 
@@ -160,7 +171,7 @@ def _run(args, peer, count: int, probe: str = "rclpy", pid: int | None = None) -
     while time.monotonic() < settle:
         obstacles_pub.publish(far)
         receive(timeout_sec=0.02)
-    latencies, lost = [], 0
+    latencies, from_start, lost = [], [], 0
     cpu_start = _cpu_seconds(pid) if pid else 0.0
     period = 1.0 / args.rate
     end = time.monotonic() + args.seconds
@@ -169,6 +180,7 @@ def _run(args, peer, count: int, probe: str = "rclpy", pid: int | None = None) -
         tick = time.perf_counter()
         state = not state
         latest.clear()
+        sending = time.perf_counter()
         obstacles_pub.publish(near if state else far)
         sent = time.perf_counter()
         got = None
@@ -182,13 +194,16 @@ def _run(args, peer, count: int, probe: str = "rclpy", pid: int | None = None) -
             lost += 1
         else:
             latencies.append((got - sent) * 1e3)
+            from_start.append((got - sending) * 1e3)
         time.sleep(max(0.0, period - (time.perf_counter() - tick)))
     if probe != "lean":
         executor.shutdown()
     cpu = (_cpu_seconds(pid) - cpu_start) if pid else None
     a = np.array(latencies)
     result = {"messages": len(a) + lost, "no_verdict_within_50ms": lost, "p50_ms": float(np.percentile(a, 50)),
-              "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max())}
+              "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max()),
+              "from_publish_start_p50_ms": float(np.percentile(from_start, 50)),
+              "from_publish_start_p99_ms": float(np.percentile(from_start, 99))}
     if cpu is not None:  # the node process's CPU time over the measurement, per message sent
         result["node_cpu_ms_per_message"] = cpu * 1e3 / result["messages"]
     return result
