@@ -1073,13 +1073,36 @@ def obstacles_to_markers(obstacles: list[ObstaclePrediction], start_ns: int, fra
 
 # ------------------------------------------------------------------- outputs
 def at_risk_msg(segments: list[int]) -> Int32MultiArray:
+    """~/at_risk_segments as a message object: what at_risk_cdr's bytes are (the node publishes those)."""
     msg = Int32MultiArray()
     msg.data = array.array("i", segments)  # taken as it is (a list is checked value by value)
     return msg
 
 
 def float_msg(value: float) -> Float64:
+    """A Float64 output as a message object: what float64_cdr's bytes are (the node publishes those)."""
     return Float64(data=float(value))
+
+
+# CDR_LE encapsulation, then an empty MultiArrayLayout (no dimensions, data_offset 0).
+_AT_RISK_HEAD = b"\x00\x01\x00\x00" + bytes(8)
+_FLOAT64 = struct.Struct("<d")
+
+
+def at_risk_cdr(segments: list[int]) -> bytes:
+    """at_risk_msg(segments), serialized: the bytes rclpy's serialize_message gives (no trailing padding).
+
+    Published as is (rclpy takes bytes as a serialized message): building and converting the message
+    object took most of the verdict's publish. OverflowError beyond int32, as at_risk_msg."""
+    try:
+        return _AT_RISK_HEAD + struct.pack(f"<I{len(segments)}i", len(segments), *segments)
+    except struct.error as exc:
+        raise OverflowError(f"at-risk segments do not fit int32: {exc}") from None
+
+
+def float64_cdr(value: float) -> bytes:
+    """float_msg(value), serialized (std_msgs/Float64: the encapsulation, then the double)."""
+    return b"\x00\x01\x00\x00" + _FLOAT64.pack(float(value))
 
 
 def diagnostics_msg(judgement, stamp: Time, hardware_id: str) -> DiagnosticArray:
