@@ -8,6 +8,7 @@ plan cannot be judged, diagnostics say ERROR and every remaining segment is flag
 from __future__ import annotations
 
 import math
+import os
 import re
 import time
 from collections.abc import Callable
@@ -287,7 +288,14 @@ def main(args: list[str] | None = None) -> None:
 
 
 def spin(node: Node) -> None:
-    """Spin the node until shutdown with NodeExecutor (rclpy.spin's SingleThreadedExecutor, leaner per wake)."""
+    """Spin the node until shutdown with NodeExecutor (rclpy.spin's SingleThreadedExecutor, leaner per wake).
+
+    PACI_WATCHDOG_EXECUTOR=rclpy spins rclpy's own SingleThreadedExecutor instead (NodeExecutor builds on
+    rclpy 7.1's executor internals: the way back if another rclpy release changes them)."""
+    if os.environ.get("PACI_WATCHDOG_EXECUTOR", "").strip().lower() == "rclpy":
+        node.get_logger().info("PACI_WATCHDOG_EXECUTOR=rclpy: spinning rclpy's SingleThreadedExecutor")
+        rclpy.spin(node)
+        return
     executor = NodeExecutor(context=node.context)
     executor.add_node(node)
     try:

@@ -70,9 +70,9 @@ class Peer:
         rclpy.try_shutdown(context=self.context)
 
 
-def _start_node(domain: int, *params: str) -> subprocess.Popen:
+def _start_node(domain: int, *params: str, env: dict[str, str] | None = None) -> subprocess.Popen:
     exe = Path(sys.executable).with_name("paci_watchdog")
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = dict(os.environ, **(env or {}), ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     args = [str(exe), "--ros-args", "-p", "publish_markers:=false", "-p", "prediction_timeout:=30.0"]
     for p in params:
         args += ["-p", p]
@@ -226,14 +226,17 @@ def _rss_kib(pid: int) -> int:
     return 0
 
 
+@pytest.mark.parametrize("executor", ["", "rclpy"], ids=["NodeExecutor", "PACI_WATCHDOG_EXECUTOR=rclpy"])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_stopping_while_snapshots_stream_in_is_a_quiet_clean_exit(sig):
-    """Stopped mid-stream (a callback is likely judging or publishing as the context shuts down): exit 0, and
-    the shutdown is not logged as an internal error (publishing into a context that is gone)."""
+def test_stopping_while_snapshots_stream_in_is_a_quiet_clean_exit(sig, executor):
+    """Judging a streamed plan and snapshots, then stopped mid-stream (a callback is likely judging or publishing
+    as the context shuts down): exit 0, and the shutdown is not logged as an internal error (publishing into a
+    context that is gone). With the node's executor and with rclpy's (the PACI_WATCHDOG_EXECUTOR way back)."""
     domain = DOMAIN_ID + 6
     scenario, _ = offline(COLLIDING)
     peer = Peer(domain)
-    proc = _start_node(domain, "qos_overrides./plan.subscription.durability:=transient_local")
+    proc = _start_node(domain, "qos_overrides./plan.subscription.durability:=transient_local",
+                       env={"PACI_WATCHDOG_EXECUTOR": executor})
     try:
         start = peer.node.get_clock().now().nanoseconds + int(60e9)
         plan_msg, markers = scenario_inputs(scenario, start)
@@ -260,3 +263,4 @@ def test_stopping_while_snapshots_stream_in_is_a_quiet_clean_exit(sig):
         peer.close()
     assert code == 0, out
     assert "Traceback" not in out and "internal error" not in out and "context" not in out, out
+    assert ("spinning rclpy's SingleThreadedExecutor" in out) == (executor == "rclpy"), out
