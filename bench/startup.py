@@ -3,7 +3,8 @@
 usage: .venv/bin/python bench/startup.py [--runs 5]   (writes bench/results/startup.json)
 A probe publishes a UR5 100-waypoint plan latched (TRANSIENT_LOCAL; the node subscribes with the
 durability override) and a person in the arm's way at 20 Hz, then starts the node and times the
-first non-empty ~/at_risk_segments: the first verdict that judged plan and person. Variants, in
+first judged collision: a finite, positive ~/time_to_collision (the person is met about 40 s ahead).
+A fail-safe verdict (no predictions yet: every segment flagged, time to collision 0) does not count. Variants, in
 turns so that machine load spreads over all of them:
   numpy        PACI_WATCHDOG_NUMBA=0 (the numpy check: before)
   cold cache   a fresh NUMBA_CACHE_DIR: the kernel compiles (in the background: numpy answers meanwhile)
@@ -33,14 +34,16 @@ VARIANT = [sys.executable, str(REPO / "bench" / "node_variant.py"), "main", "fir
 
 
 def first_verdict_s(command: list[str], env: dict, timeout: float = 60.0, detail: dict | None = None) -> float | None:
-    """Seconds from starting `command` to its first non-empty at_risk_segments (None: none in time).
+    """Seconds from starting `command` to its first judged collision (a finite, positive time to collision;
+    None: none in time).
 
     detail, if given, receives "first_message_s": the node's first at_risk_segments of any content
-    (it publishes one when it has judged anything: the split between start-up and judging)."""
+    (it publishes one when it has judged anything, a fail-safe verdict included: the split between
+    start-up and judging)."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-    from std_msgs.msg import Int32MultiArray
+    from std_msgs.msg import Float64, Int32MultiArray
     from trajectory_msgs.msg import JointTrajectory
     from visualization_msgs.msg import MarkerArray
 
@@ -58,12 +61,13 @@ def first_verdict_s(command: list[str], env: dict, timeout: float = 60.0, detail
     got: list[float] = []
     seen: list[float] = []
 
-    def on_verdict(msg: Int32MultiArray) -> None:
-        seen.append(time.perf_counter())
-        if len(msg.data):
-            got.append(seen[-1])
+    def on_time_to_collision(msg: Float64) -> None:
+        if 0.0 < msg.data < float("inf"):  # judged: plan and person (a fail-safe verdict says 0)
+            got.append(time.perf_counter())
 
-    probe.create_subscription(Int32MultiArray, "paci_watchdog/at_risk_segments", on_verdict, wd.LATCHED_VERDICT_QOS)
+    probe.create_subscription(Int32MultiArray, "paci_watchdog/at_risk_segments",
+                              lambda _: seen.append(time.perf_counter()), wd.LATCHED_VERDICT_QOS)
+    probe.create_subscription(Float64, "paci_watchdog/time_to_collision", on_time_to_collision, wd.STREAM_QOS)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(probe)
     robot = cached_robot("ur5", None, ())
