@@ -123,12 +123,16 @@ def main() -> None:
         out += ["## End-to-end latency of the running node (`bench/latency.py`)", "",
                 f"Obstacle message published -> `~/at_risk_segments` received, {latency['rate_hz']:.0f} Hz, "
                 f"{latency['seconds_per_run']:.0f} s per run; ranges over runs.", "",
-                "| executor, narrow phase | people | runs | p50 ms | p99 ms |", "|---|---|---|---|---|"]
+                "| variant | probe | people | runs | p50 ms | p99 ms | from the publish's start, p50 / p99 (medians) "
+                "| node CPU per message ms |", "|---|---|---|---|---|---|---|---|"]
         for r in latency["rows"]:
             session = f" ({r['session']})" if "session" in r else ""
-            out.append(f"| {r['variant']}{session} | {r['people']} | {len(r['runs'])} | "
+            start = (f"{r['from_publish_start_p50_ms_median']:.2f} / {r['from_publish_start_p99_ms_median']:.2f}"
+                     if "from_publish_start_p50_ms_median" in r else "-")
+            cpu = f"{r['node_cpu_ms_per_message_median']:.2f}" if "node_cpu_ms_per_message_median" in r else "-"
+            out.append(f"| {r['variant']}{session} | {r.get('probe', 'rclpy')} | {r['people']} | {len(r['runs'])} | "
                        f"{r['p50_ms_range'][0]:.2f}-{r['p50_ms_range'][1]:.2f} | "
-                       f"{r['p99_ms_range'][0]:.2f}-{r['p99_ms_range'][1]:.2f} |")
+                       f"{r['p99_ms_range'][0]:.2f}-{r['p99_ms_range'][1]:.2f} | {start} | {cpu} |")
         out += ["", latency.get("note", ""), ""]
     startup = _load("startup")
     if startup:
