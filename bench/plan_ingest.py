@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 
 import numpy as np
 from builtin_interfaces.msg import Duration
 from common import write
+from ingest import timed
 from rclpy.serialization import deserialize_message, serialize_message
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
@@ -36,17 +36,6 @@ def message(robot, points: int) -> bytes:
                              time_from_start=Duration(sec=int(s), nanosec=int(round((s % 1) * 1e9)) % 10**9))
         for s, row in zip(t, q, strict=True)])
     return serialize_message(msg)
-
-
-def timed(fn, seconds: float) -> dict:
-    fn()
-    samples = []
-    end = time.perf_counter() + seconds
-    while time.perf_counter() < end or len(samples) < 5:
-        start = time.perf_counter()
-        fn()
-        samples.append((time.perf_counter() - start) * 1e3)
-    return {"p50_ms": float(np.median(samples)), "p99_ms": float(np.percentile(samples, 99)), "n": len(samples)}
 
 
 def main() -> None:
@@ -68,7 +57,7 @@ def main() -> None:
                                 seconds),
                "bytes_decoded": timed(lambda d=data: conv.plan_from_msg(d, robot), seconds)}
         rows.append(row)
-        a, b = row["objects"]["p50_ms"], row["bytes_decoded"]["p50_ms"]
+        a, b = row["objects"]["median_ms"], row["bytes_decoded"]["median_ms"]
         print(f"{points:>7} {a:>15.3f} {b:>13.3f} {a / b:>8.1f}x")
     path = write("plan_ingest", {"command": "bench/plan_ingest.py " + " ".join(sys.argv[1:]), "rows": rows})
     print(f"written {path}")
