@@ -108,6 +108,7 @@ def plan_from_msg(msg: PlanInput, robot: RobotModel, fixed_joints: dict[str, flo
 
 
 _STAMP = struct.Struct("<iI")
+MAX_UNDECODED_POINTS = 1_000_000  # the most segments a plan that cannot be decoded gets flagged for (its count word)
 _POINT_SEQUENCES = 4  # positions, velocities, accelerations, effort; then time_from_start
 
 
@@ -117,7 +118,9 @@ def read_joint_trajectory_cdr(data: bytes) -> PlanMessage:
     The header and joint names are read field by field. Points whose sequences all have the first point's
     lengths are read as arrays: their offsets follow from those lengths (CDR aligns doubles to 8 bytes of
     the payload, so at most two layouts alternate), and every length word on that walk is checked, which
-    proves the walk is the message's. Points of differing lengths are walked one by one."""
+    proves the walk is the message's. Points of differing lengths are walked one by one. The InputError
+    for bytes that cannot be decoded carries `point_count`: the points the message says it has, when that
+    much could be read (0 otherwise), so that the watchdog can flag their segments."""
     if len(data) < 8:
         raise InputError(f"plan message is not a JointTrajectory: {len(data)} bytes")
     if data[:2] != b"\x00\x01":  # not little-endian CDR: rosbags' general deserializer
@@ -125,6 +128,7 @@ def read_joint_trajectory_cdr(data: bytes) -> PlanMessage:
             return plan_message(jazzy_typestore().deserialize_cdr(data, "trajectory_msgs/msg/JointTrajectory"))
         except Exception as exc:
             raise InputError(f"plan message could not be decoded: {exc}") from exc
+    points = 0
     try:
         sec, nanosec = _STAMP.unpack_from(data, 4)
         frame, p = _cdr_string(data, 12)
@@ -146,8 +150,10 @@ def read_joint_trajectory_cdr(data: bytes) -> PlanMessage:
         rows = _regular_points(data, p, points) if points else None
         if rows is None:
             rows = _walked_points(data, p, points)
-    except struct.error as exc:
-        raise InputError(f"plan message is truncated: {exc}") from None
+    except (InputError, struct.error) as exc:
+        error = exc if isinstance(exc, InputError) else InputError(f"plan message is truncated: {exc}")
+        error.point_count = min(points, MAX_UNDECODED_POINTS)  # type: ignore[attr-defined]  # what to flag
+        raise error from None
     times, positions, velocities, accelerations = rows
     return PlanMessage(int(sec) * 1_000_000_000 + int(nanosec), frame, tuple(names), times, positions, velocities,
                        accelerations)

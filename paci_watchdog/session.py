@@ -229,8 +229,9 @@ class WatchdogSession:
         self.plans_received += 1
         try:
             record = conv.plan_message(msg)
-        except InputError as exc:
-            self.plan_state = PlanState(start_ns=now_ns, point_count=0, error=f"invalid plan: {exc}")
+        except InputError as exc:  # bytes that cannot be decoded: flag the segments the message says it has
+            self.plan_state = PlanState(start_ns=now_ns, point_count=getattr(exc, "point_count", 0),
+                                        error=f"invalid plan: {exc}")
             self.watchdog.clear_plan()
             return
         state = PlanState(start_ns=record.stamp_ns or now_ns, point_count=record.point_count, raw=record,
@@ -460,7 +461,9 @@ class WatchdogSession:
 
     @staticmethod
     def _may_approach(state: PlanState) -> bool:
-        return state.raw is not None and state.raw.point_count > 0 and bool(state.raw.times[0] > 0)
+        if state.raw is None:  # a plan that could not be decoded: its first point may lie ahead
+            return state.point_count > 0
+        return state.raw.point_count > 0 and bool(state.raw.times[0] > 0)
 
     def _timing(self, state: PlanState, now_ns: int) -> tuple[Timing, dict[str, str]]:
         """Where the robot can be in its plan from now on: from joint_states when they arrive, else the

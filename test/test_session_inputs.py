@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float64, Int32MultiArray
 from visualization_msgs.msg import MarkerArray
 
 from paci_watchdog import conversions as conv
+from paci_watchdog.errors import InputError
 from paci_watchdog.session import ERROR, OK, WARN, SessionConfig, WatchdogSession
 
 from .conftest import SCENARIOS
@@ -152,6 +153,28 @@ def test_require_predictions_false_accepts_an_empty_world(ur5, colliding):
     session = _session(ur5, scenario, NOW + 10**9, require_predictions=False)
     j = session.judge(NOW)
     assert j.level == OK and j.message == "clear (no obstacle predictions)" and j.at_risk_segments == []
+
+
+@pytest.mark.parametrize("cut", [0.3, 0.7])
+def test_plan_bytes_that_cannot_be_decoded_fail_safe_flagging_the_segments_they_announce(ur5, colliding, cut):
+    """A plan's CDR bytes cut short (a corrupt publisher): ERROR naming the problem, the old plan is gone, and
+    every segment of the points the message announces is flagged, the approach included (its first point's
+    time is unknown); a decodable plan afterwards is judged again."""
+    scenario, _ = colliding
+    session = _session(ur5, scenario, NOW + 10**9)
+    session.on_obstacles(MarkerArray(), NOW)
+    assert session.judge(NOW).level == OK
+    data = serialize_message(conv.plan_to_msg(scenario.plan, NOW + 10**9))
+    cut_short = data[:int(len(data) * cut)]
+    with pytest.raises(InputError):
+        conv.plan_message(cut_short)
+    session.on_plan(cut_short, NOW)
+    j = session.judge(NOW)
+    points = len(scenario.plan.times)
+    assert j.level == ERROR and "invalid plan: plan message is truncated" in j.message, j.message
+    assert j.at_risk_segments == [-1, *range(points - 1)]
+    session.on_plan(data, NOW)
+    assert session.judge(NOW).level == OK
 
 
 def test_without_a_plan_there_is_nothing_to_flag(ur5):
