@@ -60,6 +60,7 @@ class PlanState:
     start_ns: int
     point_count: int
     raw: conv.PlanMessage | None = None  # the message, kept to rebuild the sweep on model or parameter changes
+    undecoded: bool = False  # its bytes could not be decoded: point_count is what they announce, the rest unknown
     frame_error: str | None = None
     plan: Plan | None = None
     error: str | None = None
@@ -231,7 +232,7 @@ class WatchdogSession:
             record = conv.plan_message(msg)
         except InputError as exc:  # bytes that cannot be decoded: flag the segments the message says it has
             self.plan_state = PlanState(start_ns=now_ns, point_count=getattr(exc, "point_count", 0),
-                                        error=f"invalid plan: {exc}")
+                                        undecoded=True, error=f"invalid plan: {exc}")
             self.watchdog.clear_plan()
             return
         state = PlanState(start_ns=record.stamp_ns or now_ns, point_count=record.point_count, raw=record,
@@ -462,7 +463,7 @@ class WatchdogSession:
     @staticmethod
     def _may_approach(state: PlanState) -> bool:
         if state.raw is None:  # a plan that could not be decoded: its first point may lie ahead
-            return state.point_count > 0
+            return state.undecoded and state.point_count > 0
         return state.raw.point_count > 0 and bool(state.raw.times[0] > 0)
 
     def _timing(self, state: PlanState, now_ns: int) -> tuple[Timing, dict[str, str]]:
