@@ -170,18 +170,27 @@ def _cdr_string(data: bytes, p: int) -> tuple[str, int]:
         raise InputError(f"plan message has a string that is not UTF-8: {exc}") from None
 
 
+def _sequence_place(p: int, n: int) -> tuple[int, int, int]:
+    """A sequence of n float64 after offset p: where its length word is, where its values are (8-aligned in
+    the payload, which starts at byte 4; an empty sequence is not aligned) and where it ends."""
+    p += -p & 3
+    values = p + 4 + ((-p & 7) if n else 0)
+    return p, values, values + 8 * n
+
+
+def _sequence_length(data: bytes, p: int) -> int:
+    """The length word of the sequence after offset p."""
+    return _U32(data, p + (-p & 3))[0]
+
+
 def _point_layout(p: int, lengths: tuple[int, ...]) -> tuple[list[int], list[int], int, int]:
     """One point starting at p with these sequence lengths: where each length word and each sequence's
-    doubles are, where time_from_start is, and where the point ends (empty sequences are not aligned)."""
+    doubles are, where time_from_start is, and where the point ends."""
     words, values = [], []
     for n in lengths:
-        p += -p & 3
-        words.append(p)
-        p += 4
-        if n:
-            p += (4 - p) & 7  # doubles: 8-aligned in the payload, which starts at byte 4
-        values.append(p)
-        p += 8 * n
+        word, at, p = _sequence_place(p, n)
+        words.append(word)
+        values.append(at)
     p += -p & 3
     return words, values, p, p + 8
 
@@ -190,13 +199,8 @@ def _regular_points(data: bytes, p: int, points: int) -> tuple[np.ndarray, ...] 
     """Every point's time and rows as arrays when all points have the first point's sequence lengths, else None."""
     lengths, q = [], p
     for _ in range(_POINT_SEQUENCES):  # the first point's lengths
-        q += -q & 3
-        (n,) = _U32(data, q)
-        lengths.append(n)
-        q += 4
-        if n:
-            q += (4 - q) & 7
-        q += 8 * n
+        lengths.append(_sequence_length(data, q))
+        q = _sequence_place(q, lengths[-1])[2]
     layouts = {phase: _relative_layout(phase, tuple(lengths)) for phase in (0, 4)}
     starts = _point_starts(p, points, layouts)
     ends = starts + np.where((starts - 4) & 7, layouts[4][-1], layouts[0][-1])
@@ -247,15 +251,11 @@ def _walked_points(data: bytes, p: int, points: int) -> tuple[np.ndarray, list, 
     for _ in range(points):
         values = []
         for _ in range(_POINT_SEQUENCES):
-            p += -p & 3
-            (n,) = _U32(data, p)
-            p += 4
-            if n:
-                p += (4 - p) & 7
-            if p + 8 * n > len(data):
-                raise InputError(f"plan message is truncated: a sequence of {n} numbers at byte {p}")
-            values.append(list(struct.unpack_from(f"<{n}d", data, p)))
-            p += 8 * n
+            n = _sequence_length(data, p)
+            _, at, p = _sequence_place(p, n)
+            if p > len(data):
+                raise InputError(f"plan message is truncated: a sequence of {n} numbers at byte {at}")
+            values.append(list(struct.unpack_from(f"<{n}d", data, at)))
         p += -p & 3
         sec, nanosec = _STAMP.unpack_from(data, p)
         p += 8
