@@ -107,6 +107,7 @@ def plan_from_msg(msg: PlanInput, robot: RobotModel, fixed_joints: dict[str, flo
                      record.velocities, record.accelerations, initial_positions)
 
 
+CDR_LE = b"\x00\x01\x00\x00"  # the encapsulation of little-endian CDR, as rclpy serializes and bags record
 _STAMP = struct.Struct("<iI")
 MAX_UNDECODED_POINTS = 1_000_000  # the most segments a plan that cannot be decoded gets flagged for (its count word)
 _POINT_SEQUENCES = 4  # positions, velocities, accelerations, effort; then time_from_start
@@ -123,7 +124,7 @@ def read_joint_trajectory_cdr(data: bytes) -> PlanMessage:
     much could be read (0 otherwise), so that the watchdog can flag their segments."""
     if len(data) < 8:
         raise InputError(f"plan message is not a JointTrajectory: {len(data)} bytes")
-    if data[:2] != b"\x00\x01":  # not little-endian CDR: rosbags' general deserializer
+    if data[:2] != CDR_LE[:2]:  # not little-endian CDR: rosbags' general deserializer
         try:
             return plan_message(jazzy_typestore().deserialize_cdr(data, "trajectory_msgs/msg/JointTrajectory"))
         except Exception as exc:
@@ -557,7 +558,7 @@ def _read_cdr(data: bytes, max_markers: int) -> tuple[MarkerColumns, _Places | N
     data = bytes(data)
     if len(data) < 8:
         raise InputError(f"obstacle message is not a MarkerArray: {len(data)} bytes")
-    if data[:2] != b"\x00\x01":  # not little-endian CDR: rosbags' general deserializer
+    if data[:2] != CDR_LE[:2]:  # not little-endian CDR: rosbags' general deserializer
         try:
             msg = jazzy_typestore().deserialize_cdr(data, "visualization_msgs/msg/MarkerArray")
         except Exception as exc:
@@ -1091,7 +1092,7 @@ def float_msg(value: float) -> Float64:
 
 
 # CDR_LE encapsulation, then an empty MultiArrayLayout (no dimensions, data_offset 0).
-_AT_RISK_HEAD = b"\x00\x01\x00\x00" + bytes(8)
+_AT_RISK_HEAD = CDR_LE + bytes(8)
 _FLOAT64 = struct.Struct("<d")
 
 
@@ -1108,7 +1109,7 @@ def at_risk_cdr(segments: list[int]) -> bytes:
 
 def float64_cdr(value: float) -> bytes:
     """float_msg(value), serialized (std_msgs/Float64: the encapsulation, then the double)."""
-    return b"\x00\x01\x00\x00" + _FLOAT64.pack(float(value))
+    return CDR_LE + _FLOAT64.pack(float(value))
 
 
 def diagnostics_msg(judgement, stamp: Time, hardware_id: str) -> DiagnosticArray:

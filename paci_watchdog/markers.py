@@ -17,6 +17,7 @@ from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
+from .conversions import CDR_LE
 from .obstacles import ObstaclePrediction
 from .watchdog import SweepDrawing, thin
 
@@ -104,7 +105,7 @@ class _Cdr:
     """Little-endian CDR (encapsulation CDR_LE), aligned relative to the payload as DDS serializes it."""
 
     def __init__(self) -> None:
-        self.buf = bytearray(b"\x00\x01\x00\x00")
+        self.buf = bytearray(CDR_LE)
 
     def align(self, n: int) -> None:
         self.buf += bytes(-(len(self.buf) - 4) % n)
