@@ -37,10 +37,6 @@ if TYPE_CHECKING:
     from .conservative import ConservativeSweep
     from .obstacles import ObstaclePrediction
 
-FIRST_BAND = 0.15  # first narrow-phase round without a possible contact: every pair within this of the smallest
-# broad bound (with one, the first round refines the possible contacts only: a contact that stands decides)
-STEP_BAND = 0.2  # later rounds: generous steps above the current minimum, so few rounds are needed
-MAX_ROUNDS = 8
 
 # PACI_WATCHDOG_NUMBA=0 keeps the numpy path (to compare, or to rule the kernel out when debugging)
 ENABLED = os.environ.get("PACI_WATCHDOG_NUMBA", "1").strip().lower() not in ("0", "false", "no", "off")
@@ -180,11 +176,11 @@ def _surely_within_s(p0x: float, p0y: float, p0z: float, p1x: float, p1y: float,
 
 
 @_jit
-def _refined_bound(r: int, c: int, current: float, slab: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray,
-                   frames: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray, iterations: int,
-                   band: float) -> float:
-    """The narrow-phase separation bound of capsule c (row r's slab) against row r's ellipsoid; a possible
-    contact (current <= 0) that the segment surely is within reach of stays as it is."""
+def _pair_local(r: int, c: int, slab: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray, frames: np.ndarray,
+                a: np.ndarray, b: np.ndarray, radius: np.ndarray) -> tuple[float, float, float, float, float, float,
+                                                                         float]:
+    """Capsule c of row r's slab in the frame of row r's ellipsoid: its axis ends and its inflation (capsule
+    radius plus the row's added distance)."""
     kk, f = slab[r], frame_of[r]
     f00, f01, f02 = frames[f, 0, 0], frames[f, 0, 1], frames[f, 0, 2]
     f10, f11, f12 = frames[f, 1, 0], frames[f, 1, 1], frames[f, 1, 2]
@@ -193,17 +189,47 @@ def _refined_bound(r: int, c: int, current: float, slab: np.ndarray, geometry: n
     ux, uy, uz = a[kk, c, 0] - ox, a[kk, c, 1] - oy, a[kk, c, 2] - oz
     vx, vy, vz = b[kk, c, 0] - ox, b[kk, c, 1] - oy, b[kk, c, 2] - oz
     # into the ellipsoid frame: x @ R (the columns of R are its axes)
-    p0x = ux * f00 + uy * f10 + uz * f20
-    p0y = ux * f01 + uy * f11 + uz * f21
-    p0z = ux * f02 + uy * f12 + uz * f22
-    p1x = vx * f00 + vy * f10 + vz * f20
-    p1y = vx * f01 + vy * f11 + vz * f21
-    p1z = vx * f02 + vy * f12 + vz * f22
-    inflate = radius[kk, c] + geometry[r, 6]
-    ax, ay, az = geometry[r, 3], geometry[r, 4], geometry[r, 5]
-    if current <= 0.0 and _surely_within_s(p0x, p0y, p0z, p1x, p1y, p1z, ax, ay, az, inflate):
-        return current  # no separating plane can exist: refining would still say contact
-    return _segment_bound_s(p0x, p0y, p0z, p1x, p1y, p1z, ax, ay, az, iterations, inflate + band) - inflate
+    return (ux * f00 + uy * f10 + uz * f20, ux * f01 + uy * f11 + uz * f21, ux * f02 + uy * f12 + uz * f22,
+            vx * f00 + vy * f10 + vz * f20, vx * f01 + vy * f11 + vz * f21, vx * f02 + vy * f12 + vz * f22,
+            radius[kk, c] + geometry[r, 6])
+
+
+@_jit
+def _surely_touching(r: int, c: int, slab: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray,
+                     frames: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray) -> bool:
+    """Is capsule c surely within reach of row r's ellipsoid? Then no separating plane exists: a possible
+    contact that refining could not clear."""
+    p0x, p0y, p0z, p1x, p1y, p1z, inflate = _pair_local(r, c, slab, geometry, frame_of, frames, a, b, radius)
+    return _surely_within_s(p0x, p0y, p0z, p1x, p1y, p1z, geometry[r, 3], geometry[r, 4], geometry[r, 5], inflate)
+
+
+@_jit
+def _refined_bound(r: int, c: int, slab: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray,
+                   frames: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray, iterations: int,
+                   band: float) -> float:
+    """The narrow-phase separation bound of capsule c (row r's slab) against row r's ellipsoid."""
+    p0x, p0y, p0z, p1x, p1y, p1z, inflate = _pair_local(r, c, slab, geometry, frame_of, frames, a, b, radius)
+    return _segment_bound_s(p0x, p0y, p0z, p1x, p1y, p1z, geometry[r, 3], geometry[r, 4], geometry[r, 5],
+                            iterations, inflate + band) - inflate
+
+
+@_jit
+def _sift_down(heap: np.ndarray, size: int, at: int, pairs: np.ndarray, sep: np.ndarray) -> None:
+    """Restore the min-heap of pair indices heap[:size] (keyed by their separation bound) below position at."""
+    q = heap[at, 2]
+    key = sep[pairs[q, 0], pairs[q, 1]]
+    while True:
+        child = 2 * at + 1
+        if child >= size:
+            break
+        if child + 1 < size and (sep[pairs[heap[child + 1, 2], 0], pairs[heap[child + 1, 2], 1]]
+                                 < sep[pairs[heap[child, 2], 0], pairs[heap[child, 2], 1]]):
+            child += 1
+        if not sep[pairs[heap[child, 2], 0], pairs[heap[child, 2], 1]] < key:
+            break
+        heap[at, 2] = heap[child, 2]
+        at = child
+    heap[at, 2] = q
 
 
 @_jit
@@ -215,15 +241,16 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
     over capsules into out[row], and that capsule into closest[row].
 
     Broad phase for every pair (bounding spheres; the ellipsoid's box as separating axes, unless the
-    spheres alone put the pair beyond the horizon), then the narrow-phase rounds of the numpy original:
-    every possible contact (only those, when there is one: if one stands, refining the others would change
-    no decision, nor the smallest separation), else every pair within FIRST_BAND of the obstacle's smallest
-    bound; then, while no contact stands, rounds of STEP_BAND above the current minimum while an unrefined
-    pair could still be below it. Only pairs
-    within the horizon take part in the rounds (those beyond are never refined and never the minimum
-    that decides another round), so the rounds scan a short list instead of every pair.
-    sep (count, C) and pairs (count * C, 2: row, capsule, the capsule as -1 - c once refined) are scratch.
-    geometry[row]: centre (3), semi-axes (3), added distance; frame_of[row]: its frame in frames.
+    spheres alone put the pair beyond the horizon). Only the pairs within the horizon go on (the list
+    `pairs`: row, capsule, the capsule as -1 - c once refined; its third column is a heap). Then, with a
+    possible contact, each row with possible contacts (broad bound <= 0) is settled: it stands if one of
+    them is surely within reach of the ellipsoid; else they are refined from the smallest bound up (ties:
+    capsule order) until one stays <= 0. Without a contact that stands, best first: the unrefined pairs
+    are refined in increasing order of their bound while it is at most the smallest bound found, so that
+    exactly the pairs whose bound is at most the obstacle's final minimum are refined (whatever the order
+    of equal bounds): the minimum is the one refining every pair would give, at the fewest refinements.
+    sep (count, C) and pairs (count * C, 3) are scratch. geometry[row]: centre (3), semi-axes (3), added
+    distance; frame_of[row]: its frame in frames.
     """
     caps = a.shape[1]
     smallest = np.inf
@@ -256,29 +283,58 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
                     n_pairs += 1
             sep[i, c] = value
             smallest = min(smallest, value)
-    limit = 0.0 if smallest <= 0.0 else min(horizon, smallest + FIRST_BAND)
-    for _ in range(MAX_ROUNDS if n_pairs else 0):
-        # one pass: refine the candidates, and find the new minimum and the smallest unrefined bound
-        current, unrefined = np.inf, np.inf
-        standing = -1  # the last row with a contact that stands: its other possible contacts are not refined
+    found = np.inf  # the smallest refined bound
+    stands = False
+    if smallest <= 0.0:
+        start = 0
+        while start < n_pairs:  # a row's pairs are consecutive in the list
+            i = pairs[start, 0]
+            stop = start
+            while stop < n_pairs and pairs[stop, 0] == i:
+                stop += 1
+            row_stands, possible = False, False
+            for q in range(start, stop):
+                if sep[i, pairs[q, 1]] <= 0.0:
+                    possible = True
+                    if _surely_touching(near[i], pairs[q, 1], slab, geometry, frame_of, frames, a, b, radius):
+                        row_stands = True
+                        break
+            while possible and not row_stands:
+                pick = -1
+                for q in range(start, stop):
+                    c = pairs[q, 1]
+                    if c >= 0 and sep[i, c] <= 0.0 and (pick < 0 or sep[i, c] < sep[i, pairs[pick, 1]]):
+                        pick = q
+                if pick < 0:
+                    break
+                c = pairs[pick, 1]
+                pairs[pick, 1] = -1 - c
+                sep[i, c] = max(sep[i, c], _refined_bound(near[i], c, slab, geometry, frame_of, frames, a, b, radius,
+                                                          iterations, band))
+                found = min(found, sep[i, c])
+                row_stands = sep[i, c] <= 0.0
+            stands = stands or row_stands
+            start = stop
+    if not stands:
+        size = 0
         for q in range(n_pairs):
+            if pairs[q, 1] >= 0:
+                pairs[size, 2] = q
+                size += 1
+        for at in range(size // 2 - 1, -1, -1):
+            _sift_down(pairs, size, at, pairs, sep)
+        while size > 0:
+            q = pairs[0, 2]
             i, c = pairs[q, 0], pairs[q, 1]
-            if c >= 0:
-                if sep[i, c] <= limit and not (sep[i, c] <= 0.0 and i == standing):
-                    pairs[q, 1] = -1 - c
-                    sep[i, c] = max(sep[i, c], _refined_bound(near[i], c, sep[i, c], slab, geometry, frame_of,
-                                                              frames, a, b, radius, iterations, band))
-                    if sep[i, c] <= 0.0:
-                        standing = i
-                else:
-                    unrefined = min(unrefined, sep[i, c])
-            else:
-                c = -1 - c
-            current = min(current, sep[i, c])
-        # an unrefined pair at or below the minimum could still lower it: another round, if it matters
-        if not (unrefined <= current and current > 0.0 and current < horizon):
-            break
-        limit = min(horizon, current + STEP_BAND)
+            if sep[i, c] > found:
+                break  # every bound left is above the smallest found: refining them cannot lower it
+            pairs[q, 1] = -1 - c
+            sep[i, c] = max(sep[i, c], _refined_bound(near[i], c, slab, geometry, frame_of, frames, a, b, radius,
+                                                      iterations, band))
+            found = min(found, sep[i, c])
+            size -= 1
+            pairs[0, 2] = pairs[size, 2]
+            _sift_down(pairs, size, 0, pairs, sep)
     for i in range(count):
         best, index = sep[i, 0], 0
         for c in range(1, caps):
@@ -662,7 +718,7 @@ class _Workspace(threading.local):
     def buffers(self, rows: int, capsules: int) -> tuple[np.ndarray, ...]:
         if not self.scratch or self.scratch[0].shape[0] < rows or self.scratch[3].shape[1] != capsules:
             self.scratch = (np.empty((rows, 7)), np.empty(rows, dtype=np.int64), np.empty(rows, dtype=np.int64),
-                            np.empty((rows, capsules)), np.empty((rows * capsules, 2), dtype=np.int64), np.empty(7))
+                            np.empty((rows, capsules)), np.empty((rows * capsules, 3), dtype=np.int64), np.empty(7))
         return self.scratch
 
 
@@ -795,45 +851,94 @@ def narrow_rows_numpy(sweep: ConservativeSweep, k: np.ndarray, frames: np.ndarra
     by_spheres = by_sphere - extra[:, None]
     sep = np.where(by_spheres > sweep.settings.distance_horizon, by_spheres,
                    np.maximum(by_sphere, by_box) - extra[:, None])
-    present = np.unique(owner_row)
-    starts = np.searchsorted(owner_row, present)
-    group = np.searchsorted(present, owner_row)  # row -> index among the obstacles present
-    # Narrow phase only where it can matter: every possible contact first, then, round by round,
-    # any pair whose broad bound is still below the smallest separation found for its obstacle.
-    horizon = sweep.settings.distance_horizon
+    rows = _NumpyRows(sweep, k, frames, centre, extra, semi, band)
+    starts = np.flatnonzero(np.r_[True, owner_row[1:] != owner_row[:-1]])  # each obstacle's first row
+    listed = sep <= sweep.settings.distance_horizon  # the pairs the narrow phase may refine
     refined = np.zeros(sep.shape, dtype=bool)
-    # first round: the possible contacts if there are any, else everything within 15 cm of the smallest broad bound
-    smallest = np.minimum.reduceat(sep.min(axis=1), starts)
-    limit = np.where(smallest <= 0.0, 0.0, np.minimum(horizon, smallest + FIRST_BAND))
-    for _ in range(MAX_ROUNDS):
-        cand_s, cand_c = np.nonzero(~refined & (sep <= limit[group][:, None]))
-        if len(cand_s):
-            kk = k[cand_s]
-            rot = frames[cand_s]
-            rel_a = ((sweep.a[kk, cand_c] - centre[cand_s])[:, None, :] @ rot)[:, 0]
-            rel_b = ((sweep.b[kk, cand_c] - centre[cand_s])[:, None, :] @ rot)[:, 0]
-            inflate = sweep.radius[kk, cand_c] + extra[cand_s]
-            broad = sep[cand_s, cand_c]
-            # possible contacts the segment surely is within reach of stay as they are (refining cannot clear them)
-            todo = ~((broad <= 0.0) & surely_within_numpy(rel_a, rel_b, semi[cand_s], inflate))
-            found = broad.copy()
-            lower = segment_ellipsoid_lower_bound_numpy(rel_a[todo], rel_b[todo], semi[cand_s[todo]],
-                                                        sweep.settings.refine_iterations, inflate[todo] + band)
-            found[todo] = np.maximum(broad[todo], lower - inflate[todo])
-            # the compiled check's order: in a row, the possible contacts after the first one that stands (in
-            # capsule order) are left as they are; they change no decision (computed here, then dropped)
-            first = np.full(len(sep), sep.shape[1])
-            np.minimum.at(first, cand_s[found <= 0.0], cand_c[found <= 0.0])
-            kept = ~((broad <= 0.0) & (cand_c > first[cand_s]))
-            refined[cand_s[kept], cand_c[kept]] = True
-            sep[cand_s[kept], cand_c[kept]] = found[kept]
-        current = np.minimum.reduceat(sep.min(axis=1), starts)
-        pending = np.logical_or.reduceat((~refined & (sep <= current[group][:, None])).any(axis=1), starts)
-        open_ = pending & (current > 0.0) & (current < horizon)
-        if not open_.any():
-            break
-        limit = np.where(open_, np.minimum(horizon, current + STEP_BAND), -np.inf)  # generous steps: few rounds
+    _settle_possible_contacts(rows, sep, refined, listed)
+    # an obstacle without a contact that stands: best first, as the compiled check (its _narrow_group)
+    current = np.minimum.reduceat(sep.min(axis=1), starts)
+    found = np.minimum.reduceat(np.where(refined, sep, np.inf).min(axis=1), starts)
+    ends = np.r_[starts[1:], len(sep)]
+    for g in np.flatnonzero(current > 0.0):
+        _refine_best_first(rows, sep, refined, listed, int(starts[g]), int(ends[g]), float(found[g]))
     return sep.min(axis=1), np.argmin(sep, axis=1)
+
+
+class _NumpyRows:
+    """The near rows of the numpy narrow phase: refines (row, capsule) pairs as `_refined_bound` does."""
+
+    def __init__(self, sweep: ConservativeSweep, k: np.ndarray, frames: np.ndarray, centre: np.ndarray,
+                 extra: np.ndarray, semi: np.ndarray, band: float) -> None:
+        self.sweep, self.k, self.frames, self.centre, self.extra, self.semi = sweep, k, frames, centre, extra, semi
+        self.band = band
+
+    def local(self, s: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The capsules' axis ends in their rows' ellipsoid frames, and their inflations."""
+        kk, rot = self.k[s], self.frames[s]
+        rel_a = ((self.sweep.a[kk, c] - self.centre[s])[:, None, :] @ rot)[:, 0]
+        rel_b = ((self.sweep.b[kk, c] - self.centre[s])[:, None, :] @ rot)[:, 0]
+        return rel_a, rel_b, self.sweep.radius[kk, c] + self.extra[s]
+
+    def surely_touching(self, s: np.ndarray, c: np.ndarray) -> np.ndarray:
+        rel_a, rel_b, inflate = self.local(s, c)
+        return surely_within_numpy(rel_a, rel_b, self.semi[s], inflate)
+
+    def refined(self, s: np.ndarray, c: np.ndarray, broad: np.ndarray) -> np.ndarray:
+        rel_a, rel_b, inflate = self.local(s, c)
+        lower = segment_ellipsoid_lower_bound_numpy(rel_a, rel_b, self.semi[s], self.sweep.settings.refine_iterations,
+                                                    inflate + self.band)
+        return np.maximum(broad, lower - inflate)
+
+
+def _settle_possible_contacts(rows: _NumpyRows, sep: np.ndarray, refined: np.ndarray, listed: np.ndarray) -> None:
+    """Every row with possible contacts (bound <= 0) stands if one is surely within reach; else its possible
+    contacts are refined from the smallest bound up (ties: capsule order) until one stays <= 0 (the rest
+    keep their bounds): the compiled check's order, so the same pairs are refined."""
+    s, c = np.nonzero(listed & (sep <= 0.0))
+    if not len(s):
+        return
+    sure = np.zeros(len(sep), dtype=bool)
+    sure[s[rows.surely_touching(s, c)]] = True
+    todo = ~sure[s]
+    s, c = s[todo], c[todo]
+    if not len(s):
+        return
+    order = np.lexsort((c, sep[s, c], s))  # by row, then bound, then capsule
+    s, c = s[order], c[order]
+    value = rows.refined(s, c, sep[s, c])
+    stood = value <= 0.0
+    row_start = np.flatnonzero(np.r_[True, s[1:] != s[:-1]])
+    before = np.cumsum(stood) - stood  # contacts that stood before this pair (over all rows)
+    kept = before == np.repeat(before[row_start], np.diff(np.r_[row_start, len(s)]))  # none yet in its row
+    refined[s[kept], c[kept]] = True
+    sep[s[kept], c[kept]] = value[kept]
+
+
+def _refine_best_first(rows: _NumpyRows, sep: np.ndarray, refined: np.ndarray, listed: np.ndarray, lo: int, hi: int,
+                       found: float) -> None:
+    """One obstacle's rows lo:hi: refine its unrefined listed pairs in increasing order of their bound while it is
+    at most the smallest bound found (found: the smallest refined so far), in chunks of growing size."""
+    s, c = np.nonzero(listed[lo:hi] & ~refined[lo:hi])
+    s = s + lo
+    bound = sep[s, c]
+    order = np.argsort(bound, kind="stable")
+    s, c, bound = s[order], c[order], bound[order]
+    done, chunk = 0, 32
+    while done < len(s):
+        end = min(len(s), done + chunk)
+        value = rows.refined(s[done:end], c[done:end], bound[done:end])
+        # the smallest refined bound before each pair of the chunk
+        smallest_before = np.minimum(found, np.minimum.accumulate(np.r_[np.inf, value[:-1]]))
+        stop = np.flatnonzero(bound[done:end] > smallest_before)
+        if len(stop):
+            end, value = done + int(stop[0]), value[:stop[0]]
+        refined[s[done:end], c[done:end]] = True
+        sep[s[done:end], c[done:end]] = value
+        found = min(found, float(value.min(initial=np.inf)))
+        if len(stop):
+            return
+        done, chunk = end, 2 * chunk
 
 
 def surely_within_numpy(p0: np.ndarray, p1: np.ndarray, semi: np.ndarray, reach: np.ndarray) -> np.ndarray:
