@@ -1,7 +1,8 @@
 """Two source trees' compiled checks over the generated corpus, alternated obstacle by obstacle in one
 process: robust to a machine whose speed drifts by tens of percent between minutes.
 
-usage: .venv/bin/python bench/kernel_ab.py TREE_A TREE_B [--calls 9] [--runs 3]   (prints a table; no JSON)
+usage: .venv/bin/python bench/kernel_ab.py TREE_A TREE_B [--calls 9] [--runs 3] [--name kernel_ab]
+(prints a table per run; writes bench/results/NAME.json)
 Each tree's package is imported under an alias of its own (its own numba cache beside its sources). Per
 obstacle: A's fastest of `calls` checks, then B's, alternating call by call; per robot the sums over
 obstacles one at a time ("ur5", "panda") and each scenario's obstacles in one call ("ur5_all",
@@ -27,7 +28,7 @@ from types import ModuleType
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import GENERATED
+from common import GENERATED, write
 
 
 def load_tree(tree: str, alias: str) -> ModuleType:
@@ -98,12 +99,14 @@ def main() -> None:
     parser.add_argument("tree_b")
     parser.add_argument("--calls", type=int, default=9)
     parser.add_argument("--runs", type=int, default=3, help="passes over the corpus (each prints its table)")
+    parser.add_argument("--name", default="kernel_ab", help="results file: bench/results/NAME.json")
     args = parser.parse_args()
     trees = Tree(args.tree_a, "tree_a"), Tree(args.tree_b, "tree_b")
     files = sorted(GENERATED.glob("*.yaml"))
     if not files:
         raise SystemExit(f"no scenarios in {GENERATED}: run bench/generate.py {GENERATED} --count 200 --seed 1")
     scenarios = list(zip(*(tree.dogs(files) for tree in trees), strict=True))
+    runs = []
     for run in range(args.runs):
         spent: dict[str, list[tuple[float, float]]] = {}
         differ = 0
@@ -118,10 +121,18 @@ def main() -> None:
         print(f"run {run + 1}: A = {args.tree_a}, B = {args.tree_b}; obstacles whose verdict differs: {differ}")
         print(f"  {'case':<10} {'n':>4} {'A sum':>8} {'B sum':>8} {'A p50':>7} {'B p50':>7} {'A p99':>7} {'B p99':>7} "
               f"{'B/A p50':>8}")
+        table = {}
         for name, pairs in sorted(spent.items()):
             a, b = np.array(pairs).T
+            table[name] = {"n": len(a), "a_sum_ms": float(a.sum()), "b_sum_ms": float(b.sum()),
+                           "a_p50_ms": float(np.median(a)), "b_p50_ms": float(np.median(b)),
+                           "a_p99_ms": float(np.percentile(a, 99)), "b_p99_ms": float(np.percentile(b, 99)),
+                           "b_over_a_p50": float(np.median(b / a))}
             print(f"  {name:<10} {len(a):>4} {a.sum():>8.2f} {b.sum():>8.2f} {np.median(a):>7.3f} {np.median(b):>7.3f} "
                   f"{np.percentile(a, 99):>7.3f} {np.percentile(b, 99):>7.3f} {np.median(b / a):>8.3f}")
+        runs.append({"verdicts_differing": differ, "cases": table})
+    path = write(args.name, {"tree_a": args.tree_a, "tree_b": args.tree_b, "calls": args.calls, "runs": runs})
+    print(f"written {path}")
 
 
 if __name__ == "__main__":

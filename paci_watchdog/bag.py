@@ -14,6 +14,7 @@ predicting every obstacle from that instant on.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -240,7 +241,31 @@ def _open(path: str):
         reader.open()
     except Exception as exc:  # rosbags raises several types for broken bags
         raise InputError(f"cannot open bag {path}: {exc}") from exc
+    try:
+        for file in [Path(path)] if Path(path).is_file() else sorted(Path(path).glob("*.db3")):
+            _check_sqlite_size(file)
+    except InputError:
+        reader.close()
+        raise
     return reader
+
+
+SQLITE_MAGIC = b"SQLite format 3\x00"
+
+
+def _check_sqlite_size(file: Path) -> None:
+    """An SQLite file shorter than its header says is cut short: sqlite still reads it as long as the
+    pages a query needs are there, so the cut would go unnoticed (pages: bytes 16-17, 1 meaning 65536;
+    their count: bytes 28-31, valid when bytes 24-27 match 92-95)."""
+    with open(file, "rb") as handle:
+        header = handle.read(100)
+    if len(header) < 100 or not header.startswith(SQLITE_MAGIC) or header[24:28] != header[92:96]:
+        return
+    page = int.from_bytes(header[16:18], "big")
+    expected = (65536 if page == 1 else page) * int.from_bytes(header[28:32], "big")
+    size = Path(file).stat().st_size
+    if size < expected:
+        raise InputError(f"bag file {file} is truncated: {size} bytes of the {expected} its header gives")
 
 
 def replay(path: str, robot: RobotModel | None, config: SessionConfig, plan_topic: str = "/plan",
@@ -321,13 +346,22 @@ def replay(path: str, robot: RobotModel | None, config: SessionConfig, plan_topi
 
 
 def _messages(reader, connections, path: str):
-    """The bag's messages in time order; a truncated or corrupt file is an InputError, not a traceback."""
+    """The bag's messages in time order; a truncated or corrupt file is an InputError, not a traceback.
+
+    Fewer messages than the bag's metadata lists is a truncated bag too: sqlite reads a database cut
+    short without an error as long as the pages it needs are there."""
+    read: Counter[int] = Counter()
     try:
-        yield from reader.messages(connections=connections)
+        for conn, stamp, data in reader.messages(connections=connections):
+            read[conn.id] += 1
+            yield conn, stamp, data
     except InputError:
         raise
     except Exception as exc:
         raise InputError(f"bag {path} is truncated or corrupt: {exc}") from exc
+    short = [f"{c.topic} {read[c.id]} of {c.msgcount}" for c in connections if read[c.id] < c.msgcount]
+    if short:
+        raise InputError(f"bag {path} is truncated: fewer messages than its metadata lists ({', '.join(short)})")
 
 
 class _OutputWriter:

@@ -67,6 +67,9 @@ class ConservativeSweep:
     block_radius: np.ndarray = field(default_factory=lambda: np.empty(0))  # (B,)
     block_start: np.ndarray = field(default_factory=lambda: np.empty(0))  # (B,)
     block_end: np.ndarray = field(default_factory=lambda: np.empty(0))  # (B,)
+    # (K, 8, C) per slab: sphere centre x, y, z, sphere radius, half axis x, y, z, radius: the capsules with
+    # capsules innermost, so that the compiled broad phase runs over them in SIMD (None: made on first check)
+    capsule_table: np.ndarray | None = field(default=None, repr=False, compare=False)
     kernel_inputs: tuple | None = field(default=None, repr=False, compare=False)  # the compiled check's view
 
     @property
@@ -83,7 +86,8 @@ class ConservativeSweep:
         return sum(getattr(self, n).nbytes for n in ("a", "b", "radius", "sphere_centre", "sphere_radius",
                                                         "slab_start", "slab_end", "motion_bound", "boundaries",
                                                         "robot_centre", "robot_radius", "half_axis", "slab_segment",
-                                                        "block_centre", "block_radius", "block_start", "block_end"))
+                                                        "block_centre", "block_radius", "block_start", "block_end")
+                   ) + (self.capsule_table.nbytes if self.capsule_table is not None else 0)
 
 
 PATH_SAMPLES = 8  # sub-steps per piece used to estimate joint path length when choosing the subdivision
@@ -151,7 +155,8 @@ def build_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> Co
     caps = len(robot.capsules)
     out = _SlabCapsules(np.empty((total, caps, 3)), np.empty((total, caps, 3)), np.empty((total, caps)),
                         np.empty((total, caps, 3)), np.empty((total, caps)), np.empty(total),
-                        np.empty((total, caps, 3)), np.empty((total, 3)), np.empty(total))
+                        np.empty((total, caps, 3)), np.empty((total, 3)), np.empty(total),
+                        np.empty((total, CAPSULE_TABLE_ROWS, caps)))
     x0, width = local / count, 1.0 / count  # slab k is u in [x0, x0 + width] of its piece
     step = _chunk(robot)
     for first_slab in range(0, total, step):
@@ -160,7 +165,7 @@ def build_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> Co
                        out, chunk)
     sweep = ConservativeSweep(start, end, plan.piece_segment[piece], out.a, out.b, out.radius, out.sphere_centre,
                               out.sphere_radius, out.motion_bound, out.half_axis, out.robot_centre, out.robot_radius,
-                              boundaries, settings)
+                              boundaries, settings, capsule_table=out.capsule_table)
     _add_blocks(sweep)
     return sweep
 
@@ -192,6 +197,19 @@ class _SlabCapsules:
     half_axis: np.ndarray
     robot_centre: np.ndarray
     robot_radius: np.ndarray
+    capsule_table: np.ndarray
+
+
+CAPSULE_TABLE_ROWS = 8  # ConservativeSweep.capsule_table: sphere centre (3), sphere radius, half axis (3), radius
+
+
+def capsule_table(sphere_centre: np.ndarray, sphere_radius: np.ndarray, half_axis: np.ndarray,
+                  radius: np.ndarray) -> np.ndarray:
+    """ConservativeSweep.capsule_table from its (K, C, ...) fields."""
+    table = np.empty((len(radius), CAPSULE_TABLE_ROWS, radius.shape[1]))
+    table[:, 0:3], table[:, 3] = sphere_centre.transpose(0, 2, 1), sphere_radius
+    table[:, 4:7], table[:, 7] = half_axis.transpose(0, 2, 1), radius
+    return table
 
 
 def _slab_capsules(robot: RobotModel, unit: np.ndarray, x0: np.ndarray, width: np.ndarray, reach: np.ndarray,
@@ -213,6 +231,8 @@ def _slab_capsules(robot: RobotModel, unit: np.ndarray, x0: np.ndarray, width: n
     for name, value in (("a", a), ("b", b), ("radius", radius), ("sphere_centre", centre),
                         ("sphere_radius", sphere_radius), ("half_axis", half), ("robot_centre", robot_centre)):
         getattr(out, name)[rows] = value.T
+    out.capsule_table[rows] = capsule_table(out.sphere_centre[rows], out.sphere_radius[rows], out.half_axis[rows],
+                                            out.radius[rows])
 
 
 def _norm3(v: np.ndarray) -> np.ndarray:

@@ -234,15 +234,16 @@ def _sift_down(heap: np.ndarray, size: int, at: int, pairs: np.ndarray, sep: np.
 
 @_jit
 def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray,
-                  frames: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray, sphere_centre: np.ndarray,
-                  sphere_radius: np.ndarray, half_axis: np.ndarray, horizon: float, iterations: int, band: float,
-                  sep: np.ndarray, pairs: np.ndarray, out: np.ndarray, closest: np.ndarray) -> None:
+                  frames: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray, capsule_table: np.ndarray,
+                  horizon: float, iterations: int, band: float, sep: np.ndarray, pairs: np.ndarray, out: np.ndarray,
+                  closest: np.ndarray) -> None:
     """One obstacle's rows near[:count] (robot slab, obstacle bounds): the smallest separation lower bound
     over capsules into out[row], and that capsule into closest[row].
 
-    Broad phase for every pair (bounding spheres; the ellipsoid's box as separating axes, unless the
-    spheres alone put the pair beyond the horizon). Only the pairs within the horizon go on (the list
-    `pairs`: row, capsule, the capsule as -1 - c once refined; its third column is a heap). Then, with a
+    Broad phase for every pair: the larger of two lower bounds, bounding spheres and the ellipsoid's box
+    as separating axes (capsule_table: `ConservativeSweep.capsule_table`). Only the pairs within the
+    horizon go on (the list `pairs`: row, capsule, the capsule as -1 - c once refined; its third column
+    is a heap). Then, with a
     possible contact, each row with possible contacts (broad bound <= 0) is settled: it stands if one of
     them is surely within reach of the ellipsoid; else they are refined from the smallest bound up (ties:
     capsule order) until one stays <= 0. Without a contact that stands, best first: the unrefined pairs
@@ -261,27 +262,27 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
         ox, oy, oz = geometry[r, 0], geometry[r, 1], geometry[r, 2]
         ex, ey, ez, extra = geometry[r, 3], geometry[r, 4], geometry[r, 5], geometry[r, 6]
         emax = max(ex, max(ey, ez))
+        f00, f01, f02 = frames[f, 0, 0], frames[f, 0, 1], frames[f, 0, 2]
+        f10, f11, f12 = frames[f, 1, 0], frames[f, 1, 1], frames[f, 1, 2]
+        f20, f21, f22 = frames[f, 2, 0], frames[f, 2, 1], frames[f, 2, 2]
+        cap, row = capsule_table[kk], sep[i]
+        for c in range(caps):  # no branch, contiguous rows: LLVM runs this loop in SIMD
+            dx, dy, dz = cap[0, c] - ox, cap[1, c] - oy, cap[2, c] - oz
+            by_sphere = np.sqrt(dx * dx + dy * dy + dz * dz) - emax - cap[3, c]
+            lx = dx * f00 + dy * f10 + dz * f20
+            ly = dx * f01 + dy * f11 + dz * f21
+            lz = dx * f02 + dy * f12 + dz * f22
+            hx, hy, hz = cap[4, c], cap[5, c], cap[6, c]
+            px = abs(hx * f00 + hy * f10 + hz * f20)
+            py = abs(hx * f01 + hy * f11 + hz * f21)
+            pz = abs(hx * f02 + hy * f12 + hz * f22)
+            by_box = max(max(abs(lx) - px - ex, abs(ly) - py - ey), abs(lz) - pz - ez) - cap[7, c]
+            row[c] = max(by_sphere, by_box) - extra
         for c in range(caps):
-            dx, dy, dz = sphere_centre[kk, c, 0] - ox, sphere_centre[kk, c, 1] - oy, sphere_centre[kk, c, 2] - oz
-            by_sphere = np.sqrt(dx * dx + dy * dy + dz * dz) - emax - sphere_radius[kk, c]
-            value = by_sphere - extra
+            value = row[c]
             if value <= horizon:
-                f00, f01, f02 = frames[f, 0, 0], frames[f, 0, 1], frames[f, 0, 2]
-                f10, f11, f12 = frames[f, 1, 0], frames[f, 1, 1], frames[f, 1, 2]
-                f20, f21, f22 = frames[f, 2, 0], frames[f, 2, 1], frames[f, 2, 2]
-                lx = dx * f00 + dy * f10 + dz * f20
-                ly = dx * f01 + dy * f11 + dz * f21
-                lz = dx * f02 + dy * f12 + dz * f22
-                hx, hy, hz = half_axis[kk, c, 0], half_axis[kk, c, 1], half_axis[kk, c, 2]
-                px = abs(hx * f00 + hy * f10 + hz * f20)
-                py = abs(hx * f01 + hy * f11 + hz * f21)
-                pz = abs(hx * f02 + hy * f12 + hz * f22)
-                by_box = max(max(abs(lx) - px - ex, abs(ly) - py - ey), abs(lz) - pz - ez) - radius[kk, c]
-                value = max(by_sphere, by_box) - extra
-                if value <= horizon:
-                    pairs[n_pairs, 0], pairs[n_pairs, 1] = i, c
-                    n_pairs += 1
-            sep[i, c] = value
+                pairs[n_pairs, 0], pairs[n_pairs, 1] = i, c
+                n_pairs += 1
             smallest = min(smallest, value)
     found = np.inf  # the smallest refined bound
     stands = False
@@ -458,14 +459,14 @@ def _segment_frames_kernel(positions: np.ndarray, c: float, s: float, frames: np
 def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.ndarray, robot_centre: np.ndarray,
                   robot_radius: np.ndarray, block_first: np.ndarray, block_count: np.ndarray,
                   block_centre: np.ndarray, block_radius: np.ndarray, block_start: np.ndarray, block_end: np.ndarray,
-                  a: np.ndarray, b: np.ndarray, radius: np.ndarray, sphere_centre: np.ndarray,
-                  sphere_radius: np.ndarray, half_axis: np.ndarray, timing: np.ndarray, sample_first: np.ndarray,
-                  times: np.ndarray, table: np.ndarray, frame_first: np.ndarray, turn: np.ndarray,
-                  growth_rate: np.ndarray, frames: np.ndarray, horizon: float, iterations: int, band: float,
-                  max_rows: int, segment_offset: int, rows: np.ndarray, row_slab: np.ndarray, row_capsule: np.ndarray,
-                  geometry: np.ndarray, frame_of: np.ndarray, near: np.ndarray, sep: np.ndarray,
-                  pairs: np.ndarray, box: np.ndarray, far: np.ndarray, inside: np.ndarray, hits: np.ndarray,
-                  flags: np.ndarray, ends: np.ndarray, summary: np.ndarray, needed: np.ndarray) -> int:
+                  a: np.ndarray, b: np.ndarray, radius: np.ndarray, capsule_table: np.ndarray, timing: np.ndarray,
+                  sample_first: np.ndarray, times: np.ndarray, table: np.ndarray, frame_first: np.ndarray,
+                  turn: np.ndarray, growth_rate: np.ndarray, frames: np.ndarray, horizon: float, iterations: int,
+                  band: float, max_rows: int, segment_offset: int, rows: np.ndarray, row_slab: np.ndarray,
+                  row_capsule: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray, near: np.ndarray,
+                  sep: np.ndarray, pairs: np.ndarray, box: np.ndarray, far: np.ndarray, inside: np.ndarray,
+                  hits: np.ndarray, flags: np.ndarray, ends: np.ndarray, summary: np.ndarray,
+                  needed: np.ndarray) -> int:
     """The whole conservative check of every obstacle in one compiled pass (`conservative.check_obstacles_numpy`
     step by step, in the same order, so the same rows and the same bounds come out).
 
@@ -563,8 +564,8 @@ def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np
                 near[count] = r
                 count += 1
         if count:
-            _narrow_group(near, count, row_slab, geometry, frame_of, frames, a, b, radius, sphere_centre,
-                          sphere_radius, half_axis, horizon, iterations, band, sep, pairs, rows[:, 2], row_capsule)
+            _narrow_group(near, count, row_slab, geometry, frame_of, frames, a, b, radius, capsule_table,
+                          horizon, iterations, band, sep, pairs, rows[:, 2], row_capsule)
         smallest, first_hit = np.inf, np.inf
         for r in range(row_lo, ends[o, 0]):
             smallest = min(smallest, rows[r, 2])
@@ -597,18 +598,19 @@ def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np
 
 
 def _check_signature(numba):
-    """The one signature compiled: inputs of any layout ("A": the sweep's arrays are often strided views,
-    and copying them would cost more than the work) and read-only (a writable array converts to
-    read-only, not the other way round); scratch and outputs writable."""
+    """The one signature compiled: C-contiguous arrays (the wrapper makes them so: a copy once per plan for
+    a sweep given as strided views, none for build_sweep's), which lets LLVM vectorise the broad phase over
+    the capsule table; inputs read-only (a writable array converts to read-only, not the other way
+    round); scratch and outputs writable."""
     t = numba.types
 
     def array(dtype, ndim: int, readonly: bool = True):
-        return t.Array(dtype, ndim, "A", readonly=readonly)
+        return t.Array(dtype, ndim, "C", readonly=readonly)
 
     f8, i8 = t.float64, t.int64
     sweep = (array(f8, 1), array(f8, 1), array(i8, 1), array(f8, 2), array(f8, 1), array(i8, 1), array(i8, 1),
              array(f8, 2), array(f8, 1), array(f8, 1), array(f8, 1), array(f8, 3), array(f8, 3), array(f8, 2),
-             array(f8, 3), array(f8, 2), array(f8, 3))
+             array(f8, 3))
     def out(dtype, ndim: int):
         return array(dtype, ndim, False)
 
@@ -689,6 +691,20 @@ def ready(wait: bool = True) -> bool:
     return _ready.is_set()
 
 
+def state() -> str:
+    """Which check runs now, for diagnostics: "compiled", or "numpy" with the reason."""
+    if _ready.is_set():
+        if dispatch_error is None:
+            return "compiled"
+        return f"compiled (a call it could not take went to numpy: {dispatch_error})"
+    if compile_error is not None:
+        return f"numpy (compiled kernel unavailable: {compile_error})"
+    thread = _warm_thread
+    if thread is not None and thread.is_alive():
+        return "numpy (compiled kernel loading)"
+    return "numpy (compiled kernel not loaded)"
+
+
 @dataclass
 class Checked:
     """What one compiled check returns (`_check_kernel`), every obstacle's results in shared buffers:
@@ -732,10 +748,16 @@ def _sweep_inputs(sweep: ConservativeSweep) -> tuple:
         i8 = np.int64
         segment = np.asarray(sweep.slab_segment, dtype=i8)
         offset = -int(segment.min()) if len(segment) else 0
-        arrays = (sweep.slab_start, sweep.slab_end, segment, sweep.robot_centre, sweep.robot_radius,
+        from .conservative import capsule_table  # conservative imports this module
+
+        table = sweep.capsule_table
+        if table is None:  # a sweep not made by build_sweep (the tests' synthetic ones)
+            table = capsule_table(sweep.sphere_centre, sweep.sphere_radius, sweep.half_axis, sweep.radius)
+        arrays = tuple(np.ascontiguousarray(x) for x in (
+                  sweep.slab_start, sweep.slab_end, segment, sweep.robot_centre, sweep.robot_radius,
                   np.asarray(sweep.block_first, dtype=i8), np.asarray(sweep.block_count, dtype=i8),
                   sweep.block_centre, sweep.block_radius, sweep.block_start, sweep.block_end, sweep.a, sweep.b,
-                  sweep.radius, sweep.sphere_centre, sweep.sphere_radius, sweep.half_axis)
+                  sweep.radius, table))
         cached = (arrays, offset, (int(segment.max()) if len(segment) else 0) + offset + 1)
         sweep.kernel_inputs = cached
     return cached
@@ -749,7 +771,8 @@ def _packed(obstacles: Sequence[ObstaclePrediction]) -> tuple[np.ndarray, ...]:
     if len(obstacles) == 1:
         o = obstacles[0]
         frames = max(len(o.times) - 1, 1)
-        return (np.array([0, len(o.times)], dtype=i8), o.times, o.sample_table, np.array([0, frames], dtype=i8),
+        return (np.array([0, len(o.times)], dtype=i8), np.ascontiguousarray(o.times),
+                np.ascontiguousarray(o.sample_table), np.array([0, frames], dtype=i8),
                 np.array([[math.cos(o.roll), math.sin(o.roll)]]), np.array([o.growth_rate]), np.empty((frames, 3, 3)))
     sample_first = np.zeros(len(obstacles) + 1, dtype=i8)
     sample_first[1:] = np.cumsum([len(o.times) for o in obstacles])
@@ -847,10 +870,7 @@ def narrow_rows_numpy(sweep: ConservativeSweep, k: np.ndarray, frames: np.ndarra
     by_box = np.maximum(np.maximum(np.abs(lx) - half[..., 0] - semi[:, None, 0],
                                    np.abs(ly) - half[..., 1] - semi[:, None, 1]),
                         np.abs(lz) - half[..., 2] - semi[:, None, 2]) - sweep.radius[k]
-    # a pair the spheres alone put beyond the horizon keeps that bound (the compiled check skips its box)
-    by_spheres = by_sphere - extra[:, None]
-    sep = np.where(by_spheres > sweep.settings.distance_horizon, by_spheres,
-                   np.maximum(by_sphere, by_box) - extra[:, None])
+    sep = np.maximum(by_sphere, by_box) - extra[:, None]
     rows = _NumpyRows(sweep, k, frames, centre, extra, semi, band)
     starts = np.flatnonzero(np.r_[True, owner_row[1:] != owner_row[:-1]])  # each obstacle's first row
     listed = sep <= sweep.settings.distance_horizon  # the pairs the narrow phase may refine

@@ -253,6 +253,7 @@ class PaciWatchdogNode(Node):
         judgement = self.session.judge(now)
         self.last_latency_ms = (time.perf_counter() - start) * 1e3
         judgement.values["last check latency (ms)"] = f"{self.last_latency_ms:.3f}"
+        judgement.values["check"] = kernels.state()
         if judgement.level == ERROR:  # throttled per reason: the same reason with other numbers is one key
             self._warn_throttled(re.sub(r"[-+\d.]+", "#", judgement.message),
                                  f"{judgement.message}; flagging {len(judgement.at_risk_segments)} segments",

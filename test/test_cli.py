@@ -157,6 +157,28 @@ def test_broken_bags_are_bad_input(tmp_path_factory, good_bags, data):
     assert_bad_input(run("replay", str(target)), str(target))
 
 
+def test_a_sqlite_bag_cut_short_is_bad_input_though_sqlite_reads_it(tmp_path, good_bags):
+    """A few bytes cut off an SQLite bag's end: sqlite reads every message still, the header says it is short."""
+    target = tmp_path / "bag"
+    shutil.copytree(good_bags["sqlite3"], target)
+    payload = next(target.glob("*.db3"))
+    payload.write_bytes(payload.read_bytes()[:-63])
+    code, _, err = run("replay", str(target))
+    assert code == cli.EXIT_BAD_INPUT and "truncated" in err and "bytes of the" in err
+
+
+def test_a_bag_with_fewer_messages_than_its_metadata_lists_is_bad_input(tmp_path, good_bags):
+    for storage in ("mcap", "sqlite3"):
+        target = tmp_path / storage
+        shutil.copytree(good_bags[storage], target)
+        metadata = target / "metadata.yaml"
+        text = metadata.read_text()
+        assert "message_count: 62" in text  # the obstacle snapshots
+        metadata.write_text(text.replace("message_count: 62", "message_count: 63"))
+        code, _, err = run("replay", str(target))
+        assert code == cli.EXIT_BAD_INPUT and "fewer messages than its metadata lists (/obstacles 62 of 63)" in err
+
+
 def test_a_bag_with_undecodable_obstacle_messages_is_bad_input(tmp_path):
     from rosbags.rosbag2 import Writer
 

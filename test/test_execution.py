@@ -250,6 +250,7 @@ LIVE = SCENARIOS / "live"
 def _live_cell(names: list[str], warn: float = 0.3) -> list[str]:
     """The installed node against a late, slow controller and a 10 Hz predictor; returns the problems."""
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from std_msgs.msg import Int32MultiArray
@@ -274,6 +275,9 @@ def _live_cell(names: list[str], warn: float = 0.3) -> list[str]:
     log: list[tuple[float, list[int]]] = []
     node.create_subscription(Int32MultiArray, "/paci_watchdog/at_risk_segments",
                              lambda m: log.append((time.time(), list(m.data))), wd.LATCHED_VERDICT_QOS)
+    checks: list[str] = []
+    node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: checks.extend(
+        v.value for status in m.status for v in status.values if v.key == "check"), wd.STREAM_QOS)
     plan_pub = node.create_publisher(wd.JointTrajectory, "/plan", wd.PLAN_QOS)
     obs_pub = node.create_publisher(MarkerArray, "/obstacles", wd.OBSTACLES_QOS)
     js_pub = node.create_publisher(JointState, "/joint_states", wd.JOINT_STATES_QOS)
@@ -283,16 +287,25 @@ def _live_cell(names: list[str], warn: float = 0.3) -> list[str]:
         while time.time() < end and not (plan_pub.get_subscription_count() and js_pub.get_subscription_count()):
             executor.spin_once(timeout_sec=0.05)
         assert plan_pub.get_subscription_count(), "the node never subscribed"
+        # subscribed is not yet ready: the kernel loads (or compiles, on a fresh install) in the background, and
+        # on a loaded 2-core machine the node answers late until it has; a cell starts its robot once the
+        # watchdog is up, which its diagnostics tell ("check": which check runs)
+        end = time.time() + 180
+        while time.time() < end and not any(c != "numpy (compiled kernel loading)" for c in checks):
+            executor.spin_once(timeout_sec=0.05)
+        assert checks and checks[-1] == "compiled", f"the node's check: {checks[-1:]}"
         for name in names:
             data = yaml.safe_load((LIVE / f"{name}.yaml").read_text())
             motion = reference.motion_of(data)
             obstacles = [reference.obstacle_of(o) for o in data["obstacles"]]
-            scenario_start = time.time() + 1.0
-            start_ns = int(scenario_start * 1e9)
             plan = make_plan(_robot(data), data["plan"]["joint_names"], [p["t"] for p in data["plan"]["points"]],
                              [p["positions"] for p in data["plan"]["points"]], data["robot"].get("fixed_joints"),
                              [p.get("velocities") for p in data["plan"]["points"]],
                              [p.get("accelerations") for p in data["plan"]["points"]])
+            # the scenario starts 1 s after its plan is sent (taken after the plan is made: loading the robot
+            # model the first time takes a second on a loaded machine, and would eat the node's lead)
+            scenario_start = time.time() + 1.0
+            start_ns = int(scenario_start * 1e9)
             log.clear()
             plan_pub.publish(conv.plan_to_msg(plan, start_ns, "world"))
             next_js = next_obs = time.time()

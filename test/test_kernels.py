@@ -195,6 +195,37 @@ def test_corpus_decisions_are_those_of_the_numpy_path(corpus_files, labels):
     assert not [m for m in missed["kernel"] if m[0].endswith(version_1)]
 
 
+def _refine_every_pair(rows, sep, refined, listed, lo, hi, found) -> None:
+    """The numpy path's best-first step replaced by refining every unrefined pair within the horizon."""
+    s, c = np.nonzero(listed[lo:hi] & ~refined[lo:hi])
+    s = s + lo
+    if len(s):
+        sep[s, c] = rows.refined(s, c, sep[s, c])
+        refined[s, c] = True
+
+
+def test_best_first_gives_the_minimum_of_refining_every_pair(corpus_files, monkeypatch):
+    """Best first leaves out only pairs that cannot lower an obstacle's minimum: an obstacle without contact has
+    the smallest separation that refining every pair within the horizon gives, in both paths."""
+    compared = 0
+    for path in corpus_files:
+        scenario = load_scenario(str(path))
+        sweep = conservative.build_sweep(scenario.robot, scenario.plan, WatchdogSettings())
+        timing = Timing.whole_window(scenario.plan.window)
+        pruned = _verdicts(sweep, scenario.obstacles, timing, compiled=True)
+        numpy_pruned = _verdicts(sweep, scenario.obstacles, timing, compiled=False)
+        with monkeypatch.context() as patch:
+            patch.setattr(kernels, "_refine_best_first", _refine_every_pair)
+            every = _verdicts(sweep, scenario.obstacles, timing, compiled=False)
+        for got, ref, exhaustive in zip(pruned, numpy_pruned, every, strict=True):
+            assert got.collision == exhaustive.collision, scenario.name
+            if not exhaustive.collision and exhaustive.min_separation < sweep.settings.distance_horizon:
+                compared += 1
+                assert ref.min_separation == exhaustive.min_separation, scenario.name
+                assert abs(got.min_separation - exhaustive.min_separation) <= NOT_LOOSER, scenario.name
+    assert compared >= 20  # enough obstacles near the robot without contact to mean something
+
+
 def _random_timing(rng, window) -> Timing:
     """Nominal or measured timing at a random instant: late, early, slow, with tolerance."""
     w0, w1 = window
@@ -515,3 +546,16 @@ def test_whole_check_never_exceeds_the_true_distance_on_degenerate_sweeps(seed):
             assert bound <= distance + 1e-6, (seed, t0, t1, slab, bound, distance)
             if distance == 0.0:
                 assert verdict.collision and bound <= 0.0
+
+
+def test_diagnostics_tell_which_check_runs(monkeypatch):
+    """`kernels.state()` (the node's "check" diagnostic): compiled once loaded, else numpy and why."""
+    assert kernels.ready()
+    assert kernels.state() == "compiled"
+    monkeypatch.setattr(kernels, "dispatch_error", "TypeError('float32')")
+    assert kernels.state() == "compiled (a call it could not take went to numpy: TypeError('float32'))"
+    monkeypatch.setattr(kernels, "_ready", type(kernels._ready)())  # not loaded
+    monkeypatch.setattr(kernels, "compile_error", "disabled by PACI_WATCHDOG_NUMBA")
+    assert kernels.state() == "numpy (compiled kernel unavailable: disabled by PACI_WATCHDOG_NUMBA)"
+    monkeypatch.setattr(kernels, "compile_error", None)
+    assert kernels.state() == "numpy (compiled kernel not loaded)"
