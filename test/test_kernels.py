@@ -175,12 +175,17 @@ def _assert_same_decisions(compiled, numpy_verdicts, where):
         np.testing.assert_allclose(got.timeline, ref.timeline, atol=NOT_LOOSER, rtol=0, err_msg=str(where))
 
 
-def test_corpus_decisions_are_those_of_the_numpy_path(corpus_files, labels):
-    missed = {"numpy": set(), "kernel": set()}
+def _corpus_sweeps(corpus_files):
+    """(scenario, its sweep, whole-window timing) per labelled scenario."""
     for path in corpus_files:
         scenario = load_scenario(str(path))
         sweep = conservative.build_sweep(scenario.robot, scenario.plan, WatchdogSettings())
-        timing = Timing.whole_window(scenario.plan.window)
+        yield scenario, sweep, Timing.whole_window(scenario.plan.window)
+
+
+def test_corpus_decisions_are_those_of_the_numpy_path(corpus_files, labels):
+    missed = {"numpy": set(), "kernel": set()}
+    for scenario, sweep, timing in _corpus_sweeps(corpus_files):
         ref = _verdicts(sweep, scenario.obstacles, timing, compiled=False)
         got = _verdicts(sweep, scenario.obstacles, timing, compiled=True)
         _assert_same_decisions(got, ref, scenario.name)
@@ -208,10 +213,7 @@ def test_best_first_gives_the_minimum_of_refining_every_pair(corpus_files, monke
     """Best first leaves out only pairs that cannot lower an obstacle's minimum: an obstacle without contact has
     the smallest separation that refining every pair within the horizon gives, in both paths."""
     compared = 0
-    for path in corpus_files:
-        scenario = load_scenario(str(path))
-        sweep = conservative.build_sweep(scenario.robot, scenario.plan, WatchdogSettings())
-        timing = Timing.whole_window(scenario.plan.window)
+    for scenario, sweep, timing in _corpus_sweeps(corpus_files):
         pruned = _verdicts(sweep, scenario.obstacles, timing, compiled=True)
         numpy_pruned = _verdicts(sweep, scenario.obstacles, timing, compiled=False)
         with monkeypatch.context() as patch:
