@@ -929,8 +929,8 @@ def _settle_possible_contacts(rows: _NumpyRows, sep: np.ndarray, refined: np.nda
     value = rows.refined(s, c, sep[s, c])
     stood = value <= 0.0
     row_start = np.flatnonzero(np.r_[True, s[1:] != s[:-1]])
-    before = np.cumsum(stood) - stood  # contacts that stood before this pair (over all rows)
-    kept = before == np.repeat(before[row_start], np.diff(np.r_[row_start, len(s)]))  # none yet in its row
+    before: np.ndarray = np.cumsum(stood) - stood  # contacts that stood before this pair (over all rows)
+    kept: np.ndarray = before == np.repeat(before[row_start], np.diff(np.r_[row_start, len(s)]))  # none yet in its row
     refined[s[kept], c[kept]] = True
     sep[s[kept], c[kept]] = value[kept]
 
