@@ -24,6 +24,7 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from . import conversions as conv
+from . import kernels
 from . import node as wd
 from .model import RobotModel
 from .obstacles import make_obstacle
@@ -159,6 +160,10 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
 def run_demo(out_dir: str = "out/demo", forever: bool = False, pictures: bool = True) -> int:
     """Start the node and the stage in one process (own Context, loopback DDS); play the situations."""
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    if not kernels.ready(wait=False):  # the situations are live: a first check that compiles would be seconds late
+        print("paci_watchdog demo: loading the compiled check (compiled once per install: up to a minute the first "
+              "time) ...", flush=True)
+        kernels.ready()
     context = rclpy.Context()
     domain = int(os.environ.get("ROS_DOMAIN_ID", random.randint(100, 200)))
     rclpy.init(context=context, domain_id=domain)

@@ -10,12 +10,14 @@ from .ros_harness import DOMAIN_ID
 
 
 def test_demo_runs_every_situation_as_expected_and_writes_pictures(tmp_path):
+    # a cache of its own, empty: as on a fresh install, the demo's first check must not compile mid-situation
     env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID + 2), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               MPLBACKEND="Agg")
+               MPLBACKEND="Agg", NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
     proc = subprocess.run([sys.executable, "-m", "paci_watchdog.cli", "demo", "--out", str(tmp_path)], env=env,
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert "4 situation(s) as expected, 0 not" in proc.stdout
+    assert "loading the compiled check" in proc.stdout
     # D: nominal timing would say clear; following /joint_states of the late controller, the node warns
     late = proc.stdout[proc.stdout.index("=== D_late_controller"):]
     assert "would say: clear" in late and "-> collision predicted (as expected)" in late
