@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import platform
@@ -11,6 +12,7 @@ import subprocess
 import sys
 from contextlib import contextmanager
 from pathlib import Path
+from types import ModuleType
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -27,6 +29,20 @@ def machine() -> dict:
 
 
 GENERATED = REPO / "out" / "generated"
+
+
+def load_tree(tree: str, alias: str) -> ModuleType:
+    """The package paci_watchdog of source tree `tree`, imported as `alias` (its modules as alias.*), beside
+    this tree's: for benchmarks that time two versions in one process."""
+    package = os.path.join(tree, "paci_watchdog")
+    spec = importlib.util.spec_from_file_location(alias, os.path.join(package, "__init__.py"),
+                                                  submodule_search_locations=[package])
+    if spec is None or spec.loader is None:
+        raise SystemExit(f"no package paci_watchdog in {tree}")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[alias] = module
+    spec.loader.exec_module(module)
+    return module
 
 
 def load_corpus(path: Path = CORPUS, skip_unloadable: bool = False):

@@ -17,31 +17,16 @@ from __future__ import annotations
 import argparse
 import hashlib
 import importlib
-import importlib.util
 import os
 import sys
 import tempfile
 import time
 from pathlib import Path
-from types import ModuleType
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import GENERATED, write
-
-
-def load_tree(tree: str, alias: str) -> ModuleType:
-    """The package paci_watchdog of source tree `tree`, imported as `alias` (its modules as alias.*)."""
-    package = os.path.join(tree, "paci_watchdog")
-    spec = importlib.util.spec_from_file_location(alias, os.path.join(package, "__init__.py"),
-                                                  submodule_search_locations=[package])
-    if spec is None or spec.loader is None:
-        raise SystemExit(f"no package paci_watchdog in {tree}")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[alias] = module
-    spec.loader.exec_module(module)
-    return module
+from common import GENERATED, load_tree, write
 
 
 class Tree:

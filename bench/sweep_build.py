@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import importlib
 import subprocess
-import sys
 import tarfile
 import tempfile
 import time
@@ -26,7 +25,7 @@ from io import BytesIO
 from pathlib import Path
 
 import numpy as np
-from common import REPO, write
+from common import REPO, load_tree, write
 from timing import smooth_plan
 
 from paci_watchdog.scenario import cached_robot, load_scenario
@@ -45,8 +44,7 @@ def old_package(rev: str, where: Path) -> str:
                              capture_output=True).stdout
     with tarfile.open(fileobj=BytesIO(archive)) as tar:
         tar.extractall(where, filter="data")
-    (where / "paci_watchdog").rename(where / name)
-    sys.path.insert(0, str(where))
+    load_tree(str(where), name)
     return name
 
 
