@@ -214,48 +214,55 @@ def _refined_bound(r: int, c: int, slab: np.ndarray, geometry: np.ndarray, frame
 
 
 @_jit
-def _sift_down(heap: np.ndarray, size: int, at: int, pairs: np.ndarray, sep: np.ndarray) -> None:
-    """Restore the min-heap of pair indices heap[:size] (keyed by their separation bound) below position at."""
-    q = heap[at, 2]
-    key = sep[pairs[q, 0], pairs[q, 1]]
+def _sift_down(heap: np.ndarray, size: int, at: int, key: np.ndarray) -> None:
+    """Restore the min-heap of row numbers heap[:size] (keyed by key[row]) below position at."""
+    q = heap[at]
+    value = key[q]
     while True:
         child = 2 * at + 1
         if child >= size:
             break
-        if child + 1 < size and (sep[pairs[heap[child + 1, 2], 0], pairs[heap[child + 1, 2], 1]]
-                                 < sep[pairs[heap[child, 2], 0], pairs[heap[child, 2], 1]]):
+        if child + 1 < size and key[heap[child + 1]] < key[heap[child]]:
             child += 1
-        if not sep[pairs[heap[child, 2], 0], pairs[heap[child, 2], 1]] < key:
+        if not key[heap[child]] < value:
             break
-        heap[at, 2] = heap[child, 2]
+        heap[at] = heap[child]
         at = child
-    heap[at, 2] = q
+    heap[at] = q
+
+
+@_jit
+def _smallest_unrefined(sep_row: np.ndarray, refined_row: np.ndarray, caps: int) -> int:
+    """The capsule of the smallest bound not refined yet in one row (first of equals), -1 when none is left."""
+    pick = -1
+    for c in range(caps):
+        if refined_row[c] == 0 and (pick < 0 or sep_row[c] < sep_row[pick]):
+            pick = c
+    return pick
 
 
 @_jit
 def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray,
                   frames: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray, capsule_table: np.ndarray,
-                  horizon: float, iterations: int, band: float, sep: np.ndarray, pairs: np.ndarray, out: np.ndarray,
-                  closest: np.ndarray) -> None:
+                  horizon: float, iterations: int, band: float, sep: np.ndarray, refined: np.ndarray,
+                  heap: np.ndarray, key: np.ndarray, out: np.ndarray, closest: np.ndarray) -> None:
     """One obstacle's rows near[:count] (robot slab, obstacle bounds): the smallest separation lower bound
     over capsules into out[row], and that capsule into closest[row].
 
     Broad phase for every pair: the larger of two lower bounds, bounding spheres and the ellipsoid's box
-    as separating axes (capsule_table: `ConservativeSweep.capsule_table`). Only the pairs within the
-    horizon go on (the list `pairs`: row, capsule, the capsule as -1 - c once refined; its third column
-    is a heap). Then, with a
-    possible contact, each row with possible contacts (broad bound <= 0) is settled: it stands if one of
-    them is surely within reach of the ellipsoid; else they are refined from the smallest bound up (ties:
-    capsule order) until one stays <= 0. Without a contact that stands, best first: the unrefined pairs
-    are refined in increasing order of their bound while it is at most the smallest bound found, so that
-    exactly the pairs whose bound is at most the obstacle's final minimum are refined (whatever the order
-    of equal bounds): the minimum is the one refining every pair would give, at the fewest refinements.
-    sep (count, C) and pairs (count * C, 3) are scratch. geometry[row]: centre (3), semi-axes (3), added
-    distance; frame_of[row]: its frame in frames.
+    as separating axes (capsule_table: `ConservativeSweep.capsule_table`); per row its smallest bound. Then,
+    with a possible contact, each row with possible contacts (broad bound <= 0) is settled: it stands if
+    one of them is surely within reach of the ellipsoid; else they are refined from the smallest bound up
+    (ties: capsule order) until one stays <= 0. Without a contact that stands, best first: the unrefined
+    pairs within the horizon are refined in increasing order of their bound while it is at most the
+    smallest bound found (a heap of rows keyed by their smallest unrefined bound), so that exactly the
+    pairs whose bound is at most the obstacle's final minimum are refined (whatever the order of equal
+    bounds): the minimum is the one refining every pair would give, at the fewest refinements.
+    Scratch: sep and refined (count, C), heap and key (count,). geometry[row]: centre (3), semi-axes (3),
+    added distance; frame_of[row]: its frame in frames.
     """
     caps = a.shape[1]
     smallest = np.inf
-    n_pairs = 0
     for i in range(count):
         r = near[i]
         kk, f = slab[r], frame_of[r]
@@ -265,7 +272,7 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
         f00, f01, f02 = frames[f, 0, 0], frames[f, 0, 1], frames[f, 0, 2]
         f10, f11, f12 = frames[f, 1, 0], frames[f, 1, 1], frames[f, 1, 2]
         f20, f21, f22 = frames[f, 2, 0], frames[f, 2, 1], frames[f, 2, 2]
-        cap, row = capsule_table[kk], sep[i]
+        cap, row, done = capsule_table[kk], sep[i], refined[i]
         for c in range(caps):  # no branch, contiguous rows: LLVM runs this loop in SIMD
             dx, dy, dz = cap[0, c] - ox, cap[1, c] - oy, cap[2, c] - oz
             by_sphere = np.sqrt(dx * dx + dy * dy + dz * dz) - emax - cap[3, c]
@@ -278,70 +285,75 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
             pz = abs(hx * f02 + hy * f12 + hz * f22)
             by_box = max(max(abs(lx) - px - ex, abs(ly) - py - ey), abs(lz) - pz - ez) - cap[7, c]
             row[c] = max(by_sphere, by_box) - extra
-        for c in range(caps):
-            value = row[c]
-            if value <= horizon:
-                pairs[n_pairs, 0], pairs[n_pairs, 1] = i, c
-                n_pairs += 1
-            smallest = min(smallest, value)
+            done[c] = 0
+        best, index = row[0], 0
+        for c in range(1, caps):
+            if row[c] < best:
+                best, index = row[c], c
+        key[i] = best
+        out[r], closest[r] = best, index
+        smallest = min(smallest, best)
     found = np.inf  # the smallest refined bound
     stands = False
     if smallest <= 0.0:
-        start = 0
-        while start < n_pairs:  # a row's pairs are consecutive in the list
-            i = pairs[start, 0]
-            stop = start
-            while stop < n_pairs and pairs[stop, 0] == i:
-                stop += 1
-            row_stands, possible = False, False
-            for q in range(start, stop):
-                if sep[i, pairs[q, 1]] <= 0.0:
-                    possible = True
-                    if _surely_touching(near[i], pairs[q, 1], slab, geometry, frame_of, frames, a, b, radius):
-                        row_stands = True
-                        break
-            while possible and not row_stands:
+        for i in range(count):
+            if not key[i] <= 0.0:
+                continue
+            row, done = sep[i], refined[i]
+            row_stands = False
+            for c in range(caps):
+                if row[c] <= 0.0 and _surely_touching(near[i], c, slab, geometry, frame_of, frames, a, b, radius):
+                    row_stands = True
+                    break
+            while not row_stands:
                 pick = -1
-                for q in range(start, stop):
-                    c = pairs[q, 1]
-                    if c >= 0 and sep[i, c] <= 0.0 and (pick < 0 or sep[i, c] < sep[i, pairs[pick, 1]]):
-                        pick = q
+                for c in range(caps):
+                    if done[c] == 0 and row[c] <= 0.0 and (pick < 0 or row[c] < row[pick]):
+                        pick = c
                 if pick < 0:
                     break
-                c = pairs[pick, 1]
-                pairs[pick, 1] = -1 - c
-                sep[i, c] = max(sep[i, c], _refined_bound(near[i], c, slab, geometry, frame_of, frames, a, b, radius,
-                                                          iterations, band))
-                found = min(found, sep[i, c])
-                row_stands = sep[i, c] <= 0.0
+                done[pick] = 1
+                row[pick] = max(row[pick], _refined_bound(near[i], pick, slab, geometry, frame_of, frames, a, b,
+                                                          radius, iterations, band))
+                found = min(found, row[pick])
+                row_stands = row[pick] <= 0.0
             stands = stands or row_stands
-            start = stop
     if not stands:
         size = 0
-        for q in range(n_pairs):
-            if pairs[q, 1] >= 0:
-                pairs[size, 2] = q
+        for i in range(count):
+            c = _smallest_unrefined(sep[i], refined[i], caps)
+            if c >= 0 and sep[i, c] <= horizon:
+                key[i] = sep[i, c]
+                heap[size] = i
                 size += 1
         for at in range(size // 2 - 1, -1, -1):
-            _sift_down(pairs, size, at, pairs, sep)
+            _sift_down(heap, size, at, key)
         while size > 0:
-            q = pairs[0, 2]
-            i, c = pairs[q, 0], pairs[q, 1]
-            if sep[i, c] > found:
+            i = heap[0]
+            if key[i] > found:
                 break  # every bound left is above the smallest found: refining them cannot lower it
-            pairs[q, 1] = -1 - c
+            c = _smallest_unrefined(sep[i], refined[i], caps)
+            refined[i, c] = 1
             sep[i, c] = max(sep[i, c], _refined_bound(near[i], c, slab, geometry, frame_of, frames, a, b, radius,
                                                       iterations, band))
             found = min(found, sep[i, c])
-            size -= 1
-            pairs[0, 2] = pairs[size, 2]
-            _sift_down(pairs, size, 0, pairs, sep)
-    for i in range(count):
-        best, index = sep[i, 0], 0
-        for c in range(1, caps):
-            if sep[i, c] < best:
-                best, index = sep[i, c], c
-        out[near[i]], closest[near[i]] = best, index
+            c = _smallest_unrefined(sep[i], refined[i], caps)
+            if c >= 0 and sep[i, c] <= horizon:
+                key[i] = sep[i, c]
+            else:
+                size -= 1
+                heap[0] = heap[size]
+            _sift_down(heap, size, 0, key)
+    for i in range(count):  # the rows whose bounds were refined: their smallest again
+        touched = False
+        for c in range(caps):
+            touched = touched or refined[i, c] != 0
+        if touched:
+            best, index = sep[i, 0], 0
+            for c in range(1, caps):
+                if sep[i, c] < best:
+                    best, index = sep[i, c], c
+            out[near[i]], closest[near[i]] = best, index
 
 
 @_jit
@@ -464,7 +476,8 @@ def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np
                   turn: np.ndarray, growth_rate: np.ndarray, frames: np.ndarray, horizon: float, iterations: int,
                   band: float, max_rows: int, segment_offset: int, rows: np.ndarray, row_slab: np.ndarray,
                   row_capsule: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray, near: np.ndarray,
-                  sep: np.ndarray, pairs: np.ndarray, box: np.ndarray, far: np.ndarray, inside: np.ndarray,
+                  sep: np.ndarray, refined: np.ndarray, heap: np.ndarray, key: np.ndarray, box: np.ndarray,
+                  far: np.ndarray, inside: np.ndarray,
                   hits: np.ndarray, flags: np.ndarray, ends: np.ndarray, summary: np.ndarray,
                   needed: np.ndarray) -> int:
     """The whole conservative check of every obstacle in one compiled pass (`conservative.check_obstacles_numpy`
@@ -480,7 +493,7 @@ def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np
 
     Returns 0, or 1 when a buffer is too small (needed = the sizes of rows, far, inside; nothing judged),
     2 when obstacle needed[0] alone needs needed[1] > max_rows close pairs, 3 when all obstacles together
-    need needed[0] > max_rows rows. Scratch: geometry, frame_of, near, sep, pairs, box.
+    need needed[0] > max_rows rows. Scratch: geometry, frame_of, near, sep, refined, heap, key, box.
     """
     obstacles = growth_rate.shape[0]
     blocks = block_first.shape[0]
@@ -565,7 +578,7 @@ def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np
                 count += 1
         if count:
             _narrow_group(near, count, row_slab, geometry, frame_of, frames, a, b, radius, capsule_table,
-                          horizon, iterations, band, sep, pairs, rows[:, 2], row_capsule)
+                          horizon, iterations, band, sep, refined, heap, key, rows[:, 2], row_capsule)
         smallest, first_hit = np.inf, np.inf
         for r in range(row_lo, ends[o, 0]):
             smallest = min(smallest, rows[r, 2])
@@ -619,8 +632,8 @@ def _check_signature(numba):
     scalars = (f8, i8, f8, i8, i8)
 
     buffers = (out(f8, 2), out(i8, 1), out(i8, 1), out(f8, 2), out(i8, 1), out(i8, 1), out(f8, 2),
-               out(i8, 2), out(f8, 1), out(f8, 2), out(f8, 2), out(f8, 2), out(t.uint8, 2), out(i8, 2),
-               out(f8, 2), out(i8, 1))
+               out(t.uint8, 2), out(i8, 1), out(f8, 1), out(f8, 1), out(f8, 2), out(f8, 2), out(f8, 2),
+               out(t.uint8, 2), out(i8, 2), out(f8, 2), out(i8, 1))
     return i8(*sweep, *obstacles, *scalars, *buffers)
 
 
@@ -733,8 +746,10 @@ class _Workspace(threading.local):
 
     def buffers(self, rows: int, capsules: int) -> tuple[np.ndarray, ...]:
         if not self.scratch or self.scratch[0].shape[0] < rows or self.scratch[3].shape[1] != capsules:
-            self.scratch = (np.empty((rows, 7)), np.empty(rows, dtype=np.int64), np.empty(rows, dtype=np.int64),
-                            np.empty((rows, capsules)), np.empty((rows * capsules, 3), dtype=np.int64), np.empty(7))
+            i8 = np.int64  # geometry, frame_of, near; sep, refined, heap, key; box
+            self.scratch = (np.empty((rows, 7)), np.empty(rows, dtype=i8), np.empty(rows, dtype=i8),
+                            np.empty((rows, capsules)), np.empty((rows, capsules), dtype=np.uint8),
+                            np.empty(rows, dtype=i8), np.empty(rows), np.empty(7))
         return self.scratch
 
 
