@@ -5,7 +5,8 @@ usage: .venv/bin/python bench/timing.py [--reference-scenarios N]     (writes be
   distributions, the conservative method through the compiled kernel and through its numpy original
   (alternating blocks in the same run, so machine load spreads over both), and the paper method;
 - per obstacle over the generated version-2 corpus (out/generated: every family, UR5 and Panda; made
-  by bench/generate.py if missing) and the labelled corpus, per robot, kernel and numpy, and the exact
+  by bench/generate.py if missing) and the labelled corpus, per robot, kernel and numpy interleaved over
+  the corpus (cold caches) and the kernel with each obstacle's checks back to back (a node's regime), and the exact
   reference (bench/reference.py: coal distances on 2 ms steps) on the same scenarios in the same run:
   its time per obstacle against ours one obstacle at a time, and its time per scenario against ours
   checking the scenario's obstacles in one call (as the node does; the reference labels whole scenarios).
@@ -95,6 +96,25 @@ def compared(fns, repeat: int, block: int = 25) -> dict:
             "per_fn_p50_ms": [float(np.median(s)) for s in per_fn]}
 
 
+def back_to_back(fns, repeat: int) -> dict:
+    """Each fn's compiled check `repeat` times in a row (after one warm-up call), as a node re-checks one
+    cached sweep: {"check": summary over every call, "per_fn_p50_ms"}. `compared` instead interleaves the
+    whole corpus, so each call finds the caches holding other scenarios' sweeps."""
+    samples: list[float] = []
+    per_fn = []
+    with check_path("kernel"):
+        for fn in fns:
+            fn()
+            spent = []
+            for _ in range(repeat):
+                start = time.perf_counter()
+                fn()
+                spent.append((time.perf_counter() - start) * 1e3)
+            samples += spent
+            per_fn.append(float(np.median(spent)))
+    return {"check": summary(samples), "per_fn_p50_ms": per_fn}
+
+
 def ensure_generated(path: Path = GENERATED) -> Path:
     if not (path / "labels.json").exists():
         subprocess.run([sys.executable, str(REPO / "bench" / "generate.py"), str(path), "--count", "200", "--seed",
@@ -132,11 +152,16 @@ def corpus_per_obstacle(corpus: Path, repeat: int, reference_count: int) -> dict
             owners[scenario.robot.name].append((scenario.name, len(scenario.obstacles)))
     result: dict = {}
     ours: dict[str, list[float]] = defaultdict(list)  # scenario -> per-obstacle p50 (kernel)
+    warm: dict[str, list[float]] = defaultdict(list)  # scenario -> per-obstacle p50, back to back
     for robot, fns in by_robot.items():
         both = compared(fns, repeat, block=5)
-        result[robot] = {"obstacles": len(fns), "numpy": both["numpy"], "kernel": both["kernel"]}
-        for (name, _), p50 in zip(owners[robot], both["per_fn_p50_ms"], strict=True):
+        again = back_to_back(fns, repeat)
+        result[robot] = {"obstacles": len(fns), "numpy": both["numpy"], "kernel": both["kernel"],
+                         "kernel_back_to_back": again["check"]}
+        for (name, _), p50, p50_warm in zip(owners[robot], both["per_fn_p50_ms"], again["per_fn_p50_ms"],
+                                            strict=True):
             ours[name].append(p50)
+            warm[name].append(p50_warm)
     if reference_count:
         names = sorted(ours)[:reference_count]
         exact = reference_ms([corpus / f"{name}.yaml" for name in names])
@@ -148,6 +173,8 @@ def corpus_per_obstacle(corpus: Path, repeat: int, reference_count: int) -> dict
             "reference_ms_per_obstacle_p50": float(np.median([exact[n] / len(ours[n]) for n in names])),
             "ours_ms_per_obstacle_p50": float(np.median([v for n in names for v in ours[n]])),
             "speedup_of_totals": sum(exact[n] for n in names) / sum(sum(ours[n]) for n in names),
+            "ours_ms_per_obstacle_p50_back_to_back": float(np.median([v for n in names for v in warm[n]])),
+            "speedup_of_totals_back_to_back": sum(exact[n] for n in names) / sum(sum(warm[n]) for n in names),
             "speedup_per_scenario": {"p50": float(np.median(ratios)), "min": float(np.min(ratios)),
                                      "max": float(np.max(ratios))},
             # the reference labels a whole scenario; the node checks all its obstacles in one call
@@ -217,6 +244,8 @@ def main() -> None:
             print(f"  {name} corpus, {robot_name:<10} {_cell(result['kernel']['check'])} | "
                   f"{_cell(result['numpy']['check'])} | {PREVIOUS.get(f'corpus {robot_name}', '-')}   "
                   f"({result['obstacles']} obstacles, one at a time)")
+            print(f"  {name} corpus, {robot_name:<10} {_cell(result['kernel_back_to_back'])} compiled, each obstacle's "
+                  "checks back to back (as a node re-checks one sweep)")
     exact = generated.get("exact_reference")
     if exact:
         print(f"exact reference on {exact['scenarios']} generated scenarios ({exact['obstacles']} obstacles): "
@@ -224,6 +253,8 @@ def main() -> None:
               f"{exact['ours_ms_per_obstacle_p50']:.3f} ms: x{exact['speedup_of_totals']:.0f} in total, per scenario "
               f"x{exact['speedup_per_scenario']['p50']:.0f} p50 (x{exact['speedup_per_scenario']['min']:.0f}-"
               f"x{exact['speedup_per_scenario']['max']:.0f}); target x1000")
+        print(f"  each obstacle's checks back to back: {exact['ours_ms_per_obstacle_p50_back_to_back']:.3f} ms per "
+              f"obstacle (p50), x{exact['speedup_of_totals_back_to_back']:.0f} in total")
         print(f"  the same scenarios checked whole (all their obstacles in one call, as the node does; the reference "
               f"labels whole scenarios): {exact['ours_ms_per_scenario_p50']:.3f} ms per scenario (p50), "
               f"x{exact['speedup_of_totals_whole_scenarios']:.0f} in total")
