@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Set up (if needed) and run everything CI runs: lint (ruff), types (mypy: the pure core and the modules listed in pyproject.toml), the colcon
-# build, and the three test layers.
+# Set up (if needed) and run everything CI runs: lint (ruff), types (mypy: the modules pyproject.toml lists),
+# the colcon build, and the three test layers.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
