@@ -18,6 +18,7 @@ from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -77,7 +78,7 @@ def to_rosbags(msg, store=None):
     store = store or conv.jazzy_typestore()
     package = type(msg).__module__.split(".")[0]
     cls = store.types[f"{package}/msg/{type(msg).__name__}"]
-    values = {}
+    values: dict[str, object] = {}
     for name, kind in msg.get_fields_and_field_types().items():
         value = getattr(msg, name)
         if kind.startswith("sequence<") or kind.endswith("]"):
@@ -179,7 +180,7 @@ def scenario_to_bag(scenario, out: str, storage: str = "mcap", lead: float = 1.0
         return (np.asarray(ns, dtype=np.int64) - start) * 1e-9
 
     with Writer(path, version=9, storage_plugin=_storage(storage)) as writer:
-        messages: list[tuple[int, object, bytes]] = []  # (stamp, connection, data), written in time order
+        messages: list[tuple[int, Any, bytes]] = []  # (stamp, connection, data), written in time order
         if with_robot_description and scenario.robot.urdf_xml:
             conn = writer.add_connection("/robot_description", DESCRIPTION_TYPE, typestore=store)
             messages.append((BAG_EPOCH_NS + DESCRIPTION_AT_NS, conn, _serialize(String(data=scenario.robot.urdf_xml))))
@@ -302,6 +303,7 @@ def replay(path: str, robot: RobotModel | None, config: SessionConfig, plan_topi
             for conn, stamp, data in _messages(reader, connections, path):
                 if writer is not None:
                     writer.copy(conn, stamp, data)
+                msg: Any  # a MarkerArray's columns (or its bytes), a PlanMessage or a rosbags message
                 if conn.topic == obstacles_topic:
                     try:  # decoded as the node decodes it; a corrupt one fails safe there, and is reported
                         msg = conv.read_marker_array_cdr(data)
@@ -375,7 +377,7 @@ class _OutputWriter:
         self.writer = Writer(Path(out), version=9, storage_plugin=_storage(storage))
         self.writer.open()
         self.store = store
-        self.inputs: dict[int, object] = {}
+        self.inputs: dict[int, Any] = {}
         self.out = {name: self.writer.add_connection(topic, kind, typestore=store)
                     for name, (topic, kind) in OUTPUTS.items()}
 

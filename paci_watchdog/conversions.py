@@ -14,6 +14,7 @@ import os
 import struct
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
+from typing import TypeAlias
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
@@ -78,7 +79,7 @@ class PlanMessage:
         return len(self.times)
 
 
-PlanInput = JointTrajectory | PlanMessage | bytes | bytearray | memoryview
+PlanInput: TypeAlias = "JointTrajectory | PlanMessage | bytes | bytearray | memoryview"
 
 
 def plan_message(msg: PlanInput) -> PlanMessage:
@@ -148,7 +149,8 @@ def read_joint_trajectory_cdr(data: bytes) -> PlanMessage:
         p += 4
         if points * 4 * (_POINT_SEQUENCES + 2) > len(data) - p:
             raise InputError(f"plan message is truncated: {points} points cannot fit in {len(data)} bytes")
-        rows = _regular_points(data, p, points) if points else None
+        rows: tuple[np.ndarray, np.ndarray | list, np.ndarray | list, np.ndarray | list] | None = (
+            _regular_points(data, p, points) if points else None)
         if rows is None:
             rows = _walked_points(data, p, points)
     except (InputError, struct.error) as exc:
@@ -196,7 +198,7 @@ def _point_layout(p: int, lengths: tuple[int, ...]) -> tuple[list[int], list[int
     return words, values, p, p + 8
 
 
-def _regular_points(data: bytes, p: int, points: int) -> tuple[np.ndarray, ...] | None:
+def _regular_points(data: bytes, p: int, points: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
     """Every point's time and rows as arrays when all points have the first point's sequence lengths, else None."""
     lengths, q = [], p
     for _ in range(_POINT_SEQUENCES):  # the first point's lengths
@@ -364,10 +366,10 @@ class ObstacleSnapshot:
             if not len(steps) or steps.min() > 0:
                 out, at = [], 0
                 for o, (depth, width, height), rate in zip(self.obstacles, largest, rates, strict=True):
-                    steps = len(o.stamps_ns)
-                    out.append(ObstaclePrediction(o.id, width, height, depth, times[at:at + steps], o.positions,
+                    count = len(o.stamps_ns)
+                    out.append(ObstaclePrediction(o.id, width, height, depth, times[at:at + count], o.positions,
                                                   float(rate), float(o.roll), o.extents))
-                    at += steps
+                    at += count
                 return out
         out = []
         for o, rate in zip(self.obstacles, rates, strict=True):
@@ -881,7 +883,7 @@ def _assemble(grouping: _Grouping, stamps: np.ndarray, positions: np.ndarray, qu
             grouping.ids, starts.tolist(), ends.tolist(), first_rolls, rolls_differ, grouping.rates, strict=True)):
         steps = slice(start, end)
         sizes, roll = extents[steps], first_roll
-        if use_marker_orientation:
+        if rotations is not None:  # use_marker_orientation
             found = _orientation_roll(rotations[steps], sizes, positions[steps])
             if found is None:
                 sizes, roll = np.repeat(sizes.max(axis=1, keepdims=True), 3, axis=1), 0.0
@@ -910,7 +912,8 @@ class MarkerArrayReader:
     def __init__(self) -> None:
         self._layout: _Layout | None = None
 
-    def read(self, data: bytes, planning_frame: str, use_marker_orientation: bool = False) -> ObstacleSnapshot:
+    def read(self, data: bytes | bytearray | memoryview, planning_frame: str,
+             use_marker_orientation: bool = False) -> ObstacleSnapshot:
         data = bytes(data)
         layout = self._layout
         if layout is not None and layout.options == (planning_frame, use_marker_orientation):

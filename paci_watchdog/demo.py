@@ -13,6 +13,7 @@ import math
 import os
 import random
 import time
+from typing import Any
 
 import numpy as np
 import rclpy
@@ -117,7 +118,7 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
     end = time.monotonic() + lead + float(plan.times[-1]) + 0.3
     next_prediction = 0.0
     last_line, last_print = None, -math.inf
-    seen = {"warned": False, "segments": set(), "first_ttc": None}
+    seen: dict[str, Any] = {"warned": False, "segments": set(), "first_ttc": None}
     print(f"\n=== {situation.name}: {situation.description} "
           f"({'a collision is coming' if situation.expect_collision else 'no collision should be predicted'})")
     print(f"  timing model: {timing}")

@@ -63,9 +63,9 @@ def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     descriptor = ParameterDescriptor(description=spec.text, read_only=spec.read_only)
     if spec.is_list or spec.choices:  # ROS ranges are for scalars: say it in words (validation enforces it)
         descriptor.additional_constraints = spec.range_text
-    elif spec.min is not None and spec.kind is float:
+    elif spec.min is not None and spec.max is not None and spec.kind is float:
         descriptor.floating_point_range = [FloatingPointRange(from_value=float(spec.min), to_value=float(spec.max))]
-    elif spec.min is not None and spec.kind is int:
+    elif spec.min is not None and spec.max is not None and spec.kind is int:
         descriptor.integer_range = [IntegerRange(from_value=int(spec.min), to_value=int(spec.max), step=1)]
     return descriptor
 

@@ -255,8 +255,9 @@ class WatchdogSession:
             return
         try:
             plan = conv.plan_from_msg(state.raw, self.robot, self.config.fixed_joints, state.initial_positions)
-            if _same_plan(self.watchdog.plan, plan):
-                plan = self.watchdog.plan  # the plan re-sent as it was (by a planner's latch, say): its sweep stands
+            current = self.watchdog.plan
+            if current is not None and _same_plan(current, plan):
+                plan = current  # the plan re-sent as it was (by a planner's latch, say): its sweep stands
             else:
                 self.watchdog.set_plan(plan)
             state.plan, state.error = plan, None
@@ -360,9 +361,10 @@ class WatchdogSession:
         rclpy publishes and rosbag2 records them: at_risk_cdr, float64_cdr, markers_cdr); diagnostics an
         object."""
         cfg = self.config
-        due = [("at_risk_segments", lambda: conv.at_risk_cdr(judgement.at_risk_segments)),
-               ("time_to_collision", lambda: conv.float64_cdr(judgement.time_to_collision)),
-               ("min_separation", lambda: conv.float64_cdr(judgement.min_separation))]
+        due: list[tuple[str, Callable[[], object]]] = [
+            ("at_risk_segments", lambda: conv.at_risk_cdr(judgement.at_risk_segments)),
+            ("time_to_collision", lambda: conv.float64_cdr(judgement.time_to_collision)),
+            ("min_separation", lambda: conv.float64_cdr(judgement.min_separation))]
         key = (judgement.level, tuple(judgement.at_risk_segments), _NUMBERS.sub("#", judgement.message),
                judgement.values.get("plan stamp"))
         if key != self._diagnostics_key or _period_over(self._last_diagnostics_ns, now_ns, DIAGNOSTICS_PERIOD):
@@ -470,6 +472,8 @@ class WatchdogSession:
         """Where the robot can be in its plan from now on: from joint_states when they arrive, else the
         nominal schedule. InputError when the robot's execution cannot be trusted (fail safe)."""
         cfg, plan = self.config, state.plan
+        if plan is None or state.tracker is None:  # judge() times only a plan that was built
+            raise InputError("no valid plan to time")
         t_now = state.plan_time(now_ns)
         if self.joint_state_error:
             raise InputError(self.joint_state_error)
@@ -508,6 +512,8 @@ class WatchdogSession:
         """A plan whose first point is in the future moves from wherever the robot is: without that
         start state its approach is unknown, so it is flagged until its time has passed."""
         plan = state.plan
+        if plan is None:
+            return True  # nothing to tell: flag it
         return (not plan.has_approach and plan.times[0] > 0 and timing.now < plan.times[0]
                 and state.initial_positions is None)
 
@@ -569,7 +575,8 @@ class WatchdogSession:
                              "(no joint_states when the plan arrived)", segments, ttc, separation, values, verdict,
                              obstacles)
         if verdict.collision:
-            hit = min((o for o in verdict.obstacles if o.collision), key=lambda o: o.first_collision_time)
+            hit = min((o for o in verdict.obstacles if o.collision),
+                      key=lambda o: math.inf if o.first_collision_time is None else o.first_collision_time)
             message = f"collision predicted with '{hit.id}' in {ttc:.2f} s on segments {segments_text(segments)}"
             return Judgement(WARN, message, segments, ttc, separation, values, verdict, obstacles)
         message = "clear" if obstacles else "clear (no obstacle predictions)"

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Set up (if needed) and run everything CI runs: lint (ruff), types (mypy: the modules pyproject.toml lists),
+# Set up (if needed) and run everything CI runs: lint (ruff), types (mypy, the package),
 # the colcon build, and the three test layers.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -7,7 +7,7 @@ bash scripts/setup.sh
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 echo "==> ruff"
 .venv/bin/ruff check .
-echo "==> mypy (the pure core, executor, markers, cli, plot)"
+echo "==> mypy (the package)"
 .venv/bin/python -m mypy
 echo "==> colcon build (the ament_python install path a ROS install uses)"
 .venv/bin/python -m pip install --disable-pip-version-check -q colcon-common-extensions
