@@ -26,7 +26,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from .errors import InputError
 from .model import RobotModel
-from .obstacles import ObstaclePrediction, make_obstacle, segment_frames
+from .obstacles import MAX_LENGTH, ObstaclePrediction, make_obstacle, segment_frames
 from .plan import Plan, make_plan
 
 DIAGNOSTIC_NAME = "paci_watchdog: collision prediction"
@@ -162,13 +162,20 @@ def read_joint_trajectory_cdr(data: bytes) -> PlanMessage:
                        accelerations)
 
 
+def _c_string(raw: bytes) -> bytes:
+    """A CDR string's bytes (its length counts the terminating NUL) as rclpy reads them: up to the first NUL,
+    or all of them when there is none (so "worldX" is not taken for "world")."""
+    cut = raw.find(b"\0")
+    return raw if cut < 0 else raw[:cut]
+
+
 def _cdr_string(data: bytes, p: int) -> tuple[str, int]:
     """The string whose length word is at p (the length counts the terminating NUL), and the offset after it."""
     (n,) = _U32(data, p)
     if p + 4 + n > len(data):
         raise InputError(f"plan message is truncated: a string of {n} bytes at byte {p}")
     try:
-        return data[p + 4:p + 3 + n].decode(), p + 4 + n
+        return _c_string(data[p + 4:p + 4 + n]).decode(), p + 4 + n
     except UnicodeDecodeError as exc:
         raise InputError(f"plan message has a string that is not UTF-8: {exc}") from None
 
@@ -285,6 +292,7 @@ def joint_state_arrays(msg) -> tuple[tuple[str, ...], np.ndarray]:
 
 # ----------------------------------------------------------------- obstacles
 OBSTACLE_MARKER_TYPES = (Marker.SPHERE, Marker.CUBE, Marker.CYLINDER)
+MAX_MARKER_TYPE = Marker.ARROW_STRIP  # types are 0 (ARROW) .. 12 (ARROW_STRIP) in Jazzy
 ROLL_TOLERANCE = 1e-6  # rad: markers whose rolls differ by less (mod pi) share one roll
 SHAPE_TOLERANCE = 1e-9  # of the largest squared semi-axis: an orientation this close to the core's frame is exact
 
@@ -343,10 +351,10 @@ class ObstacleSnapshot:
         follows = np.ones(len(stamps) - 1, dtype=bool)
         follows[ends[:-1] - 1] = False
         largest = np.array([o.extents.max(axis=0) for o in obs])
-        accepted = bool(np.isfinite(largest).all() and (largest > 0).all()
-                        and np.isfinite(np.concatenate([o.positions for o in obs])).all()
-                        and np.isfinite(np.concatenate([o.extents for o in obs])).all()
-                        and (np.concatenate([o.extents for o in obs]) > 0).all()
+        extents = np.concatenate([o.extents for o in obs])
+        accepted = bool((largest > 0).all() and (largest <= MAX_LENGTH).all()  # NaN fails both
+                        and (np.abs(np.concatenate([o.positions for o in obs])) <= MAX_LENGTH).all()
+                        and (extents > 0).all() and (extents <= MAX_LENGTH).all()
                         and all(math.isfinite(o.roll) for o in obs))
         return stamps, follows, largest.tolist(), accepted
 
@@ -468,7 +476,7 @@ def _walk_tail(data: bytes, p: int, add_text) -> int:
     n = u32(data, p)[0]  # uv_coordinates
     p += 4 + 8 * n
     n = u32(data, p)[0]  # text
-    add_text(data[p + 4:p + 3 + n])
+    add_text(data[p + 4:p + 4 + n])
     p += 4 + n
     p += -p & 3
     return _walk_mesh(data, p)
@@ -487,6 +495,7 @@ def _walk_mesh(data: bytes, p: int) -> int:
     return p + 5 + n
 _MIN_MARKER_BYTES = 160  # below any Marker in CDR (221 bytes with empty strings and sequences)
 _INT_WORDS, _FLOAT_WORDS = np.arange(3), np.arange(10)
+_LENGTH_COLUMNS = np.array([0, 1, 2, 7, 8, 9])  # of those floats: position and scale (3:7 is the quaternion)
 # A plain marker's fields read by the walker, as word offsets past its tail and its mesh fields (see _PLAIN_TAIL,
 # _PLAIN_MESH), and the values they have in every plain marker.
 _TAIL_WORDS, _MESH_WORDS = np.array([0, 1, 2, 6, 8, 10, 11]), np.array([0, 2, 4])
@@ -520,17 +529,17 @@ def _run_length(words: np.ndarray, base: int, m: _Plain, stride: int, repeats: i
 def _run_strings(data: bytes, first: int, stride: int, n: int, out: np.ndarray, rows: slice) -> None:
     """out[rows] = the strings of n bytes (with the NUL) at byte first, stride apart: one decode per stretch of
     equal strings (a run's markers mostly repeat theirs)."""
-    if n <= 1:
+    if n == 0:
         out[rows] = ""
         return
     count = rows.stop - rows.start
-    chars = np.ndarray((count, n - 1), dtype=np.uint8, buffer=data, offset=first, strides=(stride, 1))
+    chars = np.ndarray((count, n), dtype=np.uint8, buffer=data, offset=first, strides=(stride, 1))
     if count == 1 or not (chars != chars[0]).any():
-        out[rows] = chars[0].tobytes().decode()
+        out[rows] = _c_string(chars[0].tobytes()).decode()
         return
     edges = np.flatnonzero((chars[1:] != chars[:-1]).any(axis=1)) + 1
     for a, b in itertools.pairwise([0, *edges.tolist(), count]):
-        out[rows.start + a:rows.start + b] = chars[a].tobytes().decode()
+        out[rows.start + a:rows.start + b] = _c_string(chars[a].tobytes()).decode()
 
 
 def read_marker_array_cdr(data: bytes, max_markers: int = 100_000) -> MarkerColumns:
@@ -591,12 +600,12 @@ def _read_cdr(data: bytes, max_markers: int) -> tuple[MarkerColumns, _Places | N
             heads[i] = p  # header.stamp
             n = u32(data, p + 8)[0]
             frame_n = n
-            frame = data[p + 12:p + 11 + n]  # string lengths count the terminating NUL
+            frame = data[p + 12:p + 12 + n]  # string lengths count the terminating NUL
             p += 12 + n
             p += -p & 3
             ns_at, n = p, u32(data, p)[0]
             ns_n = n
-            name = data[p + 4:p + 3 + n]
+            name = data[p + 4:p + 4 + n]
             p += 4 + n
             p += -p & 3
             ints[i] = p  # id, type, action
@@ -607,7 +616,7 @@ def _read_cdr(data: bytes, max_markers: int) -> tuple[MarkerColumns, _Places | N
             tail = plain_tail(data, p) if p + _PLAIN_TAIL.size <= size else None
             if tail is not None and tail[:7] == _PLAIN_TAIL_VALUES:  # no points, colors, texture, uv: only the text
                 tail_at, n = p, tail[7]
-                text = data[p + 52:p + 51 + n]
+                text = data[p + 52:p + 52 + n]
                 p += 52 + n
                 p += -p & 3
                 if p + _PLAIN_MESH.size <= size and plain_mesh(data, p) == _PLAIN_MESH_VALUES:
@@ -619,7 +628,8 @@ def _read_cdr(data: bytes, max_markers: int) -> tuple[MarkerColumns, _Places | N
                 p = _walk_tail(data, p, walked_texts.append)
                 text = walked_texts.pop()
             try:
-                frames[i], names[i], texts[i] = frame.decode(), name.decode(), text.decode()
+                frames[i], names[i], texts[i] = (_c_string(frame).decode(), _c_string(name).decode(),
+                                                 _c_string(text).decode())
             except UnicodeDecodeError as exc:
                 raise InputError(f"obstacle message has a string that is not UTF-8: {exc}") from None
             if plain is None:
@@ -682,8 +692,8 @@ def _growth_of(text: str, where: str) -> float | None:
         value = float(text.split("=", 1)[1])
     except ValueError as exc:
         raise InputError(f"{where}: cannot read '{text}' as growth_rate=<m/s>") from exc
-    if not math.isfinite(value) or value < 0:
-        raise InputError(f"{where}: growth_rate must be finite and >= 0, got {value}")
+    if not math.isfinite(value) or value < 0 or value > MAX_LENGTH:
+        raise InputError(f"{where}: growth_rate must be finite, >= 0 and at most {MAX_LENGTH:g} m/s, got {value}")
     return value
 
 
@@ -715,13 +725,14 @@ def _validate_markers(cols: MarkerColumns, rows: np.ndarray, planning_frame: str
             growth_u[k] = np.nan if value is None else value
     position, quat, scale = cols.poses[rows, :3], cols.poses[rows, 3:], cols.scales[rows]
     norm = np.linalg.norm(quat, axis=1)
-    if (frame_ok.all() and text_ok.all() and np.isfinite(position).all() and np.isfinite(scale).all()
-            and (scale > 0).all() and np.isfinite(norm).all() and not (use_marker_orientation and (norm < 1e-9).any())):
+    if (frame_ok.all() and text_ok.all() and (np.abs(position) <= MAX_LENGTH).all()
+            and ((scale > 0) & (scale <= MAX_LENGTH)).all() and np.isfinite(norm).all()
+            and not (use_marker_orientation and (norm < 1e-9).any())):
         return growth_u[text_of]  # all good (the usual case); else find the first bad marker below
     problems = np.column_stack([
         ~frame_ok[frame_of],
-        ~np.all(np.isfinite(position), axis=1),
-        ~np.all(np.isfinite(scale) & (scale > 0), axis=1),
+        ~np.all(np.abs(position) <= MAX_LENGTH, axis=1),  # NaN fails this too
+        ~np.all((scale > 0) & (scale <= MAX_LENGTH), axis=1),
         ~np.isfinite(norm) | (use_marker_orientation & (norm < 1e-9)),
         ~text_ok[text_of]])
     bad = np.flatnonzero(problems.any(axis=1))
@@ -734,9 +745,11 @@ def _validate_markers(cols: MarkerColumns, rows: np.ndarray, planning_frame: str
             raise InputError(f"{where} is in frame '{cols.frames[index]}', not the planning frame "
                              f"'{planning_frame}' (no tf2 here: publish predictions in the planning frame)")
         if kind == 1:
-            raise InputError(f"{where} has a NaN or infinite position")
+            raise InputError(f"{where} has a NaN, infinite or far-off position {position[j].tolist()} (the limit "
+                             f"is {MAX_LENGTH:g} m from the origin)")
         if kind == 2:
-            raise InputError(f"{where} has a non-positive or non-finite scale {scale[j].tolist()}")
+            raise InputError(f"{where} has a non-positive, non-finite or huge scale {scale[j].tolist()} (the limit "
+                             f"is {MAX_LENGTH:g} m)")
         if kind == 3:
             raise InputError(f"{where}: marker orientation is not a valid quaternion {quat[j].tolist()}")
         _growth_of(cols.texts[index], where)  # raises with the marker named
@@ -815,10 +828,31 @@ class _Grouping:
     delete_all: bool
 
 
+def _not_cleared(ns: np.ndarray, rows: np.ndarray, clears: np.ndarray) -> np.ndarray:
+    """Which marker rows no later DELETEALL clears: one with an empty ns clears every marker before it, one
+    with a ns only that namespace's (rviz2 since Humble, visualization_msgs/Marker.msg)."""
+    scopes = ns[clears]
+    everything = clears[scopes == ""]
+    last = np.full(len(rows), everything[-1] if len(everything) else -1)
+    for scope in set(scopes.tolist()) - {""}:  # one pass per namespace a DELETEALL names (a few at most)
+        mine = ns[rows] == scope
+        last[mine] = np.maximum(last[mine], clears[scopes == scope][-1])
+    return rows > last
+
+
 def _group(cols: MarkerColumns, planning_frame: str, use_marker_orientation: bool) -> _Grouping:
     """Validate a snapshot's markers and group them into obstacles; InputError naming the first bad one."""
-    add = cols.actions == Marker.ADD  # DELETE of one marker: a snapshot replaces everything anyway
-    types = cols.types
+    actions, types = cols.actions, cols.types
+    add = actions == Marker.ADD  # DELETE of one marker: a snapshot replaces everything anyway
+    valid = (add & (types >= 0) & (types <= MAX_MARKER_TYPE)) | (actions == Marker.DELETE) | (
+        actions == Marker.DELETEALL)
+    if not valid.all():  # a marker that is not one: malformed, not "nothing to see"
+        index = int(np.argmin(valid))
+        where = f"marker {index} (ns '{cols.ns[index]}', id {int(cols.ids[index])})"
+        if not add[index]:
+            raise InputError(f"{where} has action {int(actions[index])}: not ADD (0), DELETE (2) or DELETEALL (3)")
+        raise InputError(f"{where} has type {int(types[index])}: not a visualization_msgs/Marker type "
+                         f"(0..{MAX_MARKER_TYPE})")
     shaped = (types == OBSTACLE_MARKER_TYPES[0]) | (types == OBSTACLE_MARKER_TYPES[1]) | (
         types == OBSTACLE_MARKER_TYPES[2])
     ignored = add & ~shaped
@@ -827,15 +861,15 @@ def _group(cols: MarkerColumns, planning_frame: str, use_marker_orientation: boo
     checked = rows = np.flatnonzero(add & shaped)
     growth = _validate_markers(cols, rows, planning_frame, use_marker_orientation)  # even markers cleared later
     if len(clears):
-        kept = rows > clears[-1]
+        kept = _not_cleared(cols.ns, rows, clears)
         rows, growth = rows[kept], growth[kept]
     if not len(rows):
         nothing = np.empty(0, dtype=np.int64)
         return _Grouping(checked, nothing, [], nothing, nothing, np.empty(0, dtype=bool), np.empty((0, 1)), [],
                          ignored_types, bool(len(clears)))
-    names = cols.ns[rows]
-    names[names == ""] = "obstacle"
-    group, ids = _factorize(names)  # obstacle index, in order of first appearance
+    group, ids = _factorize(cols.ns[rows])  # obstacle index, in order of first appearance; by the ns as sent
+    if "" in ids:  # named for people, never merged with an obstacle whose ns is "obstacle"
+        ids[ids.index("")] = "(no ns)" if "obstacle" in ids else "obstacle"
     stamps = cols.stamps[rows]
     order = np.lexsort((stamps, group))
     rows, group, stamps, growth = rows[order], group[order], stamps[order], growth[order]
@@ -896,10 +930,10 @@ def _assemble(grouping: _Grouping, stamps: np.ndarray, positions: np.ndarray, qu
             largest[g] = sizes.max(axis=0).tolist()
         add_obstacle(MarkerObstacle(str(name), stamps[steps], positions[steps], sizes, roll,
                                     None if math.isnan(rate) else rate))
-    # validated: finite positions, rolls and rates, stamps strictly increasing per obstacle; the sizes are
-    # finite unless a containing shape overflowed
+    # validated: positions within MAX_LENGTH, finite rolls and rates, stamps strictly increasing per obstacle;
+    # the sizes are within MAX_LENGTH unless a containing shape (x sqrt 3, x sqrt 2) went beyond it
     follows = None if len(starts) == 1 else grouping.follows  # None: one obstacle, every step follows
-    snapshot.anchoring = (stamps, follows, largest, bool(np.isfinite(extents).all()))
+    snapshot.anchoring = (stamps, follows, largest, bool(extents.max(initial=0.0) <= MAX_LENGTH))
     return snapshot
 
 
@@ -948,7 +982,7 @@ class _Layout:
         self.word_at = np.concatenate([np.array([4]), np.stack(words, axis=1).ravel()]) >> 2  # with the count
         strings = [(heads + 12, plain[:, 3]), (ns_at + 4, plain[:, 4]), (tail_at + 52, plain[:, 5])]
         starts = np.concatenate([at for at, _ in strings])
-        lengths = np.maximum(np.concatenate([n for _, n in strings]) - 1, 0)
+        lengths = np.concatenate([n for _, n in strings])  # every byte, the NUL too: "worldX" is not "world"
         offsets = np.arange(lengths.sum()) - np.repeat(np.cumsum(lengths) - lengths, lengths)
         self.byte_at = np.concatenate([np.array([0, 1]), np.repeat(starts, lengths) + offsets])  # with the encoding
         self.word_values = np.frombuffer(data, dtype="<u4", count=self.size // 4)[self.word_at]
@@ -976,9 +1010,11 @@ class _Layout:
         doubles = np.frombuffer(data, dtype="<f8", offset=4, count=(size - 4) // 8)
         floats = doubles[self.checked_floats]
         if len(floats):
-            # every number finite and below 1e150 (so every quaternion's norm is finite too), every scale
-            # positive; else read again in full: it says which marker is bad (or takes the huge numbers)
-            if not (floats.min() > -1e150 and floats.max() < 1e150 and floats[:, 7:].min() > 0):
+            # positions and scales within MAX_LENGTH, every scale positive, quaternions below 1e150 (so their
+            # norms are finite too); else read again in full: it says which marker is bad (or takes the numbers)
+            largest = np.abs(floats).max(axis=0)  # per column (NaN stays NaN: the comparisons below fail)
+            if not (largest[_LENGTH_COLUMNS].max() <= MAX_LENGTH and largest[3:7].max() < 1e150
+                    and floats[:, 7:].min() > 0):
                 return None
             quat = floats[:, 3:7]
             if self.options[1] and (np.sqrt(np.add.reduce(quat * quat, axis=1)) < 1e-9).any():

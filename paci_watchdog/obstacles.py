@@ -93,6 +93,11 @@ class ObstaclePrediction:
         return np.clip(np.searchsorted(self.times, t, side="right") - 1, 0, count - 1)
 
 
+# m (and m/s): positions, sizes and growth beyond this (100 km) are no robot cell's, and their squares in the
+# distance bounds would overflow to inf (then NaN): refused as bad input rather than judged
+MAX_LENGTH = 1e5
+
+
 def make_obstacle(obstacle_id: str, width: float, height: float, depth: float,
                   times: ArrayLike, positions: ArrayLike,
                   growth_rate: float = 0.0, roll: float = 0.0,
@@ -104,10 +109,12 @@ def make_obstacle(obstacle_id: str, width: float, height: float, depth: float,
     """
     name = str(obstacle_id)
     for label, value in (("width", width), ("height", height), ("depth", depth)):
-        if not np.isfinite(value) or value <= 0:
-            raise InputError(f"obstacle '{name}': {label} must be a positive finite length, got {value}")
-    if not np.isfinite(growth_rate) or growth_rate < 0:
-        raise InputError(f"obstacle '{name}': growth_rate must be finite and >= 0, got {growth_rate}")
+        if not np.isfinite(value) or value <= 0 or value > MAX_LENGTH:
+            raise InputError(f"obstacle '{name}': {label} must be a positive length up to {MAX_LENGTH:g} m, "
+                             f"got {value}")
+    if not np.isfinite(growth_rate) or growth_rate < 0 or growth_rate > MAX_LENGTH:
+        raise InputError(f"obstacle '{name}': growth_rate must be finite, >= 0 and at most {MAX_LENGTH:g} m/s, got "
+                         f"{growth_rate}")
     if not np.isfinite(roll):
         raise InputError(f"obstacle '{name}': roll must be finite, got {roll}")
     t = np.asarray(times, dtype=float).reshape(-1)
@@ -122,6 +129,10 @@ def make_obstacle(obstacle_id: str, width: float, height: float, depth: float,
     bad = np.where(~np.all(np.isfinite(p), axis=1))[0]
     if len(bad):
         raise InputError(f"obstacle '{name}': sample {int(bad[0])} has a NaN or infinite position")
+    bad = np.where(np.abs(p).max(axis=1) > MAX_LENGTH)[0]
+    if len(bad):
+        raise InputError(f"obstacle '{name}': sample {int(bad[0])} is {np.abs(p[bad[0]]).max():g} m from the origin "
+                         f"(the limit is {MAX_LENGTH:g} m)")
     if np.any(np.diff(t) <= 0):
         i = int(np.argmax(np.diff(t) <= 0))
         raise InputError(f"obstacle '{name}': sample times must increase strictly (sample {i + 1}, t={t[i + 1]:g})")
@@ -132,9 +143,10 @@ def make_obstacle(obstacle_id: str, width: float, height: float, depth: float,
         except (TypeError, ValueError) as exc:
             raise InputError(f"obstacle '{name}': needs depth, width, height for each of its {len(t)} samples "
                              f"({exc})") from exc
-        bad = np.where(~np.all(np.isfinite(sizes) & (sizes > 0), axis=1))[0]
+        bad = np.where(~np.all(np.isfinite(sizes) & (sizes > 0) & (sizes <= MAX_LENGTH), axis=1))[0]
         if len(bad):
-            raise InputError(f"obstacle '{name}': sample {int(bad[0])} size must be positive finite lengths, "
+            raise InputError(f"obstacle '{name}': sample {int(bad[0])} size must be positive lengths up to "
+                             f"{MAX_LENGTH:g} m, "
                              f"got {sizes[bad[0]].tolist()}")
     return ObstaclePrediction(name, float(width), float(height), float(depth), t, p, float(growth_rate), float(roll),
                               sizes)

@@ -31,6 +31,12 @@ OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
 CLOCK_JUMP_TOLERANCE_NS = 500_000_000  # backward steps smaller than this are jitter, not a jump
 START_STATE_TOLERANCE = 1e-3  # rad or m: a start state that moved less than this keeps the sweep
 DIAGNOSTICS_PERIOD = 1.0  # s between /diagnostics messages while the verdict stays the same (diagnostic_updater's)
+# a plan whose bytes do not even say how many points it has: segments -1 (the approach) to this - 1 are flagged,
+# so that at_risk_segments is never the empty list ("clear") for a plan the robot may be running
+UNREADABLE_PLAN_SEGMENTS = 1000
+# a plan that ended this long before it arrived: a joint_trajectory_controller on the node's clock ignores it
+# (it keeps running what it had), one on another clock may run it: either way not a plan to call finished
+ENDED_ON_ARRIVAL_TOLERANCE_NS = 1_000_000_000
 _NUMBERS = re.compile(r"[-+\d.]+")  # a reason's numbers: the same reason with other numbers is no change
 
 
@@ -62,9 +68,13 @@ class PlanState:
     raw: conv.PlanMessage | None = None  # the message, kept to rebuild the sweep on model or parameter changes
     undecoded: bool = False  # its bytes could not be decoded: point_count is what they announce, the rest unknown
     frame_error: str | None = None
+    stamp_error: str | None = None  # it had ended when it arrived (clocks)
     plan: Plan | None = None
     error: str | None = None
     initial_positions: np.ndarray | None = None  # measured start state (plan joint order) the sweep was built from
+    # model joints the plan does not name, as joint_states had them when it arrived (a controller that takes
+    # partial goals holds them there); None: no joint_states then
+    held_joints: dict[str, float] | None = None
     tracker: ProgressTracker | None = None
 
     def plan_time(self, now_ns: int) -> float:
@@ -183,6 +193,17 @@ class WatchdogSession:
             self.path_obstacles[topic] = PathPrediction(topic, path.received_ns, path.size, np.empty(0, dtype=np.int64),
                                                         np.empty((0, 3)), f"path '{topic}': {reason}")
 
+    @staticmethod
+    def _plan_stamp_error(record: conv.PlanMessage, now_ns: int) -> str | None:
+        if not record.stamp_ns or not record.point_count or not np.isfinite(record.times[-1]):
+            return None  # stamp 0: from receipt; a plan without points fails on its own
+        ended = (now_ns - record.stamp_ns) * 1e-9 - float(record.times[-1])
+        if ended * 1e9 <= ENDED_ON_ARRIVAL_TOLERANCE_NS:
+            return None
+        return (f"the plan ended {ended:.2f} s before it arrived (header.stamp {conv.stamp_text(record.stamp_ns)} + "
+                f"{float(record.times[-1]):.2f} s): a controller on this clock ignores it, one on another clock may "
+                "run it; check the clocks (use_sim_time)")
+
     def _plan_frame_error(self, record: conv.PlanMessage) -> str | None:
         frame = record.frame_id.lstrip("/")
         if frame and frame != self.planning_frame.lstrip("/"):
@@ -211,7 +232,9 @@ class WatchdogSession:
             jump = (self.latest_now_ns - now_ns) * 1e-9
             self.clock_error = (f"the clock jumped back by {jump:.2f} s: plan and predictions from before the jump "
                                 "were discarded; waiting for new ones")
-            self.snapshot, self.snapshot_error, self.snapshot_received_ns = None, None, None
+            if self.snapshot is not None or self.snapshot_error is not None:  # as paths: until /obstacles sends
+                self.snapshot_error = self.clock_error  # again (a new path must not make these obstacles vanish)
+            self.snapshot, self.snapshot_received_ns = None, None
             self._drop_paths(self.clock_error)
             self._predictions_version += 1
             if self.plan_state is not None:
@@ -236,25 +259,50 @@ class WatchdogSession:
             self.watchdog.clear_plan()
             return
         state = PlanState(start_ns=record.stamp_ns or now_ns, point_count=record.point_count, raw=record,
-                          frame_error=self._plan_frame_error(record))
+                          frame_error=self._plan_frame_error(record),
+                          stamp_error=self._plan_stamp_error(record, now_ns))
         self.plan_state = state
         sample = self._fresh_joint_state(now_ns)
         if sample is not None and record.joint_names:
             with contextlib.suppress(InputError):  # the judgement says which joints are missing
                 state.initial_positions = sample.for_joints(record.joint_names)
+        if sample is not None:
+            state.held_joints = self._held_joints(record, sample)
         self._rebuild_plan()
+
+    def _unnamed_joints(self, record: conv.PlanMessage) -> list[str]:
+        """Model joints the plan does not name (mimic followers excluded: they follow their leader)."""
+        named = set(record.joint_names)
+        return [n for n in self.robot.joint_names if n not in named and n not in self.robot.mimic]
+
+    def _held_joints(self, record: conv.PlanMessage, sample: JointStateSample) -> dict[str, float]:
+        measured = dict(zip(sample.names, sample.positions.tolist(), strict=True))
+        return {n: measured[n] for n in self._unnamed_joints(record) if n in measured}
+
+    def _seed_held_joints(self, state: PlanState, now_ns: int) -> None:
+        """A plan that arrived before any joint_states: its unnamed joints from the first fresh sample."""
+        if state.held_joints is not None or state.raw is None:
+            return
+        sample = self._fresh_joint_state(now_ns)
+        if sample is None:
+            return
+        state.held_joints = self._held_joints(state.raw, sample)
+        if state.held_joints:
+            self._rebuild_plan()
 
     def _rebuild_plan(self) -> None:
         """(Re)build the sweep of the current plan; a failure marks the plan as not judgeable."""
         state = self.plan_state
         if state is None or state.raw is None:
             return
-        if state.frame_error:
-            state.plan, state.error = None, state.frame_error
+        if state.frame_error or state.stamp_error:
+            state.plan, state.error = None, state.frame_error or state.stamp_error
             self.watchdog.clear_plan()
             return
         try:
-            plan = conv.plan_from_msg(state.raw, self.robot, self.config.fixed_joints, state.initial_positions)
+            # joints the plan does not name: as measured when it arrived, else fixed_joints, else neutral
+            fixed = {**self.config.fixed_joints, **(state.held_joints or {})}
+            plan = conv.plan_from_msg(state.raw, self.robot, fixed, state.initial_positions)
             current = self.watchdog.plan
             if current is not None and _same_plan(current, plan):
                 plan = current  # the plan re-sent as it was (by a planner's latch, say): its sweep stands
@@ -457,6 +505,8 @@ class WatchdogSession:
             segments = state.plan.remaining_segments(executed_to)
             if self._unchecked_approach(state, Timing.nominal(state.plan_time(now_ns), state.plan.window)):
                 segments = [APPROACH, *segments]
+        elif state.undecoded and not state.point_count:
+            segments = all_segments(UNREADABLE_PLAN_SEGMENTS + 1, approach=True)
         else:
             segments = all_segments(state.point_count, approach=self._may_approach(state))
         return Judgement(ERROR, f"cannot judge: {reason}", segments, 0.0 if segments else math.inf,
@@ -518,6 +568,18 @@ class WatchdogSession:
                 and state.initial_positions is None)
 
     def _base_values(self, state: PlanState | None, segments: list[int]) -> dict[str, str]:
+        values = self._input_values(state, segments)
+        if state is not None and state.raw is not None and (unnamed := self._unnamed_joints(state.raw)):
+            held, fixed = state.held_joints or {}, self.config.fixed_joints
+            values["joints not in the plan"] = ", ".join(
+                f"{n} ({'joint_states' if n in held else 'fixed_joints' if n in fixed else 'neutral'})"
+                for n in unnamed)
+        if self.ignored_marker_types:  # markers that describe no obstacle here: said, not silently dropped
+            values["ignored marker types"] = (", ".join(map(str, sorted(self.ignored_marker_types)))
+                                              + " (only SPHERE 2, CUBE 1 and CYLINDER 3 are obstacles)")
+        return values
+
+    def _input_values(self, state: PlanState | None, segments: list[int]) -> dict[str, str]:
         return {"plan stamp": conv.stamp_text(state.start_ns) if state else "none",
                 "at-risk segments": ",".join(map(str, segments)) or "none",
                 "method": self.config.settings.method,
@@ -538,6 +600,7 @@ class WatchdogSession:
             return Judgement(OK, "waiting for a plan", [], math.inf, math.inf, self._base_values(None, []))
         if state.error or state.plan is None:
             return self._fail_safe(state.error or "plan not built", now_ns)
+        self._seed_held_joints(state, now_ns)
         self._seed_start_state(state, now_ns)
         if state.error or state.plan is None:
             return self._fail_safe(state.error or "plan not built", now_ns)

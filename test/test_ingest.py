@@ -141,14 +141,14 @@ def test_anchored_predictions_are_what_make_obstacle_makes(orientation):
                     np.testing.assert_array_equal(getattr(g, name), getattr(w, name))
 
 
-@pytest.mark.filterwarnings("ignore:overflow encountered")
 def test_anchoring_refuses_what_make_obstacle_refuses():
-    huge = conv.obstacles_from_markers(MarkerArray(markers=[_marker("box", 0, (0, 0, 1), (1.5e308, 0.3, 0.3),
+    # a box the markers accept (9e4 m) whose containing ellipsoid (x sqrt 3) is beyond MAX_LENGTH
+    huge = conv.obstacles_from_markers(MarkerArray(markers=[_marker("box", 0, (0, 0, 1), (9e4, 0.3, 0.3),
                                                                     kind=Marker.CUBE)]), "world")
-    with pytest.raises(InputError, match="depth must be a positive finite length"):
+    with pytest.raises(InputError, match="depth must be a positive length"):
         _made(huge, T0, 0.0)
-    with pytest.raises(InputError, match="depth must be a positive finite length"):
-        huge.anchored(T0, 0.0)  # the containing ellipsoid overflowed
+    with pytest.raises(InputError, match="depth must be a positive length"):
+        huge.anchored(T0, 0.0)  # the containing ellipsoid is too large
     close = conv.obstacles_from_markers(MarkerArray(markers=[_marker("p", k, (k, 0, 1), (0.3, 0.3, 0.3),
                                                                      stamp=T0 + k) for k in range(2)]), "world")
     far = -10**18  # seen from a plan starting this far away, stamps 1 ns apart are one float
@@ -328,6 +328,8 @@ NUMBER_CHANGES = {
     "retyped": lambda m, rng: setattr(m, "type", Marker.CUBE if m.type != Marker.CUBE else Marker.ARROW),
     "cleared": lambda m, rng: setattr(m, "action", Marker.DELETEALL),
     "other frame": lambda m, rng: setattr(m.header, "frame_id", "camera"),
+    "far": lambda m, rng: setattr(m.pose.position, "y", 2e5),
+    "huge": lambda m, rng: setattr(m.scale, "x", 2e5),
     "recoloured": lambda m, rng: setattr(m.color, "g", 0.5),
 }
 
@@ -427,7 +429,7 @@ def test_snapshot_records_are_named_and_grouped_in_order_of_appearance():
                _marker("", 0, (5, 5, 5), (0.1, 0.2, 0.3))]
     snapshot = conv.obstacles_from_markers(conv.read_marker_array_cdr(serialize_message(MarkerArray(markers=markers))),
                                            "world")
-    assert [o.id for o in snapshot.obstacles] == ["b", "a", "obstacle"]
+    assert [o.id for o in snapshot.obstacles] == ["b", "a", "obstacle"]  # no ns: named for people
     b = snapshot.obstacles[0]
     assert isinstance(b, conv.MarkerObstacle)
     assert b.stamps_ns.tolist() == [T0, T0 + STEP_NS] and b.positions[:, 0].tolist() == [0, 1]
@@ -443,6 +445,16 @@ BAD = {
                   "obstacle 'p' has two predicted steps with the same stamp"),
     "zero": (lambda ms: setattr(ms[0].header, "stamp", conv.to_stamp(0)), "obstacle 'p' has a zero or negative stamp"),
     "growth": (lambda ms: setattr(ms[1], "text", "growth_rate=-1"), "obstacle marker 1 (ns 'p', id 1): growth_rate"),
+    # finite but far off: squared in the bounds they would overflow to inf and read as clear
+    "far": (lambda ms: setattr(ms[2].pose.position, "x", 1e155),
+            "obstacle marker 2 (ns 'p', id 2) has a NaN, infinite or far-off position"),
+    "huge": (lambda ms: setattr(ms[1].scale, "y", 4e155), "obstacle marker 1 (ns 'p', id 1) has a non-positive, "
+                                                            "non-finite or huge scale"),
+    "fast growth": (lambda ms: setattr(ms[1], "text", "growth_rate=1e200"),
+                    "obstacle marker 1 (ns 'p', id 1): growth_rate must be finite, >= 0 and at most"),
+    # not a marker at all: malformed, never "nothing to see"
+    "action": (lambda ms: setattr(ms[1], "action", 1), "marker 1 (ns 'p', id 1) has action 1: not ADD (0)"),
+    "type": (lambda ms: setattr(ms[0], "type", 42), "marker 0 (ns 'p', id 0) has type 42: not a visualization_msgs"),
 }
 
 
@@ -463,3 +475,66 @@ def test_bad_markers_keep_their_reasons_on_both_decode_paths(ur5, case, raw):
     with pytest.raises(InputError, match="limit is 2"):
         conv.obstacles_from_markers(conv.read_marker_array_cdr(serialize_message(msg)) if raw else msg, "world",
                                     max_markers=2)
+
+
+def test_markers_without_ns_are_never_merged_with_an_obstacle_named_obstacle():
+    """Grouped by the ns as sent: a person with no ns and another whose ns is "obstacle" stay two."""
+    markers = [_marker("", k, (0.0, 0.0, 0.0), (0.4, 0.4, 1.7)) for k in range(2)] + [
+        _marker("obstacle", k, (50.0, 0.0, 0.0), (0.4, 0.4, 1.7)) for k in range(2)]
+    snapshot = conv.obstacles_from_markers(conv.read_marker_array_cdr(serialize_message(MarkerArray(markers=markers))),
+                                           "world")
+    assert [(o.id, o.positions[:, 0].tolist()) for o in snapshot.obstacles] == [("(no ns)", [0.0, 0.0]),
+                                                                                ("obstacle", [50.0, 50.0])]
+
+
+@pytest.mark.parametrize("scope, kept", [("", []), ("q", ["p"]), ("r", ["p", "q"])])
+def test_deleteall_clears_its_namespace_or_everything(scope, kept):
+    """A DELETEALL with a ns deletes that namespace's markers only (rviz2 since Humble), with none every marker
+    before it: a DELETEALL for another namespace must not make a person vanish."""
+    clear = Marker(ns=scope, action=Marker.DELETEALL)
+    markers = [_marker("p", 0, (1, 0, 0), (0.3, 0.3, 0.3)), _marker("q", 0, (2, 0, 0), (0.3, 0.3, 0.3)), clear,
+               _marker("s", 0, (3, 0, 0), (0.3, 0.3, 0.3))]
+    for decode in (lambda msg: msg, lambda msg: conv.read_marker_array_cdr(serialize_message(msg))):
+        snapshot = conv.obstacles_from_markers(decode(MarkerArray(markers=markers)), "world")
+        assert [o.id for o in snapshot.obstacles] == [*kept, "s"]
+
+
+def _rclpy_reads(raw: bytes, kind):
+    from rclpy.serialization import deserialize_message
+
+    return deserialize_message(raw, kind)
+
+
+@pytest.mark.parametrize("count", [1, 20], ids=["walked", "run"])
+def test_a_string_without_its_nul_is_read_as_rclpy_reads_it(ur5, count):
+    """CDR strings carry their NUL; a publisher that sends "worldX" in its place means frame 'worldX' (rclpy
+    reads that), not "world": the raw decoder, its runs of equal markers and the re-read of a known layout
+    must all say what rclpy says, so the foreign frame fails safe."""
+    markers = [_marker("p", k, (3.0, 0.1 * k, 1.0), (0.3, 0.3, 0.3)) for k in range(count)]
+    good = serialize_message(MarkerArray(markers=markers))
+    bad = good.replace(b"world\x00", b"worldX")
+    assert [m.header.frame_id for m in _rclpy_reads(bad, MarkerArray).markers] == ["worldX"] * count
+    assert conv.read_marker_array_cdr(bad).frames.tolist() == ["worldX"] * count
+    reader = conv.MarkerArrayReader()
+    reader.read(good, "world")
+    with pytest.raises(InputError, match="in frame 'worldX'"):
+        reader.read(bad, "world")
+    named = good.replace(b"p\x00", b"p\x02")  # ns 'p\x02' as rclpy reads it: another obstacle than 'p'
+    assert conv.read_marker_array_cdr(named).ns.tolist() == [m.ns for m in _rclpy_reads(named, MarkerArray).markers]
+    early = good.replace(b"world\x00", b"wo\x00ld\x00")  # a NUL inside: rclpy stops there
+    assert conv.read_marker_array_cdr(early).frames.tolist() == ["wo"] * count
+
+
+def test_a_plan_string_without_its_nul_is_read_as_rclpy_reads_it(ur5):
+    from trajectory_msgs.msg import JointTrajectory
+
+    msg = conv.plan_msg_from_arrays(list(ur5.joint_names), np.array([0.0, 1.0]), np.zeros((2, 6)), T0)
+    msg.header.frame_id = "world"
+    good = serialize_message(msg)
+    for old, new, field_value in [(b"world\x00", b"worldX", "worldX"), (b"wrist_3_joint\x00", b"wrist_3_jointX",
+                                                                           "wrist_3_jointX")]:
+        bad = good.replace(old, new)
+        want = _rclpy_reads(bad, JointTrajectory)
+        got = conv.plan_message(bad)
+        assert (got.frame_id, got.joint_names) == (want.header.frame_id, tuple(want.joint_names))
+        assert field_value in (got.frame_id, *got.joint_names)

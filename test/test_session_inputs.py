@@ -74,6 +74,7 @@ def test_a_valid_path_is_judged_as_the_offline_check(ur5, colliding):
     ("repeated stamp", "path 'person_path' pose stamps must increase strictly (pose 1)"),
     ("old", "path 'person_path' is stale: its newest pose is 30"),
     ("future", "path 'person_path' is future-dated: it starts 120.0 s ahead"),
+    ("far", "obstacle 'person_path': sample 1 is 1e+155 m from the origin (the limit is 100000 m)"),
 ])
 def test_bad_paths_fail_safe_naming_the_topic_then_recover(ur5, colliding, case, reason):
     scenario, expected = colliding
@@ -95,6 +96,8 @@ def test_bad_paths_fail_safe_naming_the_topic_then_recover(ur5, colliding, case,
         msg = _path(ob, NOW - 30 * 10**9 - int(ob.times[-1] * 1e9))
     elif case == "future":
         msg = _path(ob, NOW + 120 * 10**9)
+    elif case == "far":  # finite, but its squares would overflow the distance bounds
+        msg.poses[1].pose.position.x = 1e155
     session.on_path(TOPIC, _size(ob), msg, NOW)
     j = session.judge(NOW)
     assert j.level == ERROR and j.message.startswith("cannot judge: ") and reason in j.message, j.message
@@ -299,3 +302,119 @@ def test_the_marker_bytes_are_the_marker_messages(ur5, colliding, method):
     raw = markers_cdr(session.watchdog.drawing(judgement.verdict), judgement.obstacles, "world", NOW, window)
     hits = [m for m in deserialize_message(raw, MarkerArray).markers if m.ns == "collisions"]
     assert hits[0].points and (hits[0].color.r, hits[0].color.a) == (1.0, 1.0)
+
+
+# ------------------------------------------------- inputs that must not read as "clear"
+def test_after_a_clock_jump_a_new_path_does_not_make_the_marker_obstacles_vanish(ur5, colliding):
+    """Markers and a path before a jump back: a new plan and a new path afterwards are not enough, the
+    marker predictor has to send again (its person could be on the new plan); then it is judged again."""
+    scenario, expected = colliding
+    start = NOW + 2 * 10**9
+    session = _session(ur5, scenario, start)
+    far = scenario.obstacles[0]
+    far_path = _path(type(far)(far.id, far.width, far.height, far.depth, far.times, far.positions + [20.0, 0, 0],
+                               far.growth_rate, far.roll, far.extents), start)
+    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, start), NOW)
+    session.on_path(TOPIC, _size(far), far_path, NOW)
+    assert session.judge(NOW).level == WARN
+    back = NOW - 100 * 10**9
+    session.on_plan(conv.plan_to_msg(scenario.plan, back + 2 * 10**9), back)
+    session.on_path(TOPIC, _size(far), _path(far, back + 2 * 10**9), back)  # the path topic publishes again
+    j = session.judge(back)
+    assert j.level == ERROR and "clock jumped back" in j.message and j.at_risk_segments, j.message
+    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, back + 2 * 10**9), back)
+    j = session.judge(back)
+    assert j.level == WARN and set(expected.at_risk_segments) <= set(j.at_risk_segments)
+
+
+@pytest.mark.parametrize("corrupt", ["frame length", "joint count", "garbage"])
+def test_plan_bytes_whose_size_cannot_be_read_publish_no_clear_value(ur5, colliding, corrupt):
+    """A plan whose bytes do not even say how many points it has: every verdict topic says danger (segments
+    from the approach on, time to collision 0, separation -inf), never the empty list that reads as clear."""
+    scenario, _ = colliding
+    session = _session(ur5, scenario, NOW + 2 * 10**9)
+    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, NOW + 2 * 10**9), NOW)
+    data = bytearray(serialize_message(conv.plan_to_msg(scenario.plan, NOW + 2 * 10**9)))
+    if corrupt == "frame length":
+        data[12:16] = b"\xff\xff\xff\xff"  # header.frame_id's length word
+    elif corrupt == "joint count":
+        at = 16 + ((len(b"world") + 1 + 3) & ~3)
+        data[at:at + 4] = (1000).to_bytes(4, "little")
+    else:
+        data = bytearray(b"\x00\x01\x00\x00" + b"\xff" * 40)
+    session.on_plan(bytes(data), NOW)
+    j = session.judge(NOW)
+    assert j.level == ERROR and "invalid plan" in j.message, j.message
+    outputs = session.outputs(j, NOW, "/paci_watchdog")
+    segments = deserialize_message(outputs["at_risk_segments"], Int32MultiArray).data.tolist()
+    assert segments[:2] == [-1, 0] and len(segments) > len(scenario.plan.times)
+    assert deserialize_message(outputs["time_to_collision"], Float64).data == 0.0
+    assert deserialize_message(outputs["min_separation"], Float64).data == -math.inf
+
+
+def test_a_joint_the_plan_does_not_name_is_where_joint_states_had_it(ur5, colliding):
+    """A controller taking a partial goal holds the joints it leaves out where they are: the sweep must put
+    them there, not at 0. Truth: the same plan naming the joint at its measured value."""
+    from sensor_msgs.msg import JointState
+
+    scenario, _ = colliding
+    start = NOW + 2 * 10**9
+    pan = ur5.joint_names.index("shoulder_pan_joint")
+    held = float(np.pi / 2)
+    positions = np.array(scenario.plan.positions, dtype=float)  # a copy, in the plan's joint order
+    positions[:, pan] = held
+    full = conv.plan_msg_from_arrays(list(ur5.joint_names), scenario.plan.times, positions, start)
+    partial = conv.plan_msg_from_arrays([n for n in ur5.joint_names if n != "shoulder_pan_joint"],
+                                        scenario.plan.times, np.delete(positions, pan, axis=1), start)
+
+    def verdict(plan, joint_states: bool):
+        session = WatchdogSession(ur5, SessionConfig(uncertainty_growth_rate=scenario.obstacles[0].growth_rate))
+        if joint_states:
+            state = JointState(name=list(ur5.joint_names), position=positions[0].tolist())
+            state.header.stamp = conv.to_stamp(NOW)
+            session.on_joint_states(state, NOW)
+        session.on_plan(plan, NOW)
+        session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, start), NOW)
+        return session.judge(NOW)
+
+    want = verdict(full, True)
+    got = verdict(partial, True)
+    assert (got.level, got.at_risk_segments, got.min_separation) == (want.level, want.at_risk_segments,
+                                                                    want.min_separation)
+    assert got.values["joints not in the plan"] == "shoulder_pan_joint (joint_states)"
+    at_zero = verdict(partial, False)  # no joint_states: neutral, and diagnostics say so
+    assert at_zero.values["joints not in the plan"] == "shoulder_pan_joint (neutral)"
+    assert at_zero.min_separation != want.min_separation  # the test can tell the two poses apart
+
+
+def test_ignored_marker_types_are_named_in_diagnostics(ur5, colliding):
+    from visualization_msgs.msg import Marker
+
+    scenario, _ = colliding
+    session = _session(ur5, scenario, NOW + 2 * 10**9)
+    markers = conv.obstacles_to_markers(scenario.obstacles, NOW + 2 * 10**9)
+    for m in markers.markers:
+        m.type = Marker.SPHERE_LIST
+    session.on_obstacles(serialize_message(markers), NOW)
+    j = session.judge(NOW)
+    assert j.values["ignored marker types"].startswith(f"{Marker.SPHERE_LIST} ")
+
+
+def test_a_plan_that_ended_before_it_arrived_is_not_called_finished(ur5, colliding):
+    """Stamped so that it ended 10 s before it arrived (a planner on sim time, a node on wall time): a
+    controller on the node's clock ignores it and one on another clock runs it, so it cannot be judged
+    "finished": ERROR naming the clocks, every segment flagged; a plan stamped on time is judged again."""
+    scenario, expected = colliding
+    session = WatchdogSession(ur5, SessionConfig(uncertainty_growth_rate=scenario.obstacles[0].growth_rate))
+    duration_ns = int(scenario.plan.times[-1] * 1e9)
+    session.on_plan(conv.plan_to_msg(scenario.plan, NOW - duration_ns - 10 * 10**9), NOW)
+    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, NOW + 2 * 10**9), NOW)
+    j = session.judge(NOW)
+    assert j.level == ERROR and "ended 10.00 s before it arrived" in j.message and "clocks" in j.message, j.message
+    assert j.at_risk_segments == list(range(scenario.plan.segment_count))
+    session.on_plan(conv.plan_to_msg(scenario.plan, NOW - duration_ns + 10**8), NOW)  # ends 0.1 s after: judged
+    j = session.judge(NOW)
+    assert j.level != ERROR and j.at_risk_segments in ([], [scenario.plan.segment_count - 1]), j.message
+    session.on_plan(conv.plan_to_msg(scenario.plan, NOW + 2 * 10**9), NOW)
+    j = session.judge(NOW)
+    assert j.level == WARN and j.at_risk_segments == expected.at_risk_segments
