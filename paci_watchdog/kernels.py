@@ -245,7 +245,8 @@ def _smallest_unrefined(sep_row: np.ndarray, refined_row: np.ndarray, caps: int)
 def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray,
                   frames: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray, capsule_table: np.ndarray,
                   horizon: float, iterations: int, band: float, sep: np.ndarray, refined: np.ndarray,
-                  heap: np.ndarray, key: np.ndarray, out: np.ndarray, closest: np.ndarray) -> None:
+                  touched: np.ndarray, heap: np.ndarray, key: np.ndarray, out: np.ndarray,
+                  closest: np.ndarray) -> None:
     """One obstacle's rows near[:count] (robot slab, obstacle bounds): the smallest separation lower bound
     over capsules into out[row], and that capsule into closest[row].
 
@@ -258,8 +259,9 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
     smallest bound found (a heap of rows keyed by their smallest unrefined bound), so that exactly the
     pairs whose bound is at most the obstacle's final minimum are refined (whatever the order of equal
     bounds): the minimum is the one refining every pair would give, at the fewest refinements.
-    Scratch: sep and refined (count, C), heap and key (count,). geometry[row]: centre (3), semi-axes (3),
-    added distance; frame_of[row]: its frame in frames.
+    Scratch: sep and refined (count, C), touched, heap and key (count,); a row's refined flags are set to 0
+    when it is first touched (refined), so that untouched rows cost nothing after the broad pass.
+    geometry[row]: centre (3), semi-axes (3), added distance; frame_of[row]: its frame in frames.
     """
     caps = a.shape[1]
     smallest = np.inf
@@ -272,7 +274,7 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
         f00, f01, f02 = frames[f, 0, 0], frames[f, 0, 1], frames[f, 0, 2]
         f10, f11, f12 = frames[f, 1, 0], frames[f, 1, 1], frames[f, 1, 2]
         f20, f21, f22 = frames[f, 2, 0], frames[f, 2, 1], frames[f, 2, 2]
-        cap, row, done = capsule_table[kk], sep[i], refined[i]
+        cap, row = capsule_table[kk], sep[i]
         for c in range(caps):  # no branch, contiguous rows: LLVM runs this loop in SIMD
             dx, dy, dz = cap[0, c] - ox, cap[1, c] - oy, cap[2, c] - oz
             by_sphere = np.sqrt(dx * dx + dy * dy + dz * dz) - emax - cap[3, c]
@@ -285,12 +287,11 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
             pz = abs(hx * f02 + hy * f12 + hz * f22)
             by_box = max(max(abs(lx) - px - ex, abs(ly) - py - ey), abs(lz) - pz - ez) - cap[7, c]
             row[c] = max(by_sphere, by_box) - extra
-            done[c] = 0
         best, index = row[0], 0
         for c in range(1, caps):
             if row[c] < best:
                 best, index = row[c], c
-        key[i] = best
+        key[i], touched[i] = best, 0
         out[r], closest[r] = best, index
         smallest = min(smallest, best)
     found = np.inf  # the smallest refined bound
@@ -305,6 +306,9 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
                 if row[c] <= 0.0 and _surely_touching(near[i], c, slab, geometry, frame_of, frames, a, b, radius):
                     row_stands = True
                     break
+            if not row_stands:
+                done[:] = 0
+                touched[i] = 1
             while not row_stands:
                 pick = -1
                 for c in range(caps):
@@ -321,9 +325,10 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
     if not stands:
         size = 0
         for i in range(count):
-            c = _smallest_unrefined(sep[i], refined[i], caps)
-            if c >= 0 and sep[i, c] <= horizon:
-                key[i] = sep[i, c]
+            if touched[i]:  # its possible contacts were refined: its smallest left
+                c = _smallest_unrefined(sep[i], refined[i], caps)
+                key[i] = sep[i, c] if c >= 0 else np.inf
+            if key[i] <= horizon:  # untouched: the broad pass's smallest
                 heap[size] = i
                 size += 1
         for at in range(size // 2 - 1, -1, -1):
@@ -332,6 +337,9 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
             i = heap[0]
             if key[i] > found:
                 break  # every bound left is above the smallest found: refining them cannot lower it
+            if not touched[i]:
+                refined[i, :] = 0
+                touched[i] = 1
             c = _smallest_unrefined(sep[i], refined[i], caps)
             refined[i, c] = 1
             sep[i, c] = max(sep[i, c], _refined_bound(near[i], c, slab, geometry, frame_of, frames, a, b, radius,
@@ -345,10 +353,7 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
                 heap[0] = heap[size]
             _sift_down(heap, size, 0, key)
     for i in range(count):  # the rows whose bounds were refined: their smallest again
-        touched = False
-        for c in range(caps):
-            touched = touched or refined[i, c] != 0
-        if touched:
+        if touched[i]:
             best, index = sep[i, 0], 0
             for c in range(1, caps):
                 if sep[i, c] < best:
@@ -476,7 +481,8 @@ def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np
                   turn: np.ndarray, growth_rate: np.ndarray, frames: np.ndarray, horizon: float, iterations: int,
                   band: float, max_rows: int, segment_offset: int, rows: np.ndarray, row_slab: np.ndarray,
                   row_capsule: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray, near: np.ndarray,
-                  sep: np.ndarray, refined: np.ndarray, heap: np.ndarray, key: np.ndarray, box: np.ndarray,
+                  sep: np.ndarray, refined: np.ndarray, touched: np.ndarray, heap: np.ndarray, key: np.ndarray,
+                  box: np.ndarray,
                   far: np.ndarray, inside: np.ndarray,
                   hits: np.ndarray, flags: np.ndarray, ends: np.ndarray, summary: np.ndarray,
                   needed: np.ndarray) -> int:
@@ -493,7 +499,7 @@ def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np
 
     Returns 0, or 1 when a buffer is too small (needed = the sizes of rows, far, inside; nothing judged),
     2 when obstacle needed[0] alone needs needed[1] > max_rows close pairs, 3 when all obstacles together
-    need needed[0] > max_rows rows. Scratch: geometry, frame_of, near, sep, refined, heap, key, box.
+    need needed[0] > max_rows rows. Scratch: geometry, frame_of, near, sep, refined, touched, heap, key, box.
     """
     obstacles = growth_rate.shape[0]
     blocks = block_first.shape[0]
@@ -578,7 +584,8 @@ def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np
                 count += 1
         if count:
             _narrow_group(near, count, row_slab, geometry, frame_of, frames, a, b, radius, capsule_table,
-                          horizon, iterations, band, sep, refined, heap, key, rows[:, 2], row_capsule)
+                          horizon, iterations, band, sep, refined, touched, heap, key, rows[:, 2],
+                          row_capsule)
         smallest, first_hit = np.inf, np.inf
         for r in range(row_lo, ends[o, 0]):
             smallest = min(smallest, rows[r, 2])
@@ -631,9 +638,12 @@ def _check_signature(numba):
                  out(f8, 3))
     scalars = (f8, i8, f8, i8, i8)
 
-    buffers = (out(f8, 2), out(i8, 1), out(i8, 1), out(f8, 2), out(i8, 1), out(i8, 1), out(f8, 2),
-               out(t.uint8, 2), out(i8, 1), out(f8, 1), out(f8, 1), out(f8, 2), out(f8, 2), out(f8, 2),
-               out(t.uint8, 2), out(i8, 2), out(f8, 2), out(i8, 1))
+    # rows, row_slab, row_capsule; geometry, frame_of, near, sep, refined, touched, heap, key, box (scratch);
+    # far, inside, hits, flags, ends, summary, needed
+    buffers = (out(f8, 2), out(i8, 1), out(i8, 1),
+               out(f8, 2), out(i8, 1), out(i8, 1), out(f8, 2), out(t.uint8, 2), out(t.uint8, 1), out(i8, 1),
+               out(f8, 1), out(f8, 1),
+               out(f8, 2), out(f8, 2), out(f8, 2), out(t.uint8, 2), out(i8, 2), out(f8, 2), out(i8, 1))
     return i8(*sweep, *obstacles, *scalars, *buffers)
 
 
@@ -746,10 +756,10 @@ class _Workspace(threading.local):
 
     def buffers(self, rows: int, capsules: int) -> tuple[np.ndarray, ...]:
         if not self.scratch or self.scratch[0].shape[0] < rows or self.scratch[3].shape[1] != capsules:
-            i8 = np.int64  # geometry, frame_of, near; sep, refined, heap, key; box
+            i8 = np.int64  # geometry, frame_of, near; sep, refined, touched, heap, key; box
             self.scratch = (np.empty((rows, 7)), np.empty(rows, dtype=i8), np.empty(rows, dtype=i8),
                             np.empty((rows, capsules)), np.empty((rows, capsules), dtype=np.uint8),
-                            np.empty(rows, dtype=i8), np.empty(rows), np.empty(7))
+                            np.empty(rows, dtype=np.uint8), np.empty(rows, dtype=i8), np.empty(rows), np.empty(7))
         return self.scratch
 
 
