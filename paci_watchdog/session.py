@@ -568,7 +568,15 @@ class WatchdogSession:
                 and state.initial_positions is None)
 
     def _base_values(self, state: PlanState | None, segments: list[int]) -> dict[str, str]:
-        values = self._input_values(state, segments)
+        values = {"plan stamp": conv.stamp_text(state.start_ns) if state else "none",
+                  "at-risk segments": ",".join(map(str, segments)) or "none",
+                  "method": self.config.settings.method,
+                  "resolution": str(self.watchdog.resolution),
+                  "planning frame": self.planning_frame,
+                  "robot": self.robot.name,
+                  "plans received": str(self.plans_received),
+                  "predictions received": str(self.snapshots_received),
+                  "joint_states received": str(self.joint_states_received)}
         if state is not None and state.raw is not None and (unnamed := self._unnamed_joints(state.raw)):
             held, fixed = state.held_joints or {}, self.config.fixed_joints
             values["joints not in the plan"] = ", ".join(
@@ -578,17 +586,6 @@ class WatchdogSession:
             values["ignored marker types"] = (", ".join(map(str, sorted(self.ignored_marker_types)))
                                               + " (only SPHERE 2, CUBE 1 and CYLINDER 3 are obstacles)")
         return values
-
-    def _input_values(self, state: PlanState | None, segments: list[int]) -> dict[str, str]:
-        return {"plan stamp": conv.stamp_text(state.start_ns) if state else "none",
-                "at-risk segments": ",".join(map(str, segments)) or "none",
-                "method": self.config.settings.method,
-                "resolution": str(self.watchdog.resolution),
-                "planning frame": self.planning_frame,
-                "robot": self.robot.name,
-                "plans received": str(self.plans_received),
-                "predictions received": str(self.snapshots_received),
-                "joint_states received": str(self.joint_states_received)}
 
     def _judge(self, now_ns: int) -> Judgement:
         state = self.plan_state
