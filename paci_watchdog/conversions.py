@@ -495,7 +495,6 @@ def _walk_mesh(data: bytes, p: int) -> int:
     return p + 5 + n
 _MIN_MARKER_BYTES = 160  # below any Marker in CDR (221 bytes with empty strings and sequences)
 _INT_WORDS, _FLOAT_WORDS = np.arange(3), np.arange(10)
-_LENGTH_COLUMNS = np.array([0, 1, 2, 7, 8, 9])  # of those floats: position and scale (3:7 is the quaternion)
 # A plain marker's fields read by the walker, as word offsets past its tail and its mesh fields (see _PLAIN_TAIL,
 # _PLAIN_MESH), and the values they have in every plain marker.
 _TAIL_WORDS, _MESH_WORDS = np.array([0, 1, 2, 6, 8, 10, 11]), np.array([0, 2, 4])
@@ -724,15 +723,17 @@ def _validate_markers(cols: MarkerColumns, rows: np.ndarray, planning_frame: str
         else:
             growth_u[k] = np.nan if value is None else value
     position, quat, scale = cols.poses[rows, :3], cols.poses[rows, 3:], cols.scales[rows]
+    # the containing ellipsoid of a CUBE (x sqrt 3) or CYLINDER (x sqrt 2) must stay within MAX_LENGTH too
+    largest_scale = MAX_LENGTH / _containing_factor(cols.types[rows])
     norm = np.linalg.norm(quat, axis=1)
     if (frame_ok.all() and text_ok.all() and (np.abs(position) <= MAX_LENGTH).all()
-            and ((scale > 0) & (scale <= MAX_LENGTH)).all() and np.isfinite(norm).all()
+            and ((scale > 0) & (scale <= largest_scale)).all() and np.isfinite(norm).all()
             and not (use_marker_orientation and (norm < 1e-9).any())):
         return growth_u[text_of]  # all good (the usual case); else find the first bad marker below
     problems = np.column_stack([
         ~frame_ok[frame_of],
         ~np.all(np.abs(position) <= MAX_LENGTH, axis=1),  # NaN fails this too
-        ~np.all((scale > 0) & (scale <= MAX_LENGTH), axis=1),
+        ~np.all((scale > 0) & (scale <= largest_scale), axis=1),
         ~np.isfinite(norm) | (use_marker_orientation & (norm < 1e-9)),
         ~text_ok[text_of]])
     bad = np.flatnonzero(problems.any(axis=1))
@@ -749,7 +750,7 @@ def _validate_markers(cols: MarkerColumns, rows: np.ndarray, planning_frame: str
                              f"is {MAX_LENGTH:g} m from the origin)")
         if kind == 2:
             raise InputError(f"{where} has a non-positive, non-finite or huge scale {scale[j].tolist()} (the limit "
-                             f"is {MAX_LENGTH:g} m)")
+                             f"is {float(largest_scale[j, 0]):g} m, {MAX_LENGTH:g} m for its containing ellipsoid)")
         if kind == 3:
             raise InputError(f"{where}: marker orientation is not a valid quaternion {quat[j].tolist()}")
         _growth_of(cols.texts[index], where)  # raises with the marker named
@@ -826,6 +827,13 @@ class _Grouping:
     rates: list[float]  # per obstacle: growth rate from the markers' texts, NaN: none given
     ignored_types: set[int]
     delete_all: bool
+    scale_limit: np.ndarray  # (checked, 1): the largest scale of each, its containing ellipsoid within MAX_LENGTH
+
+
+def _containing_factor(types: np.ndarray) -> np.ndarray:
+    """(rows, 1): the scale factor of the ellipsoid that contains each shape (CUBE: through the box's corners,
+    CYLINDER: containing it, SPHERE: itself)."""
+    return np.where(types == Marker.CUBE, SQRT3, np.where(types == Marker.CYLINDER, SQRT2, 1.0))[:, None]
 
 
 def _not_cleared(ns: np.ndarray, rows: np.ndarray, clears: np.ndarray) -> np.ndarray:
@@ -860,16 +868,18 @@ def _group(cols: MarkerColumns, planning_frame: str, use_marker_orientation: boo
     clears = np.flatnonzero(cols.actions == Marker.DELETEALL)
     checked = rows = np.flatnonzero(add & shaped)
     growth = _validate_markers(cols, rows, planning_frame, use_marker_orientation)  # even markers cleared later
+    scale_limit = MAX_LENGTH / _containing_factor(types[checked])
     if len(clears):
         kept = _not_cleared(cols.ns, rows, clears)
         rows, growth = rows[kept], growth[kept]
     if not len(rows):
         nothing = np.empty(0, dtype=np.int64)
         return _Grouping(checked, nothing, [], nothing, nothing, np.empty(0, dtype=bool), np.empty((0, 1)), [],
-                         ignored_types, bool(len(clears)))
+                         ignored_types, bool(len(clears)), scale_limit)
     group, ids = _factorize(cols.ns[rows])  # obstacle index, in order of first appearance; by the ns as sent
-    if "" in ids:  # named for people, never merged with an obstacle whose ns is "obstacle"
-        ids[ids.index("")] = "(no ns)" if "obstacle" in ids else "obstacle"
+    if "" in ids:  # named for people, and never the name of another obstacle
+        ids[ids.index("")] = next(name for name in itertools.chain(["obstacle", "(no ns)"], (
+            f"(no ns {k})" for k in itertools.count(2))) if name not in ids)
     stamps = cols.stamps[rows]
     order = np.lexsort((stamps, group))
     rows, group, stamps, growth = rows[order], group[order], stamps[order], growth[order]
@@ -885,9 +895,10 @@ def _group(cols: MarkerColumns, planning_frame: str, use_marker_orientation: boo
             raise InputError(f"obstacle '{ids[g]}' has two predicted steps with the same stamp")
         raise InputError(f"obstacle '{ids[g]}' has a zero or negative stamp: every step needs its absolute time")
     types = types[rows]
-    factor = np.where(types == Marker.CUBE, SQRT3, np.where(types == Marker.CYLINDER, SQRT2, 1.0))[:, None]
+    factor = _containing_factor(types)
     rates = np.fmax.reduceat(growth, starts).tolist()  # NaN only when no marker of the obstacle gave one
-    return _Grouping(checked, rows, ids, starts, ends, follows, factor, rates, ignored_types, bool(len(clears)))
+    return _Grouping(checked, rows, ids, starts, ends, follows, factor, rates, ignored_types, bool(len(clears)),
+                     scale_limit)
 
 
 def _assemble(grouping: _Grouping, stamps: np.ndarray, positions: np.ndarray, quat: np.ndarray, scales: np.ndarray,
@@ -990,6 +1001,7 @@ class _Layout:
         floats_at = ints + 12 + ((-8 - ints) & 7)  # each marker's pose and scale (float64, aligned in the payload)
         doubles_at = ((floats_at - 4) >> 3)[:, None] + np.arange(10)  # in the float64 view from byte 4
         self.checked_floats = doubles_at[grouping.checked]
+        self.scale_limit = grouping.scale_limit
         self.rows_in_checked = np.searchsorted(grouping.checked, grouping.rows)  # rows: some of checked, reordered
         self.kept_in_order = bool(np.array_equal(self.rows_in_checked, np.arange(len(grouping.checked))))
         self.position_at = doubles_at[grouping.rows][:, :3]
@@ -1010,11 +1022,12 @@ class _Layout:
         doubles = np.frombuffer(data, dtype="<f8", offset=4, count=(size - 4) // 8)
         floats = doubles[self.checked_floats]
         if len(floats):
-            # positions and scales within MAX_LENGTH, every scale positive, quaternions below 1e150 (so their
-            # norms are finite too); else read again in full: it says which marker is bad (or takes the numbers)
-            largest = np.abs(floats).max(axis=0)  # per column (NaN stays NaN: the comparisons below fail)
-            if not (largest[_LENGTH_COLUMNS].max() <= MAX_LENGTH and largest[3:7].max() < 1e150
-                    and floats[:, 7:].min() > 0):
+            # positions within MAX_LENGTH, scales positive and their containing ellipsoids within it, quaternions
+            # below 1e150 (so their norms are finite too); else read again in full: it says which marker is bad
+            largest = np.abs(floats[:, :7]).max(axis=0)  # per column (NaN stays NaN: the comparisons below fail)
+            scales = floats[:, 7:]
+            if not (largest[:3].max() <= MAX_LENGTH and largest[3:].max() < 1e150 and scales.min() > 0
+                    and (scales <= self.scale_limit).all()):
                 return None
             quat = floats[:, 3:7]
             if self.options[1] and (np.sqrt(np.add.reduce(quat * quat, axis=1)) < 1e-9).any():

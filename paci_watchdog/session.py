@@ -34,9 +34,6 @@ DIAGNOSTICS_PERIOD = 1.0  # s between /diagnostics messages while the verdict st
 # a plan whose bytes do not even say how many points it has: segments -1 (the approach) to this - 1 are flagged,
 # so that at_risk_segments is never the empty list ("clear") for a plan the robot may be running
 UNREADABLE_PLAN_SEGMENTS = 1000
-# a plan that ended this long before it arrived: a joint_trajectory_controller on the node's clock ignores it
-# (it keeps running what it had), one on another clock may run it: either way not a plan to call finished
-ENDED_ON_ARRIVAL_TOLERANCE_NS = 1_000_000_000
 _NUMBERS = re.compile(r"[-+\d.]+")  # a reason's numbers: the same reason with other numbers is no change
 
 
@@ -68,7 +65,6 @@ class PlanState:
     raw: conv.PlanMessage | None = None  # the message, kept to rebuild the sweep on model or parameter changes
     undecoded: bool = False  # its bytes could not be decoded: point_count is what they announce, the rest unknown
     frame_error: str | None = None
-    stamp_error: str | None = None  # it had ended when it arrived (clocks)
     plan: Plan | None = None
     error: str | None = None
     initial_positions: np.ndarray | None = None  # measured start state (plan joint order) the sweep was built from
@@ -140,6 +136,7 @@ class WatchdogSession:
         self.path_obstacles: dict[str, PathPrediction] = {}
         self.robot_error: str | None = None
         self.ignored_marker_types: set[int] = set()
+        self.ignored_plan: str | None = None  # why the newest plan was ignored, as the controller ignores it
         self.latest_now_ns: int | None = None
         self.clock_error: str | None = None
         self.plans_received = 0
@@ -194,15 +191,17 @@ class WatchdogSession:
                                                         np.empty((0, 3)), f"path '{topic}': {reason}")
 
     @staticmethod
-    def _plan_stamp_error(record: conv.PlanMessage, now_ns: int) -> str | None:
+    def _ended_on_arrival(record: conv.PlanMessage, now_ns: int) -> str | None:
+        """Why the Jazzy joint_trajectory_controller ignores this plan (it keeps what it runs): a non-zero
+        stamp whose plan ends before now; None when it takes it."""
         if not record.stamp_ns or not record.point_count or not np.isfinite(record.times[-1]):
             return None  # stamp 0: from receipt; a plan without points fails on its own
         ended = (now_ns - record.stamp_ns) * 1e-9 - float(record.times[-1])
-        if ended * 1e9 <= ENDED_ON_ARRIVAL_TOLERANCE_NS:
+        if ended <= 0.0:
             return None
-        return (f"the plan ended {ended:.2f} s before it arrived (header.stamp {conv.stamp_text(record.stamp_ns)} + "
-                f"{float(record.times[-1]):.2f} s): a controller on this clock ignores it, one on another clock may "
-                "run it; check the clocks (use_sim_time)")
+        return (f"a plan stamped {conv.stamp_text(record.stamp_ns)} ended {ended:.2f} s before it arrived: a "
+                "joint_trajectory_controller on this clock ignores it and keeps its plan, and so does the watchdog "
+                "(one on another clock would run it: check the clocks, use_sim_time)")
 
     def _plan_frame_error(self, record: conv.PlanMessage) -> str | None:
         frame = record.frame_id.lstrip("/")
@@ -251,6 +250,7 @@ class WatchdogSession:
         plan that cannot be judged (fail safe: every segment flagged)."""
         self.observe_clock(now_ns)
         self.plans_received += 1
+        self.ignored_plan = None
         try:
             record = conv.plan_message(msg)
         except InputError as exc:  # bytes that cannot be decoded: flag the segments the message says it has
@@ -258,9 +258,11 @@ class WatchdogSession:
                                         undecoded=True, error=f"invalid plan: {exc}")
             self.watchdog.clear_plan()
             return
+        self.ignored_plan = self._ended_on_arrival(record, now_ns)
+        if self.ignored_plan is not None:
+            return  # as the controller does: the plan it runs (or none) stays the one judged
         state = PlanState(start_ns=record.stamp_ns or now_ns, point_count=record.point_count, raw=record,
-                          frame_error=self._plan_frame_error(record),
-                          stamp_error=self._plan_stamp_error(record, now_ns))
+                          frame_error=self._plan_frame_error(record))
         self.plan_state = state
         sample = self._fresh_joint_state(now_ns)
         if sample is not None and record.joint_names:
@@ -295,13 +297,16 @@ class WatchdogSession:
         state = self.plan_state
         if state is None or state.raw is None:
             return
-        if state.frame_error or state.stamp_error:
-            state.plan, state.error = None, state.frame_error or state.stamp_error
+        if state.frame_error:
+            state.plan, state.error = None, state.frame_error
             self.watchdog.clear_plan()
             return
         try:
-            # joints the plan does not name: as measured when it arrived, else fixed_joints, else neutral
-            fixed = {**self.config.fixed_joints, **(state.held_joints or {})}
+            # joints the plan does not name: as measured when it arrived, else fixed_joints, else neutral (a
+            # mimic follower follows its leader: no fixed value of its own once the leader is measured)
+            held = state.held_joints or {}
+            fixed = {**{n: v for n, v in self.config.fixed_joints.items()
+                        if not (n in self.robot.mimic and self.robot.mimic[n].leader in held)}, **held}
             plan = conv.plan_from_msg(state.raw, self.robot, fixed, state.initial_positions)
             current = self.watchdog.plan
             if current is not None and _same_plan(current, plan):
@@ -582,6 +587,8 @@ class WatchdogSession:
             values["joints not in the plan"] = ", ".join(
                 f"{n} ({'joint_states' if n in held else 'fixed_joints' if n in fixed else 'neutral'})"
                 for n in unnamed)
+        if self.ignored_plan:
+            values["ignored plan"] = self.ignored_plan
         if self.ignored_marker_types:  # markers that describe no obstacle here: said, not silently dropped
             values["ignored marker types"] = (", ".join(map(str, sorted(self.ignored_marker_types)))
                                               + " (only SPHERE 2, CUBE 1 and CYLINDER 3 are obstacles)")

@@ -142,13 +142,17 @@ def test_anchored_predictions_are_what_make_obstacle_makes(orientation):
 
 
 def test_anchoring_refuses_what_make_obstacle_refuses():
-    # a box the markers accept (9e4 m) whose containing ellipsoid (x sqrt 3) is beyond MAX_LENGTH
-    huge = conv.obstacles_from_markers(MarkerArray(markers=[_marker("box", 0, (0, 0, 1), (9e4, 0.3, 0.3),
-                                                                    kind=Marker.CUBE)]), "world")
+    # the markers refuse a box whose containing ellipsoid (x sqrt 3) is beyond MAX_LENGTH; a snapshot made
+    # otherwise is refused when anchored, as make_obstacle refuses it
+    with pytest.raises(InputError, match="huge scale"):
+        conv.obstacles_from_markers(MarkerArray(markers=[_marker("box", 0, (0, 0, 1), (9e4, 0.3, 0.3),
+                                                                 kind=Marker.CUBE)]), "world")
+    huge = conv.ObstacleSnapshot([conv.MarkerObstacle("box", np.array([T0]), np.array([[0.0, 0.0, 1.0]]),
+                                                      np.array([[9e4 * 3 ** 0.5, 0.3, 0.3]]), 0.0, None)])
     with pytest.raises(InputError, match="depth must be a positive length"):
         _made(huge, T0, 0.0)
     with pytest.raises(InputError, match="depth must be a positive length"):
-        huge.anchored(T0, 0.0)  # the containing ellipsoid is too large
+        huge.anchored(T0, 0.0)
     close = conv.obstacles_from_markers(MarkerArray(markers=[_marker("p", k, (k, 0, 1), (0.3, 0.3, 0.3),
                                                                      stamp=T0 + k) for k in range(2)]), "world")
     far = -10**18  # seen from a plan starting this far away, stamps 1 ns apart are one float
@@ -330,6 +334,7 @@ NUMBER_CHANGES = {
     "other frame": lambda m, rng: setattr(m.header, "frame_id", "camera"),
     "far": lambda m, rng: setattr(m.pose.position, "y", 2e5),
     "huge": lambda m, rng: setattr(m.scale, "x", 2e5),
+    "huge for a cube": lambda m, rng: setattr(m.scale, "x", 7e4),  # within MAX_LENGTH, not times sqrt 3
     "recoloured": lambda m, rng: setattr(m.color, "g", 0.5),
 }
 
@@ -450,6 +455,8 @@ BAD = {
             "obstacle marker 2 (ns 'p', id 2) has a NaN, infinite or far-off position"),
     "huge": (lambda ms: setattr(ms[1].scale, "y", 4e155), "obstacle marker 1 (ns 'p', id 1) has a non-positive, "
                                                             "non-finite or huge scale"),
+    "huge cube": (lambda ms: [setattr(ms[1], "type", Marker.CUBE), setattr(ms[1].scale, "x", 6e4)],
+                  "obstacle marker 1 (ns 'p', id 1) has a non-positive, non-finite or huge scale [60000.0"),
     "fast growth": (lambda ms: setattr(ms[1], "text", "growth_rate=1e200"),
                     "obstacle marker 1 (ns 'p', id 1): growth_rate must be finite, >= 0 and at most"),
     # not a marker at all: malformed, never "nothing to see"
@@ -485,6 +492,9 @@ def test_markers_without_ns_are_never_merged_with_an_obstacle_named_obstacle():
                                            "world")
     assert [(o.id, o.positions[:, 0].tolist()) for o in snapshot.obstacles] == [("(no ns)", [0.0, 0.0]),
                                                                                 ("obstacle", [50.0, 50.0])]
+    markers.append(_marker("(no ns)", 0, (9.0, 0.0, 0.0), (0.4, 0.4, 1.7)))  # and every name stays one obstacle's
+    snapshot = conv.obstacles_from_markers(MarkerArray(markers=markers), "world")
+    assert [o.id for o in snapshot.obstacles] == ["(no ns 2)", "obstacle", "(no ns)"]
 
 
 @pytest.mark.parametrize("scope, kept", [("", []), ("q", ["p"]), ("r", ["p", "q"])])

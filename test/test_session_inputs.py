@@ -400,21 +400,55 @@ def test_ignored_marker_types_are_named_in_diagnostics(ur5, colliding):
     assert j.values["ignored marker types"].startswith(f"{Marker.SPHERE_LIST} ")
 
 
-def test_a_plan_that_ended_before_it_arrived_is_not_called_finished(ur5, colliding):
-    """Stamped so that it ended 10 s before it arrived (a planner on sim time, a node on wall time): a
-    controller on the node's clock ignores it and one on another clock runs it, so it cannot be judged
-    "finished": ERROR naming the clocks, every segment flagged; a plan stamped on time is judged again."""
+def test_a_plan_that_ended_before_it_arrived_is_ignored_as_the_controller_ignores_it(ur5, colliding):
+    """The Jazzy joint_trajectory_controller ignores a plan whose stamp is not zero and whose end is before now
+    (validate_trajectory_msg), and keeps running what it had: so does the watchdog, saying so. Truth: the
+    controller's rule; a plan running into a person must stay judged when such a plan arrives."""
     scenario, expected = colliding
-    session = WatchdogSession(ur5, SessionConfig(uncertainty_growth_rate=scenario.obstacles[0].growth_rate))
+    start = NOW + 2 * 10**9
+    session = _session(ur5, scenario, start)
+    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, start), NOW)
+    assert session.judge(NOW).at_risk_segments == expected.at_risk_segments
     duration_ns = int(scenario.plan.times[-1] * 1e9)
-    session.on_plan(conv.plan_to_msg(scenario.plan, NOW - duration_ns - 10 * 10**9), NOW)
-    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, NOW + 2 * 10**9), NOW)
+    session.on_plan(conv.plan_to_msg(scenario.plan, NOW - duration_ns - 10 * 10**9), NOW)  # ended 10 s ago
     j = session.judge(NOW)
-    assert j.level == ERROR and "ended 10.00 s before it arrived" in j.message and "clocks" in j.message, j.message
-    assert j.at_risk_segments == list(range(scenario.plan.segment_count))
-    session.on_plan(conv.plan_to_msg(scenario.plan, NOW - duration_ns + 10**8), NOW)  # ends 0.1 s after: judged
+    assert j.level == WARN and j.at_risk_segments == expected.at_risk_segments  # the running plan, judged
+    assert "ended 10.00 s before it arrived" in j.values["ignored plan"]
+    session.on_plan(conv.plan_to_msg(scenario.plan, start), NOW)  # a plan the controller takes: the note goes
     j = session.judge(NOW)
-    assert j.level != ERROR and j.at_risk_segments in ([], [scenario.plan.segment_count - 1]), j.message
-    session.on_plan(conv.plan_to_msg(scenario.plan, NOW + 2 * 10**9), NOW)
-    j = session.judge(NOW)
-    assert j.level == WARN and j.at_risk_segments == expected.at_risk_segments
+    assert j.at_risk_segments == expected.at_risk_segments and "ignored plan" not in j.values
+    late = WatchdogSession(ur5, SessionConfig())  # a watchdog started after the plan ran: nothing replaces it
+    late.on_plan(serialize_message(conv.plan_to_msg(scenario.plan, NOW - duration_ns - 5 * 10**9)), NOW)
+    j = late.judge(NOW)
+    assert j.level == OK and j.message == "waiting for a plan" and "ended 5.00 s" in j.values["ignored plan"]
+
+
+def test_a_panda_plan_leaving_out_its_fingers_follows_the_measured_leader(panda):
+    """fixed_joints for both fingers and joint_states measuring them elsewhere: the measured leader wins and its
+    mimic follower follows it (a fixed value for the follower would contradict the leader: refused before).
+    Truth: the same plan with fixed_joints at the measured value and no finger joint_states."""
+    from sensor_msgs.msg import JointState
+
+    scenario = offline(SCENARIOS / "s101_0001_panda_normal.yaml")[0]
+    fingers = ["panda_finger_joint1", "panda_finger_joint2"]
+    arm = list(scenario.plan.joint_names)
+    start = NOW + 2 * 10**9
+
+    def verdict(finger_value: float, measured: float | None):
+        config = SessionConfig(fixed_joint_names=fingers, fixed_joint_values=[finger_value] * 2)
+        session = WatchdogSession(panda, config)
+        names, values = arm + (fingers if measured is not None else []), list(scenario.plan.positions[0])
+        state = JointState(name=names, position=values + ([measured] * 2 if measured is not None else []))
+        state.header.stamp = conv.to_stamp(NOW)
+        session.on_joint_states(state, NOW)
+        session.on_plan(serialize_message(conv.plan_to_msg(scenario.plan, start)), NOW)
+        session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, start), NOW)
+        return session.judge(NOW)
+
+    got = verdict(0.02, 0.035)
+    want = verdict(0.035, None)
+    assert got.level != ERROR, got.message
+    assert (got.level, got.at_risk_segments, got.min_separation) == (want.level, want.at_risk_segments,
+                                                                    want.min_separation)
+    assert got.values["joints not in the plan"] == "panda_finger_joint1 (joint_states)"
+    assert want.values["joints not in the plan"] == "panda_finger_joint1 (fixed_joints)"
