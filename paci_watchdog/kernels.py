@@ -242,6 +242,15 @@ def _smallest_unrefined(sep_row: np.ndarray, refined_row: np.ndarray, caps: int)
 
 
 @_jit
+def _touch(i: int, refined: np.ndarray, touched: np.ndarray) -> None:
+    """Row i is about to have a bound refined: its refined flags start at 0 (set lazily, rows no refinement
+    touches never pay for them)."""
+    if not touched[i]:
+        refined[i, :] = 0
+        touched[i] = 1
+
+
+@_jit
 def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray,
                   frames: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray, capsule_table: np.ndarray,
                   horizon: float, iterations: int, band: float, sep: np.ndarray, refined: np.ndarray,
@@ -307,14 +316,10 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
                     row_stands = True
                     break
             if not row_stands:
-                done[:] = 0
-                touched[i] = 1
+                _touch(i, refined, touched)
             while not row_stands:
-                pick = -1
-                for c in range(caps):
-                    if done[c] == 0 and row[c] <= 0.0 and (pick < 0 or row[c] < row[pick]):
-                        pick = c
-                if pick < 0:
+                pick = _smallest_unrefined(row, done, caps)  # no unrefined one <= 0 when the smallest is not
+                if pick < 0 or row[pick] > 0.0:
                     break
                 done[pick] = 1
                 row[pick] = max(row[pick], _refined_bound(near[i], pick, slab, geometry, frame_of, frames, a, b,
@@ -337,9 +342,7 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
             i = heap[0]
             if key[i] > found:
                 break  # every bound left is above the smallest found: refining them cannot lower it
-            if not touched[i]:
-                refined[i, :] = 0
-                touched[i] = 1
+            _touch(i, refined, touched)
             c = _smallest_unrefined(sep[i], refined[i], caps)
             refined[i, c] = 1
             sep[i, c] = max(sep[i, c], _refined_bound(near[i], c, slab, geometry, frame_of, frames, a, b, radius,
