@@ -704,11 +704,12 @@ def _quat_matrices(q: np.ndarray) -> np.ndarray:
                      np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)], 1)
 
 
-def _validate_markers(cols: MarkerColumns, rows: np.ndarray, planning_frame: str,
-                      use_marker_orientation: bool) -> np.ndarray:
+def _validate_markers(cols: MarkerColumns, rows: np.ndarray, planning_frame: str, use_marker_orientation: bool,
+                      largest_scale: np.ndarray) -> np.ndarray:
     """Check the obstacle markers `rows` at once; the first bad one (in message order) raises, naming it.
 
-    Returns each row's growth rate from its text (NaN: none given)."""
+    largest_scale (rows, 1): each one's largest scale, its containing ellipsoid within MAX_LENGTH. Returns each
+    row's growth rate from its text (NaN: none given)."""
     frame_of, frames_u = _factorize(cols.frames[rows])
     planning = planning_frame.lstrip("/")
     frame_ok = np.array([f.lstrip("/") in ("", planning) for f in frames_u], dtype=bool)
@@ -723,8 +724,6 @@ def _validate_markers(cols: MarkerColumns, rows: np.ndarray, planning_frame: str
         else:
             growth_u[k] = np.nan if value is None else value
     position, quat, scale = cols.poses[rows, :3], cols.poses[rows, 3:], cols.scales[rows]
-    # the containing ellipsoid of a CUBE (x sqrt 3) or CYLINDER (x sqrt 2) must stay within MAX_LENGTH too
-    largest_scale = MAX_LENGTH / _containing_factor(cols.types[rows])
     norm = np.linalg.norm(quat, axis=1)
     if (frame_ok.all() and text_ok.all() and (np.abs(position) <= MAX_LENGTH).all()
             and ((scale > 0) & (scale <= largest_scale)).all() and np.isfinite(norm).all()
@@ -867,8 +866,9 @@ def _group(cols: MarkerColumns, planning_frame: str, use_marker_orientation: boo
     ignored_types = set(types[ignored].tolist()) if ignored.any() else set()
     clears = np.flatnonzero(cols.actions == Marker.DELETEALL)
     checked = rows = np.flatnonzero(add & shaped)
-    growth = _validate_markers(cols, rows, planning_frame, use_marker_orientation)  # even markers cleared later
+    # the containing ellipsoid of a CUBE (x sqrt 3) or CYLINDER (x sqrt 2) must stay within MAX_LENGTH too
     scale_limit = MAX_LENGTH / _containing_factor(types[checked])
+    growth = _validate_markers(cols, rows, planning_frame, use_marker_orientation, scale_limit)  # also if cleared later
     if len(clears):
         kept = _not_cleared(cols.ns, rows, clears)
         rows, growth = rows[kept], growth[kept]
