@@ -61,14 +61,19 @@ def summary(samples_ms) -> dict:
             "n": len(a)}
 
 
-def distribution(fn, repeat: int) -> dict:
-    fn()  # warm
+def samples_ms(fn, repeat: int) -> list[float]:
+    """fn's wall time (ms) `repeat` times in a row, after one warm-up call."""
+    fn()
     samples = []
     for _ in range(repeat):
         start = time.perf_counter()
         fn()
         samples.append((time.perf_counter() - start) * 1e3)
-    return summary(samples)
+    return samples
+
+
+def distribution(fn, repeat: int) -> dict:
+    return summary(samples_ms(fn, repeat))
 
 
 def compared(fns, repeat: int, block: int = 25) -> dict:
@@ -104,12 +109,7 @@ def back_to_back(fns, repeat: int) -> dict:
     per_fn = []
     with check_path("kernel"):
         for fn in fns:
-            fn()
-            spent = []
-            for _ in range(repeat):
-                start = time.perf_counter()
-                fn()
-                spent.append((time.perf_counter() - start) * 1e3)
+            spent = samples_ms(fn, repeat)
             samples += spent
             per_fn.append(float(np.median(spent)))
     return {"check": summary(samples), "per_fn_p50_ms": per_fn}
