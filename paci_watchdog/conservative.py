@@ -417,16 +417,16 @@ def check_obstacles(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePredic
     if found.status == 3:
         raise _too_many_rows(int(found.needed[0]))
     verdicts = []
-    ends, summary, offset = found.ends, found.summary, found.segment_offset
-    previous = np.zeros(4, dtype=np.int64)
-    for o in range(len(obstacles)):
-        (r0, f0, g0, h0), (r1, f1, g1, h1) = previous, ends[o]
-        collision = bool(h1 > h0)
+    offset, r0, f0, g0, h0 = found.segment_offset, 0, 0, 0, 0
+    # Python numbers (tolist): numpy scalars cost a microsecond or more per obstacle here
+    for o, ((r1, f1, g1, h1), (smallest, first_contact)) in enumerate(zip(found.ends.tolist(), found.summary.tolist(),
+                                                                             strict=True)):
+        collision = h1 > h0
         verdicts.append(ConservativeVerdict(
-            collision, float(summary[o, 1]) if collision else None,
-            (np.flatnonzero(found.flags[o]) - offset).tolist() if collision else [], float(summary[o, 0]),
+            collision, first_contact if collision else None,
+            (np.flatnonzero(found.flags[o]) - offset).tolist() if collision else [], smallest,
             found.hits[h0:h1], found.rows[r0:r1], found.row_slab[r0:r1], found.far[f0:f1], found.inside[g0:g1]))
-        previous = ends[o]
+        r0, f0, g0, h0 = r1, f1, g1, h1
     return verdicts
 
 

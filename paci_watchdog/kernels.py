@@ -393,9 +393,10 @@ def _after(times: np.ndarray, first: int, count: int, t: float, guess: int) -> i
 
 @_jit
 def _interval_bounds(times: np.ndarray, table: np.ndarray, first: int, count: int, rate: float, t0: float,
-                     t1: float, j: int, geometry: np.ndarray) -> float:
+                     t1: float, j: int, geometry: np.ndarray, at: int) -> float:
     """`conservative._obstacle_bounds` over [t0, t1] within obstacle interval j: centre (3), semi-axes (3)
-    and added distance into geometry (7,); returns the radius of a ball about the centre it contains.
+    and added distance into geometry[at] (7 columns; a row index, not a view of the row: a view per row cost
+    2.5 % of a whole check); returns the radius of a ball about the centre it contains.
 
     Centre and extents at t0 and t1 as `ObstaclePrediction.centre_and_extents` has them (the same
     clamping, sample index and arithmetic, so the same values to the bit)."""
@@ -418,12 +419,12 @@ def _interval_bounds(times: np.ndarray, table: np.ndarray, first: int, count: in
             c1 += a1 * (table[i1 + 1, k] - table[i1, k])
             e0 += a0 * (table[i0 + 1, k + 3] - table[i0, k + 3])
             e1 += a1 * (table[i1 + 1, k + 3] - table[i1, k + 3])
-        geometry[k] = 0.5 * (c0 + c1)
-        geometry[k + 3] = 0.5 * max(e0, e1) + grown
+        geometry[at, k] = 0.5 * (c0 + c1)
+        geometry[at, k + 3] = 0.5 * max(e0, e1) + grown
         motion2 += (c1 - c0) * (c1 - c0)
         smallest = min(smallest, min(e0, e1))
     motion = 0.5 * np.sqrt(motion2)
-    geometry[6] = motion + rate * (t1 - tm)
+    geometry[at, 6] = motion + rate * (t1 - tm)
     return (0.5 * smallest + rate * max(t0 - start, 0.0)) - motion
 
 
@@ -528,11 +529,11 @@ def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np
                 edge_lo = -np.inf if j == 0 else times[first + j - 1]
                 edge_hi = np.inf if j == count else times[first + j]
                 t0, t1 = max(block_lo, edge_lo), min(block_hi, edge_hi)
-                inner = _interval_bounds(times, table, first, count, rate, t0, t1, j, box)
-                gx, gy = block_centre[blk, 0] - box[0], block_centre[blk, 1] - box[1]
-                gz = block_centre[blk, 2] - box[2]
+                inner = _interval_bounds(times, table, first, count, rate, t0, t1, j, box, 0)
+                gx, gy = block_centre[blk, 0] - box[0, 0], block_centre[blk, 1] - box[0, 1]
+                gz = block_centre[blk, 2] - box[0, 2]
                 gap = np.sqrt(gx * gx + gy * gy + gz * gz)
-                coarse = gap - block_radius[blk] - max(box[3], max(box[4], box[5])) - box[6]
+                coarse = gap - block_radius[blk] - max(box[0, 3], max(box[0, 4], box[0, 5])) - box[0, 6]
                 if not coarse <= horizon:
                     if n_far < far.shape[0]:
                         far[n_far, 0], far[n_far, 1], far[n_far, 2] = t0, t1, coarse
@@ -556,7 +557,7 @@ def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np
                         rows[n_rows, 0], rows[n_rows, 1] = r0, r1
                         row_slab[n_rows] = kk
                         frame_of[n_rows] = frame0 + min(max(j - 1, 0), frame_count - 1)
-                        _interval_bounds(times, table, first, count, rate, r0, r1, j, geometry[n_rows])
+                        _interval_bounds(times, table, first, count, rate, r0, r1, j, geometry, n_rows)
                     n_rows += 1
         if close > max_rows:
             needed[0], needed[1] = o, close
@@ -645,7 +646,7 @@ def _check_signature(numba):
     # far, inside, hits, flags, ends, summary, needed
     buffers = (out(f8, 2), out(i8, 1), out(i8, 1),
                out(f8, 2), out(i8, 1), out(i8, 1), out(f8, 2), out(t.uint8, 2), out(t.uint8, 1), out(i8, 1),
-               out(f8, 1), out(f8, 1),
+               out(f8, 1), out(f8, 2),
                out(f8, 2), out(f8, 2), out(f8, 2), out(t.uint8, 2), out(i8, 2), out(f8, 2), out(i8, 1))
     return i8(*sweep, *obstacles, *scalars, *buffers)
 
@@ -762,7 +763,7 @@ class _Workspace(threading.local):
             i8 = np.int64  # geometry, frame_of, near; sep, refined, touched, heap, key; box
             self.scratch = (np.empty((rows, 7)), np.empty(rows, dtype=i8), np.empty(rows, dtype=i8),
                             np.empty((rows, capsules)), np.empty((rows, capsules), dtype=np.uint8),
-                            np.empty(rows, dtype=np.uint8), np.empty(rows, dtype=i8), np.empty(rows), np.empty(7))
+                            np.empty(rows, dtype=np.uint8), np.empty(rows, dtype=i8), np.empty(rows), np.empty((1, 7)))
         return self.scratch
 
 
