@@ -88,7 +88,8 @@ def main() -> None:
         if exact:
             ratio = exact["speedup_per_scenario"]
             out += [f"Exact reference on {exact['scenarios']} generated scenarios ({exact['obstacles']} obstacles), "
-                    f"same run: {exact['reference_ms_per_obstacle_p50']:.1f} ms per obstacle (p50) against "
+                    f"scenario by scenario in turns: {exact['reference_ms_per_obstacle_p50']:.1f} ms per obstacle "
+                    "(p50) against "
                     f"{exact['ours_ms_per_obstacle_p50']:.3f} ms: x{exact['speedup_of_totals']:.0f} in total, per "
                     f"scenario x{ratio['p50']:.0f} p50 (x{ratio['min']:.0f} - x{ratio['max']:.0f}).", ""]
     scaling = _load("scaling")

@@ -6,10 +6,11 @@ usage: .venv/bin/python bench/timing.py [--reference-scenarios N]     (writes be
   (alternating blocks in the same run, so machine load spreads over both), and the paper method;
 - per obstacle over the generated version-2 corpus (out/generated: every family, UR5 and Panda; made
   by bench/generate.py if missing) and the labelled corpus, per robot, kernel and numpy interleaved over
-  the corpus (cold caches) and the kernel with each obstacle's checks back to back (a node's regime), and the exact
-  reference (bench/reference.py: coal distances on 2 ms steps) on the same scenarios in the same run:
-  its time per obstacle against ours one obstacle at a time, and its time per scenario against ours
-  checking the scenario's obstacles in one call (as the node does; the reference labels whole scenarios).
+  the corpus (cold caches) and the kernel with each obstacle's checks back to back (a node's regime);
+- the exact reference (bench/reference.py: coal distances on 2 ms steps) against ours, scenario by
+  scenario in turns (`against_reference`): its time per obstacle against ours one obstacle at a time,
+  and its time per scenario against ours checking the scenario's obstacles in one call (as the node
+  does; the reference labels whole scenarios).
 """
 
 from __future__ import annotations
@@ -19,7 +20,6 @@ import subprocess
 import sys
 import time
 from collections import defaultdict
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -122,18 +122,48 @@ def ensure_generated(path: Path = GENERATED) -> Path:
     return path
 
 
-def reference_ms(paths: list[Path]) -> dict[str, float]:
-    """Wall time (ms) of the exact reference labelling each scenario (robots loaded beforehand)."""
+def reference_ms(path: Path) -> float:
+    """Wall time (ms) of the exact reference labelling one scenario (its robot loaded beforehand)."""
     import reference
 
-    spent = {}
-    for path in paths:
-        data = reference.read(path)
-        reference.robot_of(data, str(path.parent))  # load (and cache) the robot outside the timing
-        start = time.perf_counter()
-        reference.label_data(data, str(path.parent))
-        spent[path.stem] = (time.perf_counter() - start) * 1e3
-    return spent
+    data = reference.read(path)
+    reference.robot_of(data, str(path.parent))  # load (and cache) the robot outside the timing
+    start = time.perf_counter()
+    reference.label_data(data, str(path.parent))
+    return (time.perf_counter() - start) * 1e3
+
+
+def against_reference(corpus: Path, scenarios: list, repeat: int) -> dict:
+    """The exact reference and ours on the same scenarios, one scenario after the other: the reference
+    labels it, then ours checks it (each obstacle alone, then all of them in one call, as the node does,
+    `repeat` times in a row each: a node re-checks one cached sweep), before the next scenario. Timed in
+    the same minute, so a machine whose speed drifts by tens of percent between minutes (this one) moves
+    both alike; timing the reference in a phase of its own, minutes after ours, gave x611 and x846 in two
+    runs of one afternoon."""
+    exact: dict[str, float] = {}
+    ours: dict[str, list[float]] = {}
+    whole: dict[str, float] = {}
+    names = [s.name for s in scenarios]
+    with check_path("kernel"):
+        for scenario in scenarios:
+            name = scenario.name
+            dog = Watchdog(scenario.robot, WatchdogSettings())
+            dog.set_plan(scenario.plan)
+            exact[name] = reference_ms(corpus / f"{name}.yaml")
+            ours[name] = [float(np.median(samples_ms(lambda d=dog, o=o: d.check([o]), repeat)))
+                          for o in scenario.obstacles]
+            whole[name] = float(np.median(samples_ms(lambda d=dog, s=scenario: d.check(s.obstacles), repeat)))
+    ratios = [exact[n] / sum(ours[n]) for n in names]  # per scenario: its reference time over its obstacles'
+    return {
+        "scenarios": len(names), "obstacles": sum(len(ours[n]) for n in names),
+        "reference_ms_per_obstacle_p50": float(np.median([exact[n] / len(ours[n]) for n in names])),
+        "ours_ms_per_obstacle_p50": float(np.median([v for n in names for v in ours[n]])),
+        "speedup_of_totals": sum(exact.values()) / sum(sum(v) for v in ours.values()),
+        "speedup_per_scenario": {"p50": float(np.median(ratios)), "min": float(np.min(ratios)),
+                                 "max": float(np.max(ratios))},
+        # the reference labels a whole scenario; the node checks all its obstacles in one call
+        "ours_ms_per_scenario_p50": float(np.median(list(whole.values()))),
+        "speedup_of_totals_whole_scenarios": sum(exact.values()) / sum(whole.values())}
 
 
 def corpus_per_obstacle(corpus: Path, repeat: int, reference_count: int) -> dict:
@@ -141,45 +171,20 @@ def corpus_per_obstacle(corpus: Path, repeat: int, reference_count: int) -> dict
     first reference_count scenarios: its time per obstacle over ours, scenario by scenario."""
     scenarios, _ = load_corpus(corpus)
     by_robot: dict[str, list] = defaultdict(list)
-    owners: dict[str, list[tuple[str, int]]] = defaultdict(list)
-    whole: dict[str, Callable[[], object]] = {}  # scenario -> its every obstacle in one check, as the node checks
     for scenario in scenarios:
         dog = Watchdog(scenario.robot, WatchdogSettings())
         dog.set_plan(scenario.plan)
-        whole[scenario.name] = lambda d=dog, obstacles=scenario.obstacles: d.check(obstacles)
         for obstacle in scenario.obstacles:
             by_robot[scenario.robot.name].append(lambda d=dog, o=obstacle: d.check([o]))
-            owners[scenario.robot.name].append((scenario.name, len(scenario.obstacles)))
     result: dict = {}
-    ours: dict[str, list[float]] = defaultdict(list)  # scenario -> per-obstacle p50 (kernel)
-    warm: dict[str, list[float]] = defaultdict(list)  # scenario -> per-obstacle p50, back to back
     for robot, fns in by_robot.items():
         both = compared(fns, repeat, block=5)
         again = back_to_back(fns, repeat)
         result[robot] = {"obstacles": len(fns), "numpy": both["numpy"], "kernel": both["kernel"],
                          "kernel_back_to_back": again["check"]}
-        for (name, _), p50, p50_warm in zip(owners[robot], both["per_fn_p50_ms"], again["per_fn_p50_ms"],
-                                            strict=True):
-            ours[name].append(p50)
-            warm[name].append(p50_warm)
     if reference_count:
-        names = sorted(ours)[:reference_count]
-        exact = reference_ms([corpus / f"{name}.yaml" for name in names])
-        ratios = [exact[n] / len(ours[n]) / float(np.median(ours[n])) for n in names]
-        with check_path("kernel"):
-            scenario_ms = {n: distribution(whole[n], repeat)["p50_ms"] for n in names}
-        result["exact_reference"] = {
-            "scenarios": len(names), "obstacles": sum(len(ours[n]) for n in names),
-            "reference_ms_per_obstacle_p50": float(np.median([exact[n] / len(ours[n]) for n in names])),
-            "ours_ms_per_obstacle_p50": float(np.median([v for n in names for v in ours[n]])),
-            "speedup_of_totals": sum(exact[n] for n in names) / sum(sum(ours[n]) for n in names),
-            "ours_ms_per_obstacle_p50_back_to_back": float(np.median([v for n in names for v in warm[n]])),
-            "speedup_of_totals_back_to_back": sum(exact[n] for n in names) / sum(sum(warm[n]) for n in names),
-            "speedup_per_scenario": {"p50": float(np.median(ratios)), "min": float(np.min(ratios)),
-                                     "max": float(np.max(ratios))},
-            # the reference labels a whole scenario; the node checks all its obstacles in one call
-            "ours_ms_per_scenario_p50": float(np.median(list(scenario_ms.values()))),
-            "speedup_of_totals_whole_scenarios": sum(exact[n] for n in names) / sum(scenario_ms.values())}
+        chosen = sorted(scenarios, key=lambda s: s.name)[:reference_count]
+        result["exact_reference"] = against_reference(corpus, chosen, repeat)
     return result
 
 
@@ -248,13 +253,12 @@ def main() -> None:
                   "checks back to back (as a node re-checks one sweep)")
     exact = generated.get("exact_reference")
     if exact:
-        print(f"exact reference on {exact['scenarios']} generated scenarios ({exact['obstacles']} obstacles): "
-              f"{exact['reference_ms_per_obstacle_p50']:.1f} ms per obstacle (p50) against "
-              f"{exact['ours_ms_per_obstacle_p50']:.3f} ms: x{exact['speedup_of_totals']:.0f} in total, per scenario "
-              f"x{exact['speedup_per_scenario']['p50']:.0f} p50 (x{exact['speedup_per_scenario']['min']:.0f}-"
-              f"x{exact['speedup_per_scenario']['max']:.0f}); target x1000")
-        print(f"  each obstacle's checks back to back: {exact['ours_ms_per_obstacle_p50_back_to_back']:.3f} ms per "
-              f"obstacle (p50), x{exact['speedup_of_totals_back_to_back']:.0f} in total")
+        print(f"exact reference on {exact['scenarios']} generated scenarios ({exact['obstacles']} obstacles), each "
+              f"scenario's reference and ours in turn: {exact['reference_ms_per_obstacle_p50']:.1f} ms per obstacle "
+              f"(p50) against {exact['ours_ms_per_obstacle_p50']:.3f} ms (each obstacle's checks back to back): "
+              f"x{exact['speedup_of_totals']:.0f} in total, per scenario x{exact['speedup_per_scenario']['p50']:.0f} "
+              f"p50 (x{exact['speedup_per_scenario']['min']:.0f}-x{exact['speedup_per_scenario']['max']:.0f}); "
+              "target x1000")
         print(f"  the same scenarios checked whole (all their obstacles in one call, as the node does; the reference "
               f"labels whole scenarios): {exact['ours_ms_per_scenario_p50']:.3f} ms per scenario (p50), "
               f"x{exact['speedup_of_totals_whole_scenarios']:.0f} in total")
