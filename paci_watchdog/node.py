@@ -108,17 +108,20 @@ class PaciWatchdogNode(Node):
             "diagnostics": self.create_publisher(DiagnosticArray, "/diagnostics", STREAM_QOS, event_callbacks=quiet),
             "markers": self.create_publisher(MarkerArray, "~/markers", STREAM_QOS, event_callbacks=quiet),
         }
-        self.create_subscription(JointTrajectory, "plan", self._guarded("plan", self._on_plan), PLAN_QOS,
-                                 raw=True, qos_overriding_options=overrides)  # CDR bytes: decoded into arrays
+        # The executor takes the messages ready in one wake in the order of their subscriptions: joint_states,
+        # then predictions, then plans, so that a plan arriving with them (at start-up, say) is judged with the
+        # robot's state (its approach starts there) and the predictions, not flagged for want of them.
+        self.create_subscription(JointState, "joint_states", self._guarded("joint_states", self._on_joint_states),
+                                 JOINT_STATES_QOS)
         # Obstacle snapshots arrive at high rates: take the raw CDR bytes and decode them straight into
         # arrays (conversions.read_marker_array_cdr), never into per-marker Python objects (bench/ingest.py).
         self.create_subscription(MarkerArray, "obstacles", self._guarded("obstacles", self._on_obstacles),
                                  OBSTACLES_QOS, raw=True, qos_overriding_options=overrides)
+        self.create_subscription(JointTrajectory, "plan", self._guarded("plan", self._on_plan), PLAN_QOS,
+                                 raw=True, qos_overriding_options=overrides)  # CDR bytes: decoded into arrays
         self.create_subscription(String, "robot_description", self._guarded("robot_description",
                                                                             self._on_robot_description),
                                  ROBOT_DESCRIPTION_QOS)
-        self.create_subscription(JointState, "joint_states", self._guarded("joint_states", self._on_joint_states),
-                                 JOINT_STATES_QOS)
         self._create_path_subscriptions()
         self._start_timer()
         self.get_logger().info(f"watching plans for robot '{self.robot.name}' in frame '{self.planning_frame}' "
@@ -199,8 +202,12 @@ class PaciWatchdogNode(Node):
         self._evaluate()
 
     def _on_joint_states(self, msg: JointState) -> None:
-        """Stored only: judging runs on the timer and on new predictions, not at the joint_states rate."""
-        self.session.on_joint_states(msg, self._now_ns())
+        """Stored: judging runs on the timer and on new predictions, not at the joint_states rate; but at once
+        when they bring the start state a plan's approach waited for (it stays flagged until judged)."""
+        now = self._now_ns()
+        self.session.on_joint_states(msg, now)
+        if self.session.start_state_arrived(now):
+            self._evaluate()
 
     def _on_plan(self, msg: bytes | JointTrajectory) -> None:
         """A plan's CDR bytes (decoded without a loop over its points) or a JointTrajectory object."""

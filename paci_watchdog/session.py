@@ -72,6 +72,7 @@ class PlanState:
     # partial goals holds them there); None: no joint_states then
     held_joints: dict[str, float] | None = None
     tracker: ProgressTracker | None = None
+    start_state_judged: bool = False  # judged once on the joint_states that brought its missing start state
 
     def plan_time(self, now_ns: int) -> float:
         """now on this plan's clock (s from header.stamp)."""
@@ -354,6 +355,23 @@ class WatchdogSession:
             return
         self.joint_state_error = None
         self.joint_state = JointStateSample(names, positions, conv.stamp_ns(msg.header.stamp) or now_ns, now_ns)
+
+    def start_state_arrived(self, now_ns: int) -> bool:
+        """Did the newest joint_states bring the start state that the current plan's approach waited for (the
+        plan arrived before any joint_states)? True once per plan: the node judges at once then, so that the
+        approach's fail-safe flag lasts until the robot's state arrives, not until the next snapshot."""
+        state = self.plan_state
+        sample = self._fresh_joint_state(now_ns)
+        if (state is None or state.start_state_judged or state.initial_positions is not None or state.raw is None
+                or sample is None or not state.raw.joint_names or not self._may_approach(state)
+                or state.plan_time(now_ns) >= 0.0):
+            return False
+        try:
+            sample.for_joints(state.raw.joint_names)
+        except InputError:
+            return False  # the judgement says which of the plan's joints are not measured
+        state.start_state_judged = True
+        return True
 
     def on_obstacles(self, msg, now_ns: int) -> None:
         """A MarkerArray snapshot: replaces all predictions.

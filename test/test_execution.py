@@ -243,6 +243,27 @@ def test_the_approach_starts_from_the_state_measured_when_the_plan_arrives(ur5):
     assert APPROACH in j.at_risk_segments and "approach" in j.message
 
 
+def test_joint_states_that_bring_a_missing_start_state_ask_for_a_judgement_once(ur5):
+    """The node judges at once on the joint_states that give a waiting approach its start state (then the
+    approach is judged), and never again at the joint_states rate."""
+    joints, times, q = _swing(ur5, t_first=1.5)
+    person = make_obstacle("p", 0.1, 0.1, 0.1, [0.0], [[3.0, 3.0, 3.0]])
+    cell = Cell(ur5, joints, times, q, [person])
+    cell.start(with_joint_states=False)
+    session = cell.session
+    ns = T0 - 300_000_000  # the plan arrived 0.1 s ago and starts in 0.3 s
+    assert not session.start_state_arrived(ns)  # nothing measured yet
+    asked = []
+    for _ in range(3):
+        ns += 10_000_000
+        session.on_joint_states(_joint_state(joints, q[0], ns), ns)
+        asked.append(session.start_state_arrived(ns))
+    assert asked == [True, False, False]
+    j = session.judge(ns)
+    assert APPROACH not in j.at_risk_segments and j.level == OK, j.message
+    assert session.plan_state.initial_positions is not None
+
+
 # ------------------------------------------------------------------ the installed node over DDS
 LIVE = SCENARIOS / "live"
 

@@ -310,3 +310,37 @@ def test_path_topics_are_obstacles_too():
         assert j.values["closest obstacle"] == "person_path"
     finally:
         h.close()
+
+
+def test_a_plan_that_arrives_before_joint_states_is_judged_when_they_come():
+    """Its approach (points[0] 1 s ahead) starts where the robot is: flagged while that is unknown, and
+    cleared by the joint_states that bring it, not by the next snapshot or timer tick (here 10 s away)."""
+    from sensor_msgs.msg import JointState
+
+    from paci_watchdog.plan import APPROACH, make_plan
+
+    h = Harness(prediction_timeout=60.0, check_rate=0.1)
+    try:
+        h.wait_connected()
+        # messages ready together are taken in subscription order: a plan after the state and the predictions
+        assert [s.topic_name for s in h.node.subscriptions][:3] == ["/joint_states", "/obstacles", "/plan"]
+        scenario, _ = offline(CLEAR)
+        plan = scenario.plan
+        names = list(plan.joint_names)
+        ahead = make_plan(scenario.robot, names, plan.times + 1.0, plan.positions)  # an approach of 1 s
+        start = h.now_ns() + int(LEAD_S * 1e9)
+        h.plan_pub.publish(conv.plan_to_msg(ahead, start))
+        h.obstacles_pub.publish(conv.obstacles_to_markers(scenario.obstacles, start))
+        j = h.settle(lambda j: j.values["plan stamp"] == conv.stamp_text(start) and "approach" in j.message)
+        assert j.level == WARN and j.at_risk_segments == [APPROACH]
+        assert h.spin_until(lambda: h.at_risk and h.at_risk[-1] == [APPROACH])
+        states = h.peer.create_publisher(JointState, "joint_states", 10)
+        h.spin_until(lambda: states.get_subscription_count() > 0, 5.0)
+        msg = JointState(name=names, position=[float(v) for v in plan.positions[0]])
+        msg.header.stamp = h.node.get_clock().now().to_msg()
+        states.publish(msg)
+        j = h.settle(lambda j: j.level != WARN, timeout=3.0)  # the timer would judge again only after 10 s
+        assert j.level == OK and j.at_risk_segments == [], j.message
+        assert h.spin_until(lambda: h.at_risk[-1] == [], 3.0)
+    finally:
+        h.close()
