@@ -326,18 +326,25 @@ class WatchdogSession:
             return None
         return sample
 
+    def _measured_start_state(self, state: PlanState, now_ns: int) -> np.ndarray | None:
+        """The newest measured state of the plan's joints while its approach can still start from it (the
+        plan has not started), else None."""
+        sample = self._fresh_joint_state(now_ns)
+        if sample is None or state.raw is None or not state.raw.joint_names or not self._may_approach(state):
+            return None
+        if state.plan_time(now_ns) >= 0.0:
+            return None  # the approach has started (or its start state is unknown): never re-invented from later states
+        try:
+            return sample.for_joints(state.raw.joint_names)
+        except InputError:
+            return None  # reported by the judgement: the plan's joints are not all measured
+
     def _seed_start_state(self, state: PlanState, now_ns: int) -> None:
         """The approach starts from the measured state: the newest one when the plan arrives, and it
         follows the robot until the plan starts (rebuilding the sweep when the robot moved)."""
-        sample = self._fresh_joint_state(now_ns)
-        if sample is None or state.raw is None or not state.raw.joint_names or not self._may_approach(state):
+        measured = self._measured_start_state(state, now_ns)
+        if measured is None:
             return
-        try:
-            measured = sample.for_joints(state.raw.joint_names)
-        except InputError:
-            return  # reported by the judgement: the plan's joints are not all measured
-        if state.plan_time(now_ns) >= 0.0:
-            return  # the approach has started (or its start state is unknown): never re-invented from later states
         if state.initial_positions is not None and (
                 np.abs(measured - state.initial_positions).max() <= START_STATE_TOLERANCE):
             return
@@ -361,15 +368,9 @@ class WatchdogSession:
         plan arrived before any joint_states)? True once per plan: the node judges at once then, so that the
         approach's fail-safe flag lasts until the robot's state arrives, not until the next snapshot."""
         state = self.plan_state
-        sample = self._fresh_joint_state(now_ns)
-        if (state is None or state.start_state_judged or state.initial_positions is not None or state.raw is None
-                or sample is None or not state.raw.joint_names or not self._may_approach(state)
-                or state.plan_time(now_ns) >= 0.0):
+        if (state is None or state.start_state_judged or state.initial_positions is not None
+                or self._measured_start_state(state, now_ns) is None):
             return False
-        try:
-            sample.for_joints(state.raw.joint_names)
-        except InputError:
-            return False  # the judgement says which of the plan's joints are not measured
         state.start_state_judged = True
         return True
 
