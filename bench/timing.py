@@ -77,42 +77,33 @@ def distribution(fn, repeat: int) -> dict:
 
 
 def compared(fns, repeat: int, block: int = 25) -> dict:
-    """Each fn in fns through either path, in alternating blocks: {mode: {"check": summary}}, plus the
-    per-fn p50 of the kernel path ("per_fn_p50_ms").
+    """Each fn in fns through either path, in alternating blocks: {mode: {"check": summary}}.
 
     fns: one callable, or several (each block then times every one of them once per repetition)."""
     fns = fns if isinstance(fns, (list, tuple)) else [fns]
     total: dict[str, list[float]] = {m: [] for m in MODES}
-    per_fn: list[list[float]] = [[] for _ in fns]
     for done in range(0, repeat, block):
         for mode in MODES:
             with check_path(mode):
                 for fn in fns:
                     fn()  # warm
                 for _ in range(min(block, repeat - done)):
-                    for index, fn in enumerate(fns):
+                    for fn in fns:
                         start = time.perf_counter()
                         fn()
-                        spent = (time.perf_counter() - start) * 1e3
-                        total[mode].append(spent)
-                        if mode == "kernel":
-                            per_fn[index].append(spent)
-    return {**{m: {"check": summary(total[m])} for m in MODES},
-            "per_fn_p50_ms": [float(np.median(s)) for s in per_fn]}
+                        total[mode].append((time.perf_counter() - start) * 1e3)
+    return {m: {"check": summary(total[m])} for m in MODES}
 
 
 def back_to_back(fns, repeat: int) -> dict:
     """Each fn's compiled check `repeat` times in a row (after one warm-up call), as a node re-checks one
-    cached sweep: {"check": summary over every call, "per_fn_p50_ms"}. `compared` instead interleaves the
-    whole corpus, so each call finds the caches holding other scenarios' sweeps."""
+    cached sweep: {"check": summary over every call}. `compared` instead interleaves the whole corpus, so
+    each call finds the caches holding other scenarios' sweeps."""
     samples: list[float] = []
-    per_fn = []
     with check_path("kernel"):
         for fn in fns:
-            spent = samples_ms(fn, repeat)
-            samples += spent
-            per_fn.append(float(np.median(spent)))
-    return {"check": summary(samples), "per_fn_p50_ms": per_fn}
+            samples += samples_ms(fn, repeat)
+    return {"check": summary(samples)}
 
 
 def ensure_generated(path: Path = GENERATED) -> Path:
