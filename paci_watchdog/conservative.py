@@ -23,7 +23,7 @@ cells or time bins: there are none.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -260,19 +260,44 @@ def _add_blocks(sweep: ConservativeSweep) -> None:
     sweep.block_start, sweep.block_end = sweep.slab_start[first], sweep.slab_end[first + count - 1]
 
 
+_EMPTY_DETAIL = {"hits": np.empty((0, 4)), "rows": np.empty((0, 3)), "row_slab": np.empty(0, dtype=np.int64),
+                 "far": np.empty((0, 3)), "inside": np.empty((0, 4))}
+
+
 @dataclass
 class ConservativeVerdict:
-    """One obstacle's verdict; the contacts and the separation timeline as the check left them."""
+    """One obstacle's verdict; the contacts and the separation timeline as the check left them.
+
+    The detail arrays come from `detail` when read: hits (M, 4) start, end, capsule, slab; rows (R, 3)
+    start, end, separation per row; row_slab (R,) each row's slab; far (F, 3) block pairs settled as far;
+    inside (G, 4) start, end, block, separation. Read on demand because the node reads them only to draw:
+    slicing them out per obstacle cost several percent of a re-check."""
 
     collision: bool
     first_collision_time: float | None
     at_risk_segments: list[int]
     min_separation: float
-    hits: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))  # (M, 4) start, end, capsule, slab
-    rows: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))  # (R, 3) start, end, separation per row
-    row_slab: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.int64))  # (R,) each row's slab
-    far: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))  # (F, 3) block pairs settled as far
-    inside: np.ndarray = field(default_factory=lambda: np.empty((0, 4)))  # (G, 4) start, end, block, separation
+    detail: Callable[[str], np.ndarray] = field(default=_EMPTY_DETAIL.__getitem__, repr=False, compare=False)
+
+    @property
+    def hits(self) -> np.ndarray:
+        return self.detail("hits")
+
+    @property
+    def rows(self) -> np.ndarray:
+        return self.detail("rows")
+
+    @property
+    def row_slab(self) -> np.ndarray:
+        return self.detail("row_slab")
+
+    @property
+    def far(self) -> np.ndarray:
+        return self.detail("far")
+
+    @property
+    def inside(self) -> np.ndarray:
+        return self.detail("inside")
 
     @property
     def colliding_slabs(self) -> np.ndarray:
@@ -417,16 +442,16 @@ def check_obstacles(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePredic
     if found.status == 3:
         raise _too_many_rows(int(found.needed[0]))
     verdicts = []
-    offset, r0, f0, g0, h0 = found.segment_offset, 0, 0, 0, 0
+    offset, h0 = found.segment_offset, 0
     # Python numbers (tolist): numpy scalars cost a microsecond or more per obstacle here
-    for o, ((r1, f1, g1, h1), (smallest, first_contact)) in enumerate(zip(found.ends.tolist(), found.summary.tolist(),
-                                                                             strict=True)):
-        collision = h1 > h0
-        verdicts.append(ConservativeVerdict(
-            collision, first_contact if collision else None,
-            (np.flatnonzero(found.flags[o]) - offset).tolist() if collision else [], smallest,
-            found.hits[h0:h1], found.rows[r0:r1], found.row_slab[r0:r1], found.far[f0:f1], found.inside[g0:g1]))
-        r0, f0, g0, h0 = r1, f1, g1, h1
+    for o, ((_, _, _, h1), (smallest, first_contact)) in enumerate(zip(found.ends.tolist(), found.summary.tolist(),
+                                                                      strict=True)):
+        if h1 > h0:
+            verdicts.append(ConservativeVerdict(True, first_contact, (np.flatnonzero(found.flags[o]) - offset).tolist(),
+                                                smallest, found.part(o)))
+        else:
+            verdicts.append(ConservativeVerdict(False, None, [], smallest, found.part(o)))
+        h0 = h1
     return verdicts
 
 
@@ -472,7 +497,8 @@ def _verdict(sweep: ConservativeSweep, found: _Rows, sep: np.ndarray, capsule: n
     smallest = float(min(sep.min(initial=np.inf), found.far[:, 2].min(initial=np.inf),
                          found.inside_separation.min(initial=np.inf)))
     if not hit.any() and len(block) == 0:
-        return ConservativeVerdict(False, None, [], smallest, np.empty((0, 4)), rows, found.k, found.far, inside)
+        return ConservativeVerdict(False, None, [], smallest, {**_EMPTY_DETAIL, "rows": rows, "row_slab": found.k,
+                                                               "far": found.far, "inside": inside}.__getitem__)
     # a contained block flags every segment of its (consecutive) slabs
     first, last = sweep.block_first[block], sweep.block_first[block] + sweep.block_count[block] - 1
     spans = [np.arange(lo, hi + 1) for lo, hi in zip(sweep.slab_segment[first], sweep.slab_segment[last],
@@ -480,5 +506,6 @@ def _verdict(sweep: ConservativeSweep, found: _Rows, sep: np.ndarray, capsule: n
     segments = np.unique(np.concatenate([sweep.slab_segment[found.k[hit]], *spans]).astype(int)).tolist()
     hits = np.vstack([np.column_stack([found.t0[hit], found.t1[hit], capsule[hit], found.k[hit]]),
                       np.column_stack([inside[:, :2], np.zeros(len(block)), first])])
-    return ConservativeVerdict(True, float(hits[:, 0].min()), segments, smallest, hits, rows, found.k, found.far,
-                               inside)
+    return ConservativeVerdict(True, float(hits[:, 0].min()), segments, smallest,
+                               {"hits": hits, "rows": rows, "row_slab": found.k, "far": found.far,
+                                "inside": inside}.__getitem__)

@@ -20,6 +20,7 @@ path answers.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import stat
@@ -481,8 +482,8 @@ def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np
                   robot_radius: np.ndarray, block_first: np.ndarray, block_count: np.ndarray,
                   block_centre: np.ndarray, block_radius: np.ndarray, block_start: np.ndarray, block_end: np.ndarray,
                   a: np.ndarray, b: np.ndarray, radius: np.ndarray, capsule_table: np.ndarray, timing: np.ndarray,
-                  sample_first: np.ndarray, times: np.ndarray, table: np.ndarray, frame_first: np.ndarray,
-                  turn: np.ndarray, growth_rate: np.ndarray, frames: np.ndarray, horizon: float, iterations: int,
+                  firsts: np.ndarray, times: np.ndarray, table: np.ndarray, params: np.ndarray, frames: np.ndarray,
+                  horizon: float, iterations: int,
                   band: float, max_rows: int, segment_offset: int, rows: np.ndarray, row_slab: np.ndarray,
                   row_capsule: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray, near: np.ndarray,
                   sep: np.ndarray, refined: np.ndarray, touched: np.ndarray, heap: np.ndarray, key: np.ndarray,
@@ -493,8 +494,8 @@ def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np
     """The whole conservative check of every obstacle in one compiled pass (`conservative.check_obstacles_numpy`
     step by step, in the same order, so the same rows and the same bounds come out).
 
-    Per obstacle o (samples sample_first[o]:sample_first[o+1] of times/table; its intrinsic frames, rolled by
-    the angle of cosine and sine turn[o], written into frames from frame_first[o]):
+    Per obstacle o (samples firsts[0, o]:firsts[0, o+1] of times/table; its intrinsic frames, rolled by the
+    angle of cosine and sine params[o, :2], written into frames from firsts[1, o]; growth rate params[o, 2]):
     (slab block, obstacle interval) pairs under the timing model, settled at block level when far (-> far)
     or inside the obstacle throughout (-> inside), else expanded to (slab, interval) rows (-> rows: start,
     end, separation; row_slab, row_capsule); then the robot's sphere per row, the narrow phase of the near
@@ -505,15 +506,15 @@ def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np
     2 when obstacle needed[0] alone needs needed[1] > max_rows close pairs, 3 when all obstacles together
     need needed[0] > max_rows rows. Scratch: geometry, frame_of, near, sep, refined, touched, heap, key, box.
     """
-    obstacles = growth_rate.shape[0]
+    obstacles = params.shape[0]
     blocks = block_first.shape[0]
     n_rows, n_far, n_inside = 0, 0, 0
     # phase A: rows, far and inside pairs of every obstacle
     for o in range(obstacles):
-        first, count = sample_first[o], sample_first[o + 1] - sample_first[o]
-        frame0, frame_count = frame_first[o], frame_first[o + 1] - frame_first[o]
-        rate = growth_rate[o]
-        _segment_frames_into(table, first, count, turn[o, 0], turn[o, 1], frames, frame0)
+        first, count = firsts[0, o], firsts[0, o + 1] - firsts[0, o]
+        frame0, frame_count = firsts[1, o], firsts[1, o + 1] - firsts[1, o]
+        rate = params[o, 2]
+        _segment_frames_into(table, first, count, params[o, 0], params[o, 1], frames, frame0)
         close = 0  # slabs of the close block pairs: past max_rows the obstacle is refused (counted, not expanded)
         j_first = 0
         for blk in range(blocks):
@@ -638,8 +639,7 @@ def _check_signature(numba):
     def out(dtype, ndim: int):
         return array(dtype, ndim, False)
 
-    obstacles = (array(f8, 1), array(i8, 1), array(f8, 1), array(f8, 2), array(i8, 1), array(f8, 2), array(f8, 1),
-                 out(f8, 3))
+    obstacles = (array(f8, 1), array(i8, 2), array(f8, 1), array(f8, 2), array(f8, 2), out(f8, 3))
     scalars = (f8, i8, f8, i8, i8)
 
     # rows, row_slab, row_capsule; geometry, frame_of, near, sep, refined, touched, heap, key, box (scratch);
@@ -750,6 +750,19 @@ class Checked:
     ends: np.ndarray  # (O, 4)
     summary: np.ndarray  # (O, 2) smallest separation bound, first contact time (inf: none)
 
+    def part(self, o: int) -> Callable[[str], np.ndarray]:
+        """Obstacle o's arrays by name (rows, row_slab, far, inside, hits), sliced when asked for: the
+        `conservative.ConservativeVerdict.detail` of the kernel's verdicts."""
+        return functools.partial(self._part, o)
+
+    def _part(self, o: int, name: str) -> np.ndarray:
+        column = _PART_COLUMN[name]
+        lo = 0 if o == 0 else int(self.ends[o - 1, column])
+        return cast(np.ndarray, getattr(self, name))[lo:int(self.ends[o, column])]
+
+
+_PART_COLUMN = {"rows": 0, "row_slab": 0, "far": 1, "inside": 2, "hits": 3}  # Checked.ends' column of each part
+
 
 class _Workspace(threading.local):
     """Scratch buffers kept between checks (per thread) and the output sizes to allocate next time."""
@@ -757,6 +770,7 @@ class _Workspace(threading.local):
     def __init__(self) -> None:
         self.capacity = (4096, 1024, 256)  # rows, far, inside: grown to what a check needed
         self.scratch: tuple[np.ndarray, ...] = ()
+        self.frames = np.empty((64, 3, 3))  # the obstacles' frames (the kernel writes them; nothing returns them)
 
     def buffers(self, rows: int, capsules: int) -> tuple[np.ndarray, ...]:
         if not self.scratch or self.scratch[0].shape[0] < rows or self.scratch[3].shape[1] != capsules:
@@ -765,6 +779,11 @@ class _Workspace(threading.local):
                             np.empty((rows, capsules)), np.empty((rows, capsules), dtype=np.uint8),
                             np.empty(rows, dtype=np.uint8), np.empty(rows, dtype=i8), np.empty(rows), np.empty((1, 7)))
         return self.scratch
+
+    def frames_for(self, count: int) -> np.ndarray:
+        if self.frames.shape[0] < count:
+            self.frames = np.empty((max(count, 2 * self.frames.shape[0]), 3, 3))
+        return self.frames
 
 
 _workspace = _Workspace()
@@ -787,40 +806,40 @@ def _sweep_inputs(sweep: ConservativeSweep) -> tuple:
                   np.asarray(sweep.block_first, dtype=i8), np.asarray(sweep.block_count, dtype=i8),
                   sweep.block_centre, sweep.block_radius, sweep.block_start, sweep.block_end, sweep.a, sweep.b,
                   sweep.radius, table))
-        cached = (arrays, offset, (int(segment.max()) if len(segment) else 0) + offset + 1)
+        settings = sweep.settings
+        cached = (arrays, offset, (int(segment.max()) if len(segment) else 0) + offset + 1,
+                  (float(settings.distance_horizon), int(settings.refine_iterations)))
         sweep.kernel_inputs = cached
     return cached
 
 
-def _packed(obstacles: Sequence[ObstaclePrediction]) -> tuple[np.ndarray, ...]:
-    """Every obstacle's samples and sample table end to end, with where each starts; where its frames go
-    (the kernel computes them: `_segment_frames_into`), their roll's cosine and sine, the growth rates, and
-    the buffer for the frames."""
-    i8 = np.int64
+def _packed(obstacles: Sequence[ObstaclePrediction]) -> tuple[tuple[np.ndarray, ...], int]:
+    """Every obstacle's samples and sample table end to end; firsts: where each one's samples (row 0) and
+    frames (row 1) start; params: its roll's cosine and sine and its growth rate. And how many frames the
+    kernel computes (`_segment_frames_into`): max(S-1, 1) per obstacle. As few arrays as can be: each
+    costs a microsecond or more to make and to pass."""
     if len(obstacles) == 1:
         o = obstacles[0]
-        frames = max(len(o.times) - 1, 1)
-        return (np.array([0, len(o.times)], dtype=i8), np.ascontiguousarray(o.times),
-                np.ascontiguousarray(o.sample_table), np.array([0, frames], dtype=i8),
-                np.array([[math.cos(o.roll), math.sin(o.roll)]]), np.array([o.growth_rate]), np.empty((frames, 3, 3)))
-    sample_first = np.zeros(len(obstacles) + 1, dtype=i8)
-    sample_first[1:] = np.cumsum([len(o.times) for o in obstacles])
-    frame_first = np.zeros(len(obstacles) + 1, dtype=i8)
-    frame_first[1:] = np.cumsum([max(len(o.times) - 1, 1) for o in obstacles])
-    return (sample_first, np.concatenate([o.times for o in obstacles]),
-            np.concatenate([o.sample_table for o in obstacles]), frame_first,
-            np.array([[math.cos(o.roll), math.sin(o.roll)] for o in obstacles]),
-            np.array([o.growth_rate for o in obstacles]), np.empty((int(frame_first[-1]), 3, 3)))
+        samples = len(o.times)
+        frames = max(samples - 1, 1)
+        return ((np.array([[0, samples], [0, frames]], dtype=np.int64), np.ascontiguousarray(o.times),
+                 np.ascontiguousarray(o.sample_table), np.array([[math.cos(o.roll), math.sin(o.roll), o.growth_rate]])),
+                frames)
+    firsts = np.zeros((2, len(obstacles) + 1), dtype=np.int64)
+    firsts[0, 1:] = np.cumsum([len(o.times) for o in obstacles])
+    firsts[1, 1:] = np.cumsum([max(len(o.times) - 1, 1) for o in obstacles])
+    return ((firsts, np.concatenate([o.times for o in obstacles]), np.concatenate([o.sample_table for o in obstacles]),
+             np.array([[math.cos(o.roll), math.sin(o.roll), o.growth_rate] for o in obstacles])), int(firsts[1, -1]))
 
 
 def check(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], timing_terms: np.ndarray,
           band: float, max_rows: int) -> Checked | None:
     """The whole conservative check in one compiled call; None while the kernel is not ready (use numpy)."""
-    if not ready() or not obstacles:
+    if not (_ready.is_set() or ready()) or not obstacles:
         return None
-    arrays, offset, segments = _sweep_inputs(sweep)
-    packed = _packed(obstacles)
-    settings = sweep.settings
+    arrays, offset, segments, (horizon, iterations) = _sweep_inputs(sweep)
+    packed, frame_count = _packed(obstacles)
+    frames = _workspace.frames_for(frame_count)
     count, capsules = len(obstacles), sweep.a.shape[1]
     while True:
         rows_cap, far_cap, inside_cap = _workspace.capacity
@@ -831,9 +850,9 @@ def check(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], tim
         flags, ends = np.zeros((count, segments), dtype=np.uint8), np.zeros((count, 4), dtype=np.int64)
         summary, needed = np.empty((count, 2)), np.zeros(3, dtype=np.int64)
         try:
-            status = _check_kernel(*arrays, timing_terms, *packed, float(settings.distance_horizon),
-                                   int(settings.refine_iterations), float(band), int(max_rows), offset, rows,
-                                   row_slab, row_capsule, *scratch, far, inside, hits, flags, ends, summary, needed)
+            status = _check_kernel(*arrays, timing_terms, *packed, frames, horizon, iterations, band, max_rows, offset,
+                                   rows, row_slab, row_capsule, *scratch, far, inside, hits, flags, ends, summary,
+                                   needed)
         except TypeError as exc:  # types the one compiled signature does not take: numpy answers, never a failure
             global dispatch_error
             dispatch_error = repr(exc)

@@ -172,16 +172,18 @@ class Watchdog:
         self.plan: Plan | None = None
         self.sweep: Any = None
         self.sweep_ms = 0.0
+        self._whole_window: Timing | None = None  # the default timing of check, made once per plan
 
     def set_plan(self, plan: Plan) -> None:
         """Replace the plan and build its sweep (the expensive step, once per plan)."""
         start = time.perf_counter()
         sweep = self.method.build(self.robot, plan, self.settings)
         self.plan, self.sweep = plan, sweep
+        self._whole_window = Timing.whole_window(plan.window)
         self.sweep_ms = (time.perf_counter() - start) * 1e3
 
     def clear_plan(self) -> None:
-        self.plan, self.sweep = None, None
+        self.plan, self.sweep, self._whole_window = None, None, None
 
     @property
     def resolution(self) -> int:
@@ -190,12 +192,12 @@ class Watchdog:
     def check(self, obstacles: Iterable[ObstaclePrediction], timing: Timing | None = None) -> Verdict:
         """Judge the cached plan against the obstacles; timing: where the robot can be when (default:
         the whole window on the nominal schedule)."""
-        if self.plan is None or self.sweep is None:
+        if self.plan is None or self.sweep is None or self._whole_window is None:
             raise InputError("no plan to check")
         start = time.perf_counter()
-        timing = timing or Timing.whole_window(self.plan.window)
-        results = self.method.check(self.sweep, list(obstacles), timing)
-        return Verdict(results, self.settings.method, self.resolution, (time.perf_counter() - start) * 1e3)
+        results = self.method.check(self.sweep, list(obstacles), timing or self._whole_window)
+        return Verdict(results, self.settings.method, self.method.resolution(self.sweep),
+                       (time.perf_counter() - start) * 1e3)
 
     def drawing(self, verdict: Verdict | None, max_points: int = 4000) -> SweepDrawing | None:
         if self.sweep is None:
