@@ -233,11 +233,11 @@ def _sift_down(heap: np.ndarray, size: int, at: int, key: np.ndarray) -> None:
 
 
 @_jit
-def _smallest_unrefined(sep_row: np.ndarray, refined_row: np.ndarray, caps: int) -> int:
-    """The capsule of the smallest bound not refined yet in one row (first of equals), -1 when none is left."""
+def _smallest_unrefined(sep: np.ndarray, refined: np.ndarray, i: int, caps: int) -> int:
+    """The capsule of the smallest bound not refined yet in row i (first of equals), -1 when none is left."""
     pick = -1
     for c in range(caps):
-        if refined_row[c] == 0 and (pick < 0 or sep_row[c] < sep_row[pick]):
+        if refined[i, c] == 0 and (pick < 0 or sep[i, c] < sep[i, pick]):
             pick = c
     return pick
 
@@ -255,10 +255,10 @@ def _touch(i: int, refined: np.ndarray, touched: np.ndarray) -> None:
 def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray,
                   frames: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray, capsule_table: np.ndarray,
                   horizon: float, iterations: int, band: float, sep: np.ndarray, refined: np.ndarray,
-                  touched: np.ndarray, heap: np.ndarray, key: np.ndarray, out: np.ndarray,
+                  touched: np.ndarray, heap: np.ndarray, key: np.ndarray, rows: np.ndarray,
                   closest: np.ndarray) -> None:
     """One obstacle's rows near[:count] (robot slab, obstacle bounds): the smallest separation lower bound
-    over capsules into out[row], and that capsule into closest[row].
+    over capsules into rows[row, 2], and that capsule into closest[row].
 
     Broad phase for every pair: the larger of two lower bounds, bounding spheres and the ellipsoid's box
     as separating axes (capsule_table: `ConservativeSweep.capsule_table`); per row its smallest bound. Then,
@@ -272,6 +272,8 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
     Scratch: sep and refined (count, C), touched, heap and key (count,); a row's refined flags are set to 0
     when it is first touched (refined), so that untouched rows cost nothing after the broad pass.
     geometry[row]: centre (3), semi-axes (3), added distance; frame_of[row]: its frame in frames.
+    No array views (a row of sep, say) and no array returned: each would cost an atomic reference count
+    increment and decrement per row.
     """
     caps = a.shape[1]
     smallest = np.inf
@@ -284,25 +286,25 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
         f00, f01, f02 = frames[f, 0, 0], frames[f, 0, 1], frames[f, 0, 2]
         f10, f11, f12 = frames[f, 1, 0], frames[f, 1, 1], frames[f, 1, 2]
         f20, f21, f22 = frames[f, 2, 0], frames[f, 2, 1], frames[f, 2, 2]
-        cap, row = capsule_table[kk], sep[i]
         for c in range(caps):  # no branch, contiguous rows: LLVM runs this loop in SIMD
-            dx, dy, dz = cap[0, c] - ox, cap[1, c] - oy, cap[2, c] - oz
-            by_sphere = np.sqrt(dx * dx + dy * dy + dz * dz) - emax - cap[3, c]
+            dx, dy = capsule_table[kk, 0, c] - ox, capsule_table[kk, 1, c] - oy
+            dz = capsule_table[kk, 2, c] - oz
+            by_sphere = np.sqrt(dx * dx + dy * dy + dz * dz) - emax - capsule_table[kk, 3, c]
             lx = dx * f00 + dy * f10 + dz * f20
             ly = dx * f01 + dy * f11 + dz * f21
             lz = dx * f02 + dy * f12 + dz * f22
-            hx, hy, hz = cap[4, c], cap[5, c], cap[6, c]
+            hx, hy, hz = capsule_table[kk, 4, c], capsule_table[kk, 5, c], capsule_table[kk, 6, c]
             px = abs(hx * f00 + hy * f10 + hz * f20)
             py = abs(hx * f01 + hy * f11 + hz * f21)
             pz = abs(hx * f02 + hy * f12 + hz * f22)
-            by_box = max(max(abs(lx) - px - ex, abs(ly) - py - ey), abs(lz) - pz - ez) - cap[7, c]
-            row[c] = max(by_sphere, by_box) - extra
-        best, index = row[0], 0
+            by_box = max(max(abs(lx) - px - ex, abs(ly) - py - ey), abs(lz) - pz - ez) - capsule_table[kk, 7, c]
+            sep[i, c] = max(by_sphere, by_box) - extra
+        best, index = sep[i, 0], 0
         for c in range(1, caps):
-            if row[c] < best:
-                best, index = row[c], c
+            if sep[i, c] < best:
+                best, index = sep[i, c], c
         key[i], touched[i] = best, 0
-        out[r], closest[r] = best, index
+        rows[r, 2], closest[r] = best, index
         smallest = min(smallest, best)
     found = np.inf  # the smallest refined bound
     stands = False
@@ -310,29 +312,28 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
         for i in range(count):
             if not key[i] <= 0.0:
                 continue
-            row, done = sep[i], refined[i]
             row_stands = False
             for c in range(caps):
-                if row[c] <= 0.0 and _surely_touching(near[i], c, slab, geometry, frame_of, frames, a, b, radius):
+                if sep[i, c] <= 0.0 and _surely_touching(near[i], c, slab, geometry, frame_of, frames, a, b, radius):
                     row_stands = True
                     break
             if not row_stands:
                 _touch(i, refined, touched)
             while not row_stands:
-                pick = _smallest_unrefined(row, done, caps)  # no unrefined one <= 0 when the smallest is not
-                if pick < 0 or row[pick] > 0.0:
+                pick = _smallest_unrefined(sep, refined, i, caps)  # no unrefined one <= 0 when the smallest is not
+                if pick < 0 or sep[i, pick] > 0.0:
                     break
-                done[pick] = 1
-                row[pick] = max(row[pick], _refined_bound(near[i], pick, slab, geometry, frame_of, frames, a, b,
-                                                          radius, iterations, band))
-                found = min(found, row[pick])
-                row_stands = row[pick] <= 0.0
+                refined[i, pick] = 1
+                sep[i, pick] = max(sep[i, pick], _refined_bound(near[i], pick, slab, geometry, frame_of, frames, a, b,
+                                                                radius, iterations, band))
+                found = min(found, sep[i, pick])
+                row_stands = sep[i, pick] <= 0.0
             stands = stands or row_stands
     if not stands:
         size = 0
         for i in range(count):
             if touched[i]:  # its possible contacts were refined: its smallest left
-                c = _smallest_unrefined(sep[i], refined[i], caps)
+                c = _smallest_unrefined(sep, refined, i, caps)
                 key[i] = sep[i, c] if c >= 0 else np.inf
             if key[i] <= horizon:  # untouched: the broad pass's smallest
                 heap[size] = i
@@ -344,12 +345,12 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
             if key[i] > found:
                 break  # every bound left is above the smallest found: refining them cannot lower it
             _touch(i, refined, touched)
-            c = _smallest_unrefined(sep[i], refined[i], caps)
+            c = _smallest_unrefined(sep, refined, i, caps)
             refined[i, c] = 1
             sep[i, c] = max(sep[i, c], _refined_bound(near[i], c, slab, geometry, frame_of, frames, a, b, radius,
                                                       iterations, band))
             found = min(found, sep[i, c])
-            c = _smallest_unrefined(sep[i], refined[i], caps)
+            c = _smallest_unrefined(sep, refined, i, caps)
             if c >= 0 and sep[i, c] <= horizon:
                 key[i] = sep[i, c]
             else:
@@ -362,7 +363,7 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
             for c in range(1, caps):
                 if sep[i, c] < best:
                     best, index = sep[i, c], c
-            out[near[i]], closest[near[i]] = best, index
+            rows[near[i], 2], closest[near[i]] = best, index
 
 
 @_jit
@@ -426,7 +427,10 @@ def _interval_bounds(times: np.ndarray, table: np.ndarray, first: int, count: in
         smallest = min(smallest, min(e0, e1))
     motion = 0.5 * np.sqrt(motion2)
     geometry[at, 6] = motion + rate * (t1 - tm)
-    return (0.5 * smallest + rate * max(t0 - start, 0.0)) - motion
+    # times read last, after every branch (times[first] is `start`): numba then releases the argument in one
+    # place, and LLVM drops its reference counting; with the last read inside `if count > 1` it stayed, an
+    # atomic increment and decrement per array per call, 13 % of a check's time (perf)
+    return (0.5 * smallest + rate * max(t0 - times[first], 0.0)) - motion
 
 
 @_jit
@@ -589,8 +593,7 @@ def _check_kernel(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np
                 count += 1
         if count:
             _narrow_group(near, count, row_slab, geometry, frame_of, frames, a, b, radius, capsule_table,
-                          horizon, iterations, band, sep, refined, touched, heap, key, rows[:, 2],
-                          row_capsule)
+                          horizon, iterations, band, sep, refined, touched, heap, key, rows, row_capsule)
         smallest, first_hit = np.inf, np.inf
         for r in range(row_lo, ends[o, 0]):
             smallest = min(smallest, rows[r, 2])
