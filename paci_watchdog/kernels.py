@@ -21,6 +21,7 @@ path answers.
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 import os
 import stat
@@ -618,21 +619,30 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
 
 
 @_jit
-def _check_kernel(sweep_f8: np.ndarray, sweep_i8: np.ndarray, timing: np.ndarray, firsts: np.ndarray,
-                  times: np.ndarray, table: np.ndarray, params: np.ndarray, frames: np.ndarray, horizon: float,
-                  iterations: int, band: float, max_rows: int, segment_offset: int, capacity: np.ndarray,
+def _check_kernel(sweep_f8: np.ndarray, sweep_i8: np.ndarray, header: np.ndarray, times: np.ndarray,
+                  table: np.ndarray, frames: np.ndarray, horizon: float, iterations: int, band: float,
+                  max_rows: int, segment_offset: int, capacity: np.ndarray,
                   scratch_f8: np.ndarray, scratch_i8: np.ndarray, scratch_u8: np.ndarray, out_f8: np.ndarray,
                   out_i8: np.ndarray, flags: np.ndarray, ends: np.ndarray, summary: np.ndarray,
                   needed: np.ndarray) -> int:
-    """`_check_rows` with its 45 arrays packed into 15: dispatching a call costs about 0.2 microseconds per
-    array argument (on a slow machine), so the 30 fewer saved 4 % of a whole check.
+    """`_check_rows` with its 45 arrays packed into 13: dispatching a call costs about 0.2 microseconds per
+    array argument (on a slow machine), and making a small array from Python a microsecond or more.
 
     sweep_f8, sweep_i8: the sweep packed once per plan (`_sweep_inputs`; sweep_i8 starts with the slab,
-    capsule and block counts); capacity: rows, far, inside that the scratch and outputs hold; the scratch
+    capsule and block counts); header: the timing terms (8, `Timing.occupancy_terms`), then per obstacle
+    (O of them) where its samples start (O + 1: the last one where they end), where its frames start (O + 1),
+    and its roll's cosine and sine and its growth rate (O x 3), all as floats (the offsets are small
+    integers, exact in a float); capacity: rows, far, inside that the scratch and outputs hold; the scratch
     (scratch_f8: geometry, sep, key, box; scratch_i8: frame_of, near, heap; scratch_u8: refined, touched) and
     the outputs (out_f8: rows, far, inside, hits; out_i8: row_slab, row_capsule) are carved here, in the
     order `_Workspace` and `Checked` use."""
     slabs, caps, blocks = sweep_i8[0], sweep_i8[1], sweep_i8[2]
+    obstacles = (header.shape[0] - 10) // 5
+    timing = header[:8]
+    firsts = np.empty((2, obstacles + 1), dtype=np.int64)
+    for o in range(obstacles + 1):
+        firsts[0, o], firsts[1, o] = int(header[8 + o]), int(header[9 + obstacles + o])
+    params = header[10 + 2 * obstacles:].reshape((obstacles, 3))
     n_rows, n_far, n_inside = capacity[0], capacity[1], capacity[2]
     at = 0
     slab_start = sweep_f8[at:at + slabs]
@@ -702,7 +712,7 @@ def _check_signature(numba):
 
     f8, i8, u8 = t.float64, t.int64, t.uint8
     return i8(array(f8, 1), array(i8, 1),  # the sweep
-              array(f8, 1), array(i8, 2), array(f8, 1), array(f8, 2), array(f8, 2), out(f8, 3),  # the obstacles
+              array(f8, 1), array(f8, 1), array(f8, 2), out(f8, 3),  # the timing and the obstacles
               f8, i8, f8, i8, i8, array(i8, 1),
               out(f8, 1), out(i8, 1), out(u8, 1), out(f8, 1), out(i8, 1),  # scratch, outputs
               out(u8, 2), out(i8, 2), out(f8, 2), out(i8, 1))
@@ -888,32 +898,32 @@ def _sweep_inputs(sweep: ConservativeSweep) -> tuple:
     return cached
 
 
-def _packed(obstacles: Sequence[ObstaclePrediction]) -> tuple[tuple[np.ndarray, ...], int]:
-    """Every obstacle's samples and sample table end to end; firsts: where each one's samples (row 0) and
-    frames (row 1) start; params: its roll's cosine and sine and its growth rate. And how many frames the
-    kernel computes (`_segment_frames_into`): max(S-1, 1) per obstacle. As few arrays as can be: each
-    costs a microsecond or more to make and to pass."""
+def _packed(obstacles: Sequence[ObstaclePrediction], timing_terms: Sequence[float]) -> tuple[tuple[np.ndarray, ...],
+                                                                                             int]:
+    """The kernel's header (`_check_kernel`: the timing terms, where each obstacle's samples and frames
+    start, its roll's cosine and sine and its growth rate), every obstacle's samples and sample table end
+    to end, and how many frames the kernel computes (`_segment_frames_into`): max(S-1, 1) per obstacle."""
     if len(obstacles) == 1:
         o = obstacles[0]
         samples = len(o.times)
         frames = max(samples - 1, 1)
-        return ((np.array([[0, samples], [0, frames]], dtype=np.int64), np.ascontiguousarray(o.times),
-                 np.ascontiguousarray(o.sample_table), np.array([[math.cos(o.roll), math.sin(o.roll), o.growth_rate]])),
-                frames)
-    firsts = np.zeros((2, len(obstacles) + 1), dtype=np.int64)
-    firsts[0, 1:] = np.cumsum([len(o.times) for o in obstacles])
-    firsts[1, 1:] = np.cumsum([max(len(o.times) - 1, 1) for o in obstacles])
-    return ((firsts, np.concatenate([o.times for o in obstacles]), np.concatenate([o.sample_table for o in obstacles]),
-             np.array([[math.cos(o.roll), math.sin(o.roll), o.growth_rate] for o in obstacles])), int(firsts[1, -1]))
+        header = np.array([*timing_terms, 0.0, samples, 0.0, frames, math.cos(o.roll), math.sin(o.roll), o.growth_rate])
+        return (header, np.ascontiguousarray(o.times), np.ascontiguousarray(o.sample_table)), frames
+    sample_first = list(itertools.accumulate((len(o.times) for o in obstacles), initial=0))
+    frame_first = list(itertools.accumulate((max(len(o.times) - 1, 1) for o in obstacles), initial=0))
+    params = [x for o in obstacles for x in (math.cos(o.roll), math.sin(o.roll), o.growth_rate)]
+    header = np.array([*timing_terms, *sample_first, *frame_first, *params], dtype=float)
+    return ((header, np.concatenate([o.times for o in obstacles]), np.concatenate([o.sample_table for o in obstacles])),
+            frame_first[-1])
 
 
-def check(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], timing_terms: np.ndarray,
+def check(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], timing_terms: Sequence[float],
           band: float, max_rows: int) -> Checked | None:
     """The whole conservative check in one compiled call; None while the kernel is not ready (use numpy)."""
     if not (_ready.is_set() or ready()) or not obstacles:
         return None
     (sweep_f8, sweep_i8), offset, segments, (horizon, iterations) = _sweep_inputs(sweep)
-    packed, frame_count = _packed(obstacles)
+    packed, frame_count = _packed(obstacles, timing_terms)
     frames = _workspace.frames_for(frame_count)
     count, capsules = len(obstacles), int(sweep_i8[1])
     while True:
@@ -924,8 +934,8 @@ def check(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], tim
         flags, ends = np.zeros((count, segments), dtype=np.uint8), np.zeros((count, 4), dtype=np.int64)
         summary, needed = np.empty((count, 2)), np.zeros(3, dtype=np.int64)
         try:
-            status = _check_kernel(sweep_f8, sweep_i8, timing_terms, *packed, frames, horizon, iterations, band,
-                                   max_rows, offset, *scratch, out_f8, out_i8, flags, ends, summary, needed)
+            status = _check_kernel(sweep_f8, sweep_i8, *packed, frames, horizon, iterations, band, max_rows, offset,
+                                   *scratch, out_f8, out_i8, flags, ends, summary, needed)
         except TypeError as exc:  # types the one compiled signature does not take: numpy answers, never a failure
             global dispatch_error
             dispatch_error = repr(exc)

@@ -51,26 +51,27 @@ class Timing:
         """Offline: judge the whole window on the nominal schedule."""
         return Timing.nominal(window[0], window)
 
-    def occupancy_terms(self, window_start: float) -> np.ndarray:
+    def occupancy_terms(self, window_start: float) -> tuple[float, ...]:
         """The constants of `occupancy` for this check: (m, lead, tolerance, w0, progress_lo, progress_hi,
         speed, floor), m the measurement time, floor the earliest wall time judged. The compiled check
-        (kernels.py) evaluates the same formula from them."""
+        (kernels.py) evaluates the same formula from them. Python numbers: the kernel's wrapper packs them
+        with the obstacles' into one array."""
         w0 = float(window_start)
-        m = self.now if self.measured_at is None else self.measured_at
+        measured_at = self.measured_at
+        m = self.now if measured_at is None else measured_at
         lead = max(0.0, self.progress_hi - max(w0, m))
         # nominal: the plan's window only (before it the robot is not executing it); measured: from now, since a
         # controller may start moving before the stamp (the Jazzy JTC interpolates from receipt)
-        floor = self.now if self.measured else max(self.now, w0)
-        return np.array([m, lead, self.tolerance, w0, self.progress_lo, self.progress_hi,
-                         max(self.min_speed_scale, 1e-9), floor])
+        floor = self.now if measured_at is not None else max(self.now, w0)
+        return (float(m), float(lead), float(self.tolerance), w0, float(self.progress_lo), float(self.progress_hi),
+                float(max(self.min_speed_scale, 1e-9)), float(floor))
 
     def occupancy(self, slab_start: np.ndarray, slab_end: np.ndarray,
                   window_start: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Wall-time interval [lo, hi] in which each plan-time slab [a, b] can be occupied, and a mask
         of the slabs that can still be occupied (lo <= hi, not already passed)."""
         a, b = np.asarray(slab_start, dtype=float), np.asarray(slab_end, dtype=float)
-        terms = (float(x) for x in self.occupancy_terms(window_start))
-        m, lead, tol, w0, progress_lo, progress_hi, speed, floor = terms
+        m, lead, tol, w0, progress_lo, progress_hi, speed, floor = self.occupancy_terms(window_start)
         cap = a - lead - tol  # the schedule's constraint: reached no earlier than this
         lo = np.maximum(np.maximum(m, m + a - tol - progress_hi), np.where(cap > w0, cap, -np.inf))
         hi = max(m, w0) + (b - progress_lo + tol) / speed
