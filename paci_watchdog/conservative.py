@@ -264,6 +264,16 @@ _EMPTY_DETAIL = {"hits": np.empty((0, 4)), "rows": np.empty((0, 3)), "row_slab":
                  "far": np.empty((0, 3)), "inside": np.empty((0, 4))}
 
 
+class _DetailArray:
+    """A verdict's detail array of the attribute's name, read through the verdict's `detail` when asked for."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, verdict: ConservativeVerdict, owner: type | None = None) -> np.ndarray:
+        return verdict.detail(self.name)
+
+
 @dataclass
 class ConservativeVerdict:
     """One obstacle's verdict; the contacts and the separation timeline as the check left them.
@@ -279,25 +289,11 @@ class ConservativeVerdict:
     min_separation: float
     detail: Callable[[str], np.ndarray] = field(default=_EMPTY_DETAIL.__getitem__, repr=False, compare=False)
 
-    @property
-    def hits(self) -> np.ndarray:
-        return self.detail("hits")
-
-    @property
-    def rows(self) -> np.ndarray:
-        return self.detail("rows")
-
-    @property
-    def row_slab(self) -> np.ndarray:
-        return self.detail("row_slab")
-
-    @property
-    def far(self) -> np.ndarray:
-        return self.detail("far")
-
-    @property
-    def inside(self) -> np.ndarray:
-        return self.detail("inside")
+    hits = _DetailArray()
+    rows = _DetailArray()
+    row_slab = _DetailArray()
+    far = _DetailArray()
+    inside = _DetailArray()
 
     @property
     def colliding_slabs(self) -> np.ndarray:

@@ -3,7 +3,9 @@
 Why: the numpy check spends its time in ~100 calls of fixed cost (a few microseconds each: occupancy
 under the timing model, obstacle intervals x slab blocks, the block cut, the rows, the robot's
 sphere, the narrow phase, the verdict), not in the work (a few thousand capsule-ellipsoid pairs).
-`_check_kernel` does all of it in one pass over the rows, so the cost follows the work.
+`_check_rows` does all of it in one pass over the rows, so the cost follows the work; `_check_kernel`,
+the one compiled entry, takes its arrays packed into few (each array argument costs a dispatch) and
+carves them into views for it.
 
 Both paths produce the same rows in the same order with the same valid lower bound on the separation
 of every (slab, obstacle interval) row from the robot (to rounding: the same arithmetic in the same
