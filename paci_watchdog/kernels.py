@@ -45,12 +45,20 @@ if TYPE_CHECKING:
 # PACI_WATCHDOG_NUMBA=0 keeps the numpy path (to compare, or to rule the kernel out when debugging)
 ENABLED = os.environ.get("PACI_WATCHDOG_NUMBA", "1").strip().lower() not in ("0", "false", "no", "off")
 _JITTED: list[str] = []  # functions that numba compiles, callees first
+_INLINED: set[str] = set()  # of those, the ones numba inlines into their callers
 
 
 def _jit(fn: Callable) -> Callable:
     """Mark fn for numba; it is compiled by `_compile`, which also imports numba (0.3 s, off the import path)."""
     _JITTED.append(fn.__name__)
     return fn
+
+
+def _jit_inlined(fn: Callable) -> Callable:
+    """`_jit`, and numba inlines fn into its callers: for the per-pair helpers that take the sweep's arrays.
+    Called, each array is passed as its seven fields, some fifty arguments per call."""
+    _INLINED.add(fn.__name__)
+    return _jit(fn)
 
 
 def _private_cache_dir() -> str:
@@ -68,14 +76,14 @@ def _private_cache_dir() -> str:
     return tempfile.mkdtemp(prefix="paci_watchdog-numba-")
 
 
-def _njit(numba: ModuleType, fn: Callable) -> Callable:
+def _njit(numba: ModuleType, fn: Callable, inline: bool = False) -> Callable:
     """numba.njit with an on-disk cache; IEEE semantics (no fastmath: bounds must stay bounds).
 
     When neither the package's __pycache__ nor the user's cache directory is writable (a read-only
     install run by a user without a home), numba refuses `cache=True`: use a private temporary
     directory instead, and compile without a cache as a last resort.
     """
-    options = {"nogil": True, "error_model": "numpy"}
+    options = {"nogil": True, "error_model": "numpy", "inline": "always" if inline else "never"}
     try:
         return numba.njit(cache=True, **options)(fn)
     except RuntimeError:  # "cannot cache function ...: no locator available"
@@ -198,7 +206,7 @@ def _pair_local(r: int, c: int, slab: np.ndarray, geometry: np.ndarray, frame_of
             radius[kk, c] + geometry[r, 6])
 
 
-@_jit
+@_jit_inlined
 def _surely_touching(r: int, c: int, slab: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray,
                      frames: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray) -> bool:
     """Is capsule c surely within reach of row r's ellipsoid? Then no separating plane exists: a possible
@@ -207,7 +215,7 @@ def _surely_touching(r: int, c: int, slab: np.ndarray, geometry: np.ndarray, fra
     return _surely_within_s(p0x, p0y, p0z, p1x, p1y, p1z, geometry[r, 3], geometry[r, 4], geometry[r, 5], inflate)
 
 
-@_jit
+@_jit_inlined
 def _refined_bound(r: int, c: int, slab: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray,
                    frames: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray, iterations: int,
                    band: float) -> float:
@@ -746,7 +754,7 @@ def _compile() -> None:
 
             module = globals()
             for name in _JITTED:  # callees first: a caller finds their dispatchers when it compiles
-                module[name] = _njit(numba, module[name])
+                module[name] = _njit(numba, module[name], name in _INLINED)
             cast(Any, _check_kernel).compile(_check_signature(numba))
             # only this signature from now on: a call that needs another one fails loudly instead of
             # silently compiling for seconds mid-run (the wrapper always passes these types)
