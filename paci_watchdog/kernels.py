@@ -635,7 +635,7 @@ def _check_kernel(sweep_f8: np.ndarray, sweep_i8: np.ndarray, header: np.ndarray
                   scratch_f8: np.ndarray, scratch_i8: np.ndarray, scratch_u8: np.ndarray, out_f8: np.ndarray,
                   out_i8: np.ndarray, flags: np.ndarray, ends: np.ndarray, summary: np.ndarray,
                   needed: np.ndarray) -> int:
-    """`_check_rows` with its 45 arrays packed into 13: dispatching a call costs about 0.2 microseconds per
+    """`_check_rows` with its 45 arrays packed into 16: dispatching a call costs about 0.2 microseconds per
     array argument (on a slow machine), and making a small array from Python a microsecond or more.
 
     sweep_f8, sweep_i8: the sweep packed once per plan (`_sweep_inputs`; sweep_i8 starts with the slab,
