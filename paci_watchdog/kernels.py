@@ -841,17 +841,29 @@ class Checked:
 
     def whole(self, name: str) -> np.ndarray:
         """One output whole, as `_check_kernel` carves it."""
-        r, f, g = self.capacity
+        r = self.capacity[0]
         if name == "row_slab":
             return self.out_i8[:r]
         if name == "row_capsule":
             return self.out_i8[r:2 * r]
-        start, width, count = {"rows": (0, 3, r), "far": (3 * r, 3, f), "inside": (3 * (r + f), 4, g),
-                               "hits": (3 * (r + f) + 4 * g, 4, r + g)}[name]
+        start, width, count = _float_outputs(*self.capacity)[name]
         return self.out_f8[start:start + width * count].reshape(count, width)
 
 
 _PART_COLUMN = {"rows": 0, "row_slab": 0, "far": 1, "inside": 2, "hits": 3}  # Checked.ends' column of each part
+
+
+@functools.lru_cache(maxsize=8)  # per check: the capacity changes rarely
+def _float_outputs(rows: int, far: int, inside: int) -> dict[str, tuple[int, int, int]]:
+    """Where out_f8 holds each float output (start, columns, rows), in `_check_kernel`'s order; "end": its size.
+    Read only (cached)."""
+    layout, start = {}, 0
+    for name, width, count in (("rows", 3, rows), ("far", 3, far), ("inside", 4, inside),
+                               ("hits", 4, rows + inside)):
+        layout[name] = (start, width, count)
+        start += width * count
+    layout["end"] = (start, 0, 0)
+    return layout
 
 
 class _Workspace(threading.local):
@@ -939,7 +951,7 @@ def check(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], tim
     while True:
         rows_cap, far_cap, inside_cap = _workspace.capacity
         scratch = _workspace.buffers(capsules)
-        out_f8 = np.empty(7 * rows_cap + 3 * far_cap + 8 * inside_cap)  # rows, far, inside, hits
+        out_f8 = np.empty(_float_outputs(rows_cap, far_cap, inside_cap)["end"][0])  # rows, far, inside, hits
         out_i8 = np.empty(2 * rows_cap, dtype=np.int64)  # row_slab, row_capsule
         flags, ends = np.zeros((count, segments), dtype=np.uint8), np.zeros((count, 4), dtype=np.int64)
         summary, needed = np.empty((count, 2)), np.zeros(3, dtype=np.int64)
