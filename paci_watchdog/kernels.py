@@ -1015,8 +1015,8 @@ def narrow_rows_numpy(sweep: ConservativeSweep, k: np.ndarray, frames: np.ndarra
     world = sweep.sphere_centre[k] - centre[:, None, :]  # (S, C, 3)
     wx, wy, wz = world[..., 0], world[..., 1], world[..., 2]
     by_sphere = np.sqrt(wx * wx + wy * wy + wz * wz) - semi.max(axis=1)[:, None] - sweep.sphere_radius[k]
-    local = world @ frames  # in the ellipsoid frames
-    half = np.abs(sweep.half_axis[k] @ frames)  # the capsule's half axis, projected on each ellipsoid axis
+    local = _into_frames(world, frames)  # in the ellipsoid frames
+    half = np.abs(_into_frames(sweep.half_axis[k], frames))  # the capsule's half axis on each ellipsoid axis
     lx, ly, lz = local[..., 0], local[..., 1], local[..., 2]
     # separating axes along the ellipsoid's own axes (its bounding box) against the capsule itself;
     # elementwise maxima: reductions over a length-3 last axis are slow in numpy
@@ -1049,8 +1049,8 @@ class _NumpyRows:
     def local(self, s: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The capsules' axis ends in their rows' ellipsoid frames, and their inflations."""
         kk, rot = self.k[s], self.frames[s]
-        rel_a = ((self.sweep.a[kk, c] - self.centre[s])[:, None, :] @ rot)[:, 0]
-        rel_b = ((self.sweep.b[kk, c] - self.centre[s])[:, None, :] @ rot)[:, 0]
+        rel_a = _into_frames(self.sweep.a[kk, c] - self.centre[s], rot)
+        rel_b = _into_frames(self.sweep.b[kk, c] - self.centre[s], rot)
         return rel_a, rel_b, self.sweep.radius[kk, c] + self.extra[s]
 
     def surely_touching(self, s: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -1161,11 +1161,21 @@ def segment_ellipsoid_lower_bound_numpy(p0: np.ndarray, p1: np.ndarray, semi: np
 
 
 def _dot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    return np.einsum("pi,pi->p", x, y)
+    """Row-wise dot product of (P, 3) arrays, summed x, y, z in turn as the kernel sums them (einsum may
+    pair the terms otherwise, and the iterated planes amplify a last-bit difference)."""
+    return x[:, 0] * y[:, 0] + x[:, 1] * y[:, 1] + x[:, 2] * y[:, 2]
+
+
+def _into_frames(x: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """x @ frames: x's rows (S, 3) or (S, C, 3) in the S frames' axes, summed over x's components in turn as
+    the kernel sums them (matmul may fuse or pair the terms otherwise)."""
+    f = frames if x.ndim == 2 else frames[:, None]
+    return x[..., 0:1] * f[..., 0, :] + x[..., 1:2] * f[..., 1, :] + x[..., 2:3] * f[..., 2, :]
 
 
 def _unit(x: np.ndarray) -> np.ndarray:
-    return x / np.maximum(np.sqrt(_dot(x, x)), 1e-18)[:, None]
+    """x normalised as the kernel does it: times the reciprocal of its clamped norm (not divided by it)."""
+    return x * (1.0 / np.maximum(np.sqrt(_dot(x, x)), 1e-18))[:, None]
 
 
 def _plane_bound(n: np.ndarray, p0: np.ndarray, p1: np.ndarray, semi2: np.ndarray) -> np.ndarray:
@@ -1176,4 +1186,4 @@ def _plane_bound(n: np.ndarray, p0: np.ndarray, p1: np.ndarray, semi2: np.ndarra
 
 def _support(n: np.ndarray, semi2: np.ndarray) -> np.ndarray:
     """Support point of an axis-aligned ellipsoid in unit directions n: semi^2 n / |semi n|."""
-    return semi2 * n / np.maximum(np.sqrt(_dot(semi2, n * n)), 1e-18)[:, None]
+    return semi2 * n * (1.0 / np.maximum(np.sqrt(_dot(semi2, n * n)), 1e-18))[:, None]

@@ -98,7 +98,10 @@ def segment_and_ellipsoid(draw):
     return p0, p1, semi
 
 
-NOT_LOOSER = 1e-8  # (m) the kernel may differ from numpy by rounding, amplified near flat ellipsoids
+# (m) the numpy original does the kernel's arithmetic in the kernel's order (no einsum, no matmul: their
+# summation order is numpy's choice), so the two agree to the bit; comparisons with another algorithm (refining
+# every pair, the exact reference) keep this much for rounding, which flat ellipsoids amplify
+NOT_LOOSER = 1e-8
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -114,8 +117,8 @@ def test_kernel_bound_never_exceeds_the_true_distance(cases, iterations, need):
     scale = 1.0 + np.abs(np.concatenate([p0, p1], axis=1)).max(axis=1)
     assert np.all(np.abs(dense - truth) <= 1e-6 * scale), (dense, truth)  # the two truths agree
     assert np.all(kernel <= np.minimum(dense, truth) + TRUTH_TOL * scale), (kernel, dense, truth)
-    # (b) never looser than the numpy original (the same candidates, up to rounding)
-    assert np.all(kernel >= numpy_bound - NOT_LOOSER * scale), (kernel, numpy_bound)
+    # (b) the numpy original's bound, to the bit (the same candidates, the same arithmetic)
+    np.testing.assert_array_equal(kernel, numpy_bound)
 
 
 def test_kernel_decides_contact_like_the_truth_where_numpy_is_exact():
@@ -132,11 +135,8 @@ def test_kernel_decides_contact_like_the_truth_where_numpy_is_exact():
     reference = kernels.segment_ellipsoid_lower_bound_numpy(p0, p1, semi, 2, need)
     truth = dense_distance(p0, p1, semi)
     assert np.all(kernel <= truth + TRUTH_TOL)
-    assert np.all(kernel >= reference - NOT_LOOSER)
+    np.testing.assert_array_equal(kernel, reference)  # so never a different contact decision from numpy's
     radius = rng.uniform(0.0, 0.3, count)
-    # never a different contact decision from numpy's (away from a rounding tie)
-    untied = np.abs(reference - radius) > NOT_LOOSER
-    assert np.array_equal((kernel - radius <= 0)[untied], (reference - radius <= 0)[untied])
     # and where numpy's bound is exact, the kernel's decision is the truth's
     exact = np.abs(reference - truth) <= 1e-6
     assert exact.sum() > count // 10  # the comparison is about something
@@ -170,9 +170,8 @@ def _assert_same_decisions(compiled, numpy_verdicts, where):
         assert got.at_risk_segments == ref.at_risk_segments, where
         assert np.array_equal(got.colliding_slabs, ref.colliding_slabs), where
         assert np.array_equal(got.colliding_slab_index, ref.colliding_slab_index), where
-        assert got.min_separation >= ref.min_separation - NOT_LOOSER, where  # never looser (up to rounding)
-        assert got.timeline.shape == ref.timeline.shape, where
-        np.testing.assert_allclose(got.timeline, ref.timeline, atol=NOT_LOOSER, rtol=0, err_msg=str(where))
+        assert got.min_separation == ref.min_separation, where
+        np.testing.assert_array_equal(got.timeline, ref.timeline, err_msg=str(where))  # to the bit
 
 
 def _corpus_sweeps(corpus_files):
