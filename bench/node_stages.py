@@ -112,7 +112,7 @@ def instrument(node: wd.PaciWatchdogNode, stages: Stages, executor: Executor | N
     stages.wrap(session, "_timing", "timing")
     stages.wrap(Watchdog, "check", "check")
     for owner, attr in ((session, "outputs"), (session, "output_builders"), (conv, "diagnostics_msg"),
-                        (conv, "at_risk_msg"), (conv, "float_msg"), (conv, "to_stamp")):
+                        (conv, "diagnostics_cdr"), (conv, "at_risk_msg"), (conv, "float_msg"), (conv, "to_stamp")):
         if hasattr(owner, attr):  # the node before and after the change: both are timed
             stages.wrap(owner, attr, "outputs")
     for name, pub in node.publishers_by_output.items():

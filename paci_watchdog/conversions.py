@@ -18,7 +18,6 @@ from typing import TypeAlias
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA, Float64, Int32MultiArray
 from trajectory_msgs.msg import JointTrajectory
@@ -1164,14 +1163,38 @@ def float64_cdr(value: float) -> bytes:
     return CDR_LE + _FLOAT64.pack(float(value))
 
 
-def diagnostics_msg(judgement, stamp: Time, hardware_id: str) -> DiagnosticArray:
-    """A session Judgement as /diagnostics (one status, key-values as strings)."""
-    status = DiagnosticStatus(level=bytes([judgement.level]), name=DIAGNOSTIC_NAME, message=judgement.message,
-                              hardware_id=hardware_id,
-                              values=[KeyValue(key=k, value=str(v)) for k, v in judgement.values.items()])
-    out = DiagnosticArray(status=[status])
-    out.header.stamp = stamp
-    return out
+def diagnostics_cdr(judgement, stamp_ns: int, hardware_id: str) -> bytes:
+    """A session Judgement as /diagnostics, serialized: a DiagnosticArray (header stamp, empty frame) of one
+    DiagnosticStatus (level, DIAGNOSTIC_NAME, message, hardware_id, the values as KeyValue strings), the bytes
+    rclpy's serialize_message gives. Building the message objects (a KeyValue per value) and converting them
+    took a quarter of the node's work on a message that changed the verdict (bench/node_stages.py)."""
+    values = judgement.values
+    parts = [CDR_LE, _DIAGNOSTICS_HEAD.pack(stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000, 1, 1, judgement.level),
+             _cdr_text(DIAGNOSTIC_NAME), _cdr_text(judgement.message), _cdr_text(hardware_id), _U32_PACK(len(values))]
+    for key, value in values.items():
+        parts += (_cdr_text(key), _cdr_text(str(value)))
+    if values:  # serialize_message ends at the last string's NUL: without the padding _cdr_text added after it
+        last = parts[-1]
+        parts[-1] = last[:4 + int.from_bytes(last[:4], "little")]
+    return b"".join(parts)
+
+
+# stamp, frame_id "" (length 1, its NUL, padding), one status, its level (padded: the name's length is 4-aligned)
+_DIAGNOSTICS_HEAD = struct.Struct("<iIIx3xIB3x")
+_U32_PACK = struct.Struct("<I").pack
+
+
+def _cdr_text(text: str) -> bytes:
+    """A CDR string as rclpy writes a str (its UTF-8 bytes up to a NUL it may hold, the length counting the
+    terminating NUL), padded to 4 bytes: what follows each string in a DiagnosticArray (a string or a length)
+    is 4-aligned."""
+    data = text.encode()
+    if b"\x00" in data:
+        data = data[:data.index(b"\x00")]
+    return _U32_PACK(len(data) + 1) + data + _NUL_AND_PADDING[len(data) & 3]
+
+
+_NUL_AND_PADDING = (b"\x00" * 4, b"\x00" * 3, b"\x00" * 2, b"\x00")  # after n bytes of text, by n mod 4
 
 
 def ament_package_dirs() -> list[str]:

@@ -429,9 +429,8 @@ class WatchdogSession:
         at_risk_segments, time_to_collision and min_separation: every judgement. diagnostics: when the
         verdict changes (level, at-risk segments, the reason without its numbers, the plan), else once per
         DIAGNOSTICS_PERIOD, as /diagnostics is read (aggregators, rqt_robot_monitor). markers: at most
-        once per markers_period. The verdict's three messages and the markers are serialized bytes (CDR, as
-        rclpy publishes and rosbag2 records them: at_risk_cdr, float64_cdr, markers_cdr); diagnostics an
-        object."""
+        once per markers_period. Every message is serialized bytes (CDR, as rclpy publishes and rosbag2
+        records them: at_risk_cdr, float64_cdr, diagnostics_cdr, markers_cdr)."""
         cfg = self.config
         due: list[tuple[str, Callable[[], object]]] = [
             ("at_risk_segments", lambda: conv.at_risk_cdr(judgement.at_risk_segments)),
@@ -441,7 +440,7 @@ class WatchdogSession:
                judgement.values.get("plan stamp"))
         if key != self._diagnostics_key or _period_over(self._last_diagnostics_ns, now_ns, DIAGNOSTICS_PERIOD):
             self._diagnostics_key, self._last_diagnostics_ns = key, now_ns
-            due.append(("diagnostics", lambda: conv.diagnostics_msg(judgement, conv.to_stamp(now_ns), hardware_id)))
+            due.append(("diagnostics", lambda: conv.diagnostics_cdr(judgement, now_ns, hardware_id)))
         if cfg.publish_markers and _period_over(self._last_markers_ns, now_ns, cfg.markers_period):
             self._last_markers_ns = now_ns
             state = self.plan_state
