@@ -66,7 +66,7 @@ def main() -> None:
             for way, build in (("object", as_object), ("cdr", as_bytes)):
                 message = build()
                 build_us = best_us(build, args.repeat)
-                publish_us = best_us(lambda m=message: pub.publish(m), args.repeat)
+                publish_us = best_us(lambda m=message, p=pub: p.publish(m), args.repeat)
                 row[way] = {"build_us": build_us, "publish_us": publish_us, "total_us": build_us + publish_us}
             rows[name] = row
             print(f"{name:18s} object {row['object']['build_us']:6.1f} + {row['object']['publish_us']:6.1f} us   "

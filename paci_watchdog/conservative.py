@@ -434,20 +434,19 @@ def check_obstacles(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePredic
     if found is None:
         return check_obstacles_numpy(sweep, obstacles, timing)
     if found.status == 2:
-        raise _too_many_pairs(obstacles[int(found.needed[0])], int(found.needed[1]))
+        raise _too_many_pairs(obstacles[found.needed[0]], found.needed[1])
     if found.status == 3:
-        raise _too_many_rows(int(found.needed[0]))
+        raise _too_many_rows(found.needed[0])
     verdicts = []
-    offset, h0 = found.segment_offset, 0
-    # Python numbers (tolist): numpy scalars cost a microsecond or more per obstacle here
-    for o, ((_, _, _, h1), (smallest, first_contact)) in enumerate(zip(found.ends.tolist(), found.summary.tolist(),
-                                                                      strict=True)):
-        if h1 > h0:
-            verdicts.append(ConservativeVerdict(True, first_contact, (np.flatnonzero(found.flags[o]) - offset).tolist(),
+    ends, summary, segments_from = found.ends, found.summary, 0
+    for o in range(len(obstacles)):
+        segments_to, smallest = ends[5 * o + 4], summary[2 * o]
+        if segments_to > segments_from:  # contact: the segments at risk and the first contact
+            verdicts.append(ConservativeVerdict(True, summary[2 * o + 1], found.segments(segments_from, segments_to),
                                                 smallest, found.part(o)))
         else:
             verdicts.append(ConservativeVerdict(False, None, [], smallest, found.part(o)))
-        h0 = h1
+        segments_from = segments_to
     return verdicts
 
 

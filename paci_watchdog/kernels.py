@@ -502,7 +502,8 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
                 row_slab: np.ndarray, row_capsule: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray,
                 near: np.ndarray, sep: np.ndarray, refined: np.ndarray, touched: np.ndarray, heap: np.ndarray,
                 key: np.ndarray, box: np.ndarray, far: np.ndarray, inside: np.ndarray, hits: np.ndarray,
-                flags: np.ndarray, ends: np.ndarray, summary: np.ndarray, needed: np.ndarray) -> int:
+                flags: np.ndarray, segments: np.ndarray, ends: np.ndarray, summary: np.ndarray,
+                needed: np.ndarray) -> int:
     """The whole conservative check of every obstacle in one compiled pass (`conservative.check_obstacles_numpy`
     step by step, in the same order, so the same rows and the same bounds come out).
 
@@ -511,12 +512,14 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
     (slab block, obstacle interval) pairs under the timing model, settled at block level when far (-> far)
     or inside the obstacle throughout (-> inside), else expanded to (slab, interval) rows (-> rows: start,
     end, separation; row_slab, row_capsule); then the robot's sphere per row, the narrow phase of the near
-    rows, the contacts (-> hits: start, end, capsule, slab), the segments at risk (-> flags[o]), and
-    summary[o] = (smallest separation, first contact time). ends[o] = end offsets in rows, far, inside, hits.
+    rows, the contacts (-> hits: start, end, capsule, slab), the segments at risk (-> segments, in increasing
+    order, marked in the scratch flags: column = segment + segment_offset), and summary[o] = (smallest
+    separation, first contact time). ends[o] = end offsets in rows, far, inside, hits, segments.
 
     Returns 0, or 1 when a buffer is too small (needed = the sizes of rows, far, inside; nothing judged),
     2 when obstacle needed[0] alone needs needed[1] > max_rows close pairs, 3 when all obstacles together
-    need needed[0] > max_rows rows. Scratch: geometry, frame_of, near, sep, refined, touched, heap, key, box.
+    need needed[0] > max_rows rows. Scratch: geometry, frame_of, near, sep, refined, touched, heap, key, box,
+    flags.
     """
     obstacles = params.shape[0]
     blocks = block_first.shape[0]
@@ -583,8 +586,9 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
         needed[0], needed[1], needed[2] = n_rows, n_far, n_inside
         return 1
     # phase B: per obstacle, the robot's sphere per row, the narrow phase where it can matter, the verdict
-    n_hits = 0
+    n_hits, n_segments = 0, 0
     for o in range(obstacles):
+        flags[:] = 0
         row_lo = 0 if o == 0 else ends[o - 1, 0]
         far_lo = 0 if o == 0 else ends[o - 1, 1]
         inside_lo = 0 if o == 0 else ends[o - 1, 2]
@@ -610,7 +614,7 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
                     rows[r, 0], rows[r, 1], row_capsule[r], row_slab[r])
                 n_hits += 1
                 first_hit = min(first_hit, rows[r, 0])
-                flags[o, slab_segment[row_slab[r]] + segment_offset] = 1
+                flags[slab_segment[row_slab[r]] + segment_offset] = 1
         for g in range(far_lo, ends[o, 1]):
             smallest = min(smallest, far[g, 2])
         for g in range(inside_lo, ends[o, 2]):
@@ -622,9 +626,14 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
             first_hit = min(first_hit, inside[g, 0])
             # a contained block flags every segment of its (consecutive) slabs
             for s in range(slab_segment[slab0], slab_segment[slab0 + block_count[blk] - 1] + 1):
-                flags[o, s + segment_offset] = 1
+                flags[s + segment_offset] = 1
+        if n_hits > (0 if o == 0 else ends[o - 1, 3]):
+            for s in range(flags.shape[0]):
+                if flags[s]:
+                    segments[n_segments] = s - segment_offset
+                    n_segments += 1
         summary[o, 0], summary[o, 1] = smallest, first_hit
-        ends[o, 3] = n_hits
+        ends[o, 3], ends[o, 4] = n_hits, n_segments
     return 0
 
 
@@ -633,20 +642,19 @@ def _check_kernel(sweep_f8: np.ndarray, sweep_i8: np.ndarray, header: np.ndarray
                   table: np.ndarray, frames: np.ndarray, horizon: float, iterations: int, band: float,
                   max_rows: int, segment_offset: int, capacity: np.ndarray,
                   scratch_f8: np.ndarray, scratch_i8: np.ndarray, scratch_u8: np.ndarray, out_f8: np.ndarray,
-                  out_i8: np.ndarray, flags: np.ndarray, ends: np.ndarray, summary: np.ndarray,
-                  needed: np.ndarray) -> int:
-    """`_check_rows` with its 45 arrays packed into 16: dispatching a call costs about 0.2 microseconds per
+                  out_i8: np.ndarray) -> int:
+    """`_check_rows` with its 47 arrays packed into 12: dispatching a call costs about 0.2 microseconds per
     array argument (on a slow machine), and making a small array from Python a microsecond or more.
 
     sweep_f8, sweep_i8: the sweep packed once per plan (`_sweep_inputs`; sweep_i8 starts with the slab,
-    capsule and block counts); header: the timing terms (8, `Timing.occupancy_terms`), then per obstacle
+    capsule, block and segment counts); header: the timing terms (8, `Timing.occupancy_terms`), then per obstacle
     (O of them) where its samples start (O + 1: the last one where they end), where its frames start (O + 1),
     and its roll's cosine and sine and its growth rate (O x 3), all as floats (the offsets are small
     integers, exact in a float); capacity: rows, far, inside that the scratch and outputs hold; the scratch
-    (scratch_f8: geometry, sep, key, box; scratch_i8: frame_of, near, heap; scratch_u8: refined, touched) and
-    the outputs (out_f8: rows, far, inside, hits; out_i8: row_slab, row_capsule) are carved here, in the
-    order `_Workspace` and `Checked` use."""
-    slabs, caps, blocks = sweep_i8[0], sweep_i8[1], sweep_i8[2]
+    (scratch_f8: geometry, sep, key, box; scratch_i8: frame_of, near, heap; scratch_u8: refined, touched,
+    flags) and the outputs (out_f8: rows, far, inside, hits, summary; out_i8: row_slab, row_capsule, ends,
+    needed, segments) are carved here, in the order `_Workspace` and `Checked` use."""
+    slabs, caps, blocks, n_segments = sweep_i8[0], sweep_i8[1], sweep_i8[2], sweep_i8[3]
     obstacles = (header.shape[0] - 10) // 5
     timing = header[:8]
     firsts = np.empty((2, obstacles + 1), dtype=np.int64)
@@ -678,9 +686,9 @@ def _check_kernel(sweep_f8: np.ndarray, sweep_i8: np.ndarray, header: np.ndarray
     radius = sweep_f8[at:at + slabs * caps].reshape((slabs, caps))
     at += slabs * caps
     capsule_table = sweep_f8[at:at + 8 * slabs * caps].reshape((slabs, 8, caps))
-    slab_segment = sweep_i8[3:3 + slabs]
-    block_first = sweep_i8[3 + slabs:3 + slabs + blocks]
-    block_count = sweep_i8[3 + slabs + blocks:3 + slabs + 2 * blocks]
+    slab_segment = sweep_i8[4:4 + slabs]
+    block_first = sweep_i8[4 + slabs:4 + slabs + blocks]
+    block_count = sweep_i8[4 + slabs + blocks:4 + slabs + 2 * blocks]
     geometry = scratch_f8[:7 * n_rows].reshape((n_rows, 7))
     sep = scratch_f8[7 * n_rows:(7 + caps) * n_rows].reshape((n_rows, caps))
     key = scratch_f8[(7 + caps) * n_rows:(8 + caps) * n_rows]
@@ -688,6 +696,7 @@ def _check_kernel(sweep_f8: np.ndarray, sweep_i8: np.ndarray, header: np.ndarray
     frame_of, near, heap = scratch_i8[:n_rows], scratch_i8[n_rows:2 * n_rows], scratch_i8[2 * n_rows:3 * n_rows]
     refined = scratch_u8[:caps * n_rows].reshape((n_rows, caps))
     touched = scratch_u8[caps * n_rows:(caps + 1) * n_rows]
+    flags = scratch_u8[(caps + 1) * n_rows:(caps + 1) * n_rows + n_segments]
     rows = out_f8[:3 * n_rows].reshape((n_rows, 3))
     at = 3 * n_rows
     far = out_f8[at:at + 3 * n_far].reshape((n_far, 3))
@@ -695,12 +704,19 @@ def _check_kernel(sweep_f8: np.ndarray, sweep_i8: np.ndarray, header: np.ndarray
     inside = out_f8[at:at + 4 * n_inside].reshape((n_inside, 4))
     at += 4 * n_inside
     hits = out_f8[at:at + 4 * (n_rows + n_inside)].reshape((n_rows + n_inside, 4))
+    at += 4 * (n_rows + n_inside)
+    summary = out_f8[at:at + 2 * obstacles].reshape((obstacles, 2))
     row_slab, row_capsule = out_i8[:n_rows], out_i8[n_rows:2 * n_rows]
+    at = 2 * n_rows
+    ends = out_i8[at:at + 5 * obstacles].reshape((obstacles, 5))
+    at += 5 * obstacles
+    needed = out_i8[at:at + 3]
+    segments = out_i8[at + 3:at + 3 + obstacles * n_segments]
     return _check_rows(slab_start, slab_end, slab_segment, robot_centre, robot_radius, block_first, block_count,
                        block_centre, block_radius, block_start, block_end, a, b, radius, capsule_table, timing, firsts,
                        times, table, params, frames, horizon, iterations, band, max_rows, segment_offset, rows,
                        row_slab, row_capsule, geometry, frame_of, near, sep, refined, touched, heap, key, box, far,
-                       inside, hits, flags, ends, summary, needed)
+                       inside, hits, flags, segments, ends, summary, needed)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -724,8 +740,7 @@ def _check_signature(numba):
     return i8(array(f8, 1), array(i8, 1),  # the sweep
               array(f8, 1), array(f8, 1), array(f8, 2), out(f8, 3),  # the timing and the obstacles
               f8, i8, f8, i8, i8, array(i8, 1),
-              out(f8, 1), out(i8, 1), out(u8, 1), out(f8, 1), out(i8, 1),  # scratch, outputs
-              out(u8, 2), out(i8, 2), out(f8, 2), out(i8, 1))
+              out(f8, 1), out(i8, 1), out(u8, 1), out(f8, 1), out(i8, 1))  # scratch, outputs
 
 
 _SEGMENT_SIGNATURE = "void(float64[:, :], float64[:, :], float64[:, :], int64, float64[:], float64[:])"
@@ -812,7 +827,8 @@ def state() -> str:
 @dataclass
 class Checked:
     """What one compiled check returns (`_check_kernel`), every obstacle's results in shared buffers:
-    obstacle o owns rows[ends[o-1, 0]:ends[o, 0]] (and likewise far: column 1, inside: 2, hits: 3).
+    obstacle o owns rows[end(o-1, 0):end(o, 0)] (and likewise far: column 1, inside: 2, hits: 3, its at-risk
+    segments: 4), end(o, column) = ends[5 o + column].
 
     rows (R, 3): start, end, separation lower bound of each (slab, obstacle interval) row; row_slab (R,);
     row_capsule (R,) the closest capsule; far (F, 3): start, end, separation bound of the block pairs settled
@@ -820,14 +836,12 @@ class Checked:
     start, end, capsule, slab of every possible contact. Views of out_f8 and out_i8, made when read."""
 
     status: int  # 0 judged; 2 one obstacle needs too many pairs; 3 all of them together do
-    needed: np.ndarray  # status 2: (obstacle, pairs); status 3: (rows,)
+    needed: list[int]  # status 2: (obstacle, pairs); status 3: (rows,)
     capacity: tuple[int, int, int]  # R, F, G
     out_f8: np.ndarray
     out_i8: np.ndarray
-    flags: np.ndarray  # (O, segments) 1 where a segment is at risk (column = segment + segment_offset)
-    segment_offset: int
-    ends: np.ndarray  # (O, 4)
-    summary: np.ndarray  # (O, 2) smallest separation bound, first contact time (inf: none)
+    ends: list[int]  # (O x 5) flat, Python numbers: a numpy scalar costs a microsecond or more per obstacle
+    summary: list[float]  # (O x 2) flat: smallest separation bound, first contact time (inf: none)
 
     def part(self, o: int) -> Callable[[str], np.ndarray]:
         """Obstacle o's arrays by name (rows, row_slab, far, inside, hits), sliced when asked for: the
@@ -836,8 +850,13 @@ class Checked:
 
     def _part(self, o: int, name: str) -> np.ndarray:
         column = _PART_COLUMN[name]
-        lo = 0 if o == 0 else int(self.ends[o - 1, column])
-        return self.whole(name)[lo:int(self.ends[o, column])]
+        lo = 0 if o == 0 else self.ends[5 * o - 5 + column]
+        return self.whole(name)[lo:self.ends[5 * o + column]]
+
+    def segments(self, lo: int, hi: int) -> list[int]:
+        """The at-risk segments lo:hi of the list the kernel wrote (obstacle o's: end(o-1, 4):end(o, 4))."""
+        at = 2 * self.capacity[0] + 5 * (len(self.ends) // 5) + 3
+        return self.out_i8[at + lo:at + hi].tolist()
 
     def whole(self, name: str) -> np.ndarray:
         """One output whole, as `_check_kernel` carves it."""
@@ -872,17 +891,18 @@ class _Workspace(threading.local):
     def __init__(self) -> None:
         self.capacity = (4096, 1024, 256)  # rows, far, inside: grown to what a check needed
         self.scratch: tuple[np.ndarray, ...] = ()
-        self.scratch_for: tuple[tuple[int, int, int], int] = ((0, 0, 0), 0)
+        self.scratch_for: tuple[tuple[int, int, int], int, int] = ((0, 0, 0), 0, 0)
         self.frames = np.empty((64, 3, 3))  # the obstacles' frames (the kernel writes them; nothing returns them)
 
-    def buffers(self, capsules: int) -> tuple[np.ndarray, ...]:
+    def buffers(self, capsules: int, segments: int) -> tuple[np.ndarray, ...]:
         """The capacity as an array, then scratch_f8 (geometry, sep, key, box), scratch_i8 (frame_of, near,
-        heap), scratch_u8 (refined, touched) for it, as `_check_kernel` carves them."""
-        if self.scratch_for != (self.capacity, capsules):
+        heap), scratch_u8 (refined, touched, flags) for it, as `_check_kernel` carves them."""
+        if self.scratch_for != (self.capacity, capsules, segments):
             rows = self.capacity[0]
             self.scratch = (np.array(self.capacity, dtype=np.int64), np.empty((8 + capsules) * rows + 7),
-                            np.empty(3 * rows, dtype=np.int64), np.empty((capsules + 1) * rows, dtype=np.uint8))
-            self.scratch_for = (self.capacity, capsules)
+                            np.empty(3 * rows, dtype=np.int64),
+                            np.empty((capsules + 1) * rows + segments, dtype=np.uint8))
+            self.scratch_for = (self.capacity, capsules, segments)
         return self.scratch
 
     def frames_for(self, count: int) -> np.ndarray:
@@ -911,11 +931,11 @@ def _sweep_inputs(sweep: ConservativeSweep) -> tuple:
             sweep.slab_start, sweep.slab_end, sweep.robot_centre, sweep.robot_radius, sweep.block_centre,
             sweep.block_radius, sweep.block_start, sweep.block_end, sweep.a, sweep.b, sweep.radius, table)])
         slabs, capsules = sweep.a.shape[:2]
-        ints = np.concatenate([[slabs, capsules, len(sweep.block_first)], segment, sweep.block_first,
+        segments = (int(segment.max()) if len(segment) else 0) + offset + 1
+        ints = np.concatenate([[slabs, capsules, len(sweep.block_first), segments], segment, sweep.block_first,
                                sweep.block_count]).astype(i8)
         settings = sweep.settings
-        cached = ((floats, ints), offset, (int(segment.max()) if len(segment) else 0) + offset + 1,
-                  (float(settings.distance_horizon), int(settings.refine_iterations)))
+        cached = ((floats, ints), offset, segments, (float(settings.distance_horizon), int(settings.refine_iterations)))
         sweep.kernel_inputs = cached
     return cached
 
@@ -950,25 +970,28 @@ def check(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], tim
     count, capsules = len(obstacles), int(sweep_i8[1])
     while True:
         rows_cap, far_cap, inside_cap = _workspace.capacity
-        scratch = _workspace.buffers(capsules)
-        out_f8 = np.empty(_float_outputs(rows_cap, far_cap, inside_cap)["end"][0])  # rows, far, inside, hits
-        out_i8 = np.empty(2 * rows_cap, dtype=np.int64)  # row_slab, row_capsule
-        flags, ends = np.zeros((count, segments), dtype=np.uint8), np.zeros((count, 4), dtype=np.int64)
-        summary, needed = np.empty((count, 2)), np.zeros(3, dtype=np.int64)
+        scratch = _workspace.buffers(capsules, segments)
+        floats = _float_outputs(rows_cap, far_cap, inside_cap)["end"][0]
+        out_f8 = np.empty(floats + 2 * count)  # rows, far, inside, hits, summary
+        # row_slab, row_capsule, ends, needed, segments
+        out_i8 = np.empty(2 * rows_cap + 5 * count + 3 + count * segments, dtype=np.int64)
         try:
             status = _check_kernel(sweep_f8, sweep_i8, *packed, frames, horizon, iterations, band, max_rows, offset,
-                                   *scratch, out_f8, out_i8, flags, ends, summary, needed)
+                                   *scratch, out_f8, out_i8)
         except TypeError as exc:  # types the one compiled signature does not take: numpy answers, never a failure
             global dispatch_error
             dispatch_error = repr(exc)
             return None
+        numbers = out_i8[2 * rows_cap:2 * rows_cap + 5 * count + 3].tolist()  # ends, needed
+        needed = numbers[5 * count:]
         if status != 1:
             break
         # a buffer was too small: grow to what was needed (and some), judge again
         rows_cap, far_cap, inside_cap = (max(have, int(need * 1.25) + 16)
                                          for have, need in zip(_workspace.capacity, needed, strict=True))
         _workspace.capacity = (rows_cap, far_cap, inside_cap)
-    return Checked(int(status), needed, (rows_cap, far_cap, inside_cap), out_f8, out_i8, flags, offset, ends, summary)
+    return Checked(int(status), needed, (rows_cap, far_cap, inside_cap), out_f8, out_i8, numbers[:5 * count],
+                   out_f8[floats:].tolist())
 
 
 def segment_ellipsoid_lower_bound(p0: np.ndarray, p1: np.ndarray, semi: np.ndarray, iterations: int,
