@@ -438,15 +438,15 @@ def check_obstacles(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePredic
     if found.status == 3:
         raise _too_many_rows(found.needed[0])
     verdicts = []
-    ends, summary, segments_from = found.ends, found.summary, 0
+    ends, summary, hits_from, segments_from = found.ends, found.summary, 0, 0
     for o in range(len(obstacles)):
-        segments_to, smallest = ends[5 * o + 4], summary[2 * o]
-        if segments_to > segments_from:  # contact: the segments at risk and the first contact
+        hits_to, segments_to, smallest = ends[5 * o + 3], ends[5 * o + 4], summary[2 * o]
+        if hits_to > hits_from:  # a possible contact (decided by the contacts, never by the segment list)
             verdicts.append(ConservativeVerdict(True, summary[2 * o + 1], found.segments(segments_from, segments_to),
                                                 smallest, found.part(o)))
         else:
             verdicts.append(ConservativeVerdict(False, None, [], smallest, found.part(o)))
-        segments_from = segments_to
+        hits_from, segments_from = hits_to, segments_to
     return verdicts
 
 
@@ -494,10 +494,11 @@ def _verdict(sweep: ConservativeSweep, found: _Rows, sep: np.ndarray, capsule: n
     if not hit.any() and len(block) == 0:
         return ConservativeVerdict(False, None, [], smallest, {**_EMPTY_DETAIL, "rows": rows, "row_slab": found.k,
                                                                "far": found.far, "inside": inside}.__getitem__)
-    # a contained block flags every segment of its (consecutive) slabs
-    first, last = sweep.block_first[block], sweep.block_first[block] + sweep.block_count[block] - 1
-    spans = [np.arange(lo, hi + 1) for lo, hi in zip(sweep.slab_segment[first], sweep.slab_segment[last],
-                                                     strict=True)]
+    # a contained block flags every segment from the smallest to the largest of its (consecutive) slabs'
+    # (build_sweep numbers them in time order: its first slab's to its last's)
+    first = sweep.block_first[block]
+    spans = [np.arange(own.min(), own.max() + 1) for own in (sweep.slab_segment[f:f + n] for f, n in
+                                                            zip(first, sweep.block_count[block], strict=True))]
     segments = np.unique(np.concatenate([sweep.slab_segment[found.k[hit]], *spans]).astype(int)).tolist()
     hits = np.vstack([np.column_stack([found.t0[hit], found.t1[hit], capsule[hit], found.k[hit]]),
                       np.column_stack([inside[:, :2], np.zeros(len(block)), first])])

@@ -1169,7 +1169,8 @@ def diagnostics_cdr(judgement, stamp_ns: int, hardware_id: str) -> bytes:
     rclpy's serialize_message gives. Building the message objects (a KeyValue per value) and converting them
     took a quarter of the node's work on a message that changed the verdict (bench/node_stages.py)."""
     values = judgement.values
-    parts = [CDR_LE, _DIAGNOSTICS_HEAD.pack(stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000, 1, 1, judgement.level),
+    seconds = (stamp_ns // 1_000_000_000) & 0xFFFFFFFF  # int32 seconds, wrapped as rclpy writes a Time's
+    parts = [CDR_LE, _DIAGNOSTICS_HEAD.pack(seconds, stamp_ns % 1_000_000_000, 1, 1, judgement.level),
              _cdr_text(DIAGNOSTIC_NAME), _cdr_text(judgement.message), _cdr_text(hardware_id), _U32_PACK(len(values))]
     for key, value in values.items():
         parts += (_cdr_text(key), _cdr_text(str(value)))
@@ -1180,7 +1181,7 @@ def diagnostics_cdr(judgement, stamp_ns: int, hardware_id: str) -> bytes:
 
 
 # stamp, frame_id "" (length 1, its NUL, padding), one status, its level (padded: the name's length is 4-aligned)
-_DIAGNOSTICS_HEAD = struct.Struct("<iIIx3xIB3x")
+_DIAGNOSTICS_HEAD = struct.Struct("<IIIx3xIB3x")
 _U32_PACK = struct.Struct("<I").pack
 
 

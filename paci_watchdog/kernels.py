@@ -624,8 +624,12 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
             hits[n_hits, 0], hits[n_hits, 1], hits[n_hits, 2], hits[n_hits, 3] = inside[g, 0], inside[g, 1], 0, slab0
             n_hits += 1
             first_hit = min(first_hit, inside[g, 0])
-            # a contained block flags every segment of its (consecutive) slabs
-            for s in range(slab_segment[slab0], slab_segment[slab0 + block_count[blk] - 1] + 1):
+            # a contained block flags every segment from the smallest to the largest of its (consecutive)
+            # slabs' (build_sweep numbers them in time order: its first slab's to its last's)
+            lowest, highest = slab_segment[slab0], slab_segment[slab0]
+            for kk in range(slab0 + 1, slab0 + block_count[blk]):
+                lowest, highest = min(lowest, slab_segment[kk]), max(highest, slab_segment[kk])
+            for s in range(lowest, highest + 1):
                 flags[s + segment_offset] = 1
         if n_hits > (0 if o == 0 else ends[o - 1, 3]):
             for s in range(flags.shape[0]):

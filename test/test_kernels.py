@@ -549,6 +549,25 @@ def test_whole_check_never_exceeds_the_true_distance_on_degenerate_sweeps(seed):
                 assert verdict.collision and bound <= 0.0
 
 
+@pytest.mark.parametrize("numbering", ["increasing", "decreasing"])
+def test_a_block_inside_the_obstacle_flags_every_segment_of_its_slabs(numbering):
+    """An obstacle containing the whole robot: every block is inside it, so every segment is at risk, whatever
+    order the slabs' segment numbers come in (build_sweep numbers them in time order; a contained block's
+    first and last slab then bound them, which a decreasing numbering would have turned into empty ranges
+    and a contact without a segment)."""
+    rng = np.random.default_rng(3)
+    sweep = _synthetic_sweep(rng, WatchdogSettings(safety_margin=0.0))
+    n = len(sweep.slab_start)
+    sweep.slab_segment = np.arange(n) // 4 if numbering == "increasing" else (n - 1 - np.arange(n)) // 4
+    window = (float(sweep.slab_start[0]), float(sweep.slab_end[-1]))
+    everything = make_obstacle("big", 8.0, 8.0, 8.0, [window[0]], [[0.0, 0.0, 0.6]])
+    timing = Timing.whole_window(window)
+    got, ref = (_verdicts(sweep, [everything], timing, compiled=c)[0] for c in (True, False))
+    assert len(got.inside) > 0  # blocks settled as inside, not rows
+    assert got.collision and ref.collision
+    assert got.at_risk_segments == ref.at_risk_segments == sorted(set(sweep.slab_segment.tolist()))
+
+
 def test_diagnostics_tell_which_check_runs(monkeypatch):
     """`kernels.state()` (the node's "check" diagnostic): compiled once loaded, else numpy and why."""
     assert kernels.ready()

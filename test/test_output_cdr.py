@@ -60,11 +60,13 @@ def test_segments_beyond_int32_are_refused_as_the_message_refuses_them(segments)
 
 
 TEXT = st.text(st.characters(blacklist_categories=("Cs",)), max_size=12)  # any UTF-8, NULs included
+# int32 seconds, and beyond (a clock set wrong, sim time): rclpy wraps a Time's seconds, and so must we, not raise
+STAMPS = st.one_of(st.integers(0, 2**31 * 10**9 - 1), st.integers(-(2**62), 2**62))
 VALUES = st.dictionaries(TEXT, st.one_of(TEXT, st.floats(), st.integers()), max_size=20)
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.integers(0, 3), TEXT, TEXT, VALUES, st.integers(0, 2**31 * 10**9 - 1))  # a stamp: int32 seconds
+@given(st.integers(0, 3), TEXT, TEXT, VALUES, STAMPS)
 def test_diagnostics_bytes_are_rclpys_serialization_and_both_readers_read_them(level, message, hardware_id, values,
                                                                                stamp_ns):
     """The truth: the message built from diagnostic_msgs' classes, as rclpy serializes it (which cuts a string at
