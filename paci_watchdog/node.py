@@ -185,10 +185,15 @@ class PaciWatchdogNode(Node):
                 reason = f"internal error in the {name} callback: {exc!r}"
                 self.session.internal_errors[name] = reason
                 self.get_logger().error(reason)
-                self._evaluate()
             else:
-                if self.session.internal_errors.pop(name, None) is not None:
-                    self._evaluate()
+                if self.session.internal_errors.pop(name, None) is None:
+                    return
+            try:  # judged again: the fail-safe verdict (at-risk segments first), or the recovery
+                self._evaluate()
+            except Exception as exc:  # an output that cannot be built or published: said, never the node's end
+                if self.context.ok():
+                    self.get_logger().error(f"internal error publishing the verdict after the {name} callback: "
+                                            f"{exc!r}")
 
         return run
 

@@ -261,6 +261,30 @@ def test_a_failing_callback_fails_safe_and_the_node_recovers(harness, monkeypatc
     assert j.at_risk_segments == expected.at_risk_segments
 
 
+def test_an_output_that_cannot_be_published_fails_safe_without_ending_the_node(harness, monkeypatch):
+    """A bug in building one output (here the diagnostics): the at-risk segments, published first, flag
+    every segment; the executor never sees the exception; once the bug is gone the verdict recovers."""
+    scenario, expected = offline(COLLIDING)
+    start = harness.now_ns() + int(LEAD_S * 1e9)
+    _send(harness, scenario, start)
+    harness.settle(lambda j: j.level == WARN)
+    from paci_watchdog import session as session_module
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("simulated output bug")
+
+    monkeypatch.setattr(session_module.conv, "diagnostics_cdr", broken)
+    harness.at_risk.clear()
+    harness.obstacles_pub.publish(conv.obstacles_to_markers(scenario.obstacles, start))
+    j = harness.settle(lambda j: j.level == ERROR and "simulated output bug" in j.message)
+    assert harness.spin_until(lambda: list(range(scenario.plan.segment_count)) in harness.at_risk)
+    assert j.at_risk_segments == list(range(scenario.plan.segment_count))
+    monkeypatch.undo()
+    harness.obstacles_pub.publish(conv.obstacles_to_markers(scenario.obstacles, start))
+    j = harness.settle(lambda j: j.level == WARN)
+    assert j.at_risk_segments == expected.at_risk_segments
+
+
 def test_markers_show_sweeps_and_collisions_in_red(harness):
     received = []
     harness.peer.create_subscription(MarkerArray, "paci_watchdog/markers", received.append, 10)
