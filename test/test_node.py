@@ -241,7 +241,21 @@ def _string(text):
     return String(data=text)
 
 
-def test_a_failing_callback_fails_safe_and_the_node_recovers(harness, monkeypatch):
+def _resend_plan(harness, scenario, start) -> None:
+    harness.plan_pub.publish(conv.plan_to_msg(scenario.plan, start))
+
+
+def _resend_obstacles(harness, scenario, start) -> None:
+    harness.obstacles_pub.publish(conv.obstacles_to_markers(scenario.obstacles, start))
+
+
+@pytest.mark.parametrize("broken_name, resend", [
+    ("plan_from_msg", _resend_plan),  # a callback fails: the plan's
+    ("diagnostics_cdr", _resend_obstacles),  # an output fails after the callback (the executor never sees it)
+])
+def test_a_bug_fails_safe_and_the_node_recovers(harness, monkeypatch, broken_name, resend):
+    """A bug in a callback or in building an output: ERROR, the at-risk segments (published first) flag every
+    segment, the node keeps running; once the bug is gone the verdict recovers."""
     scenario, expected = offline(COLLIDING)
     start = harness.now_ns() + int(LEAD_S * 1e9)
     _send(harness, scenario, start)
@@ -251,36 +265,15 @@ def test_a_failing_callback_fails_safe_and_the_node_recovers(harness, monkeypatc
     def broken(*args, **kwargs):
         raise RuntimeError("simulated bug")
 
-    monkeypatch.setattr(session_module.conv, "plan_from_msg", broken)
-    harness.plan_pub.publish(conv.plan_to_msg(scenario.plan, start))
-    j = harness.settle(lambda j: j.level == ERROR and "simulated bug" in j.message)
-    assert j.at_risk_segments == list(range(scenario.plan.segment_count))
-    monkeypatch.undo()
-    harness.plan_pub.publish(conv.plan_to_msg(scenario.plan, start))
-    j = harness.settle(lambda j: j.level == WARN)
-    assert j.at_risk_segments == expected.at_risk_segments
-
-
-def test_an_output_that_cannot_be_published_fails_safe_without_ending_the_node(harness, monkeypatch):
-    """A bug in building one output (here the diagnostics): the at-risk segments, published first, flag
-    every segment; the executor never sees the exception; once the bug is gone the verdict recovers."""
-    scenario, expected = offline(COLLIDING)
-    start = harness.now_ns() + int(LEAD_S * 1e9)
-    _send(harness, scenario, start)
-    harness.settle(lambda j: j.level == WARN)
-    from paci_watchdog import session as session_module
-
-    def broken(*args, **kwargs):
-        raise RuntimeError("simulated output bug")
-
-    monkeypatch.setattr(session_module.conv, "diagnostics_cdr", broken)
+    monkeypatch.setattr(session_module.conv, broken_name, broken)
+    every_segment = list(range(scenario.plan.segment_count))
     harness.at_risk.clear()
-    harness.obstacles_pub.publish(conv.obstacles_to_markers(scenario.obstacles, start))
-    j = harness.settle(lambda j: j.level == ERROR and "simulated output bug" in j.message)
-    assert harness.spin_until(lambda: list(range(scenario.plan.segment_count)) in harness.at_risk)
-    assert j.at_risk_segments == list(range(scenario.plan.segment_count))
+    resend(harness, scenario, start)
+    j = harness.settle(lambda j: j.level == ERROR and "simulated bug" in j.message)
+    assert j.at_risk_segments == every_segment
+    assert harness.spin_until(lambda: every_segment in harness.at_risk)
     monkeypatch.undo()
-    harness.obstacles_pub.publish(conv.obstacles_to_markers(scenario.obstacles, start))
+    resend(harness, scenario, start)
     j = harness.settle(lambda j: j.level == WARN)
     assert j.at_risk_segments == expected.at_risk_segments
 
