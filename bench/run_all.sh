@@ -16,6 +16,7 @@ $py bench/scaling.py
 $py bench/key_lookup.py
 $py bench/ingest.py --seconds 2
 $py bench/plan_ingest.py
+$py bench/outputs.py
 $py bench/latency.py
 $py bench/startup.py
 $py bench/soak.py --seconds 30

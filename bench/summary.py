@@ -87,11 +87,13 @@ def main() -> None:
         exact = timing.get("generated_per_obstacle", {}).get("exact_reference")
         if exact:
             ratio = exact["speedup_per_scenario"]
+            whole = exact.get("speedup_of_totals_whole_scenarios")
+            how = exact.get("timed", "in a phase of its own, the same run")  # (files before the timing in turns)
             out += [f"Exact reference on {exact['scenarios']} generated scenarios ({exact['obstacles']} obstacles), "
-                    f"scenario by scenario in turns: {exact['reference_ms_per_obstacle_p50']:.1f} ms per obstacle "
-                    "(p50) against "
+                    f"{how}: {exact['reference_ms_per_obstacle_p50']:.1f} ms per obstacle (p50) against "
                     f"{exact['ours_ms_per_obstacle_p50']:.3f} ms: x{exact['speedup_of_totals']:.0f} in total, per "
-                    f"scenario x{ratio['p50']:.0f} p50 (x{ratio['min']:.0f} - x{ratio['max']:.0f}).", ""]
+                    f"scenario x{ratio['p50']:.0f} p50 (x{ratio['min']:.0f} - x{ratio['max']:.0f})"
+                    + (f"; whole scenarios in one call x{whole:.0f}." if whole is not None else "."), ""]
     scaling = _load("scaling")
     if scaling:
         out += ["## Scaling (`bench/scaling.py`)", "", "| waypoints | slabs | build p50/p99 ms | check p50/p99 ms | "
@@ -141,6 +143,17 @@ def main() -> None:
                 "| variant | runs | p50 s | min-max s |", "|---|---|---|---|"]
         for name, r in startup["rows"].items():
             out.append(f"| {name} | {r['runs']} | {r['p50_s']:.2f} | {r['min_s']:.2f}-{r['max_s']:.2f} |")
+        out.append("")
+    outputs = _load("outputs")
+    if outputs:
+        out += ["## The node's outputs: message objects against CDR bytes built directly (`bench/outputs.py`)", "",
+                "Build + publish per message, microseconds (best of 5 blocks), a publisher without subscribers.", "",
+                "| message | object: build + publish | CDR bytes: build + publish | object / bytes |",
+                "|---|---|---|---|"]
+        for name, r in outputs["messages"].items():
+            obj, cdr = r["object"], r["cdr"]
+            out.append(f"| {name} | {obj['build_us']:.1f} + {obj['publish_us']:.1f} | {cdr['build_us']:.1f} + "
+                       f"{cdr['publish_us']:.1f} | x{obj['total_us'] / cdr['total_us']:.2f} |")
         out.append("")
     keys = _load("key_lookup")
     if keys:

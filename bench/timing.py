@@ -146,6 +146,7 @@ def against_reference(corpus: Path, scenarios: list, repeat: int) -> dict:
             whole[name] = float(np.median(samples_ms(lambda d=dog, s=scenario: d.check(s.obstacles), repeat)))
     ratios = [exact[n] / sum(ours[n]) for n in names]  # per scenario: its reference time over its obstacles'
     return {
+        "timed": "scenario by scenario in turns",  # (results files before this field: in a phase of its own)
         "scenarios": len(names), "obstacles": sum(len(ours[n]) for n in names),
         "reference_ms_per_obstacle_p50": float(np.median([exact[n] / len(ours[n]) for n in names])),
         "ours_ms_per_obstacle_p50": float(np.median([v for n in names for v in ours[n]])),
