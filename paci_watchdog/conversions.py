@@ -1000,7 +1000,14 @@ class _Layout:
         floats_at = ints + 12 + ((-8 - ints) & 7)  # each marker's pose and scale (float64, aligned in the payload)
         doubles_at = ((floats_at - 4) >> 3)[:, None] + np.arange(10)  # in the float64 view from byte 4
         self.checked_floats = doubles_at[grouping.checked]
-        self.scale_limit = grouping.scale_limit
+        # each marker's numbers as reread checks them: positions within MAX_LENGTH, quaternions below 1e150 (so
+        # their norms are finite too), scales positive and their containing ellipsoids within MAX_LENGTH
+        below_1e150 = np.nextafter(1e150, 0.0)
+        self.float_high = np.column_stack([np.full((len(grouping.checked), 3), MAX_LENGTH),
+                                           np.full((len(grouping.checked), 4), below_1e150),
+                                           np.repeat(grouping.scale_limit, 3, axis=1)])
+        self.float_low = np.column_stack([-self.float_high[:, :7],
+                                          np.full((len(grouping.checked), 3), np.nextafter(0.0, 1.0))])
         self.rows_in_checked = np.searchsorted(grouping.checked, grouping.rows)  # rows: some of checked, reordered
         self.kept_in_order = bool(np.array_equal(self.rows_in_checked, np.arange(len(grouping.checked))))
         self.position_at = doubles_at[grouping.rows][:, :3]
@@ -1021,12 +1028,9 @@ class _Layout:
         doubles = np.frombuffer(data, dtype="<f8", offset=4, count=(size - 4) // 8)
         floats = doubles[self.checked_floats]
         if len(floats):
-            # positions within MAX_LENGTH, scales positive and their containing ellipsoids within it, quaternions
-            # below 1e150 (so their norms are finite too); else read again in full: it says which marker is bad
-            largest = np.abs(floats[:, :7]).max(axis=0)  # per column (NaN stays NaN: the comparisons below fail)
-            scales = floats[:, 7:]
-            if not (largest[:3].max() <= MAX_LENGTH and largest[3:].max() < 1e150 and scales.min() > 0
-                    and (scales <= self.scale_limit).all()):
+            # every number within its bounds (NaN is within none); else read again in full: it says which
+            # marker is bad
+            if not ((floats >= self.float_low) & (floats <= self.float_high)).all():
                 return None
             quat = floats[:, 3:7]
             if self.options[1] and (np.sqrt(np.add.reduce(quat * quat, axis=1)) < 1e-9).any():

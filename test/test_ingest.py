@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import operator
 
 import numpy as np
 import pytest
@@ -373,6 +374,34 @@ def test_a_stream_of_snapshots_decodes_as_each_message_alone(data):
         alone = _snapshot_or_reason(lambda raw=raw: conv.obstacles_from_markers(conv.read_marker_array_cdr(raw),
                                                                                  "world", orientation))
         assert _snapshot_or_reason(lambda raw=raw: reader.read(raw, "world", orientation)) == alone
+
+
+_JUST_BELOW_1E150 = math.nextafter(1e150, 0.0)
+_CUBE_SCALE_LIMIT = conv.MAX_LENGTH / math.sqrt(3.0)  # a CUBE's containing ellipsoid: its diagonal
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered")  # quaternions near 1e150
+@pytest.mark.parametrize("field, value", [
+    ("pose.position.x", conv.MAX_LENGTH), ("pose.position.x", math.nextafter(conv.MAX_LENGTH, math.inf)),
+    ("pose.position.y", -conv.MAX_LENGTH), ("pose.position.y", math.nextafter(-conv.MAX_LENGTH, -math.inf)),
+    ("pose.position.z", math.nan), ("pose.position.z", math.inf),
+    ("pose.orientation.w", _JUST_BELOW_1E150), ("pose.orientation.w", 1e150), ("pose.orientation.x", -1e150),
+    ("pose.orientation.w", 1e200), ("pose.orientation.z", -1e300), ("pose.orientation.x", math.inf),
+    ("pose.orientation.y", math.nan), ("scale.x", 0.0), ("scale.x", -0.0), ("scale.y", 5e-324),
+    ("scale.y", -5e-324), ("scale.z", _CUBE_SCALE_LIMIT), ("scale.z", math.nextafter(_CUBE_SCALE_LIMIT, math.inf)),
+    ("scale.z", math.nan)])
+def test_a_reread_never_accepts_a_number_that_decoding_alone_refuses(field, value):
+    """The re-read of a known layout checks the numbers itself (bounds per column: positions, quaternions,
+    scales up to the containing shape's limit): at each bound and just past it, the reader gives what
+    decoding the message alone gives, the snapshot or the reason."""
+    markers = [_marker("p", k, (0.1 * k, 0.2, 1.0), (0.3, 0.4, 0.5), kind=Marker.CUBE) for k in range(5)]
+    reader = conv.MarkerArrayReader()
+    reader.read(serialize_message(MarkerArray(markers=markers)), "world")  # the layout to re-read
+    owner, name = field.rsplit(".", 1)
+    setattr(operator.attrgetter(owner)(markers[2]), name, value)
+    raw = serialize_message(MarkerArray(markers=markers))
+    alone = _snapshot_or_reason(lambda: conv.obstacles_from_markers(conv.read_marker_array_cdr(raw), "world"))
+    assert _snapshot_or_reason(lambda: reader.read(raw, "world")) == alone
 
 
 def test_a_message_laid_out_as_the_last_is_not_walked_again(monkeypatch):
