@@ -121,7 +121,7 @@ class _Cdr:
 
     def marker(self, stamp: tuple[int, int], frame: str, ns: str, mid: int, kind: int, action: int, size: float,
                color: tuple[float, float, float, float], xyz: np.ndarray, rgba: np.ndarray | None) -> None:
-        self.pack(4, "<iI", *stamp)  # header
+        self.pack(4, "<II", *stamp)  # header (seconds wrapped to 32 bits: markers_cdr)
         self.string(frame)
         self.string(ns)
         self.pack(4, "<iii", mid, kind, action)
@@ -152,7 +152,8 @@ def markers_cdr(drawing: SweepDrawing | None, obstacles: list[ObstaclePrediction
                 window: tuple[float, float]) -> bytes:
     """markers_msg's MarkerArray, serialized (CDR, as rclpy publishes and rosbag2 records it)."""
     specs = _specs(drawing, obstacles, window)
-    stamp = (stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000)
+    # int32 seconds, wrapped as rclpy writes a Time's (a clock set wrong, sim time): never an error
+    stamp = ((stamp_ns // 1_000_000_000) & 0xFFFFFFFF, stamp_ns % 1_000_000_000)
     out = _Cdr()
     out.pack(4, "<I", len(specs) + 1)
     out.marker((0, 0), "", "", 0, Marker.ARROW, Marker.DELETEALL, 0.0, _NONE, np.empty((0, 3)), None)

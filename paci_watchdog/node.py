@@ -190,10 +190,9 @@ class PaciWatchdogNode(Node):
                     return
             try:  # judged again: the fail-safe verdict (at-risk segments first), or the recovery
                 self._evaluate()
-            except Exception as exc:  # an output that cannot be built or published: said, never the node's end
-                if self.context.ok():
-                    self.get_logger().error(f"internal error publishing the verdict after the {name} callback: "
-                                            f"{exc!r}")
+            except Exception as exc:  # _evaluate records an output it cannot publish; anything else: said, never
+                if self.context.ok():  # the node's end
+                    self.get_logger().error(f"internal error judging after the {name} callback: {exc!r}")
 
         return run
 
@@ -258,8 +257,12 @@ class PaciWatchdogNode(Node):
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
-    def _evaluate(self) -> None:
-        """Judge the current plan now and publish everything from this one judgement."""
+    def _evaluate(self, again: bool = True) -> None:
+        """Judge the current plan now and publish everything from this one judgement.
+
+        An output that cannot be built or published is an internal error ("outputs") until a judgement
+        publishes every output due: judged again at once (the fail-safe verdict, its at-risk segments
+        first) and on every judgement after it, never left as a log line behind a verdict that looks fine."""
         start = time.perf_counter()
         now = self._last_evaluated_ns = self._now_ns()
         judgement = self.session.judge(now)
@@ -270,7 +273,21 @@ class PaciWatchdogNode(Node):
             self._warn_throttled(re.sub(r"[-+\d.]+", "#", judgement.message),
                                  f"{judgement.message}; flagging {len(judgement.at_risk_segments)} segments",
                                  error=True)
-        self._publish(judgement, now)
+        try:
+            self._publish(judgement, now)
+        except Exception as exc:
+            self.last_judgement = judgement
+            if not self.context.ok():
+                return  # shut down mid-publish: the clean exit racing the shutdown
+            reason = f"internal error publishing the outputs: {exc!r}"
+            if self.session.internal_errors.get("outputs") != reason:
+                self.get_logger().error(reason)
+            self.session.internal_errors["outputs"] = reason
+            if again:
+                self._evaluate(again=False)
+        else:
+            if self.session.internal_errors.pop("outputs", None) is not None and again:
+                self._evaluate(again=False)  # every output published again: judged without the error
 
     # ------------------------------------------------------------- publishing
     def _publish(self, judgement: Judgement, now_ns: int) -> None:

@@ -439,15 +439,22 @@ class WatchdogSession:
         key = (judgement.level, tuple(judgement.at_risk_segments), _NUMBERS.sub("#", judgement.message),
                judgement.values.get("plan stamp"))
         if key != self._diagnostics_key or _period_over(self._last_diagnostics_ns, now_ns, DIAGNOSTICS_PERIOD):
-            self._diagnostics_key, self._last_diagnostics_ns = key, now_ns
-            due.append(("diagnostics", lambda: conv.diagnostics_cdr(judgement, now_ns, hardware_id)))
+            due.append(("diagnostics", lambda: self._built(conv.diagnostics_cdr(judgement, now_ns, hardware_id),
+                                                           _diagnostics_key=key, _last_diagnostics_ns=now_ns)))
         if cfg.publish_markers and _period_over(self._last_markers_ns, now_ns, cfg.markers_period):
-            self._last_markers_ns = now_ns
             state = self.plan_state
             window = state.plan.window if state and state.plan else (0.0, 1.0)
-            due.append(("markers", lambda: markers_cdr(self.watchdog.drawing(judgement.verdict), judgement.obstacles,
-                                                       self.planning_frame, now_ns, window)))
+            due.append(("markers", lambda: self._built(markers_cdr(self.watchdog.drawing(judgement.verdict),
+                                                                   judgement.obstacles, self.planning_frame, now_ns,
+                                                                   window), _last_markers_ns=now_ns)))
         return due
+
+    def _built(self, data: bytes, **sent: object) -> bytes:
+        """An output counts as sent (its bookkeeping `sent` set) once built: one whose building failed is
+        due again at the next judgement, not a period later."""
+        for name, value in sent.items():
+            setattr(self, name, value)
+        return data
 
     # --------------------------------------------------------------- judging
     def judge(self, now_ns: int) -> Judgement:

@@ -377,28 +377,46 @@ def test_a_stream_of_snapshots_decodes_as_each_message_alone(data):
 
 
 _JUST_BELOW_1E150 = math.nextafter(1e150, 0.0)
-_CUBE_SCALE_LIMIT = conv.MAX_LENGTH / math.sqrt(3.0)  # a CUBE's containing ellipsoid: its diagonal
+_LIMIT = {"sphere": conv.MAX_LENGTH, "cube": conv.MAX_LENGTH / math.sqrt(3.0),  # the containing ellipsoid's
+          "cylinder": conv.MAX_LENGTH / math.sqrt(2.0)}                        # semi-axes within MAX_LENGTH
+# the obstacle's steps (mixed shapes and sizes) among markers the re-read does not check: index in the message
+_STEP_AT = {"sphere": 0, "cube": 2, "cylinder": 4, "last": 6}
+
+
+def _mixed_markers() -> list[Marker]:
+    kinds = [Marker.SPHERE, Marker.CUBE, Marker.CYLINDER, Marker.SPHERE]
+    steps = [_marker("p", k, (0.1 * k, 0.2, 1.0), (0.3 + 0.1 * k, 0.4, 0.5 + 0.2 * k), kind=kind)
+             for k, kind in enumerate(kinds)]
+    arrow = _marker("arrow", 0, (0.0, 0.0, 0.0), (1.0, 0.1, 0.1), kind=Marker.ARROW)  # not an obstacle
+    gone = Marker(ns="gone", id=3, action=Marker.DELETE)
+    last = _marker("p", 4, (0.5, 0.2, 1.0), (0.7, 0.4, 0.9), kind=Marker.CUBE)
+    return [steps[0], arrow, steps[1], gone, steps[2], steps[3], last]
 
 
 @pytest.mark.filterwarnings("ignore:overflow encountered")  # quaternions near 1e150
-@pytest.mark.parametrize("field, value", [
-    ("pose.position.x", conv.MAX_LENGTH), ("pose.position.x", math.nextafter(conv.MAX_LENGTH, math.inf)),
-    ("pose.position.y", -conv.MAX_LENGTH), ("pose.position.y", math.nextafter(-conv.MAX_LENGTH, -math.inf)),
-    ("pose.position.z", math.nan), ("pose.position.z", math.inf),
-    ("pose.orientation.w", _JUST_BELOW_1E150), ("pose.orientation.w", 1e150), ("pose.orientation.x", -1e150),
-    ("pose.orientation.w", 1e200), ("pose.orientation.z", -1e300), ("pose.orientation.x", math.inf),
-    ("pose.orientation.y", math.nan), ("scale.x", 0.0), ("scale.x", -0.0), ("scale.y", 5e-324),
-    ("scale.y", -5e-324), ("scale.z", _CUBE_SCALE_LIMIT), ("scale.z", math.nextafter(_CUBE_SCALE_LIMIT, math.inf)),
-    ("scale.z", math.nan)])
-def test_a_reread_never_accepts_a_number_that_decoding_alone_refuses(field, value):
-    """The re-read of a known layout checks the numbers itself (bounds per column: positions, quaternions,
-    scales up to the containing shape's limit): at each bound and just past it, the reader gives what
-    decoding the message alone gives, the snapshot or the reason."""
-    markers = [_marker("p", k, (0.1 * k, 0.2, 1.0), (0.3, 0.4, 0.5), kind=Marker.CUBE) for k in range(5)]
+@pytest.mark.parametrize("step, field, value", [
+    ("cube", "pose.position.x", conv.MAX_LENGTH),
+    ("cube", "pose.position.x", math.nextafter(conv.MAX_LENGTH, math.inf)),
+    ("cylinder", "pose.position.y", -conv.MAX_LENGTH),
+    ("cylinder", "pose.position.y", math.nextafter(-conv.MAX_LENGTH, -math.inf)),
+    ("last", "pose.position.z", math.nan), ("sphere", "pose.position.z", math.inf),
+    ("cube", "pose.orientation.w", _JUST_BELOW_1E150), ("cube", "pose.orientation.w", 1e150),
+    ("last", "pose.orientation.x", -1e150), ("sphere", "pose.orientation.w", 1e200),
+    ("cylinder", "pose.orientation.z", -1e300), ("cube", "pose.orientation.x", math.inf),
+    ("last", "pose.orientation.y", math.nan), ("sphere", "scale.x", 0.0), ("cube", "scale.x", -0.0),
+    ("cylinder", "scale.y", 5e-324), ("last", "scale.y", -5e-324), ("last", "scale.z", math.nan),
+    *((step, "scale.z", value) for step in ("sphere", "cube", "cylinder")
+      for value in (_LIMIT[step], math.nextafter(_LIMIT[step], math.inf), _LIMIT["sphere"]))])
+def test_a_reread_never_accepts_a_number_that_decoding_alone_refuses(step, field, value):
+    """The re-read of a known layout checks the numbers itself, against bounds per marker and column
+    (positions, quaternions, scales up to the limit of that step's shape): at each bound and just past it, in
+    one step of an obstacle of mixed shapes among markers it does not check, the reader gives what decoding
+    the message alone gives, the snapshot or the reason."""
+    markers = _mixed_markers()
     reader = conv.MarkerArrayReader()
     reader.read(serialize_message(MarkerArray(markers=markers)), "world")  # the layout to re-read
     owner, name = field.rsplit(".", 1)
-    setattr(operator.attrgetter(owner)(markers[2]), name, value)
+    setattr(operator.attrgetter(owner)(markers[_STEP_AT[step]]), name, value)
     raw = serialize_message(MarkerArray(markers=markers))
     alone = _snapshot_or_reason(lambda: conv.obstacles_from_markers(conv.read_marker_array_cdr(raw), "world"))
     assert _snapshot_or_reason(lambda: reader.read(raw, "world")) == alone

@@ -255,7 +255,8 @@ def _resend_obstacles(harness, scenario, start) -> None:
 ])
 def test_a_bug_fails_safe_and_the_node_recovers(harness, monkeypatch, broken_name, resend):
     """A bug in a callback or in building an output: ERROR, the at-risk segments (published first) flag every
-    segment, the node keeps running; once the bug is gone the verdict recovers."""
+    segment, on every judgement while the bug stays, the node keeps running; once it is gone the verdict
+    recovers."""
     scenario, expected = offline(COLLIDING)
     start = harness.now_ns() + int(LEAD_S * 1e9)
     _send(harness, scenario, start)
@@ -272,6 +273,12 @@ def test_a_bug_fails_safe_and_the_node_recovers(harness, monkeypatch, broken_nam
     j = harness.settle(lambda j: j.level == ERROR and "simulated bug" in j.message)
     assert j.at_risk_segments == every_segment
     assert harness.spin_until(lambda: every_segment in harness.at_risk)
+    harness.at_risk.clear()
+    for _ in range(3):  # new predictions while the bug stays: still ERROR, still every segment
+        _resend_obstacles(harness, scenario, start)
+        harness.spin(0.3)
+        assert harness.judgement().level == ERROR and "simulated bug" in harness.judgement().message
+    assert harness.at_risk and all(segments == every_segment for segments in harness.at_risk)
     monkeypatch.undo()
     resend(harness, scenario, start)
     j = harness.settle(lambda j: j.level == WARN)

@@ -209,8 +209,9 @@ def test_a_frame_change_keeps_failing_safe_for_a_path_until_it_publishes_again(u
 
 # ------------------------------------------------------------ output policy
 def _due(session: WatchdogSession, now_ns: int) -> list[str]:
+    """The outputs due, each built as the node builds it before publishing (an output counts as sent once built)."""
     judgement = session.judge(now_ns)
-    return [name for name, _ in session.output_builders(judgement, now_ns, "/paci_watchdog")]
+    return [name for name, build in session.output_builders(judgement, now_ns, "/paci_watchdog") if build()]
 
 
 def test_diagnostics_follow_every_change_of_verdict_at_once_and_are_periodic_otherwise(ur5, colliding):
@@ -295,10 +296,12 @@ def test_the_marker_bytes_are_the_marker_messages(ur5, colliding, method):
     window = session.plan_state.plan.window
     for drawing, obstacles in ((session.watchdog.drawing(judgement.verdict), judgement.obstacles),
                                (session.watchdog.drawing(None), []), (None, judgement.obstacles), (None, [])):
-        raw = markers_cdr(drawing, obstacles, "wörld", NOW + 123_456_789, window)
-        msg = markers_msg(drawing, obstacles, "wörld", conv.to_stamp(NOW + 123_456_789), window)
-        assert deserialize_message(raw, MarkerArray) == deserialize_message(serialize_message(msg), MarkerArray)
-        assert conv.jazzy_typestore().deserialize_cdr(raw, "visualization_msgs/msg/MarkerArray").markers
+        # a stamp as now, and beyond int32 seconds either way (a clock set wrong): rclpy wraps the seconds
+        for stamp_ns in (NOW + 123_456_789, 2**31 * 10**9 + 5, -(2**31) * 10**9 - 7):
+            raw = markers_cdr(drawing, obstacles, "wörld", stamp_ns, window)
+            msg = markers_msg(drawing, obstacles, "wörld", conv.to_stamp(stamp_ns), window)
+            assert deserialize_message(raw, MarkerArray) == deserialize_message(serialize_message(msg), MarkerArray)
+            assert conv.jazzy_typestore().deserialize_cdr(raw, "visualization_msgs/msg/MarkerArray").markers
     raw = markers_cdr(session.watchdog.drawing(judgement.verdict), judgement.obstacles, "world", NOW, window)
     hits = [m for m in deserialize_message(raw, MarkerArray).markers if m.ns == "collisions"]
     assert hits[0].points and (hits[0].color.r, hits[0].color.a) == (1.0, 1.0)
