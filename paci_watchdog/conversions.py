@@ -1167,38 +1167,40 @@ def float64_cdr(value: float) -> bytes:
     return CDR_LE + _FLOAT64.pack(float(value))
 
 
+def cdr_stamp(stamp_ns: int) -> tuple[int, int]:
+    """A builtin_interfaces/Time's (sec, nanosec) as CDR words: the int32 seconds wrapped to 32 bits, as rclpy
+    writes a Time's (a clock set wrong, sim time), never an error; pack both "<II"."""
+    return (stamp_ns // 1_000_000_000) & 0xFFFFFFFF, stamp_ns % 1_000_000_000
+
+
+def cdr_string(text: str, padded: bool = False) -> bytes:
+    """A CDR string as rclpy writes a str: the length (counting the terminating NUL), the UTF-8 bytes up to a
+    NUL the text may hold, the NUL; padded: and zeros up to the next 4-byte boundary (for a string that starts
+    on one and is followed by a string or a length)."""
+    data = text.encode()
+    if b"\x00" in data:
+        data = data[:data.index(b"\x00")]
+    return _U32_PACK(len(data) + 1) + data + (_NUL_AND_PADDING[len(data) & 3] if padded else b"\x00")
+
+
 def diagnostics_cdr(judgement, stamp_ns: int, hardware_id: str) -> bytes:
     """A session Judgement as /diagnostics, serialized: a DiagnosticArray (header stamp, empty frame) of one
     DiagnosticStatus (level, DIAGNOSTIC_NAME, message, hardware_id, the values as KeyValue strings), the bytes
     rclpy's serialize_message gives. Building the message objects (a KeyValue per value) and converting them
     took a quarter of the node's work on a message that changed the verdict (bench/node_stages.py)."""
     values = judgement.values
-    seconds = (stamp_ns // 1_000_000_000) & 0xFFFFFFFF  # int32 seconds, wrapped as rclpy writes a Time's
-    parts = [CDR_LE, _DIAGNOSTICS_HEAD.pack(seconds, stamp_ns % 1_000_000_000, 1, 1, judgement.level),
-             _cdr_text(DIAGNOSTIC_NAME), _cdr_text(judgement.message), _cdr_text(hardware_id), _U32_PACK(len(values))]
-    for key, value in values.items():
-        parts += (_cdr_text(key), _cdr_text(str(value)))
-    if values:  # serialize_message ends at the last string's NUL: without the padding _cdr_text added after it
-        last = parts[-1]
-        parts[-1] = last[:4 + int.from_bytes(last[:4], "little")]
+    texts = [t for key, value in values.items() for t in (key, str(value))]
+    parts = [CDR_LE + _DIAGNOSTICS_HEAD.pack(*cdr_stamp(stamp_ns), 1, 1, judgement.level),
+             *[cdr_string(t, True) for t in (DIAGNOSTIC_NAME, judgement.message, hardware_id)],
+             _U32_PACK(len(values)), *[cdr_string(t, True) for t in texts[:-1]]]
+    if texts:  # the message's last string: serialize_message ends at its NUL
+        parts.append(cdr_string(texts[-1]))
     return b"".join(parts)
 
 
 # stamp, frame_id "" (length 1, its NUL, padding), one status, its level (padded: the name's length is 4-aligned)
 _DIAGNOSTICS_HEAD = struct.Struct("<IIIx3xIB3x")
 _U32_PACK = struct.Struct("<I").pack
-
-
-def _cdr_text(text: str) -> bytes:
-    """A CDR string as rclpy writes a str (its UTF-8 bytes up to a NUL it may hold, the length counting the
-    terminating NUL), padded to 4 bytes: what follows each string in a DiagnosticArray (a string or a length)
-    is 4-aligned."""
-    data = text.encode()
-    if b"\x00" in data:
-        data = data[:data.index(b"\x00")]
-    return _U32_PACK(len(data) + 1) + data + _NUL_AND_PADDING[len(data) & 3]
-
-
 _NUL_AND_PADDING = (b"\x00" * 4, b"\x00" * 3, b"\x00" * 2, b"\x00")  # after n bytes of text, by n mod 4
 
 

@@ -17,7 +17,7 @@ from geometry_msgs.msg import Point
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from .conversions import CDR_LE
+from .conversions import CDR_LE, cdr_stamp, cdr_string
 from .obstacles import ObstaclePrediction
 from .watchdog import SweepDrawing, thin
 
@@ -115,13 +115,12 @@ class _Cdr:
         self.buf += struct.pack(fmt, *values)
 
     def string(self, text: str) -> None:
-        data = text.encode()
-        self.pack(4, "<I", len(data) + 1)
-        self.buf += data + b"\x00"
+        self.align(4)
+        self.buf += cdr_string(text)
 
     def marker(self, stamp: tuple[int, int], frame: str, ns: str, mid: int, kind: int, action: int, size: float,
                color: tuple[float, float, float, float], xyz: np.ndarray, rgba: np.ndarray | None) -> None:
-        self.pack(4, "<II", *stamp)  # header (seconds wrapped to 32 bits: markers_cdr)
+        self.pack(4, "<II", *stamp)  # header (conversions.cdr_stamp)
         self.string(frame)
         self.string(ns)
         self.pack(4, "<iii", mid, kind, action)
@@ -152,8 +151,7 @@ def markers_cdr(drawing: SweepDrawing | None, obstacles: list[ObstaclePrediction
                 window: tuple[float, float]) -> bytes:
     """markers_msg's MarkerArray, serialized (CDR, as rclpy publishes and rosbag2 records it)."""
     specs = _specs(drawing, obstacles, window)
-    # int32 seconds, wrapped as rclpy writes a Time's (a clock set wrong, sim time): never an error
-    stamp = ((stamp_ns // 1_000_000_000) & 0xFFFFFFFF, stamp_ns % 1_000_000_000)
+    stamp = cdr_stamp(stamp_ns)
     out = _Cdr()
     out.pack(4, "<I", len(specs) + 1)
     out.marker((0, 0), "", "", 0, Marker.ARROW, Marker.DELETEALL, 0.0, _NONE, np.empty((0, 3)), None)
