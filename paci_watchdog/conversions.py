@@ -23,6 +23,7 @@ from std_msgs.msg import ColorRGBA, Float64, Int32MultiArray
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
+from . import kernels
 from .errors import InputError
 from .model import RobotModel
 from .obstacles import MAX_LENGTH, ObstaclePrediction, make_obstacle, segment_frames
@@ -904,11 +905,21 @@ def _assemble(grouping: _Grouping, stamps: np.ndarray, positions: np.ndarray, qu
               use_marker_orientation: bool) -> ObstacleSnapshot:
     """The snapshot of grouped markers from their numbers (grouping.rows' stamps, positions, quaternions x, y,
     z, w and scales), containing shapes applied (obstacles_from_markers)."""
+    if not len(stamps):
+        return ObstacleSnapshot(delete_all=grouping.delete_all, ignored_types=set(grouping.ignored_types))
+    extents = scales * grouping.factor  # CUBE: through the box's corners; CYLINDER: containing it
+    return _snapshot(grouping, stamps, positions, quat, extents, np.maximum.reduceat(extents, grouping.starts, axis=0),
+                     float(extents.max(initial=0.0)), use_marker_orientation)
+
+
+def _snapshot(grouping: _Grouping, stamps: np.ndarray, positions: np.ndarray, quat: np.ndarray, extents: np.ndarray,
+              largest_extents: np.ndarray, overall: float, use_marker_orientation: bool) -> ObstacleSnapshot:
+    """_assemble's snapshot from the rows' extents (containing shapes applied), each obstacle's largest extents
+    and the largest of all (0 without rows), however they were computed (numpy, or the compiled re-read)."""
     snapshot = ObstacleSnapshot(delete_all=grouping.delete_all, ignored_types=set(grouping.ignored_types))
     if not len(stamps):
         return snapshot
     starts, ends = grouping.starts, grouping.ends
-    extents = scales * grouping.factor  # CUBE: through the box's corners; CYLINDER: containing it
     raw = quat.tobytes()
     if raw == raw[:32] * len(quat):  # one orientation (bit for bit) for all markers: one roll
         x, y, z, w = quat[0].tolist()  # the same arithmetic as below, on one marker's floats
@@ -921,7 +932,7 @@ def _assemble(grouping: _Grouping, stamps: np.ndarray, positions: np.ndarray, qu
         first_rolls = rolls[starts].tolist()
         rolls_differ = (np.maximum.reduceat(rolled_apart, starts) > ROLL_TOLERANCE).tolist()
     rotations = _quat_matrices(quat) if use_marker_orientation else None
-    largest = np.maximum.reduceat(extents, starts, axis=0).tolist()  # per obstacle: the scalar size
+    largest = largest_extents.tolist()  # per obstacle: the scalar size
     add_obstacle = snapshot.obstacles.append
     for g, (name, start, end, first_roll, differ, rate) in enumerate(zip(
             grouping.ids, starts.tolist(), ends.tolist(), first_rolls, rolls_differ, grouping.rates, strict=True)):
@@ -943,7 +954,7 @@ def _assemble(grouping: _Grouping, stamps: np.ndarray, positions: np.ndarray, qu
     # validated: positions within MAX_LENGTH, finite rolls and rates, stamps strictly increasing per obstacle;
     # the sizes are within MAX_LENGTH unless a containing shape (x sqrt 3, x sqrt 2) went beyond it
     follows = None if len(starts) == 1 else grouping.follows  # None: one obstacle, every step follows
-    snapshot.anchoring = (stamps, follows, largest, bool(extents.max(initial=0.0) <= MAX_LENGTH))
+    snapshot.anchoring = (stamps, follows, largest, overall <= MAX_LENGTH)
     return snapshot
 
 
@@ -953,15 +964,16 @@ class MarkerArrayReader:
     markers' stamps, poses and scales (a predictor sending the same people and steps again), is not walked,
     validated and grouped again; only its numbers are read, checked and assembled."""
 
-    def __init__(self) -> None:
+    def __init__(self, compiled: bool = True) -> None:
         self._layout: _Layout | None = None
+        self.compiled = compiled  # re-read in one compiled call once the kernels are loaded (False: numpy only)
 
     def read(self, data: bytes | bytearray | memoryview, planning_frame: str,
              use_marker_orientation: bool = False) -> ObstacleSnapshot:
         data = bytes(data)
         layout = self._layout
         if layout is not None and layout.options == (planning_frame, use_marker_orientation):
-            snapshot = layout.reread(data)
+            snapshot = layout.reread(data, self.compiled)
             if snapshot is not None:
                 return snapshot
         self._layout = None
@@ -1014,13 +1026,36 @@ class _Layout:
         self.stamp_words = heads[grouping.rows] >> 2
         self.nanosec_words = self.stamp_words + 1
         self.follows = None if grouping.follows.all() else grouping.follows  # None: one obstacle
+        # the same checks and gathers as one compiled call (kernels.reread_numbers), for the usual options
+        rows, checked = len(grouping.rows), len(grouping.checked)
+        index = np.concatenate([[len(self.word_at), len(self.byte_at), checked, rows, len(grouping.starts)],
+                                self.word_at, self.byte_at, self.checked_floats[:, 0], self.rows_in_checked,
+                                self.stamp_words, grouping.follows, grouping.starts, [rows]]).astype(np.int64)
+        expected = np.concatenate([self.word_values, self.byte_values]).astype(np.int64)
+        limits = np.concatenate([self.float_low.ravel(), self.float_high.ravel()])
+        factor = np.ascontiguousarray(grouping.factor[:, 0], dtype=np.float64)
+        for a in (index, expected, limits, factor):
+            a.setflags(write=False)
+        self.compiled = None if options[1] else (index, expected, limits, factor, rows, len(grouping.starts))
 
-    def reread(self, data: bytes) -> ObstacleSnapshot | None:
+    def reread(self, data: bytes, compiled: bool = True) -> ObstacleSnapshot | None:
         """The snapshot of data if it is laid out as this message and all its numbers are valid, else None
-        (as few array calls as can be: this runs for every snapshot, its caches mostly cold)."""
+        (as few array calls as can be: this runs for every snapshot, its caches mostly cold). compiled: in one
+        compiled call once the kernels are loaded (not with use_marker_orientation), else with numpy."""
         size = self.size
         if len(data) != size:
             return None
+        if compiled and self.compiled is not None:
+            index, expected, limits, factor, rows, obstacles = self.compiled
+            found = kernels.reread_numbers(data, index, expected, limits, factor, rows, obstacles)
+            if found is False:
+                return None
+            if found is not True:
+                stamps, numbers = found
+                positions, quat = numbers[:3 * rows].reshape(rows, 3), numbers[3 * rows:7 * rows].reshape(rows, 4)
+                extents = numbers[7 * rows:10 * rows].reshape(rows, 3)
+                largest = numbers[10 * rows:10 * rows + 3 * obstacles].reshape(obstacles, 3)
+                return _snapshot(self.grouping, stamps, positions, quat, extents, largest, float(numbers[-1]), False)
         words = np.frombuffer(data, dtype="<u4", count=size // 4)
         if not ((words[self.word_at] == self.word_values).all()
                 and (np.frombuffer(data, dtype=np.uint8)[self.byte_at] == self.byte_values).all()):

@@ -8,6 +8,7 @@ contain the one that was sent.
 from __future__ import annotations
 
 import copy
+import itertools
 import math
 import operator
 
@@ -19,6 +20,7 @@ from rclpy.serialization import serialize_message
 from visualization_msgs.msg import Marker, MarkerArray, UVCoordinate
 
 from paci_watchdog import conversions as conv
+from paci_watchdog import kernels
 from paci_watchdog.errors import InputError
 from paci_watchdog.session import ERROR, OK, SessionConfig, WatchdogSession
 
@@ -318,6 +320,14 @@ def _snapshot_or_reason(decode):
     return obstacles, anchored, snapshot.ignored_types, snapshot.delete_all
 
 
+def _reader(compiled: bool) -> conv.MarkerArrayReader:
+    """A reader whose re-read of a known layout is the compiled one (the kernels loaded first: the node's
+    usual path) or the numpy one (the node's until they load, and with use_marker_orientation)."""
+    if compiled:
+        assert kernels.ready(), kernels.compile_error
+    return conv.MarkerArrayReader(compiled=compiled)
+
+
 NUMBER_CHANGES = {
     "moved": lambda m, rng: setattr(m.pose.position, "x", float(rng.normal())),
     "resized": lambda m, rng: setattr(m.scale, "y", float(rng.uniform(0.1, 2.0))),
@@ -343,11 +353,12 @@ NUMBER_CHANGES = {
 @pytest.mark.filterwarnings("ignore:overflow encountered")  # the huge quaternion
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
-def test_a_stream_of_snapshots_decodes_as_each_message_alone(data):
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
+def test_a_stream_of_snapshots_decodes_as_each_message_alone(compiled, data):
     """MarkerArrayReader reuses the layout of the last message for the next one laid out the same: every
     message of a stream must give what decoding it alone gives, its snapshot or its reason."""
     rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
-    orientation = data.draw(st.booleans())
+    orientation = data.draw(st.booleans())  # True: the numpy re-read either way
     markers = [_marker(f"p{i}", k, rng.normal(size=3), rng.uniform(0.1, 1.0, 3), _roll_quat(0.1 * i),
                        kind=[Marker.SPHERE, Marker.CUBE, Marker.CYLINDER][(i + k) % 3],
                        text="growth_rate=0.1" if i == 1 else "")
@@ -356,7 +367,7 @@ def test_a_stream_of_snapshots_decodes_as_each_message_alone(data):
         markers = markers[::-1] if data.draw(st.booleans()) else markers[::2] + markers[1::2]
     if data.draw(st.booleans()):  # what comes before a DELETEALL is checked, not kept
         markers.insert(data.draw(st.integers(0, len(markers))), Marker(action=Marker.DELETEALL))
-    reader = conv.MarkerArrayReader()
+    reader = _reader(compiled)
     for _ in range(8):  # the people move on (numbers only); now and then one message is odd
         for _ in range(data.draw(st.integers(0, 3))):
             change = data.draw(st.sampled_from(["moved", "resized", "turned", "later"]))
@@ -407,28 +418,100 @@ def _mixed_markers() -> list[Marker]:
     ("cylinder", "scale.y", 5e-324), ("last", "scale.y", -5e-324), ("last", "scale.z", math.nan),
     *((step, "scale.z", value) for step in ("sphere", "cube", "cylinder")
       for value in (_LIMIT[step], math.nextafter(_LIMIT[step], math.inf), _LIMIT["sphere"]))])
-def test_a_reread_never_accepts_a_number_that_decoding_alone_refuses(step, field, value):
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
+def test_a_reread_never_accepts_a_number_that_decoding_alone_refuses(monkeypatch, compiled, step, field, value):
     """The re-read of a known layout checks the numbers itself, against bounds per marker and column
     (positions, quaternions, scales up to the limit of that step's shape): at each bound and just past it, in
     one step of an obstacle of mixed shapes among markers it does not check, the reader gives what decoding
-    the message alone gives, the snapshot or the reason."""
+    the message alone gives, the snapshot or the reason; what it accepts, it accepts without a walk."""
     markers = _mixed_markers()
-    reader = conv.MarkerArrayReader()
+    reader = _reader(compiled)
     reader.read(serialize_message(MarkerArray(markers=markers)), "world")  # the layout to re-read
     owner, name = field.rsplit(".", 1)
     setattr(operator.attrgetter(owner)(markers[_STEP_AT[step]]), name, value)
     raw = serialize_message(MarkerArray(markers=markers))
     alone = _snapshot_or_reason(lambda: conv.obstacles_from_markers(conv.read_marker_array_cdr(raw), "world"))
+    walks = _count_walks(monkeypatch)
     assert _snapshot_or_reason(lambda: reader.read(raw, "world")) == alone
+    # a valid number is re-read, never walked again; but for quaternions from 1e150 on (which decoding alone
+    # takes when their norm is finite: the re-read's bound is tighter, it then walks)
+    assert len(walks) == (isinstance(alone, str) or (name in "xyzw" and abs(value) >= 1e150))
 
 
-def test_a_message_laid_out_as_the_last_is_not_walked_again(monkeypatch):
+def _count_walks(monkeypatch) -> list:
+    """One item per message decoded in full (walked) from now on."""
+    walks: list = []
+    read_cdr = conv._read_cdr
+    monkeypatch.setattr(conv, "_read_cdr", lambda *args: walks.append(1) or read_cdr(*args))
+    return walks
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered")
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
+def test_every_byte_changed_alone_reads_as_decoding_the_message_alone(compiled):
+    """Each byte of a message changed on its own (its lowest bit, then its highest), the message before it
+    known: the re-read gives what decoding the changed message alone gives, the snapshot or the reason. So
+    no byte the decoder reads (string contents, lengths, counts, types, actions, numbers) escapes the re-read's
+    comparison or checks, whichever byte it is; padding, colours and lifetimes may change freely."""
+    markers = _mixed_markers()
+    markers[0].text = "growth_rate=0.2"
+    good = serialize_message(MarkerArray(markers=markers))
+    reader = _reader(compiled)
+    unchanged = _snapshot_or_reason(lambda: conv.obstacles_from_markers(conv.read_marker_array_cdr(good), "world"))
+    differ = 0
+    for at in range(len(good)):
+        for bit in (0x01, 0x80):
+            changed = bytearray(good)
+            changed[at] ^= bit
+            raw = bytes(changed)
+            reader.read(good, "world")  # the layout to re-read
+            alone = _snapshot_or_reason(lambda raw=raw: conv.obstacles_from_markers(conv.read_marker_array_cdr(raw),
+                                                                                     "world"))
+            assert _snapshot_or_reason(lambda raw=raw: reader.read(raw, "world")) == alone, (at, bit)
+            differ += alone != unchanged
+    assert differ > len(good) // 2  # many changes matter: not a comparison of messages that all read the same
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
+@pytest.mark.parametrize("sec, nanosec", [(0, 0), (0, 1), (-1, 999_999_999), (2**31 - 1, 0), (-2**31, 0)])
+@pytest.mark.parametrize("step", [0, 1, 3])
+def test_a_reread_orders_and_refuses_stamps_as_decoding_alone(monkeypatch, compiled, step, sec, nanosec):
+    """A step restamped (unstamped, negative, at the int32 limits, or to its neighbour's time: a repeated
+    step, steps out of order): the re-read gives what decoding the message alone gives, the snapshot or the
+    reason. The neighbours' stamps too: each step's stamp made equal to the one before and after it."""
+    markers = _mixed_markers()
+    reader = _reader(compiled)
+    reader.read(serialize_message(MarkerArray(markers=markers)), "world")
+    steps = [m for m in markers if m.ns == "p"]
+    neighbours = (steps[step - 1], steps[step + 1])
+    cases = [(sec, nanosec), *((n.header.stamp.sec, n.header.stamp.nanosec) for n in neighbours)]
+    for case in cases:
+        sent = copy.deepcopy(markers)
+        mine = [m for m in sent if m.ns == "p"][step]
+        mine.header.stamp.sec, mine.header.stamp.nanosec = case
+        raw = serialize_message(MarkerArray(markers=sent))
+        alone = _snapshot_or_reason(lambda raw=raw: conv.obstacles_from_markers(conv.read_marker_array_cdr(raw),
+                                                                                 "world"))
+        reader.read(serialize_message(MarkerArray(markers=markers)), "world")
+        walks = _count_walks(monkeypatch)
+        assert _snapshot_or_reason(lambda raw=raw: reader.read(raw, "world")) == alone, case
+        ns = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in sent if m.ns == "p"]
+        in_order = ns[0] > 0 and all(b > a for a, b in itertools.pairwise(ns))
+        assert len(walks) == (not in_order)  # steps in order: re-read; else walked (grouped again, or the reason)
+        monkeypatch.undo()
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
+def test_a_message_laid_out_as_the_last_is_not_walked_again(monkeypatch, compiled):
     markers = [_marker(f"p{i}", k, (k, i, 1.0), (0.3, 0.4, 0.5), text="growth_rate=0.1") for i in range(3)
                for k in range(20)]
     walks = []
     read_cdr = conv._read_cdr
     monkeypatch.setattr(conv, "_read_cdr", lambda *args: walks.append(1) or read_cdr(*args))
-    reader = conv.MarkerArrayReader()
+    rereads = []
+    numbers = kernels.reread_numbers
+    monkeypatch.setattr(kernels, "reread_numbers", lambda *args: rereads.append(1) or numbers(*args))
+    reader = _reader(compiled)
     first = reader.read(serialize_message(MarkerArray(markers=markers)), "world")
     for m in markers:  # everybody moved and was predicted again: other numbers, the same layout
         m.pose.position.x += 0.5
@@ -440,6 +523,7 @@ def test_a_message_laid_out_as_the_last_is_not_walked_again(monkeypatch):
     markers[5].ns = "q0"  # another name: walked again
     reader.read(serialize_message(MarkerArray(markers=markers)), "world")
     assert len(walks) == 2
+    assert len(rereads) == (2 if compiled else 0)  # the compiled re-read ran (and refused the new name)
 
 
 def test_big_endian_cdr_is_decoded_too():
@@ -562,8 +646,9 @@ def _rclpy_reads(raw: bytes, kind):
     return deserialize_message(raw, kind)
 
 
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
 @pytest.mark.parametrize("count", [1, 20], ids=["walked", "run"])
-def test_a_string_without_its_nul_is_read_as_rclpy_reads_it(ur5, count):
+def test_a_string_without_its_nul_is_read_as_rclpy_reads_it(ur5, count, compiled):
     """CDR strings carry their NUL; a publisher that sends "worldX" in its place means frame 'worldX' (rclpy
     reads that), not "world": the raw decoder, its runs of equal markers and the re-read of a known layout
     must all say what rclpy says, so the foreign frame fails safe."""
@@ -572,7 +657,7 @@ def test_a_string_without_its_nul_is_read_as_rclpy_reads_it(ur5, count):
     bad = good.replace(b"world\x00", b"worldX")
     assert [m.header.frame_id for m in _rclpy_reads(bad, MarkerArray).markers] == ["worldX"] * count
     assert conv.read_marker_array_cdr(bad).frames.tolist() == ["worldX"] * count
-    reader = conv.MarkerArrayReader()
+    reader = _reader(compiled)
     reader.read(good, "world")
     with pytest.raises(InputError, match="in frame 'worldX'"):
         reader.read(bad, "world")
