@@ -322,12 +322,15 @@ class ObstacleSnapshot:
     ignored_types: set[int] = field(default_factory=set)
 
     @cached_property
-    def newest_ns(self) -> int | None:
-        return max((int(o.stamps_ns[-1]) for o in self.obstacles), default=None)
+    def stalest(self) -> tuple[int, str] | None:
+        """The obstacle whose newest step is the oldest: (that stamp in ns, its id); None without obstacles.
+        Each obstacle's prediction must be current, not just one of them."""
+        return min(((int(o.stamps_ns[-1]), o.id) for o in self.obstacles), default=None)
 
     @cached_property
-    def oldest_ns(self) -> int | None:
-        return min((int(o.stamps_ns[0]) for o in self.obstacles), default=None)
+    def latest_start(self) -> tuple[int, str] | None:
+        """The obstacle whose first step lies furthest ahead: (that stamp in ns, its id); None without them."""
+        return max(((int(o.stamps_ns[0]), o.id) for o in self.obstacles), default=None)
 
     # what every anchoring needs (set by obstacles_from_markers, else found from the obstacles on first use)
     anchoring: tuple[np.ndarray, np.ndarray | None, list, bool] | None = field(default=None, init=False, repr=False,

@@ -73,6 +73,11 @@ class PlanState:
     held_joints: dict[str, float] | None = None
     tracker: ProgressTracker | None = None
     start_state_judged: bool = False  # judged once on the joint_states that brought its missing start state
+    approach: bool | None = None  # its first point may lie ahead of the robot (None: from raw or undecoded)
+    # the plan that was running when this one arrived and could not be judged: a controller that refuses a
+    # plan (joint_trajectory_controller: empty, unknown joints, times not increasing) keeps running the one
+    # it has, so the fail-safe flags what remains of that plan too (None: this plan is judged, or none ran)
+    previous: PlanState | None = None
 
     def plan_time(self, now_ns: int) -> float:
         """now on this plan's clock (s from header.stamp)."""
@@ -237,9 +242,10 @@ class WatchdogSession:
             self.snapshot, self.snapshot_received_ns = None, None
             self._drop_paths(self.clock_error)
             self._predictions_version += 1
-            if self.plan_state is not None:
-                self.plan_state = PlanState(start_ns=self.plan_state.start_ns, point_count=self.plan_state.point_count,
-                                            error=self.clock_error)
+            old = self.plan_state
+            if old is not None:  # not judged again, but what it may still move through is flagged
+                self.plan_state = PlanState(start_ns=old.start_ns, point_count=old.point_count, error=self.clock_error,
+                                            approach=self._may_approach(old), previous=self._running(old))
                 self.watchdog.clear_plan()
             self.latest_now_ns = now_ns  # re-anchored on the new timeline
         else:
@@ -252,18 +258,19 @@ class WatchdogSession:
         self.observe_clock(now_ns)
         self.plans_received += 1
         self.ignored_plan = None
+        running = self._running(self.plan_state)
         try:
             record = conv.plan_message(msg)
         except InputError as exc:  # bytes that cannot be decoded: flag the segments the message says it has
             self.plan_state = PlanState(start_ns=now_ns, point_count=getattr(exc, "point_count", 0),
-                                        undecoded=True, error=f"invalid plan: {exc}")
+                                        undecoded=True, error=f"invalid plan: {exc}", previous=running)
             self.watchdog.clear_plan()
             return
         self.ignored_plan = self._ended_on_arrival(record, now_ns)
         if self.ignored_plan is not None:
             return  # as the controller does: the plan it runs (or none) stays the one judged
         state = PlanState(start_ns=record.stamp_ns or now_ns, point_count=record.point_count, raw=record,
-                          frame_error=self._plan_frame_error(record))
+                          frame_error=self._plan_frame_error(record), previous=running)
         self.plan_state = state
         sample = self._fresh_joint_state(now_ns)
         if sample is not None and record.joint_names:
@@ -272,6 +279,14 @@ class WatchdogSession:
         if sample is not None:
             state.held_joints = self._held_joints(record, sample)
         self._rebuild_plan()
+
+    @staticmethod
+    def _running(state: PlanState | None) -> PlanState | None:
+        """The plan the robot may be running while `state` is the newest: state itself when it was judged,
+        else the one that ran when it arrived (a controller keeps running its plan when it refuses a new one)."""
+        if state is None:
+            return None
+        return state if state.plan is not None else state.previous
 
     def _unnamed_joints(self, record: conv.PlanMessage) -> list[str]:
         """Model joints the plan does not name (mimic followers excluded: they follow their leader)."""
@@ -314,7 +329,7 @@ class WatchdogSession:
                 plan = current  # the plan re-sent as it was (by a planner's latch, say): its sweep stands
             else:
                 self.watchdog.set_plan(plan)
-            state.plan, state.error = plan, None
+            state.plan, state.error, state.previous = plan, None, None  # judged: the controller takes it too
             state.tracker = ProgressTracker(plan, np.array([self.robot.idx_q[n] for n in plan.joint_names]))
         except InputError as exc:
             state.plan, state.error, state.tracker = None, f"invalid plan: {exc}", None
@@ -480,14 +495,16 @@ class WatchdogSession:
             if age > cfg.prediction_timeout:
                 raise InputError(f"obstacle predictions are stale: the last arrived {age:.2f} s ago "
                                  f"(prediction_timeout {cfg.prediction_timeout} s)")
-            newest = self.snapshot.newest_ns
-            if newest is not None and (now_ns - newest) * 1e-9 > cfg.prediction_timeout:
-                raise InputError(f"obstacle predictions are stale: their newest step is "
-                                 f"{(now_ns - newest) * 1e-9:.2f} s in the past")
-            oldest = self.snapshot.oldest_ns
-            if oldest is not None and (oldest - now_ns) * 1e-9 > cfg.max_prediction_lead:
-                raise InputError(f"obstacle predictions are future-dated: they start {(oldest - now_ns) * 1e-9:.1f}"
-                                 f" s ahead (max_prediction_lead {cfg.max_prediction_lead} s); check the clocks")
+            stalest = self.snapshot.stalest  # every obstacle's, not the newest of them: each must be current
+            if stalest is not None and (now_ns - stalest[0]) * 1e-9 > cfg.prediction_timeout:
+                raise InputError(f"obstacle predictions are stale: the newest step of '{stalest[1]}' is "
+                                 f"{(now_ns - stalest[0]) * 1e-9:.2f} s in the past "
+                                 f"(prediction_timeout {cfg.prediction_timeout} s)")
+            latest = self.snapshot.latest_start
+            if latest is not None and (latest[0] - now_ns) * 1e-9 > cfg.max_prediction_lead:
+                raise InputError(f"obstacle predictions are future-dated: '{latest[1]}' starts "
+                                 f"{(latest[0] - now_ns) * 1e-9:.1f} s ahead (max_prediction_lead "
+                                 f"{cfg.max_prediction_lead} s); check the clocks")
         for path in self.path_obstacles.values():
             self._check_path(path, now_ns)
         key = (self._predictions_version, plan_start_ns, cfg.growth_rate)
@@ -525,25 +542,39 @@ class WatchdogSession:
                              f"(max_prediction_lead {cfg.max_prediction_lead} s); check the clocks")
 
     def _fail_safe(self, reason: str, now_ns: int) -> Judgement:
-        """ERROR, every segment not yet executed flagged (all of them when the plan is unreadable)."""
+        """ERROR, every segment not yet executed flagged (all of them when the plan is unreadable), and those
+        of the plan running before it when this one could not be judged; time to collision 0 and separation
+        -inf whatever is flagged: an ERROR never publishes the numbers of "clear"."""
         state = self.plan_state
-        if state is None:
-            segments: list[int] = []
-        elif state.plan is not None:
-            progress = state.tracker.last if state.tracker is not None else None
-            executed_to = progress.lo - self.config.timing_tolerance if progress else state.plan_time(now_ns)
-            segments = state.plan.remaining_segments(executed_to)
-            if self._unchecked_approach(state, Timing.nominal(state.plan_time(now_ns), state.plan.window)):
-                segments = [APPROACH, *segments]
-        elif state.undecoded and not state.point_count:
-            segments = all_segments(UNREADABLE_PLAN_SEGMENTS + 1, approach=True)
+        segments = self._unexecuted_segments(state, now_ns) if state is not None else []
+        if state is not None and state.plan is None and state.previous is not None:
+            segments = sorted({*segments, *self._unexecuted_segments(state.previous, now_ns)})
+        return Judgement(ERROR, f"cannot judge: {reason}", segments, 0.0, -math.inf, self._base_values(state, segments))
+
+    def _unexecuted_segments(self, state: PlanState, now_ns: int) -> list[int]:
+        """The segments of one plan the robot may still move through."""
+        if state.plan is None:
+            if state.undecoded and not state.point_count:
+                return all_segments(UNREADABLE_PLAN_SEGMENTS + 1, approach=True)
+            return all_segments(state.point_count, approach=self._may_approach(state))
+        progress = state.tracker.last if state.tracker is not None else None
+        if progress is not None:
+            executed_to = progress.lo - self.config.timing_tolerance
+        elif self.joint_state is not None or self.joint_state_error or self.config.require_joint_states:
+            # the robot's progress is measured, but not on this plan yet (a rebuilt sweep, states refused
+            # or off the plan): it may be anywhere behind schedule, never judged by the nominal one
+            executed_to = state.plan.window[0]
         else:
-            segments = all_segments(state.point_count, approach=self._may_approach(state))
-        return Judgement(ERROR, f"cannot judge: {reason}", segments, 0.0 if segments else math.inf,
-                         -math.inf if segments else math.inf, self._base_values(state, segments))
+            executed_to = state.plan_time(now_ns)  # no joint_states: the nominal schedule, as judged
+        segments = state.plan.remaining_segments(executed_to)
+        if self._unchecked_approach(state, Timing.nominal(state.plan_time(now_ns), state.plan.window)):
+            segments = [APPROACH, *segments]
+        return segments
 
     @staticmethod
     def _may_approach(state: PlanState) -> bool:
+        if state.approach is not None:
+            return state.approach
         if state.raw is None:  # a plan that could not be decoded: its first point may lie ahead
             return state.undecoded and state.point_count > 0
         return state.raw.point_count > 0 and bool(state.raw.times[0] > 0)

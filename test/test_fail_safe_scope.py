@@ -1,0 +1,167 @@
+"""What a fail-safe verdict flags: every segment the robot may still move through, whichever plan it runs.
+
+Truth comes from outside the code under test: the labelled scenario's at-risk segments, the controller's
+rules (the Jazzy joint_trajectory_controller refuses an empty trajectory, unknown joints and times that do
+not increase, and keeps running the trajectory it has: validate_trajectory_msg), and where a robot that
+runs late truly is (its measured positions, made here from the plan at a known delay).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
+
+from paci_watchdog import conversions as conv
+from paci_watchdog.obstacles import make_obstacle
+from paci_watchdog.plan import make_plan
+from paci_watchdog.session import ERROR, OK, WARN, Judgement, SessionConfig, WatchdogSession
+
+from .conftest import SCENARIOS
+from .ros_harness import offline
+
+NOW = 1_800_000_000 * 1_000_000_000
+S = 1_000_000_000
+COLLIDING = SCENARIOS / "s101_0002_ur5_time_shift.yaml"
+HOME = np.array([0.0, -0.6, 1.2, -0.6, 0.0, 0.0])
+
+
+@pytest.fixture(scope="module")
+def colliding():
+    return offline(COLLIDING)
+
+
+def _assert_fails_safe(j: Judgement) -> None:
+    """An ERROR never publishes the numbers of "clear", whatever it flags."""
+    assert j.level == ERROR, j.message
+    assert j.time_to_collision == 0.0 and j.min_separation == -math.inf
+
+
+def _refused_plans(joints: list[str], stamp_ns: int) -> dict[str, object]:
+    empty = JointTrajectory(joint_names=joints)
+    empty.header.stamp = conv.to_stamp(stamp_ns)
+    q = np.zeros((2, len(joints)))
+    unknown = conv.plan_msg_from_arrays([*joints[:-1], "no_such_joint"], np.array([0.0, 1.0]), q, stamp_ns)
+    backwards = conv.plan_msg_from_arrays(joints, np.array([1.0, 0.5]), q, stamp_ns)
+    return {"empty": empty, "empty, bytes": serialize_message(empty), "unknown joint": serialize_message(unknown),
+            "times backwards": serialize_message(backwards), "cut short": serialize_message(backwards)[:40]}
+
+
+@pytest.mark.parametrize("case", ["empty", "empty, bytes", "unknown joint", "times backwards", "cut short"])
+def test_a_plan_the_controller_refuses_leaves_the_running_plan_flagged(ur5, colliding, case):
+    """A plan that cannot be judged replaces the judged one in the watchdog, but the controller refuses such a
+    plan and keeps running the old one: ERROR, and every segment the labels say is at risk stays flagged
+    (with time to collision 0). A plan judged afterwards is judged on its own again."""
+    scenario, expected = colliding
+    start = NOW + 2 * S
+    session = WatchdogSession(ur5, SessionConfig(uncertainty_growth_rate=scenario.obstacles[0].growth_rate))
+    session.on_plan(conv.plan_to_msg(scenario.plan, start), NOW)
+    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, start), NOW)
+    assert session.judge(NOW).at_risk_segments == expected.at_risk_segments
+    session.on_plan(_refused_plans(list(scenario.plan.joint_names), start)[case], NOW)
+    j = session.judge(NOW)
+    _assert_fails_safe(j)
+    assert set(expected.at_risk_segments) <= set(j.at_risk_segments), j.at_risk_segments
+    session.on_plan(_refused_plans(list(scenario.plan.joint_names), start)["empty"], NOW)  # refused again
+    assert set(expected.at_risk_segments) <= set(session.judge(NOW).at_risk_segments)
+    session.on_plan(conv.plan_to_msg(scenario.plan, start), NOW)
+    j = session.judge(NOW)
+    assert j.level == WARN and j.at_risk_segments == expected.at_risk_segments
+
+
+def test_an_error_without_a_plan_flags_nothing_but_publishes_no_clear_numbers(ur5):
+    session = WatchdogSession(ur5, SessionConfig())
+    session.internal_errors["test"] = "a bug"
+    j = session.judge(NOW)
+    _assert_fails_safe(j)
+    assert j.at_risk_segments == []
+
+
+def _swing(ur5, first: float = 0.0):
+    """A 9-point UR5 plan over 4 s from `first` (segment k: plan times first + 0.5 k .. first + 0.5 (k + 1))."""
+    q = np.repeat(HOME[None, :], 9, axis=0)
+    q[:, 0] = np.linspace(-1.0, 1.0, 9)
+    return make_plan(ur5, list(ur5.joint_names[:6]), np.linspace(first, first + 4.0, 9), q)
+
+
+def _joint_states(ur5, positions: np.ndarray, stamp_ns: int) -> JointState:
+    msg = JointState(name=list(ur5.joint_names[:6]), position=[float(v) for v in positions])
+    msg.header.stamp = conv.to_stamp(stamp_ns)
+    return msg
+
+
+def _far_person() -> MarkerArray:
+    return conv.obstacles_to_markers([make_obstacle("p", 0.1, 0.1, 0.1, [0.0], [[3.0, 3.0, 3.0]])], NOW)
+
+
+@pytest.mark.parametrize("cause", ["sweep rebuilt", "joint_states refused"])
+def test_a_late_robot_stays_flagged_when_its_progress_on_the_plan_is_not_known(ur5, cause):
+    """The robot runs 1.5 s late, measured by joint_states. The watchdog then fails safe while it knows no
+    progress on the current sweep (a parameter change rebuilt it, or every joint_states message was refused):
+    the segment where the robot truly is (from the delay) stays flagged, never dropped by the nominal clock."""
+    plan, delay = _swing(ur5), 1.5
+    session = WatchdogSession(ur5, SessionConfig(joint_states_timeout=0.2, prediction_timeout=100.0))
+    session.on_plan(conv.plan_to_msg(plan, NOW), NOW - S // 2)
+    for t in np.arange(-0.3, 2.5, 0.05):
+        ns = NOW + int(t * S)
+        positions = plan.positions_at(np.array([max(t - delay, 0.0)]))[0, :6]
+        if cause == "joint_states refused":
+            positions = positions.copy()
+            positions[5] = math.nan
+        session.on_joint_states(_joint_states(ur5, positions, ns), ns)
+        session.on_obstacles(_far_person(), ns)
+        j = session.judge(ns)
+    if cause == "sweep rebuilt":
+        assert j.level == OK, j.message  # measured, late, clear
+        cfg = session.config
+        session.set_config(dataclasses.replace(cfg, settings=dataclasses.replace(
+            cfg.settings, safety_margin=cfg.settings.safety_margin + 0.01)))
+    now = 3.0
+    session.on_obstacles(_far_person(), NOW + int(now * S))
+    j = session.judge(NOW + int(now * S))  # joint_states stopped (or refused): fail safe
+    _assert_fails_safe(j)
+    truly_in = int((now - delay) / 0.5)  # the robot's segment at plan time now - delay
+    assert truly_in in j.at_risk_segments, j.at_risk_segments
+
+
+def test_a_clock_jump_keeps_the_approach_of_a_plan_that_starts_ahead_flagged(ur5):
+    """A plan whose first point lies 1.5 s after its stamp: the robot moves there from where it stands
+    (segment -1). After the clock jumps back, the fail-safe still flags that approach."""
+    plan = _swing(ur5, first=1.5)
+    session = WatchdogSession(ur5, SessionConfig(prediction_timeout=100.0))
+    stand = HOME.copy()
+    stand[0] = -1.6
+    session.on_joint_states(_joint_states(ur5, stand, NOW - S // 10), NOW - S // 10)
+    session.on_obstacles(_far_person(), NOW - S // 10)
+    session.on_plan(conv.plan_to_msg(plan, NOW), NOW - S // 10)
+    session.on_joint_states(_joint_states(ur5, stand, NOW + S // 2), NOW + S // 2)
+    assert session.judge(NOW + S // 2).level == OK
+    j = session.judge(NOW - S // 2)  # the clock jumped back by 1 s
+    _assert_fails_safe(j)
+    assert j.at_risk_segments == [-1, *range(8)]
+
+
+@pytest.mark.parametrize("steps, reason", [((-30.0, -29.9), "stale: the newest step of 'other' is 3"),
+                                           ((3600.0, 3600.1), "future-dated: 'other' starts 3")])
+def test_each_obstacle_must_be_current_not_just_one_of_them(ur5, steps, reason):
+    """A prediction 30 s old (or an hour ahead) fails safe on its own; beside a fresh obstacle in the same
+    snapshot it must too, naming it."""
+    plan, now = _swing(ur5), NOW + 2 * S
+    fresh = make_obstacle("fresh", 0.3, 1.7, 0.3, [1.9, 2.0, 2.5], [[3.0, 3.0, 0.8]] * 3)
+    other = make_obstacle("other", 0.3, 1.7, 0.3, list(steps), [[4.0, -3.0, 0.8]] * 2)
+    for obstacles in ([fresh], [other], [other, fresh], [fresh, other]):
+        session = WatchdogSession(ur5, SessionConfig(prediction_timeout=0.5, require_joint_states=False))
+        session.on_plan(conv.plan_to_msg(plan, NOW), NOW)
+        session.on_obstacles(conv.obstacles_to_markers(obstacles, NOW), now)
+        j = session.judge(now)
+        if obstacles == [fresh]:
+            assert j.level == OK, j.message
+        else:
+            _assert_fails_safe(j)
+            assert reason in j.message, j.message
