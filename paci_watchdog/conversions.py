@@ -1227,19 +1227,26 @@ def diagnostics_cdr(judgement, stamp_ns: int, hardware_id: str) -> bytes:
     rclpy's serialize_message gives. Building the message objects (a KeyValue per value) and converting them
     took a quarter of the node's work on a message that changed the verdict (bench/node_stages.py)."""
     values = judgement.values
-    texts = [t for key, value in values.items() for t in (key, str(value))]
-    parts = [CDR_LE + _DIAGNOSTICS_HEAD.pack(*cdr_stamp(stamp_ns), 1, 1, judgement.level),
-             *[cdr_string(t, True) for t in (DIAGNOSTIC_NAME, judgement.message, hardware_id)],
-             _U32_PACK(len(values)), *[cdr_string(t, True) for t in texts[:-1]]]
-    if texts:  # the message's last string: serialize_message ends at its NUL
-        parts.append(cdr_string(texts[-1]))
+    parts = [CDR_LE + _DIAGNOSTICS_HEAD.pack(*cdr_stamp(stamp_ns), 1, 1, judgement.level), _NAME_CDR,
+             cdr_string(judgement.message, True), cdr_string(hardware_id, True), _U32_PACK(len(values))]
+    for key, value in values.items():
+        parts += (_key_cdr(key), cdr_string(str(value), True))
+    if values:  # the message's last string: serialize_message ends at its NUL, without padding
+        parts[-1] = cdr_string(str(value))
     return b"".join(parts)
+
+
+@lru_cache(maxsize=256)
+def _key_cdr(key: str) -> bytes:
+    """A diagnostics key as a padded CDR string: the keys are the code's few names, the same every time."""
+    return cdr_string(key, True)
 
 
 # stamp, frame_id "" (length 1, its NUL, padding), one status, its level (padded: the name's length is 4-aligned)
 _DIAGNOSTICS_HEAD = struct.Struct("<IIIx3xIB3x")
 _U32_PACK = struct.Struct("<I").pack
 _NUL_AND_PADDING = (b"\x00" * 4, b"\x00" * 3, b"\x00" * 2, b"\x00")  # after n bytes of text, by n mod 4
+_NAME_CDR = cdr_string(DIAGNOSTIC_NAME, True)
 
 
 def ament_package_dirs() -> list[str]:
