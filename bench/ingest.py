@@ -10,7 +10,10 @@ usage: .venv/bin/python bench/ingest.py [--old-rev REV] [--seconds S]   (writes 
           variable-length fields are walked, runs of markers laid out alike are taken at once), then
           the same numpy validation and grouping
   reader  MarkerArrayReader, as the node reads a stream: after the first message, one laid out the
-          same (here: the same message again) has only its numbers read, checked and assembled
+          same (here: the same message again) has only its numbers read, checked and assembled, in
+          one compiled call (kernels.reread_numbers; the kernels are loaded first, as the node has them)
+  reader, numpy   the same re-read with numpy (the node's until the kernels load, and with
+          use_marker_orientation)
 
 Messages: 1, 10, 50 obstacles x 50 steps, SPHERE markers with a growth_rate text, as rclpy serializes
 them (what the node's raw subscription receives). Every variant must give the same snapshot.
@@ -29,6 +32,7 @@ from common import REPO, write
 from rclpy.serialization import serialize_message
 
 from paci_watchdog import conversions as conv
+from paci_watchdog import kernels
 from paci_watchdog.obstacles import make_obstacle
 
 MARKERS_TYPE = "visualization_msgs/msg/MarkerArray"
@@ -92,12 +96,14 @@ def main() -> None:
     args = parser.parse_args()
     old = old_conversions(args.old_rev)
     store = conv.jazzy_typestore()
-    reader = conv.MarkerArrayReader()
+    assert kernels.ready(), kernels.compile_error
+    reader, numpy_reader = conv.MarkerArrayReader(), conv.MarkerArrayReader(compiled=False)
     variants = {
         "old": lambda data: old.obstacles_from_markers(store.deserialize_cdr(data, MARKERS_TYPE), "world"),
         "gather": lambda data: conv.obstacles_from_markers(store.deserialize_cdr(data, MARKERS_TYPE), "world"),
         "new": lambda data: conv.obstacles_from_markers(conv.read_marker_array_cdr(data), "world"),
         "reader": lambda data: reader.read(data, "world"),
+        "reader, numpy": lambda data: numpy_reader.read(data, "world"),
     }
     rows = []
     for count in (1, 10, 50):
@@ -109,11 +115,13 @@ def main() -> None:
             row[name] = timed(lambda fn=fn, data=data: fn(data), args.seconds)
         row["speedup_new_vs_old"] = round(row["old"]["median_ms"] / row["new"]["median_ms"], 1)
         row["speedup_reader_vs_old"] = round(row["old"]["median_ms"] / row["reader"]["median_ms"], 1)
+        row["speedup_compiled_reread"] = round(row["reader, numpy"]["median_ms"] / row["reader"]["median_ms"], 2)
         rows.append(row)
         print(f"{count:3d} obstacles x {args.steps} steps ({len(data)} B): old {row['old']['median_ms']:.3f} ms, "
               f"gather {row['gather']['median_ms']:.3f} ms, new {row['new']['median_ms']:.3f} ms "
               f"(x{row['speedup_new_vs_old']}), reader {row['reader']['median_ms']:.3f} ms "
-              f"(x{row['speedup_reader_vs_old']})")
+              f"(x{row['speedup_reader_vs_old']}; numpy re-read {row['reader, numpy']['median_ms']:.3f} ms, "
+              f"x{row['speedup_compiled_reread']})")
     path = write("ingest", {"old_rev": args.old_rev, "command": "bench/ingest.py " + " ".join(sys.argv[1:]),
                             "what": "MarkerArray CDR bytes -> ObstacleSnapshot (decode, validate, group), median "
                                     "of repeated runs, one process", "results": rows})
