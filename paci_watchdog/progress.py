@@ -43,6 +43,7 @@ class ProgressTracker:
         count = max(int(np.ceil((end - start) / SAMPLE_STEP)), 1) + 1
         self.times = np.linspace(start, end, count)
         self.step = float(self.times[1] - self.times[0]) if count > 1 else 0.0
+        self.coordinates = coordinates  # the plan's joints in the model's configuration
         self.poses = plan.positions_at(self.times)[:, coordinates]  # (P, J) plan-joint values
         self.joint_names = plan.joint_names
         self.window = (start, end)

@@ -324,13 +324,18 @@ class WatchdogSession:
             fixed = {**{n: v for n, v in self.config.fixed_joints.items()
                         if not (n in self.robot.mimic and self.robot.mimic[n].leader in held)}, **held}
             plan = conv.plan_from_msg(state.raw, self.robot, fixed, state.initial_positions)
+            judged_before, tracker = state.plan, state.tracker
             current = self.watchdog.plan
             if current is not None and _same_plan(current, plan):
                 plan = current  # the plan re-sent as it was (by a planner's latch, say): its sweep stands
             else:
                 self.watchdog.set_plan(plan)
             state.plan, state.error, state.previous = plan, None, None  # judged: the controller takes it too
-            state.tracker = ProgressTracker(plan, np.array([self.robot.idx_q[n] for n in plan.joint_names]))
+            coordinates = np.array([self.robot.idx_q[n] for n in plan.joint_names])
+            if tracker is None or not (_same_plan(judged_before, plan)
+                                       and np.array_equal(tracker.coordinates, coordinates)):
+                tracker = ProgressTracker(plan, coordinates)  # else the same motion: its measured progress stands
+            state.tracker = tracker
         except InputError as exc:
             state.plan, state.error, state.tracker = None, f"invalid plan: {exc}", None
             self.watchdog.clear_plan()

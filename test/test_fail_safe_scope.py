@@ -102,9 +102,10 @@ def _far_person() -> MarkerArray:
 
 @pytest.mark.parametrize("cause", ["sweep rebuilt", "joint_states refused"])
 def test_a_late_robot_stays_flagged_when_its_progress_on_the_plan_is_not_known(ur5, cause):
-    """The robot runs 1.5 s late, measured by joint_states. The watchdog then fails safe while it knows no
-    progress on the current sweep (a parameter change rebuilt it, or every joint_states message was refused):
-    the segment where the robot truly is (from the delay) stays flagged, never dropped by the nominal clock."""
+    """The robot runs 1.5 s late, measured by joint_states. The watchdog then fails safe after a parameter
+    change rebuilt the sweep (the plan's motion unchanged: its measured progress carries over) or while every
+    joint_states message was refused (no progress known: flagged from the plan's start): the segment where the
+    robot truly is (from the delay) stays flagged, never dropped by the nominal clock."""
     plan, delay = _swing(ur5), 1.5
     session = WatchdogSession(ur5, SessionConfig(joint_states_timeout=0.2, prediction_timeout=100.0))
     session.on_plan(conv.plan_to_msg(plan, NOW), NOW - S // 2)
@@ -128,6 +129,8 @@ def test_a_late_robot_stays_flagged_when_its_progress_on_the_plan_is_not_known(u
     _assert_fails_safe(j)
     truly_in = int((now - delay) / 0.5)  # the robot's segment at plan time now - delay
     assert truly_in in j.at_risk_segments, j.at_risk_segments
+    if cause == "sweep rebuilt":  # the same motion: its measured progress stands (the first segment was passed)
+        assert j.at_risk_segments == list(range(1, 8)), j.at_risk_segments
 
 
 def test_a_clock_jump_keeps_the_approach_of_a_plan_that_starts_ahead_flagged(ur5):
