@@ -83,7 +83,7 @@ class PaciWatchdogNode(Node):
         for name, spec in PARAMETERS.items():
             self.declare_parameter(name, _ros_value(spec.default), _descriptor(spec))
         self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
+        self.add_post_set_parameters_callback(self._guarded("parameters", self._apply_parameters))
         config = SessionConfig.from_values(self._parameter_values())
         self.session = WatchdogSession(self._initial_robot(config), config)
         self.last_latency_ms = 0.0
@@ -229,13 +229,7 @@ class PaciWatchdogNode(Node):
 
     def _create_path_subscriptions(self) -> None:
         topics = [t for t in self.config.path_topics if t != NONE]
-        sizes = list(self.config.path_sizes)
-        if not topics:
-            return
-        if len(sizes) != 3 * len(topics):
-            self.get_logger().error(f"path_sizes needs width, height, depth for each of {len(topics)} path topics;"
-                                    f" got {len(sizes)} numbers: path obstacles disabled")
-            return
+        sizes = list(self.config.path_sizes)  # three per topic, positive (SessionConfig refuses anything else)
         for i, topic in enumerate(topics):
             size = np.array(sizes[3 * i: 3 * i + 3], dtype=float)
             self.create_subscription(Path, topic, self._guarded(f"path {topic}", lambda msg, t=topic, s=size:
@@ -345,6 +339,9 @@ def run(spin: Callable[[PaciWatchdogNode], None], args: list[str] | None = None,
         spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except InputError as exc:  # parameters or a robot model it cannot start with: one line, no traceback
+        rclpy.logging.get_logger(NODE_NAME).fatal(f"cannot start: {exc}")
+        raise SystemExit(2) from None
     except Exception:
         # SIGINT/SIGTERM shut the context down while a callback was publishing or the executor was
         # waiting: that is the clean exit racing the shutdown, not a failure

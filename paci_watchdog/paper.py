@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InputError
 from .model import RobotModel
 from .obstacles import ObstaclePrediction
 from .plan import Plan
@@ -100,11 +101,19 @@ def key_time(keys: np.ndarray, time_step: float) -> np.ndarray:
     return ((keys & ((1 << _TIME_BITS) - 1)) - _TIME_OFFSET) * time_step
 
 
+MAX_SWEEP_POINTS = 50_000_000  # about 2 GB of points and keys: beyond it a sweep is refused, never allocated
+
+
 def build_robot_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> PaperSweep:
     """Robot sweep of section 2.2: FK at `resolution` poses, a Coons patch per link and pose pair,
     offset by +/- half the arm width along the patch normal."""
     resolution = max(int(settings.resolution), 2)
     m, n = settings.mesh
+    points = 2 * (resolution - 1) * len(robot.links) * m * n
+    if points > MAX_SWEEP_POINTS:
+        raise InputError(f"the paper sweep needs {points} points (resolution {resolution} x {len(robot.links)} "
+                         f"links x mesh {m}x{n}, both sides); the limit is {MAX_SWEEP_POINTS}: refusing rather than "
+                         "allocating it")
     pose_times = np.linspace(*plan.window, resolution)  # poses on the controller's polynomials
     chain = robot.chain_points(plan.interpolate(pose_times))  # (P, K, 3)
     a = chain[:, robot.links[:, 0]]  # (P, L, 3) one end of every link
@@ -128,7 +137,10 @@ def build_robot_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings)
     t = t.reshape(-1)
     segment = plan.segment_at(t)
     keys, ok = grid_keys(xyz, t, settings.grid, settings.time_step)
-    keys = np.where(ok, keys, -1)  # unrepresentable cells never match an obstacle key (all >= 0)
+    if not ok.all():  # a part of the sweep no obstacle key could ever match: it would go unchecked
+        raise InputError(f"the paper sweep leaves the grid keys' range (each axis within "
+                         f"{(1 << (_SPATIAL_BITS - 1)) * settings.grid:g} m of the origin, plan time within "
+                         f"{(1 << (_TIME_BITS - 1)) * settings.time_step:g} s at time_step {settings.time_step:g} s)")
     order = np.argsort(keys)
     sorted_keys = keys[order]
     first = np.empty(len(sorted_keys), dtype=bool)  # distinct cells straight from the sorted keys

@@ -23,7 +23,7 @@ from .model import RobotModel, load_robot
 from .obstacles import ObstaclePrediction, make_obstacle
 from .plan import APPROACH, Plan
 from .progress import Progress, ProgressTracker
-from .settings import SessionConfig  # the schema: session and node settings, declared in settings.py
+from .settings import NONE, SessionConfig  # the schema: session and node settings, declared in settings.py
 from .timing import Timing
 from .watchdog import Verdict, Watchdog, all_segments, segments_text
 
@@ -339,6 +339,9 @@ class WatchdogSession:
         except InputError as exc:
             state.plan, state.error, state.tracker = None, f"invalid plan: {exc}", None
             self.watchdog.clear_plan()
+        except Exception as exc:  # MemoryError for a sweep too large, say: the plan cannot be judged, said so
+            state.plan, state.error, state.tracker = None, f"the plan's sweep could not be built: {exc!r}", None
+            self.watchdog.clear_plan()
 
     def _fresh_joint_state(self, now_ns: int) -> JointStateSample | None:
         sample = self.joint_state
@@ -492,8 +495,12 @@ class WatchdogSession:
         if self.clock_error:
             raise InputError(self.clock_error)
         cfg = self.config
-        if cfg.require_predictions and self.snapshots_received == 0 and self.paths_received == 0:
-            raise InputError("no predictions yet")
+        if cfg.require_predictions:
+            if self.snapshots_received == 0 and self.paths_received == 0:
+                raise InputError("no predictions yet")
+            silent = [t for t in cfg.path_topics if t != NONE and t not in self.path_obstacles]
+            if silent:  # a configured source that never spoke: its person would be missing, not absent
+                raise InputError(f"no predictions yet on the path topics {silent}")
         obstacles: list[ObstaclePrediction] = []
         if self.snapshot is not None:
             age = (now_ns - (self.snapshot_received_ns or now_ns)) * 1e-9

@@ -271,6 +271,11 @@ class SessionConfig:
         if names and len(names) != len(self.fixed_joint_values):
             problems.append(f"fixed_joint_names has {len(names)} names but fixed_joint_values has "
                             f"{len(self.fixed_joint_values)} values")
+        topics = [t for t in self.path_topics if t != NONE]
+        if topics and (len(self.path_sizes) != 3 * len(topics) or not all(v > 0 for v in self.path_sizes)):
+            # a path obstacle without its size could not be judged: refused here, never left unwatched
+            problems.append(f"path_sizes needs a positive width, height and depth for each of the {len(topics)} "
+                            f"path_topics ({3 * len(topics)} numbers); got {list(self.path_sizes)}")
         if problems:
             raise InputError("; ".join(problems))
 

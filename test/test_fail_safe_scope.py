@@ -13,12 +13,15 @@ import math
 
 import numpy as np
 import pytest
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from paci_watchdog import conversions as conv
+from paci_watchdog.errors import InputError
 from paci_watchdog.obstacles import make_obstacle
 from paci_watchdog.plan import make_plan
 from paci_watchdog.session import ERROR, OK, WARN, Judgement, SessionConfig, WatchdogSession
@@ -168,3 +171,100 @@ def test_each_obstacle_must_be_current_not_just_one_of_them(ur5, steps, reason):
         else:
             _assert_fails_safe(j)
             assert reason in j.message, j.message
+
+
+# ------------------------------------------------ configuration and sources that could leave a person unwatched
+@pytest.mark.parametrize("sizes", [(0.0,), (0.6, 0.8), (0.6, 0.8, 0.0), (0.6, 0.8, 0.8, 0.5)])
+def test_a_path_topic_without_its_size_is_refused_not_left_unwatched(sizes):
+    """A path obstacle needs a positive width, height and depth per topic: anything else is refused when the
+    configuration is made (the node cannot start with it), never a path topic silently not subscribed."""
+    with pytest.raises(InputError, match="path_sizes needs a positive width, height and depth for each of the 1"):
+        SessionConfig(path_topics=("person_path",), path_sizes=sizes)
+    SessionConfig(path_topics=("person_path",), path_sizes=(0.6, 0.8, 0.8))  # the right count: taken
+
+
+def test_the_node_does_not_start_with_parameters_it_cannot_use(tmp_path):
+    """One line naming the problem and exit code 2, no traceback (ros2 run shows it; launch respawn sees it)."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    exe = Path(sys.executable).with_name("paci_watchdog")
+    env = dict(os.environ, ROS_DOMAIN_ID="77", ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    proc = subprocess.run([str(exe), "--ros-args", "-p", "path_topics:=[person_path]", "-p", "path_sizes:=[0.6, 0.8]"],
+                          env=env, capture_output=True, text=True, timeout=120)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 2, out
+    assert "cannot start: path_sizes needs a positive width" in out and "Traceback" not in out, out
+
+
+def test_every_configured_path_topic_must_have_spoken_before_clear(ur5):
+    """require_predictions: a path topic that never published could hold the person; an empty snapshot on
+    /obstacles and one path topic heard from do not make the other one's silence "clear"."""
+    scenario, expected = offline(COLLIDING)
+    start = NOW + 2 * S
+    session = WatchdogSession(ur5, SessionConfig(path_topics=("person_a", "person_b"),
+                                                 path_sizes=(0.6, 0.8, 0.8) * 2, uncertainty_growth_rate=0.02,
+                                                 prediction_timeout=30.0))
+    session.on_plan(conv.plan_to_msg(scenario.plan, start), NOW)
+    session.on_obstacles(MarkerArray(), NOW)
+    session.on_path("person_a", np.array([0.6, 0.8, 0.8]), Path(), NOW)  # nobody on person_a
+    j = session.judge(NOW)
+    _assert_fails_safe(j)
+    assert "no predictions yet on the path topics ['person_b']" in j.message, j.message
+    ob = scenario.obstacles[0]
+    path = Path()
+    for t, p in zip(ob.times, ob.positions, strict=True):
+        pose = PoseStamped()
+        pose.header.stamp = conv.to_stamp(start + int(round(t * 1e9)))
+        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(v) for v in p)
+        path.poses.append(pose)
+    session.on_path("person_b", np.array([0.6, 0.8, 0.8]), path, NOW)
+    j = session.judge(NOW)
+    assert j.level == WARN and j.at_risk_segments == expected.at_risk_segments
+
+
+def test_a_sweep_that_cannot_be_built_fails_safe_with_its_reason(ur5, colliding, monkeypatch):
+    """A paper sweep too large to allocate (every size within its range) is refused before allocating, and
+    any other failure while building a sweep (MemoryError, a bug) makes the plan not judgeable: ERROR with the
+    reason and the plan flagged, never an exception out of the parameter callback."""
+    scenario, expected = colliding
+    start = NOW + 2 * S
+    session = WatchdogSession(ur5, SessionConfig(uncertainty_growth_rate=scenario.obstacles[0].growth_rate))
+    session.on_plan(conv.plan_to_msg(scenario.plan, start), NOW)
+    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, start), NOW)
+    cfg = session.config
+    session.set_config(dataclasses.replace(cfg, settings=dataclasses.replace(
+        cfg.settings, method="paper", resolution=10000, mesh=(1000, 1000))))
+    j = session.judge(NOW)
+    _assert_fails_safe(j)
+    assert "the paper sweep needs" in j.message and "refusing rather than allocating" in j.message, j.message
+    assert set(expected.at_risk_segments) <= set(j.at_risk_segments)
+    from paci_watchdog import watchdog
+
+    def out_of_memory(*args, **kwargs):
+        raise MemoryError("simulated")
+
+    monkeypatch.setattr(watchdog.Watchdog, "set_plan", out_of_memory)
+    session.set_config(cfg)
+    j = session.judge(NOW)
+    _assert_fails_safe(j)
+    assert "the plan's sweep could not be built: MemoryError('simulated')" in j.message, j.message
+    monkeypatch.undo()
+    session.on_plan(conv.plan_to_msg(scenario.plan, start), NOW)  # sent again: built, judged
+    assert session.judge(NOW).at_risk_segments == expected.at_risk_segments
+
+
+def test_the_paper_method_refuses_a_sweep_beyond_its_grid_keys(ur5):
+    """Grid keys hold plan time in 15 bits: a sweep that leaves that range would go unchecked (its cells can
+    match no obstacle key), so it is refused (fail safe) instead."""
+    from paci_watchdog.errors import InputError as Refused
+    from paci_watchdog.settings import WatchdogSettings
+    from paci_watchdog.watchdog import Watchdog
+
+    plan = _swing(ur5, first=20.0)
+    dog = Watchdog(ur5, WatchdogSettings(method="paper", time_step=0.05))
+    dog.set_plan(plan)  # within range: built
+    with pytest.raises(Refused, match="leaves the grid keys' range"):
+        Watchdog(ur5, WatchdogSettings(method="paper", time_step=0.001)).set_plan(plan)

@@ -368,3 +368,26 @@ def test_a_plan_that_arrives_before_joint_states_is_judged_when_they_come():
         assert h.spin_until(lambda: h.at_risk[-1] == [], 3.0)
     finally:
         h.close()
+
+
+def test_a_parameter_change_that_fails_to_apply_fails_safe_and_never_escapes(harness, monkeypatch):
+    """A change that passes validation but fails while it is applied (a bug, memory): ERROR naming it, every
+    segment flagged, the node still spinning; a later change that applies recovers."""
+    scenario, expected = offline(COLLIDING)
+    start = harness.now_ns() + int(LEAD_S * 1e9)
+    _send(harness, scenario, start)
+    harness.settle(lambda j: j.level == WARN)
+    session = harness.node.session
+    original = session.set_config
+
+    def broken(config):
+        raise RuntimeError("simulated failure applying parameters")
+
+    monkeypatch.setattr(session, "set_config", broken)
+    assert harness.node.set_parameters([Parameter("safety_margin", value=0.05)])[0].successful
+    j = harness.settle(lambda j: j.level == ERROR and "parameters callback" in j.message)
+    assert j.at_risk_segments == list(range(scenario.plan.segment_count))
+    monkeypatch.setattr(session, "set_config", original)
+    assert harness.node.set_parameters([Parameter("safety_margin", value=0.0)])[0].successful
+    j = harness.settle(lambda j: j.level == WARN)
+    assert j.at_risk_segments == expected.at_risk_segments
