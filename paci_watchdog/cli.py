@@ -118,18 +118,20 @@ def _robot_from_args(args: argparse.Namespace):
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from .session import WARN, SessionConfig
+    from .session import ERROR, WARN, SessionConfig
 
     config = SessionConfig(settings=settings_from_args(args), uncertainty_growth_rate=args.growth_rate,
                            prediction_timeout=args.prediction_timeout, publish_markers=not args.no_markers,
                            **{name: getattr(args, name) for name in REPLAY_TIMING_PARAMETERS})
     robot = _robot_from_args(args)
     any_collision = False
+    last_of_plan: dict = {}  # each plan's last verdict
     plan_names: dict[int, str] = {}
     first_stamp = None
     last_judged = None
     for v in _replayed(args, robot, config):
         any_collision |= v.level == WARN
+        last_of_plan[v.plan_index] = v
         if v.judged and v.obstacles:
             last_judged = v.judged
         if args.json:
@@ -156,7 +158,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
             robot_model, plan, predictions = last_judged
             print(plot_judgement(robot_model, plan, predictions, config.settings, args.plot,
                                  f"{args.bag}: the last plan against the last predictions"), file=sys.stderr)
-    return EXIT_COLLISION if any_collision else EXIT_CLEAR
+    # not ruled out either: a plan that ended the bag failing safe (never judged, or no longer), segments flagged
+    unjudged = any(v.level == ERROR and v.at_risk_segments for v in last_of_plan.values())
+    return EXIT_COLLISION if any_collision or unjudged else EXIT_CLEAR
 
 
 def _replayed(args: argparse.Namespace, robot, config):

@@ -353,3 +353,19 @@ def test_bag_played_into_the_live_node_matches_the_offline_replay(tmp_path, name
         h.close()
     assert live == offline
     assert any(v[2] for v in offline) and {v[5].get("timing") for v in offline} == {MEASURED}
+
+
+def test_a_replay_whose_verdicts_failed_safe_does_not_exit_clear(tmp_path):
+    """Every verdict ERROR (the plan in another frame: it cannot be judged): segments flagged, so the replay
+    cannot say "no collision" (exit 1, not 0); the same bag with the plan in the planning frame is clear (its
+    first verdict fails safe, no predictions yet; the next one, with them, is judged clear)."""
+    scenario = load_scenario(str(SCENARIOS / "s101_0000_ur5_normal.yaml"))
+    start = bag.BAG_EPOCH_NS + 10**9
+    for frame, code in (("map", 1), ("", 0)):
+        path = tmp_path / f"plan_in_{frame or 'the_planning_frame'}"
+        _write_bag(path, [("/plan", bag.PLAN_TYPE, conv.plan_to_msg(scenario.plan, start, frame)),
+                          ("/obstacles", bag.OBSTACLES_TYPE, MarkerArray())])
+        proc = _cli("replay", str(path), "--json")
+        lines = [json.loads(line) for line in proc.stdout.splitlines()]
+        assert proc.returncode == code, (frame, proc.stdout[-800:], proc.stderr[-500:])
+        assert lines[-1]["status"] == ("ERROR" if frame == "map" else "OK") and lines[0]["at_risk_segments"]
