@@ -9,6 +9,7 @@ nanosecond clocks, and never touches a ROS graph, so a bag replays exactly as th
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import re
 from collections.abc import Callable
@@ -34,6 +35,7 @@ DIAGNOSTICS_PERIOD = 1.0  # s between /diagnostics messages while the verdict st
 # a plan whose bytes do not even say how many points it has: segments -1 (the approach) to this - 1 are flagged,
 # so that at_risk_segments is never the empty list ("clear") for a plan the robot may be running
 UNREADABLE_PLAN_SEGMENTS = 1000
+MAX_UNJUDGED_PLANS = 8  # plans the fail-safe keeps flagged besides the newest while none of them is judged
 _NUMBERS = re.compile(r"[-+\d.]+")  # a reason's numbers: the same reason with other numbers is no change
 
 
@@ -74,10 +76,11 @@ class PlanState:
     tracker: ProgressTracker | None = None
     start_state_judged: bool = False  # judged once on the joint_states that brought its missing start state
     approach: bool | None = None  # its first point may lie ahead of the robot (None: from raw or undecoded)
-    # the plan that was running when this one arrived and could not be judged: a controller that refuses a
-    # plan (joint_trajectory_controller: empty, unknown joints, times not increasing) keeps running the one
-    # it has, so the fail-safe flags what remains of that plan too (None: this plan is judged, or none ran)
-    previous: PlanState | None = None
+    # the plans the robot may be running instead of this one while it is not judged, newest first: a controller
+    # that refuses a plan (joint_trajectory_controller: empty, unknown joints, times not increasing) keeps
+    # running the one it has, and one the watchdog could not judge (another frame, say) it may have taken; the
+    # fail-safe flags what remains of each too (empty: this plan is judged, or none came before it)
+    previous: tuple[PlanState, ...] = ()
 
     def plan_time(self, now_ns: int) -> float:
         """now on this plan's clock (s from header.stamp)."""
@@ -245,7 +248,8 @@ class WatchdogSession:
             old = self.plan_state
             if old is not None:  # not judged again, but what it may still move through is flagged
                 self.plan_state = PlanState(start_ns=old.start_ns, point_count=old.point_count, error=self.clock_error,
-                                            approach=self._may_approach(old), previous=self._running(old))
+                                            undecoded=old.undecoded, approach=self._may_approach(old),
+                                            previous=self._running(old))
                 self.watchdog.clear_plan()
             self.latest_now_ns = now_ns  # re-anchored on the new timeline
         else:
@@ -281,12 +285,14 @@ class WatchdogSession:
         self._rebuild_plan()
 
     @staticmethod
-    def _running(state: PlanState | None) -> PlanState | None:
-        """The plan the robot may be running while `state` is the newest: state itself when it was judged,
-        else the one that ran when it arrived (a controller keeps running its plan when it refuses a new one)."""
+    def _running(state: PlanState | None) -> tuple[PlanState, ...]:
+        """The plans the robot may be running while `state` is the newest, newest first: state itself when it
+        was judged; else state (the controller may have taken it) and those it may have kept instead (at most
+        MAX_UNJUDGED_PLANS: a longer run of plans the watchdog cannot judge keeps the newest of them)."""
         if state is None:
-            return None
-        return state if state.plan is not None else state.previous
+            return ()
+        may_run = (state,) if state.plan is not None else (state, *state.previous)[:MAX_UNJUDGED_PLANS]
+        return tuple(dataclasses.replace(p, previous=()) for p in may_run)  # flat: no chain of older states kept
 
     def _unnamed_joints(self, record: conv.PlanMessage) -> list[str]:
         """Model joints the plan does not name (mimic followers excluded: they follow their leader)."""
@@ -330,7 +336,7 @@ class WatchdogSession:
                 plan = current  # the plan re-sent as it was (by a planner's latch, say): its sweep stands
             else:
                 self.watchdog.set_plan(plan)
-            state.plan, state.error, state.previous = plan, None, None  # judged: the controller takes it too
+            state.plan, state.error, state.previous = plan, None, ()  # judged: the controller takes it too
             coordinates = np.array([self.robot.idx_q[n] for n in plan.joint_names])
             if tracker is None or not (_same_plan(judged_before, plan)
                                        and np.array_equal(tracker.coordinates, coordinates)):
@@ -559,8 +565,8 @@ class WatchdogSession:
         -inf whatever is flagged: an ERROR never publishes the numbers of "clear"."""
         state = self.plan_state
         segments = self._unexecuted_segments(state, now_ns) if state is not None else []
-        if state is not None and state.plan is None and state.previous is not None:
-            segments = sorted({*segments, *self._unexecuted_segments(state.previous, now_ns)})
+        if state is not None and state.plan is None and state.previous:
+            segments = sorted({*segments, *(s for p in state.previous for s in self._unexecuted_segments(p, now_ns))})
         return Judgement(ERROR, f"cannot judge: {reason}", segments, 0.0, -math.inf, self._base_values(state, segments))
 
     def _unexecuted_segments(self, state: PlanState, now_ns: int) -> list[int]:

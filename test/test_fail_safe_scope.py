@@ -268,3 +268,40 @@ def test_the_paper_method_refuses_a_sweep_beyond_its_grid_keys(ur5):
     dog.set_plan(plan)  # within range: built
     with pytest.raises(Refused, match="leaves the grid keys' range"):
         Watchdog(ur5, WatchdogSettings(method="paper", time_step=0.001)).set_plan(plan)
+
+
+def test_a_plan_the_watchdog_could_not_judge_stays_flagged_when_a_refused_one_follows(ur5):
+    """A judged plan, then one in another frame (the controller ignores frame_id: it may run it, the watchdog
+    cannot judge it), then an empty one (refused: the controller keeps what it runs): every segment of the
+    frame-error plan stays flagged beside the first plan's remaining ones."""
+    session = WatchdogSession(ur5, SessionConfig(prediction_timeout=100.0))
+    session.on_obstacles(_far_person(), NOW)
+    q = np.repeat(HOME[None, :], 3, axis=0)
+    q[:, 0] = [-1.0, -0.9, -0.8]
+    short = make_plan(ur5, list(ur5.joint_names[:6]), np.array([0.0, 0.5, 1.0]), q)  # segments 0 and 1
+    session.on_plan(conv.plan_to_msg(short, NOW + S), NOW)
+    assert session.judge(NOW).level == OK
+    session.on_plan(conv.plan_to_msg(_swing(ur5), NOW + S, "map"), NOW)
+    assert session.judge(NOW).at_risk_segments == list(range(8))
+    session.on_plan(_refused_plans(list(short.joint_names), NOW + S)["empty"], NOW)
+    j = session.judge(NOW)
+    _assert_fails_safe(j)
+    assert j.at_risk_segments == list(range(8)), j.at_risk_segments
+
+
+@pytest.mark.parametrize("plan", ["undecodable", "another frame, first point ahead"])
+def test_a_clock_jump_keeps_every_segment_of_a_plan_never_judged_flagged(ur5, plan):
+    """A plan that was never judged flags all its segments (an undecodable one: -1 to 999; one whose first point
+    lies ahead: its approach -1 too); after the clock jumps back it still does."""
+    session = WatchdogSession(ur5, SessionConfig(prediction_timeout=100.0))
+    session.on_obstacles(_far_person(), NOW)
+    if plan == "undecodable":
+        session.on_plan(b"\x00\x01\x00\x00garbage", NOW)
+        expected = [-1, *range(1000)]
+    else:
+        session.on_plan(conv.plan_to_msg(_swing(ur5, first=1.5), NOW, "map"), NOW)
+        expected = [-1, *range(8)]
+    assert session.judge(NOW + S // 2).at_risk_segments == expected
+    j = session.judge(NOW - S // 2)  # the clock jumped back by 1 s
+    _assert_fails_safe(j)
+    assert j.at_risk_segments == expected, j.at_risk_segments

@@ -661,7 +661,10 @@ def test_a_string_without_its_nul_is_read_as_rclpy_reads_it(ur5, count, compiled
     reader.read(good, "world")
     with pytest.raises(InputError, match="in frame 'worldX'"):
         reader.read(bad, "world")
-    named = good.replace(b"p\x00", b"p\x02")  # ns 'p\x02' as rclpy reads it: another obstacle than 'p'
+    # ns 'p\x02' as rclpy reads it: another obstacle than 'p' (the ns with its length, so that padding bytes,
+    # which rclpy leaves uninitialized, are never rewritten)
+    named = good.replace(b"\x02\x00\x00\x00p\x00", b"\x02\x00\x00\x00p\x02")
+    assert named != good
     assert conv.read_marker_array_cdr(named).ns.tolist() == [m.ns for m in _rclpy_reads(named, MarkerArray).markers]
     early = good.replace(b"world\x00", b"wo\x00ld\x00")  # a NUL inside: rclpy stops there
     assert conv.read_marker_array_cdr(early).frames.tolist() == ["wo"] * count
