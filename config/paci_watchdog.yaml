@@ -55,7 +55,7 @@
     use_marker_orientation: false
     # extra nav_msgs/Path topics, one obstacle each (__none__: none) -- read-only
     path_topics: ["__none__"]
-    # width, height, depth per path topic, flattened (m) -- each in [0.0, 100.0]; read-only
+    # width, height, depth per path topic, flattened (positive, 3 per topic) (m) -- each in [0.0, 100.0]; read-only
     path_sizes: [0.0]
     # ---- plan following
     # the slowest fraction of planned speed the controller may run at -- [0.01, 1.0]
@@ -69,7 +69,7 @@
     # fail safe without recent joint states; false judges by the clock alone
     require_joint_states: false
     # ---- outputs
-    # re-check rate without new input: time to collision counts down (Hz) -- [0.1, 1000.0]
+    # re-check rate without new input: time to collision counts down, and an input that stopped fails safe at the first re-check after its timeout (Hz) -- [0.1, 1000.0]
     check_rate: 20.0
     # publish RViz markers on ~/markers
     publish_markers: true

@@ -243,7 +243,8 @@ class SessionConfig:
                                          group="obstacles")
     path_topics: tuple[str, ...] = param((NONE,), f"extra nav_msgs/Path topics, one obstacle each ({NONE}: none)",
                                          read_only=True, group="obstacles")
-    path_sizes: tuple[float, ...] = param((0.0,), "width, height, depth per path topic, flattened", unit="m",
+    path_sizes: tuple[float, ...] = param((0.0,), "width, height, depth per path topic, flattened (positive, "
+                                          "3 per topic)", unit="m",
                                           min=0.0, max=100.0, read_only=True, group="obstacles")
     # plan following
     min_speed_scale: float = param(0.5, "the slowest fraction of planned speed the controller may run at",
@@ -258,7 +259,8 @@ class SessionConfig:
     require_joint_states: bool = param(False, "fail safe without recent joint states; false judges by the clock "
                                        "alone", group="plan following")
     # outputs
-    check_rate: float = param(20.0, "re-check rate without new input: time to collision counts down", unit="Hz",
+    check_rate: float = param(20.0, "re-check rate without new input: time to collision counts down, and an "
+                              "input that stopped fails safe at the first re-check after its timeout", unit="Hz",
                               min=0.1, max=1000.0, group="outputs")
     publish_markers: bool = param(True, "publish RViz markers on ~/markers", group="outputs")
     markers_period: float = param(0.5, "minimum time between marker messages", unit="s", min=0.0, max=3600.0,
