@@ -78,6 +78,7 @@ class RobotModel:
         self.parents = np.array([model.parents[i] for i in range(model.njoints)], dtype=int)
         self._read_joints()
         self.mimic: dict[str, Mimic] = _resolve_mimic(_parse_mimic(self.urdf_xml), self.idx_q)
+        self.links_without_collision = _links_without_collision(self.urdf_xml)
         follower = list(self.mimic.values())
         self._mimic_follower = np.array([self.idx_q[m.follower] for m in follower], dtype=int)
         self._mimic_leader = np.array([self.idx_q[m.leader] for m in follower], dtype=int)
@@ -460,6 +461,17 @@ class RobotModel:
             steps.append(_FkStep(i, int(self.parents[i]), int(self.joint_q_index[i - 1]), 1 if prismatic else 2,
                                  bool(has_children[i]), np.ascontiguousarray(np.hstack(columns)), rows))
         return steps
+
+
+def _links_without_collision(urdf_xml: str | None) -> list[str]:
+    """Links the URDF draws (<visual>) but gives no <collision> geometry: nothing of them is checked. Said in
+    diagnostics, not refused: a part inside another link's geometry needs none (the safety claim assumes the
+    collision geometry contains the robot)."""
+    if not urdf_xml:
+        return []
+    root = ET.fromstring(urdf_xml)  # parsed already for the mimic joints: valid XML here
+    return [str(link.get("name")) for link in root.iter("link")
+            if link.find("visual") is not None and link.find("collision") is None]
 
 
 def _parse_mimic(urdf_xml: str | None) -> list[Mimic]:

@@ -126,6 +126,12 @@ class PaciWatchdogNode(Node):
         self._start_timer()
         self.get_logger().info(f"watching plans for robot '{self.robot.name}' in frame '{self.planning_frame}' "
                                f"with method '{self.config.settings.method}'")
+        self._warn_uncovered_links()
+
+    def _warn_uncovered_links(self) -> None:
+        if self.robot.links_without_collision:
+            self.get_logger().warn(f"links without collision geometry are not checked: "
+                                   f"{', '.join(self.robot.links_without_collision)} (the URDF draws them)")
 
     # ------------------------------------------------------------ parameters
     @property
@@ -203,6 +209,7 @@ class PaciWatchdogNode(Node):
         else:
             self.get_logger().info(f"robot model replaced from robot_description: '{self.robot.name}', "
                                    f"{len(self.robot.joint_names)} joints, frame '{self.planning_frame}'")
+            self._warn_uncovered_links()
         self._evaluate()
 
     def _on_joint_states(self, msg: JointState) -> None:

@@ -663,6 +663,8 @@ class WatchdogSession:
                 for n in unnamed)
         if self.ignored_plan:
             values["ignored plan"] = self.ignored_plan
+        if self.robot.links_without_collision:  # drawn but never checked: the URDF must contain the robot
+            values["links without collision geometry"] = ", ".join(self.robot.links_without_collision)
         if self.ignored_marker_types:  # markers that describe no obstacle here: said, not silently dropped
             values["ignored marker types"] = (", ".join(map(str, sorted(self.ignored_marker_types)))
                                               + " (only SPHERE 2, CUBE 1 and CYLINDER 3 are obstacles)")

@@ -305,3 +305,22 @@ def test_a_clock_jump_keeps_every_segment_of_a_plan_never_judged_flagged(ur5, pl
     j = session.judge(NOW - S // 2)  # the clock jumped back by 1 s
     _assert_fails_safe(j)
     assert j.at_risk_segments == expected, j.at_risk_segments
+
+
+def test_links_drawn_without_collision_geometry_are_named_in_diagnostics():
+    """A link with <visual> but no <collision> is never checked (the claim assumes the collision geometry
+    contains the robot): the model names it, and so do the diagnostics of every judgement."""
+    from pathlib import Path
+
+    from paci_watchdog.model import load_robot
+
+    xml = (Path(__file__).parent / "urdf" / "unaligned.urdf").read_text()
+    assert load_robot(urdf=xml).links_without_collision == []
+    collision = '<collision><origin xyz="0.05 0 0.05"/><geometry><sphere radius="0.05"/></geometry></collision>'
+    drawn = xml.replace(f'<link name="link3">\n    {collision}',
+                        '<link name="link3">\n    <visual><geometry><sphere radius="0.05"/></geometry></visual>')
+    assert drawn != xml
+    robot = load_robot(urdf=drawn)
+    assert robot.links_without_collision == ["link3"]
+    j = WatchdogSession(robot, SessionConfig()).judge(NOW)
+    assert j.values["links without collision geometry"] == "link3"
