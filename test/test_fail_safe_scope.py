@@ -13,7 +13,6 @@ import math
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
@@ -28,6 +27,7 @@ from paci_watchdog.session import ERROR, OK, WARN, Judgement, SessionConfig, Wat
 
 from .conftest import SCENARIOS
 from .ros_harness import offline
+from .test_session_inputs import _path
 
 NOW = 1_800_000_000 * 1_000_000_000
 S = 1_000_000_000
@@ -213,14 +213,7 @@ def test_every_configured_path_topic_must_have_spoken_before_clear(ur5):
     j = session.judge(NOW)
     _assert_fails_safe(j)
     assert "no predictions yet on the path topics ['person_b']" in j.message, j.message
-    ob = scenario.obstacles[0]
-    path = Path()
-    for t, p in zip(ob.times, ob.positions, strict=True):
-        pose = PoseStamped()
-        pose.header.stamp = conv.to_stamp(start + int(round(t * 1e9)))
-        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(v) for v in p)
-        path.poses.append(pose)
-    session.on_path("person_b", np.array([0.6, 0.8, 0.8]), path, NOW)
+    session.on_path("person_b", np.array([0.6, 0.8, 0.8]), _path(scenario.obstacles[0], start), NOW)
     j = session.judge(NOW)
     assert j.level == WARN and j.at_risk_segments == expected.at_risk_segments
 
