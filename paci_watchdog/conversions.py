@@ -1039,7 +1039,7 @@ class _Layout:
         factor = np.ascontiguousarray(grouping.factor[:, 0], dtype=np.float64)
         for a in (index, expected, limits, factor):
             a.setflags(write=False)
-        self.compiled = None if options[1] else (index, expected, limits, factor, rows, len(grouping.starts))
+        self.kernel_inputs = None if options[1] else (index, expected, limits, factor, rows, len(grouping.starts))
 
     def reread(self, data: bytes, compiled: bool = True) -> ObstacleSnapshot | None:
         """The snapshot of data if it is laid out as this message and all its numbers are valid, else None
@@ -1048,8 +1048,8 @@ class _Layout:
         size = self.size
         if len(data) != size:
             return None
-        if compiled and self.compiled is not None:
-            index, expected, limits, factor, rows, obstacles = self.compiled
+        if compiled and self.kernel_inputs is not None:
+            index, expected, limits, factor, rows, obstacles = self.kernel_inputs
             found = kernels.reread_numbers(data, index, expected, limits, factor, rows, obstacles)
             if found is False:
                 return None

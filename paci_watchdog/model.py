@@ -77,8 +77,9 @@ class RobotModel:
         self.joint_names: list[str] = [model.names[i] for i in range(1, model.njoints)]
         self.parents = np.array([model.parents[i] for i in range(model.njoints)], dtype=int)
         self._read_joints()
-        self.mimic: dict[str, Mimic] = _resolve_mimic(_parse_mimic(self.urdf_xml), self.idx_q)
-        self.links_without_collision = _links_without_collision(self.urdf_xml)
+        urdf = _urdf_root(self.urdf_xml)
+        self.mimic: dict[str, Mimic] = _resolve_mimic(_parse_mimic(urdf), self.idx_q)
+        self.links_without_collision = _links_without_collision(urdf)
         follower = list(self.mimic.values())
         self._mimic_follower = np.array([self.idx_q[m.follower] for m in follower], dtype=int)
         self._mimic_leader = np.array([self.idx_q[m.leader] for m in follower], dtype=int)
@@ -463,26 +464,31 @@ class RobotModel:
         return steps
 
 
-def _links_without_collision(urdf_xml: str | None) -> list[str]:
+def _urdf_root(urdf_xml: str | None) -> ET.Element | None:
+    """The URDF's XML, parsed once for what pinocchio does not keep (mimic tags, links without collision)."""
+    if not urdf_xml:
+        return None
+    try:
+        return ET.fromstring(urdf_xml)
+    except ET.ParseError as exc:
+        raise InputError(f"cannot parse the URDF's XML for mimic joints: {exc}") from exc
+
+
+def _links_without_collision(root: ET.Element | None) -> list[str]:
     """Links the URDF draws (<visual>) but gives no <collision> geometry: nothing of them is checked. Said in
     diagnostics, not refused: a part inside another link's geometry needs none (the safety claim assumes the
     collision geometry contains the robot)."""
-    if not urdf_xml:
+    if root is None:
         return []
-    root = ET.fromstring(urdf_xml)  # parsed already for the mimic joints: valid XML here
     return [str(link.get("name")) for link in root.iter("link")
             if link.find("visual") is not None and link.find("collision") is None]
 
 
-def _parse_mimic(urdf_xml: str | None) -> list[Mimic]:
+def _parse_mimic(root: ET.Element | None) -> list[Mimic]:
     """The URDF's <mimic> tags, read from the XML (pinocchio only keeps them with mimic=True, which turns
     the follower into a JointModelMimic without its own coordinate; the loaders here do not use it)."""
-    if not urdf_xml:
+    if root is None:
         return []
-    try:
-        root = ET.fromstring(urdf_xml)
-    except ET.ParseError as exc:
-        raise InputError(f"cannot parse the URDF's XML for mimic joints: {exc}") from exc
     out = []
     for joint in root.iter("joint"):
         tag = joint.find("mimic")

@@ -35,7 +35,7 @@ from .errors import InputError
 from .executor import NodeExecutor
 from .model import RobotModel, load_robot
 from .session import ERROR, OK, WARN, Judgement, SessionConfig, WatchdogSession
-from .settings import NONE, PARAMETERS, ParameterSpec
+from .settings import PARAMETERS, ParameterSpec
 
 NODE_NAME = "paci_watchdog"
 
@@ -235,7 +235,7 @@ class PaciWatchdogNode(Node):
         self._evaluate()
 
     def _create_path_subscriptions(self) -> None:
-        topics = [t for t in self.config.path_topics if t != NONE]
+        topics = self.config.path_topic_names
         sizes = list(self.config.path_sizes)  # three per topic, positive (SessionConfig refuses anything else)
         for i, topic in enumerate(topics):
             size = np.array(sizes[3 * i: 3 * i + 3], dtype=float)

@@ -24,7 +24,7 @@ from .model import RobotModel, load_robot
 from .obstacles import ObstaclePrediction, make_obstacle
 from .plan import APPROACH, Plan
 from .progress import Progress, ProgressTracker
-from .settings import NONE, SessionConfig  # the schema: session and node settings, declared in settings.py
+from .settings import SessionConfig  # the schema: session and node settings, declared in settings.py
 from .timing import Timing
 from .watchdog import Verdict, Watchdog, all_segments, segments_text
 
@@ -342,11 +342,10 @@ class WatchdogSession:
                                        and np.array_equal(tracker.coordinates, coordinates)):
                 tracker = ProgressTracker(plan, coordinates)  # else the same motion: its measured progress stands
             state.tracker = tracker
-        except InputError as exc:
-            state.plan, state.error, state.tracker = None, f"invalid plan: {exc}", None
-            self.watchdog.clear_plan()
-        except Exception as exc:  # MemoryError for a sweep too large, say: the plan cannot be judged, said so
-            state.plan, state.error, state.tracker = None, f"the plan's sweep could not be built: {exc!r}", None
+        except Exception as exc:  # bad input, or MemoryError for a sweep too large, say: not judgeable, said so
+            reason = (f"invalid plan: {exc}" if isinstance(exc, InputError)
+                      else f"the plan's sweep could not be built: {exc!r}")
+            state.plan, state.error, state.tracker = None, reason, None
             self.watchdog.clear_plan()
 
     def _fresh_joint_state(self, now_ns: int) -> JointStateSample | None:
@@ -504,7 +503,7 @@ class WatchdogSession:
         if cfg.require_predictions:
             if self.snapshots_received == 0 and self.paths_received == 0:
                 raise InputError("no predictions yet")
-            silent = [t for t in cfg.path_topics if t != NONE and t not in self.path_obstacles]
+            silent = [t for t in cfg.path_topic_names if t not in self.path_obstacles]
             if silent:  # a configured source that never spoke: its person would be missing, not absent
                 raise InputError(f"no predictions yet on the path topics {silent}")
         obstacles: list[ObstaclePrediction] = []

@@ -273,7 +273,7 @@ class SessionConfig:
         if names and len(names) != len(self.fixed_joint_values):
             problems.append(f"fixed_joint_names has {len(names)} names but fixed_joint_values has "
                             f"{len(self.fixed_joint_values)} values")
-        topics = [t for t in self.path_topics if t != NONE]
+        topics = self.path_topic_names
         if topics and (len(self.path_sizes) != 3 * len(topics) or not all(v > 0 for v in self.path_sizes)):
             # a path obstacle without its size could not be judged: refused here, never left unwatched
             problems.append(f"path_sizes needs a positive width, height and depth for each of the {len(topics)} "
@@ -308,6 +308,11 @@ class SessionConfig:
         """The values of every rebuilds-sweep field: when this differs, the current sweep is out of date."""
         return tuple(getattr(obj, spec.name) for obj in (self.settings, self) for spec in specs(type(obj))
                      if spec.rebuilds_sweep)
+
+    @property
+    def path_topic_names(self) -> list[str]:
+        """The path topics configured (path_topics without the placeholder)."""
+        return [t for t in self.path_topics if t != NONE]
 
     @property
     def fixed_joints(self) -> dict[str, float]:
