@@ -14,6 +14,7 @@ predicting every obstacle from that instant on.
 from __future__ import annotations
 
 import math
+import shutil
 from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -27,12 +28,17 @@ from .errors import InputError
 from .model import RobotModel
 from .obstacles import ObstaclePrediction
 from .scenario import Execution
-from .session import SessionConfig, WatchdogSession
+from .session import SessionConfig, WatchdogSession, initial_robot
 
 PLAN_TYPE = "trajectory_msgs/msg/JointTrajectory"
 OBSTACLES_TYPE = "visualization_msgs/msg/MarkerArray"
 DESCRIPTION_TYPE = "std_msgs/msg/String"
 JOINT_STATES_TYPE = "sensor_msgs/msg/JointState"
+PATH_TYPE = "nav_msgs/msg/Path"
+MAX_LEAD = 3600.0  # s: scenario-to-bag's longest lead and snapshot period
+MIN_SNAPSHOT_PERIOD = 1e-3  # s: a predictor at 1 kHz
+MAX_BAG_MESSAGES = 5_000_000  # a scenario bag's messages: beyond it the plan or execution block is unreasonable
+MAX_TIMER_TICKS = 1_000_000  # simulated re-check timer ticks per replay (14 h of bag at the default 20 Hz)
 OUTPUTS = {  # output name (as WatchdogSession.outputs) -> topic at the root namespace and type
     "at_risk_segments": ("/paci_watchdog/at_risk_segments", "std_msgs/msg/Int32MultiArray"),
     "time_to_collision": ("/paci_watchdog/time_to_collision", "std_msgs/msg/Float64"),
@@ -160,14 +166,31 @@ def scenario_to_bag(scenario, out: str, storage: str = "mcap", lead: float = 1.0
     predicting from its own time on (predicted_from); /plan with its velocities and accelerations
     after the first state and snapshot. Both streams run until the executed window ends.
     """
-    from rosbags.rosbag2 import Writer
-    from std_msgs.msg import String
-
     path = Path(out)
     if path.exists():
         raise InputError(f"{out} already exists: choose a new bag path")
-    if not (lead >= 0 and snapshot_period > 0):
-        raise InputError(f"scenario-to-bag needs lead >= 0 and snapshot_period > 0, got {lead}, {snapshot_period}")
+    if not (0.0 <= lead <= MAX_LEAD and MIN_SNAPSHOT_PERIOD <= snapshot_period <= MAX_LEAD):  # NaN fails
+        raise InputError(f"scenario-to-bag needs lead in [0, {MAX_LEAD:g}] s and snapshot_period in "
+                         f"[{MIN_SNAPSHOT_PERIOD:g}, {MAX_LEAD:g}] s, got {lead}, {snapshot_period}")
+    span = lead + executed_end(scenario)
+    count = span / JOINT_STATES_PERIOD * joint_states + span / snapshot_period
+    if not count <= MAX_BAG_MESSAGES:
+        raise InputError(f"scenario-to-bag would write about {count:.3g} messages over {span:.3g} s (at most "
+                         f"{MAX_BAG_MESSAGES}): shorten the plan or the execution block, or lengthen snapshot_period")
+    try:
+        return _write_scenario_bag(scenario, path, storage, lead, snapshot_period, with_robot_description,
+                                   joint_states, joint_states_topic)
+    except BaseException:
+        if path.exists():  # never leave a half-written bag behind
+            shutil.rmtree(path, ignore_errors=True)
+        raise
+
+
+def _write_scenario_bag(scenario, path: Path, storage: str, lead: float, snapshot_period: float,
+                        with_robot_description: bool, joint_states: bool, joint_states_topic: str) -> int:
+    from rosbags.rosbag2 import Writer
+    from std_msgs.msg import String
+
     store = conv.jazzy_typestore()
     plan = scenario.plan
     start = BAG_EPOCH_NS + int(round(lead * 1e9))
@@ -216,6 +239,8 @@ class ReplayVerdict:
     obstacles: list[dict] = field(default_factory=list)
     judged: tuple = ()  # (robot, plan, predictions) behind the verdict, for pictures; not in the JSON
     values: dict[str, str] = field(default_factory=dict)  # the diagnostics' key-values of the verdict
+    trigger: str = ""  # what the node judged on: plan, obstacles, path TOPIC, robot_description, joint_states, timer
+    checked: bool = False  # the plan was checked against the predictions (not: waiting, finished, failed safe)
 
     @property
     def timing(self) -> dict[str, str]:
@@ -226,7 +251,7 @@ class ReplayVerdict:
         def num(v: float) -> float | None:
             return None if v is None or not math.isfinite(v) else round(float(v), 6)
 
-        return {"stamp_ns": self.stamp_ns, "plan_index": self.plan_index,
+        return {"stamp_ns": self.stamp_ns, "plan_index": self.plan_index, "trigger": self.trigger,
                 "status": {0: "OK", 1: "WARN", 2: "ERROR"}[self.level], "message": self.message,
                 "at_risk_segments": self.at_risk_segments, "time_to_collision": num(self.time_to_collision),
                 "min_separation": num(self.min_separation), "timing": self.timing, "obstacles": self.obstacles}
@@ -272,79 +297,122 @@ def _check_sqlite_size(file: Path) -> None:
 def replay(path: str, robot: RobotModel | None, config: SessionConfig, plan_topic: str = "/plan",
            obstacles_topic: str = "/obstacles", description_topic: str = "/robot_description",
            out: str | None = None, storage: str = "mcap",
-           joint_states_topic: str = "/joint_states") -> Iterator[ReplayVerdict]:
-    """Yield a verdict after every plan, obstacle and robot_description message of the bag.
+           joint_states_topic: str = "/joint_states", timer: bool = True) -> Iterator[ReplayVerdict]:
+    """Yield a verdict wherever the node judges, on the bag's clock.
 
-    joint_states are stored, not judged, as the node does (it judges them with the next check); the
-    bag's timestamps are the clock of every call. Obstacle messages that cannot be decoded fail safe
-    as in the node, and once the bag is done raise InputError: a bag holding them is malformed,
-    whatever the verdicts said."""
-    from .model import load_robot
-
+    After every plan, obstacle snapshot, configured path (config.path_topics) and robot_description
+    message; after the joint_states that bring the start state a plan's approach waited for (others are
+    stored, not judged); with `timer`, at every tick of the node's re-check timer (check_rate from the
+    bag's first message; a tick within half a period of a judgement is skipped, as the node skips it),
+    so predictions that stop fail safe here too. robot: None starts from config's robot_model/urdf_path.
+    Obstacle messages that cannot be decoded fail safe as in the node, and once the bag is done raise
+    InputError: a bag holding them is malformed, whatever the verdicts said."""
     reader = _open(path)
     try:
-        topics = (plan_topic, obstacles_topic, description_topic, joint_states_topic)
-        if len(set(topics)) < len(topics):
-            raise InputError(f"the plan, obstacles, robot_description and joint_states topics must differ: {topics}")
-        expected = dict(zip(topics, (PLAN_TYPE, OBSTACLES_TYPE, DESCRIPTION_TYPE, JOINT_STATES_TYPE), strict=True))
-        connections = [c for c in reader.connections if c.topic in expected]
+        sizes = np.asarray(config.path_sizes, dtype=float)  # three per topic (SessionConfig refuses others)
+        path_sizes = {t: sizes[3 * i:3 * i + 3] for i, t in enumerate(config.path_topic_names)}
+        kinds = {plan_topic: PLAN_TYPE, obstacles_topic: OBSTACLES_TYPE, description_topic: DESCRIPTION_TYPE,
+                 joint_states_topic: JOINT_STATES_TYPE, **dict.fromkeys(path_sizes, PATH_TYPE)}
+        topics = (plan_topic, obstacles_topic, description_topic, joint_states_topic, *path_sizes)
+        if len(kinds) < len(topics):
+            raise InputError(f"the plan, obstacles, robot_description, joint_states and path topics must differ: "
+                             f"{topics}")
+        connections = [c for c in reader.connections if c.topic in kinds]
         for c in connections:
-            if c.msgtype != expected[c.topic]:
-                raise InputError(f"bag {path}: topic {c.topic} has type {c.msgtype}, expected {expected[c.topic]}")
-        if not any(c.topic in (plan_topic, obstacles_topic) for c in connections):
+            if c.msgtype != kinds[c.topic]:
+                raise InputError(f"bag {path}: topic {c.topic} has type {c.msgtype}, expected {kinds[c.topic]}")
+        inputs = (plan_topic, obstacles_topic, *path_sizes)
+        if not any(c.topic in inputs for c in connections):
             found = ", ".join(f"{c.topic} ({c.msgtype})" for c in reader.connections) or "none"
-            raise InputError(f"bag {path} has none of the topics {plan_topic}, {obstacles_topic}; it has: {found}")
-        store = conv.jazzy_typestore()
-        session = WatchdogSession(robot or load_robot("ur5"), config)
-        writer = _OutputWriter(out, storage, store) if out else None
-        plan_index = -1
-        undecodable: list[str] = []  # obstacle messages the CDR reader refused: the bag is malformed
-        try:
-            for conn, stamp, data in _messages(reader, connections, path):
-                if writer is not None:
-                    writer.copy(conn, stamp, data)
-                msg: Any  # a MarkerArray's columns (or its bytes), a PlanMessage or a rosbags message
-                if conn.topic == obstacles_topic:
-                    try:  # decoded as the node decodes it; a corrupt one fails safe there, and is reported
-                        msg = conv.read_marker_array_cdr(data)
-                    except InputError as exc:
-                        undecodable.append(f"at {stamp}: {exc}")
-                        msg = data
-                else:
-                    try:  # a plan decoded as the node decodes it (its CDR bytes, without a loop over points)
-                        msg = (conv.plan_message(data) if conn.topic == plan_topic
-                               else store.deserialize_cdr(data, conn.msgtype))
-                    except Exception as exc:
-                        raise InputError(f"bag {path}: message on {conn.topic} at {stamp} cannot be decoded: "
-                                         f"{exc}") from exc
-                if conn.topic == joint_states_topic:
-                    session.on_joint_states(msg, stamp)
-                    continue
-                if conn.topic == description_topic:
-                    session.on_robot_description(msg.data, conv.ament_package_dirs())
-                elif conn.topic == plan_topic:
-                    session.on_plan(msg, stamp)
-                    plan_index += 1
-                else:
-                    session.on_obstacles(msg, stamp)
-                judgement = session.judge(stamp)
-                verdict = judgement.verdict
-                per_obstacle = [] if verdict is None else [o.to_json() for o in verdict.obstacles]
-                if writer is not None:
-                    writer.outputs(judgement, stamp, session)
-                state = session.plan_state
-                judged = (session.robot, state.plan, judgement.obstacles) if state and state.plan else ()
-                yield ReplayVerdict(stamp, plan_index, judgement.level, judgement.message,
-                                    judgement.at_risk_segments, judgement.time_to_collision,
-                                    judgement.min_separation, per_obstacle, judged, judgement.values)
-            if undecodable:
-                raise InputError(f"bag {path}: {len(undecodable)} message(s) on {obstacles_topic} cannot be decoded "
-                                 f"(the watchdog failed safe on them); first {undecodable[0]}")
-        finally:
-            if writer is not None:
-                writer.close()
+            raise InputError(f"bag {path} has none of the topics {', '.join(inputs)}; it has: {found}")
+        ticks = reader.duration * 1e-9 * config.check_rate if timer else 0.0
+        if ticks > MAX_TIMER_TICKS:
+            raise InputError(f"bag {path} spans {reader.duration * 1e-9:.0f} s: {ticks:.0f} re-check timer ticks at "
+                             f"check_rate {config.check_rate} Hz (at most {MAX_TIMER_TICKS}); replay without the "
+                             "timer or at a lower check_rate")
+        session = WatchdogSession(robot or initial_robot(config), config)
+        names = _Topics(plan_topic, obstacles_topic, description_topic, joint_states_topic, path_sizes)
+        writer = _OutputWriter(out, storage) if out else None
+        yield from _judged_messages(reader, connections, path, session, names, writer, timer)
     finally:
         reader.close()
+
+
+@dataclass(frozen=True)
+class _Topics:
+    plan: str
+    obstacles: str
+    description: str
+    joint_states: str
+    paths: dict[str, np.ndarray]  # topic -> width, height, depth
+
+
+def _judged_messages(reader, connections, path: str, session: WatchdogSession, topics: _Topics,
+                     writer: _OutputWriter | None, timer: bool) -> Iterator[ReplayVerdict]:
+    """The replay's loop: each message fed to the session as the node feeds it, judged where the node judges."""
+    store = conv.jazzy_typestore()
+    plan_index = -1
+    undecodable: list[str] = []  # obstacle messages the CDR reader refused: the bag is malformed
+    period_ns = max(int(round(1e9 / session.config.check_rate)), 1)
+    next_tick: int | None = None
+
+    def judged(trigger: str, stamp: int) -> ReplayVerdict:
+        judgement = session.judge(stamp)
+        if writer is not None:
+            writer.outputs(judgement, stamp, session)
+        verdict = judgement.verdict
+        state = session.plan_state
+        return ReplayVerdict(stamp, plan_index, judgement.level, judgement.message, judgement.at_risk_segments,
+                             judgement.time_to_collision, judgement.min_separation,
+                             [] if verdict is None else [o.to_json() for o in verdict.obstacles],
+                             (session.robot, state.plan, judgement.obstacles) if state and state.plan else (),
+                             judgement.values, trigger, verdict is not None)
+
+    try:
+        for conn, stamp, data in _messages(reader, connections, path):
+            if timer:  # the node's timer fires between messages, from the bag's start
+                next_tick = stamp + period_ns if next_tick is None else next_tick
+                while next_tick < stamp:
+                    if session.timer_due(next_tick):
+                        yield judged("timer", next_tick)
+                    next_tick += period_ns
+            if writer is not None:
+                writer.copy(conn, stamp, data)
+            topic = conn.topic
+            if topic == topics.obstacles:
+                try:  # decoded as the node decodes it; a corrupt one fails safe there, and is reported
+                    snapshot: Any = conv.read_marker_array_cdr(data)
+                except InputError as exc:
+                    undecodable.append(f"at {stamp}: {exc}")
+                    snapshot = data
+                session.on_obstacles(snapshot, stamp)
+                yield judged("obstacles", stamp)
+                continue
+            msg: Any
+            try:  # a plan decoded as the node decodes it (its CDR bytes, without a loop over points)
+                msg = conv.plan_message(data) if topic == topics.plan else store.deserialize_cdr(data, conn.msgtype)
+            except Exception as exc:
+                raise InputError(f"bag {path}: message on {topic} at {stamp} cannot be decoded: {exc}") from exc
+            if topic == topics.joint_states:
+                session.on_joint_states(msg, stamp)
+                if session.start_state_arrived(stamp):
+                    yield judged("joint_states", stamp)
+            elif topic == topics.description:
+                session.on_robot_description(msg.data, conv.ament_package_dirs())
+                yield judged("robot_description", stamp)
+            elif topic == topics.plan:
+                session.on_plan(msg, stamp)
+                plan_index += 1
+                yield judged("plan", stamp)
+            else:
+                session.on_path(topic, topics.paths[topic], msg, stamp)
+                yield judged(f"path {topic}", stamp)
+        if undecodable:
+            raise InputError(f"bag {path}: {len(undecodable)} message(s) on {topics.obstacles} cannot be decoded "
+                             f"(the watchdog failed safe on them); first {undecodable[0]}")
+    finally:
+        if writer is not None:
+            writer.close()
 
 
 def _messages(reader, connections, path: str):
@@ -369,14 +437,14 @@ def _messages(reader, connections, path: str):
 class _OutputWriter:
     """A new bag: the input topics as they were, plus the node's outputs as it would publish them."""
 
-    def __init__(self, out: str, storage: str, store) -> None:
+    def __init__(self, out: str, storage: str) -> None:
         from rosbags.rosbag2 import Writer
 
         if Path(out).exists():
             raise InputError(f"{out} already exists: choose a new bag path")
         self.writer = Writer(Path(out), version=9, storage_plugin=_storage(storage))
         self.writer.open()
-        self.store = store
+        self.store = store = conv.jazzy_typestore()
         self.inputs: dict[int, Any] = {}
         self.out = {name: self.writer.add_connection(topic, kind, typestore=store)
                     for name, (topic, kind) in OUTPUTS.items()}

@@ -7,35 +7,51 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import TYPE_CHECKING
 
 from .errors import InputError
 from .settings import PARAMETERS, ParameterSpec, WatchdogSettings, specs
 from .watchdog import Watchdog, segments_text
 
+if TYPE_CHECKING:
+    from .session import SessionConfig
+
 EXIT_CLEAR, EXIT_COLLISION, EXIT_BAD_INPUT = 0, 1, 2
-# session parameters of the timing model a replay with joint_states uses, offered as replay options
-REPLAY_TIMING_PARAMETERS = ("min_speed_scale", "timing_tolerance", "tracking_tolerance", "joint_states_timeout",
-                            "require_joint_states")
+# replay options named otherwise than their parameter (the parameter's own name works too)
+REPLAY_ALIASES = {"uncertainty_growth_rate": ("--growth-rate",), "urdf_path": ("--urdf",)}
 
 
 def _method_specs() -> list[ParameterSpec]:
     return [s for s in specs(WatchdogSettings) if not s.internal]
 
 
-def add_method_options(parser: argparse.ArgumentParser) -> None:
-    """Options shared by every command that judges plans: one per method parameter of the schema."""
-    for spec in _method_specs():
-        option: dict = {"default": list(spec.default) if spec.is_list else spec.default,
-                        "help": spec.text.replace("%", "%%") + " (default: %(default)s)"}
+def add_parameter_options(parser: argparse._ActionsContainer, parameters: Sequence[ParameterSpec],
+                          unset: bool = False, aliases: Mapping[str, tuple[str, ...]] | None = None) -> None:
+    """An option per schema parameter, named after it (--safety-margin for safety_margin), typed and
+    ranged by the schema. unset: default None (the caller fills in the parameters file, then the schema)."""
+    for spec in parameters:
+        shown = list(spec.default) if spec.is_list else spec.default
+        option: dict = {"dest": spec.name, "default": None if unset else shown,
+                        "help": spec.text.replace("%", "%%") + (f" (default: {shown})" if unset
+                                                                else " (default: %(default)s)")}
         if spec.choices:
             option["choices"] = spec.choices
-        if spec.kind is not str:
+        if spec.kind is bool:
+            option["action"] = argparse.BooleanOptionalAction
+        elif spec.kind is not str:
             option["type"] = spec.kind
         if spec.is_list:
             option["nargs"] = spec.length or "+"
-        parser.add_argument("--" + spec.name.replace("_", "-"), **option)
+        names = [*(aliases or {}).get(spec.name, ()), "--" + spec.name.replace("_", "-")]
+        parser.add_argument(*names, **option)
+
+
+def add_method_options(parser: argparse.ArgumentParser) -> None:
+    """Options shared by every command that judges plans: one per method parameter of the schema."""
+    add_parameter_options(parser, _method_specs())
 
 
 def settings_from_args(args: argparse.Namespace) -> WatchdogSettings:
@@ -107,37 +123,32 @@ def cmd_check(args: argparse.Namespace) -> int:
     return EXIT_COLLISION if any_collision else EXIT_CLEAR
 
 
-def _robot_from_args(args: argparse.Namespace):
-    from .model import load_robot
-
-    if getattr(args, "urdf", None):
-        return load_robot(urdf=args.urdf)
-    if getattr(args, "robot_model", None):
-        return load_robot(args.robot_model)
-    return None
-
-
 def cmd_replay(args: argparse.Namespace) -> int:
-    from .session import ERROR, WARN, SessionConfig
+    from .session import ERROR, WARN
 
-    config = SessionConfig(settings=settings_from_args(args), uncertainty_growth_rate=args.growth_rate,
-                           prediction_timeout=args.prediction_timeout, publish_markers=not args.no_markers,
-                           **{name: getattr(args, name) for name in REPLAY_TIMING_PARAMETERS})
-    robot = _robot_from_args(args)
+    config = replay_config(args)
     any_collision = False
-    last_of_plan: dict = {}  # each plan's last verdict
+    unchecked: dict[int, bool] = {}  # per plan: failed safe with segments flagged, not checked since
     plan_names: dict[int, str] = {}
     first_stamp = None
     last_judged = None
-    for v in _replayed(args, robot, config):
+    shown = None  # what the last printed verdict said, numbers aside: timer verdicts print when that changes
+    for v in _replayed(args, config):
         any_collision |= v.level == WARN
-        last_of_plan[v.plan_index] = v
+        if v.level == ERROR and v.at_risk_segments:
+            unchecked[v.plan_index] = True
+        elif v.checked:
+            unchecked[v.plan_index] = False
         if v.judged and v.obstacles:
             last_judged = v.judged
         if args.json:
             print(json.dumps(v.to_json()), flush=True)
             continue
         first_stamp = v.stamp_ns if first_stamp is None else first_stamp
+        said = (v.plan_index, v.level, tuple(v.at_risk_segments), re.sub(r"[-+\d.]+", "#", v.message))
+        if v.trigger == "timer" and said == shown:
+            continue
+        shown = said
         if v.plan_index not in plan_names:
             plan_names[v.plan_index] = f"plan {v.plan_index}"
             title = "before any plan" if v.plan_index < 0 else f"plan {v.plan_index}"
@@ -145,7 +156,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         ttc = "-" if v.time_to_collision == float("inf") else f"{v.time_to_collision:.2f} s"
         level = {0: "OK", 1: "WARN", 2: "ERROR"}[v.level]
         at_risk = segments_text(v.at_risk_segments)
-        print(f"  +{(v.stamp_ns - first_stamp) * 1e-9:7.3f} s  {level:<5} at-risk {at_risk:<10} "
+        print(f"  +{(v.stamp_ns - first_stamp) * 1e-9:7.3f} s  {v.trigger:<10.10} {level:<5} at-risk {at_risk:<10} "
               f"time to collision {ttc:<8} | {v.message}")
     if args.out:
         print(f"written {args.out}", file=sys.stderr)
@@ -158,18 +169,30 @@ def cmd_replay(args: argparse.Namespace) -> int:
             robot_model, plan, predictions = last_judged
             print(plot_judgement(robot_model, plan, predictions, config.settings, args.plot,
                                  f"{args.bag}: the last plan against the last predictions"), file=sys.stderr)
-    # not ruled out either: a plan that ended the bag failing safe (never judged, or no longer), segments flagged
-    unjudged = any(v.level == ERROR and v.at_risk_segments for v in last_of_plan.values())
+    # not ruled out either: a plan that failed safe (segments flagged) and was not checked again after it,
+    # whatever came later ("plan finished" is no check)
+    unjudged = any(unchecked.values())
     return EXIT_COLLISION if any_collision or unjudged else EXIT_CLEAR
 
 
-def _replayed(args: argparse.Namespace, robot, config):
+def replay_config(args: argparse.Namespace) -> SessionConfig:
+    """The replay's parameters: the schema's defaults, then --params-file, then the options given."""
+    from .session import SessionConfig
+    from .settings import read_params_file
+
+    values = read_params_file(args.params_file) if args.params_file else {}
+    values.update({name: getattr(args, name) for name in PARAMETERS if getattr(args, name) is not None})
+    return SessionConfig.from_values(values)
+
+
+def _replayed(args: argparse.Namespace, config):
     """The replay's verdicts; any failure of reading the bag is bad input naming it, never a traceback."""
     from .bag import replay
 
     try:
-        yield from replay(args.bag, robot, config, args.plan_topic, args.obstacles_topic,
-                          args.robot_description_topic, args.out, args.storage, args.joint_states_topic)
+        yield from replay(args.bag, None, config, args.plan_topic, args.obstacles_topic,
+                          args.robot_description_topic, args.out, args.storage, args.joint_states_topic,
+                          timer=not args.no_timer)
     except (InputError, KeyboardInterrupt, BrokenPipeError):
         raise
     except Exception as exc:
@@ -180,9 +203,15 @@ def cmd_scenario_to_bag(args: argparse.Namespace) -> int:
     from .bag import scenario_to_bag
     from .scenario import load_scenario
 
-    count = scenario_to_bag(load_scenario(args.scenario), args.out, args.storage, args.lead, args.snapshot_period,
-                            with_robot_description=not args.no_robot_description,
-                            joint_states=not args.no_joint_states, joint_states_topic=args.joint_states_topic)
+    scenario = load_scenario(args.scenario)
+    try:
+        count = scenario_to_bag(scenario, args.out, args.storage, args.lead, args.snapshot_period,
+                                with_robot_description=not args.no_robot_description,
+                                joint_states=not args.no_joint_states, joint_states_topic=args.joint_states_topic)
+    except (InputError, KeyboardInterrupt, BrokenPipeError):
+        raise
+    except Exception as exc:  # said in one line (exit 2), never a traceback whose exit code reads "collision"
+        raise InputError(f"{args.scenario}: cannot be written as a bag: internal error {exc!r}") from exc
     print(f"written {args.out}: {count} messages ({args.storage})")
     return EXIT_CLEAR
 
@@ -211,22 +240,17 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--robot-description-topic", default="/robot_description")
     rep.add_argument("--joint-states-topic", default="/joint_states",
                      help="sensor_msgs/JointState topic: the measured timing model (absent: nominal timing)")
-    robot = rep.add_mutually_exclusive_group()
-    robot.add_argument("--robot-model", help="example-robot-data name when the bag has no robot_description")
-    robot.add_argument("--urdf", help="URDF file when the bag has no robot_description")
-    add_method_options(rep)
-    for option, name in (("--growth-rate", "uncertainty_growth_rate"), ("--prediction-timeout", "prediction_timeout")):
-        rep.add_argument(option, type=float, default=PARAMETERS[name].default,
-                         help=PARAMETERS[name].text + " (default: %(default)s)")
-    for name in REPLAY_TIMING_PARAMETERS:
-        spec = PARAMETERS[name]
-        if spec.kind is bool:
-            rep.add_argument("--" + name.replace("_", "-"), action="store_true", default=spec.default,
-                             help=spec.text.replace("%", "%%"))
-        else:
-            rep.add_argument("--" + name.replace("_", "-"), type=spec.kind, default=spec.default,
-                             help=spec.text.replace("%", "%%") + " (default: %(default)s)")
-    rep.add_argument("--no-markers", action="store_true", help="do not write ~/markers into --out")
+    rep.add_argument("--params-file", metavar="YAML", help="the node's ROS 2 parameters file (as given to "
+                     "--ros-args --params-file): its paci_watchdog entries, before the options below")
+    robot = rep.add_mutually_exclusive_group()  # the model until the bag's robot_description replaces it
+    robot_specs = [PARAMETERS["robot_model"], PARAMETERS["urdf_path"]]
+    add_parameter_options(robot, robot_specs, unset=True, aliases=REPLAY_ALIASES)
+    add_parameter_options(rep, [s for s in PARAMETERS.values() if s not in robot_specs], unset=True,
+                          aliases=REPLAY_ALIASES)
+    rep.add_argument("--no-markers", dest="publish_markers", action="store_const", const=False,
+                     help="do not write ~/markers into --out (--no-publish-markers)")
+    rep.add_argument("--no-timer", action="store_true", help="judge on arrivals only, not at check_rate between "
+                     "them as the node's re-check timer does")
     rep.add_argument("--json", action="store_true", help="one JSON line per verdict")
     rep.add_argument("--out", help="write a bag with the inputs and the node's outputs")
     rep.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="storage of --out")

@@ -18,7 +18,8 @@ from typing import TypeAlias
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
-from geometry_msgs.msg import Point
+from geometry_msgs.msg import Point, PoseStamped
+from nav_msgs.msg import Path
 from std_msgs.msg import ColorRGBA, Float64, Int32MultiArray
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
@@ -1169,6 +1170,18 @@ def obstacles_to_markers(obstacles: list[ObstaclePrediction], start_ns: int, fra
             m.color = ColorRGBA(r=1.0, g=0.5, b=0.0, a=0.5)
             markers.append(m)
     return MarkerArray(markers=markers)
+
+
+def path_to_msg(times: np.ndarray, positions: np.ndarray, start_ns: int, frame: str = "") -> Path:
+    """An obstacle's predicted centres (plan clock) as a nav_msgs/Path on a path topic: pose stamps absolute."""
+    msg = Path()
+    msg.header.frame_id = frame
+    for t, p in zip(np.asarray(times, dtype=float), np.asarray(positions, dtype=float), strict=True):
+        pose = PoseStamped()
+        pose.header.stamp = to_stamp(start_ns + int(round(float(t) * 1e9)))
+        pose.pose.position = Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+        msg.poses.append(pose)
+    return msg
 
 
 # ------------------------------------------------------------------- outputs

@@ -43,6 +43,9 @@ if TYPE_CHECKING:
 
 
 # PACI_WATCHDOG_NUMBA=0 keeps the numpy path (to compare, or to rule the kernel out when debugging)
+# m: an obstacle step shorter than this is standing (no direction of motion): the scenario semantics' threshold;
+# obstacles.segment_frames reads it from here, so the compiled frames and the numpy ones cannot drift apart
+MOVING_STEP = 1e-9
 ENABLED = os.environ.get("PACI_WATCHDOG_NUMBA", "1").strip().lower() not in ("0", "false", "no", "off")
 _JITTED: list[str] = []  # functions that numba compiles, callees first
 _INLINED: set[str] = set()  # of those, the ones numba inlines into their callers
@@ -461,12 +464,12 @@ def _segment_frames_into(table: np.ndarray, first: int, count: int, c: float, s:
     segments = max(count - 1, 1)
     first_moving = -1  # for the segments before it: the nearest later moving segment
     for i in range(segments if count >= 2 else 0):
-        if _step_s(table, first + i)[3] > 1e-12:
+        if _step_s(table, first + i)[3] > MOVING_STEP:
             first_moving = i
             break
     source = first_moving
     for i in range(segments):
-        if count >= 2 and i > first_moving and _step_s(table, first + i)[3] > 1e-12:
+        if count >= 2 and i > first_moving and _step_s(table, first + i)[3] > MOVING_STEP:
             source = i  # else the nearest earlier moving segment's
         tx, ty, tz = 1.0, 0.0, 0.0
         if source >= 0:

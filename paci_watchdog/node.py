@@ -33,8 +33,8 @@ from . import conversions as conv
 from . import kernels
 from .errors import InputError
 from .executor import NodeExecutor
-from .model import RobotModel, load_robot
-from .session import ERROR, OK, WARN, Judgement, SessionConfig, WatchdogSession
+from .model import RobotModel
+from .session import ERROR, OK, WARN, Judgement, SessionConfig, WatchdogSession, initial_robot
 from .settings import PARAMETERS, ParameterSpec
 
 NODE_NAME = "paci_watchdog"
@@ -85,12 +85,11 @@ class PaciWatchdogNode(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._guarded("parameters", self._apply_parameters))
         config = SessionConfig.from_values(self._parameter_values())
-        self.session = WatchdogSession(self._initial_robot(config), config)
+        self.session = WatchdogSession(initial_robot(config), config)
         self.last_latency_ms = 0.0
         self.last_judgement: Judgement | None = None
         self._warned: dict[str, float] = {}
         self._hardware_id = self.get_fully_qualified_name()  # the diagnostics' hardware_id
-        self._last_evaluated_ns: int | None = None
 
         # history, depth, reliability and durability of the inputs can be overridden at start-up, e.g.
         # qos_overrides./plan.subscription.durability:=transient_local to pick up a latched plan
@@ -168,9 +167,6 @@ class PaciWatchdogNode(Node):
         self._evaluate()
 
     # ----------------------------------------------------------------- robot
-    def _initial_robot(self, config: SessionConfig) -> RobotModel:
-        return load_robot(config.robot_model, config.urdf_path or None, conv.ament_package_dirs())
-
     @property
     def robot(self) -> RobotModel:
         return self.session.robot
@@ -250,10 +246,8 @@ class PaciWatchdogNode(Node):
     def _on_timer(self) -> None:
         """Judge without new input (time to collision counts down, inputs that stopped fail safe); not when
         an input was judged within the last half period (snapshots at a higher rate keep the verdict fresh)."""
-        last = self._last_evaluated_ns
-        if last is not None and 0 <= self._now_ns() - last < 0.5e9 / self.config.check_rate:
-            return
-        self._evaluate()
+        if self.session.timer_due(self._now_ns()):
+            self._evaluate()
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
@@ -265,7 +259,7 @@ class PaciWatchdogNode(Node):
         publishes every output due: judged again at once (the fail-safe verdict, its at-risk segments
         first) and on every judgement after it, never left as a log line behind a verdict that looks fine."""
         start = time.perf_counter()
-        now = self._last_evaluated_ns = self._now_ns()
+        now = self._now_ns()
         judgement = self.session.judge(now)
         self.last_latency_ms = (time.perf_counter() - start) * 1e3
         judgement.values["last check latency (ms)"] = f"{self.last_latency_ms:.3f}"

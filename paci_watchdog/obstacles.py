@@ -17,8 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import InputError
-
-_EPS = 1e-12
+from .kernels import MOVING_STEP
 
 
 @dataclass(frozen=True)
@@ -162,7 +161,7 @@ def segment_frames(positions: np.ndarray, roll: float = 0.0) -> np.ndarray:
     positions = np.asarray(positions, dtype=float)
     d = np.zeros((1, 3)) if len(positions) < 2 else np.diff(positions, axis=0)
     length = np.linalg.norm(d, axis=1)
-    moving = length > _EPS
+    moving = length > MOVING_STEP
     count = len(d)
     idx = np.arange(count)
     # nearest earlier moving segment (forward fill), then nearest later one (backward fill)

@@ -10,7 +10,7 @@ from typing import Any
 import yaml
 
 from .errors import InputError
-from .model import RobotModel, load_robot
+from .model import MIMIC_TOLERANCE, RobotModel, load_robot
 from .obstacles import ObstaclePrediction, make_obstacle
 from .plan import Plan, make_plan
 from .timing import Execution
@@ -112,6 +112,7 @@ def parse_scenario(data: Any, name_hint: str = "scenario", base_dir: str = ".") 
     initial = robot_spec.get("initial_positions")
     if initial is not None:
         initial = _vector(initial, "robot.initial_positions", len(joint_names))
+    _refuse_ambiguous_followers(robot, joint_names, fixed)
     plan = make_plan(robot, joint_names, times, positions, fixed, velocities, accelerations, initial)
 
     # required (an empty list when there are none): a file cut before it must not read as "no obstacles"
@@ -136,8 +137,8 @@ def parse_scenario(data: Any, name_hint: str = "scenario", base_dir: str = ".") 
               for j, s in enumerate(samples)]
         extents = None
         if any(isinstance(s, dict) and s.get("size") is not None for s in samples):
-            per_step = [_size(s["size"], f"{where}.samples[{j}].size") if s.get("size") is not None
-                        else (width, height, depth) for j, s in enumerate(samples)]
+            per_step = [_size(s["size"], f"{where}.samples[{j}].size", (width, height, depth))
+                        if s.get("size") is not None else (width, height, depth) for j, s in enumerate(samples)]
             extents = [(d, w, h) for w, h, d in per_step]
         obstacles.append(make_obstacle(oid, width, height, depth, st, sp,
                                        _number(spec.get("growth_rate", 0.0), f"{where}.growth_rate"),
@@ -145,11 +146,40 @@ def parse_scenario(data: Any, name_hint: str = "scenario", base_dir: str = ".") 
     return Scenario(name, robot, plan, obstacles, fixed, data, _execution(data.get("execution")))
 
 
-def _size(size: Any, where: str) -> tuple[float, float, float]:
-    """width, height, depth (full lengths, m); depth defaults to the smaller of the other two."""
-    width = _number(_require(size, "width", where), f"{where}.width")
-    height = _number(_require(size, "height", where), f"{where}.height")
-    return width, height, _number(size.get("depth", min(width, height)), f"{where}.depth")
+def _refuse_ambiguous_followers(robot: RobotModel, joint_names: list[str], fixed: dict[str, float]) -> None:
+    """A mimic follower neither planned nor fixed: the scenario semantics hold it at its neutral value, the
+    URDF (and the robot) move it with its leader. Where the two can differ the file says two things: refused,
+    naming the joint, rather than judged as one of them (the labels would be scored against the other)."""
+    for follower, mimic in robot.mimic.items():
+        if follower in joint_names or follower in fixed:
+            continue
+        if mimic.leader in joint_names:
+            moved = True  # the plan moves its leader
+        else:
+            moved = abs(mimic.multiplier * fixed.get(mimic.leader, 0.0) + mimic.offset) > MIMIC_TOLERANCE
+        if moved:
+            raise InputError(f"joint '{follower}' mimics '{mimic.leader}' in the URDF but is neither in the plan nor "
+                             f"in robot.fixed_joints: the scenario semantics would hold it at 0, the robot moves it "
+                             f"with '{mimic.leader}'; give its value in robot.fixed_joints (or the plan)")
+
+
+def _size(size: Any, where: str, obstacle: tuple[float, float, float] | None = None) -> tuple[float, float, float]:
+    """width, height, depth (full lengths, m). An obstacle's size needs width and height, its depth defaulting
+    to the smaller of the two; a sample's size (obstacle: the obstacle's size) takes what it leaves out from
+    the obstacle's, as a sample without a size takes all of it."""
+    if not isinstance(size, dict):
+        raise InputError(f"{where} must be a mapping, got {type(size).__name__}")
+    if obstacle is None:
+        width = _number(_require(size, "width", where), f"{where}.width")
+        height = _number(_require(size, "height", where), f"{where}.height")
+        return width, height, _number(size.get("depth", min(width, height)), f"{where}.depth")
+    width, height, depth = (_number(size.get(key, own), f"{where}.{key}")
+                            for key, own in zip(("width", "height", "depth"), obstacle, strict=True))
+    return width, height, depth
+
+
+MAX_START_DELAY = 3600.0  # s: an execution block's longest delay (a controller an hour late is not late)
+MIN_SPEED_SCALE = 0.01  # the slowest execution block: min_speed_scale's lower bound
 
 
 def _execution(spec: Any) -> Execution | None:
@@ -159,8 +189,9 @@ def _execution(spec: Any) -> Execution | None:
         raise InputError("field 'execution' must be a mapping")
     delay = _number(spec.get("start_delay", 0.0), "execution.start_delay")
     scale = _number(spec.get("speed_scale", 1.0), "execution.speed_scale")
-    if delay < 0 or not 0 < scale <= 1.0:
-        raise InputError(f"execution needs start_delay >= 0 and 0 < speed_scale <= 1, got {delay}, {scale}")
+    if not (0.0 <= delay <= MAX_START_DELAY and MIN_SPEED_SCALE <= scale <= 1.0):  # NaN fails both
+        raise InputError(f"execution needs start_delay in [0, {MAX_START_DELAY:g}] s and speed_scale in "
+                         f"[{MIN_SPEED_SCALE:g}, 1], got {delay}, {scale}")
     return Execution(delay, scale)
 
 

@@ -131,6 +131,11 @@ class Judgement:
     obstacles: list[ObstaclePrediction] = field(default_factory=list)
 
 
+def initial_robot(config: SessionConfig) -> RobotModel:
+    """The model a session starts with, until a robot_description replaces it: urdf_path, else robot_model."""
+    return load_robot(config.robot_model, config.urdf_path or None, conv.ament_package_dirs())
+
+
 class WatchdogSession:
     """Plan, predictions and model in; a Judgement at any instant out."""
 
@@ -160,6 +165,7 @@ class WatchdogSession:
         self._diagnostics_key: tuple | None = None  # what the last /diagnostics said, numbers aside
         self._anchored: tuple[tuple, list[ObstaclePrediction]] | None = None  # reused by timer re-checks
         self._predictions_version = 0  # bumped whenever snapshot or path obstacles change
+        self.last_judged_ns: int | None = None  # when judge() last ran: the timer skips a tick right after it
         self._marker_reader = conv.MarkerArrayReader()
 
     @property
@@ -487,11 +493,19 @@ class WatchdogSession:
     # --------------------------------------------------------------- judging
     def judge(self, now_ns: int) -> Judgement:
         """The judgement at now_ns; never raises (a bug becomes a fail-safe ERROR)."""
+        self.last_judged_ns = now_ns
         self.observe_clock(now_ns)
         try:
             return self._judge(now_ns)
         except Exception as exc:
             return self._fail_safe(f"internal error: {exc!r}", now_ns)
+
+    def timer_due(self, now_ns: int) -> bool:
+        """Does a re-check timer tick at now_ns judge? Not within half a check period after the last judgement
+        (snapshots arriving faster than check_rate keep the verdict fresh); the node's timer and the bag
+        replay's simulated one both ask here."""
+        last = self.last_judged_ns
+        return last is None or not 0 <= now_ns - last < 0.5e9 / self.config.check_rate
 
     def _obstacles_on_plan_clock(self, plan_start_ns: int, now_ns: int) -> list[ObstaclePrediction]:
         """Anchor the newest predictions on the plan's clock; InputError when they cannot be trusted."""
@@ -573,7 +587,8 @@ class WatchdogSession:
         if state.plan is None:
             if state.undecoded and not state.point_count:
                 return all_segments(UNREADABLE_PLAN_SEGMENTS + 1, approach=True)
-            return all_segments(state.point_count, approach=self._may_approach(state))
+            # a lone point is a motion even at time 0: the controller goes there from wherever the robot is
+            return all_segments(state.point_count, approach=self._may_approach(state) or state.point_count == 1)
         progress = state.tracker.last if state.tracker is not None else None
         if progress is not None:
             executed_to = progress.lo - self.config.timing_tolerance

@@ -54,16 +54,26 @@ def _plan_start(lead: float = 1.0) -> int:
     return bag.BAG_EPOCH_NS + int(round(lead * 1e9))
 
 
-def _filtered(source, target, drop: set[str]) -> None:
-    """A copy of a bag without some topics (as `ros2 bag convert` with exclude_topics would write it)."""
+def _filtered(source, target, drop: set[str] = frozenset(), keep=lambda topic, stamp: True,
+              extra: tuple = ()) -> None:
+    """A copy of a bag without some topics (as `ros2 bag convert` with exclude_topics would write it), without
+    the messages `keep` refuses, and with `extra` ones added: (topic, type, stamp, message object)."""
     from rosbags.rosbag2 import Reader, Writer
 
     store = conv.jazzy_typestore()
     with Reader(source) as reader, Writer(target, version=9) as writer:
         conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=store)
                  for c in reader.connections if c.topic not in drop}
-        for conn, stamp, data in reader.messages(connections=[c for c in reader.connections if c.id in conns]):
-            writer.write(conns[conn.id], stamp, data)
+        messages = [(stamp, conns[conn.id], data) for conn, stamp, data in
+                    reader.messages(connections=[c for c in reader.connections if c.id in conns])
+                    if keep(conn.topic, stamp)]
+        added = {}
+        for topic, msgtype, stamp, msg in extra:
+            if topic not in added:
+                added[topic] = writer.add_connection(topic, msgtype, typestore=store)
+            messages.append((stamp, added[topic], bag._serialize(msg)))
+        for stamp, conn, data in sorted(messages, key=lambda m: m[0]):
+            writer.write(conn, stamp, data)
 
 
 def _first_judged(verdicts):
@@ -251,14 +261,17 @@ def test_cli_round_trip_and_json_lines(tmp_path):
     assert picture.exists() and picture.stat().st_size > 10_000
 
 
-def _write_bag(path, topics):
+def _write_bag(path, topics, stamps=None):
+    """A bag of (topic, type, message object), each message at its stamp (default: all at 1 ns)."""
     from rosbags.rosbag2 import Writer
 
     store = conv.jazzy_typestore()
     with Writer(path, version=9) as writer:
-        for topic, msgtype, msg in topics:
-            conn = writer.add_connection(topic, msgtype, typestore=store)
-            writer.write(conn, 1, bag._serialize(msg))
+        conns = {}
+        for (topic, msgtype, msg), stamp in zip(topics, stamps or [1] * len(topics), strict=True):
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msgtype, typestore=store)
+            writer.write(conns[topic], stamp, bag._serialize(msg))
 
 
 def test_malformed_bags_fail_cleanly(tmp_path):
@@ -369,3 +382,140 @@ def test_a_replay_whose_verdicts_failed_safe_does_not_exit_clear(tmp_path):
         lines = [json.loads(line) for line in proc.stdout.splitlines()]
         assert proc.returncode == code, (frame, proc.stdout[-800:], proc.stderr[-500:])
         assert lines[-1]["status"] == ("ERROR" if frame == "map" else "OK") and lines[0]["at_risk_segments"]
+
+
+# ------------------------------------------------- the replay judges where the node judges, as it is configured
+def _executed_segment(scenario, stamp_ns: int) -> int:
+    """The plan segment the executing robot is in at a bag stamp: from the scenario's execution block."""
+    plan = scenario.plan
+    tau = float(scenario.execution.plan_time(np.array([(stamp_ns - _plan_start()) * 1e-9]), plan.window)[0])
+    return int(np.searchsorted(plan.times, tau, side="right")) - 1
+
+
+def test_the_replay_timer_fails_safe_when_predictions_stop(tmp_path):
+    """Snapshots stop 1 s into the plan. As the node's re-check timer does (check_rate, on the bag's clock),
+    the replay fails safe once the last snapshot is prediction_timeout old, flagging the segment the
+    executing robot is in and every later one; judged on arrivals alone it says nothing after that
+    snapshot, so its last word on the plan would have been the verdict of old predictions."""
+    scenario = load_scenario(str(LIVE / "s105_0004_ur5_plain_exec.yaml"))
+    full, cut = tmp_path / "full", tmp_path / "cut"
+    bag.scenario_to_bag(scenario, str(full))
+    _filtered(full, cut, keep=lambda topic, stamp: topic != "/obstacles" or stamp <= _plan_start() + 10**9)
+    timeout, rate = 0.3, 20.0
+    config = _config(scenario, prediction_timeout=timeout, check_rate=rate)
+    verdicts = list(bag.replay(str(cut), None, config))
+    last = max(v.stamp_ns for v in verdicts if v.trigger == "obstacles")
+    executed_end = _plan_start() + int(bag.executed_end(scenario) * 1e9)
+    after = [v for v in verdicts if last < v.stamp_ns < executed_end - 10**8]
+    assert after and {v.trigger for v in after} == {"timer"}
+    stale = [v for v in after if v.stamp_ns - last > timeout * 1e9]
+    assert stale[0].stamp_ns - last <= (timeout + 1.0 / rate) * 1e9 + 1  # at the first tick after the timeout
+    for v in stale:
+        assert v.level == session.ERROR and "stale" in v.message, v
+        assert (v.time_to_collision, v.min_separation) == (0.0, -np.inf)
+        now = _executed_segment(scenario, v.stamp_ns)
+        assert set(range(now, scenario.plan.segment_count)) <= set(v.at_risk_segments), (now, v.at_risk_segments)
+    assert all(v.level != session.ERROR for v in after if v.stamp_ns - last <= timeout * 1e9)
+    arrivals = list(bag.replay(str(cut), None, config, timer=False))
+    assert not [v for v in arrivals if last < v.stamp_ns < executed_end]
+    assert [v.stamp_ns for v in arrivals] == [v.stamp_ns for v in verdicts if v.trigger != "timer"]
+
+
+def _path_bag(scenario, source, target, topic: str = "/person") -> None:
+    """The scenario's bag with its one obstacle predicted on a nav_msgs/Path topic instead of /obstacles:
+    a path from every snapshot's instant on, as the predictor's snapshots are."""
+    (ob,) = scenario.obstacles
+    start, end = _plan_start(), bag.executed_end(scenario)
+    stamps = range(bag.BAG_EPOCH_NS + bag.OBSTACLES_AT_NS, start + int(end * 1e9), int(bag.PREDICTION_STEP * 1e9))
+    extra = [(topic, bag.PATH_TYPE, stamp, conv.path_to_msg(p.times, p.positions, start))
+             for stamp in stamps for p in bag.predicted_from([ob], (stamp - start) * 1e-9, end)]
+    _filtered(source, target, drop={"/obstacles"}, extra=tuple(extra))
+
+
+@pytest.mark.parametrize("name", ["s101_0002_ur5_time_shift", "s101_0000_ur5_normal"])
+def test_path_topics_configured_are_replayed_as_obstacles(tmp_path, labels, name):
+    """A person predicted on a Path topic (path_topics, path_sizes) is judged against the labels as the
+    snapshots are; the same bag replayed without that topic configured is not "clear": no predictions."""
+    scenario = load_scenario(str(SCENARIOS / f"{name}.yaml"))
+    (ob,) = scenario.obstacles
+    assert ob.roll == 0.0 and np.allclose(ob.extents, [ob.depth, ob.width, ob.height])  # a Path has one size
+    full, paths = tmp_path / "full", tmp_path / "paths"
+    bag.scenario_to_bag(scenario, str(full))
+    _path_bag(scenario, full, paths)
+    config = _config(scenario, path_topics=("/person",), path_sizes=(ob.width, ob.height, ob.depth),
+                     uncertainty_growth_rate=ob.growth_rate)
+    verdicts = list(bag.replay(str(paths), None, config))
+    judged = _first_judged(verdicts)
+    (want,) = labels[name]
+    (got,) = judged.obstacles
+    assert got["id"] == "/person" and got["collision"] == want["collision"]
+    assert set(want["at_risk_segments"]) <= set(judged.at_risk_segments)
+    if want["collision"]:
+        assert got["first_collision_time"] <= want["first_collision_time"] + 0.02
+    else:
+        assert want["min_distance"] > CLEAR_MARGIN and not judged.at_risk_segments
+    assert {v.trigger for v in verdicts if v.plan_index == 0} >= {"plan", "path /person"}
+    unconfigured = [v for v in bag.replay(str(paths), None, _config(scenario)) if v.plan_index == 0]
+    assert unconfigured and all(v.level == session.ERROR and "no predictions" in v.message and v.at_risk_segments
+                                for v in unconfigured)
+
+
+def test_replay_reads_the_nodes_parameters_file(tmp_path, labels):
+    """`--params-file`: the node's ROS 2 parameters file, its paci_watchdog entries (any namespace, the
+    wildcard) merged in order, rclpy's own parameters and other nodes' entries left out; options override."""
+    name = "s101_0002_ur5_time_shift"
+    scenario = load_scenario(str(SCENARIOS / f"{name}.yaml"))
+    full, paths = tmp_path / "full", tmp_path / "paths"
+    bag.scenario_to_bag(scenario, str(full))
+    _path_bag(scenario, full, paths)
+    params = tmp_path / "cell.yaml"
+    params.write_text(
+        "/other_node:\n  ros__parameters:\n    path_topics: [/somebody_else]\n"
+        "/**/paci_watchdog:\n  ros__parameters:\n    use_sim_time: true\n"
+        "    qos_overrides:\n      /plan:\n        subscription:\n          durability: transient_local\n"
+        "    path_topics: [/person]\n    path_sizes: [0.6, 0.8, 0.8]\n    uncertainty_growth_rate: 0.5\n"
+        "/cell/paci_watchdog:\n  ros__parameters:\n    uncertainty_growth_rate: 0.02\n")
+    proc = _cli("replay", str(paths), "--json", "--params-file", str(params))
+    assert proc.returncode == 1, proc.stderr
+    lines = [json.loads(line) for line in proc.stdout.splitlines()]
+    judged = next(line for line in lines if line["plan_index"] == 0 and line["obstacles"])
+    assert judged["obstacles"][0]["id"] == "/person" and judged["obstacles"][0]["collision"]
+    assert set(labels[name][0]["at_risk_segments"]) <= set(judged["at_risk_segments"])
+    proc = _cli("replay", str(paths), "--json", "--params-file", str(params), "--path-topics", "/nobody",
+                "--path-sizes", "1", "1", "1")
+    assert proc.returncode == 1, proc.stderr  # flagged, not judged: /person is no longer read, /nobody is silent
+    lines = [json.loads(line) for line in proc.stdout.splitlines()]
+    running = [line for line in lines if line["plan_index"] == 0 and line["message"] != "plan finished"]
+    assert running and all(line["message"] == "cannot judge: no predictions yet" for line in running)
+    params.write_text("/**/paci_watchdog:\n  ros__parameters:\n    path_topics: [/person]\n")
+    proc = _cli("replay", str(paths), "--params-file", str(params))
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "path_sizes" in proc.stderr
+
+
+def test_a_replay_that_failed_safe_until_its_plan_finished_does_not_exit_clear(tmp_path, labels):
+    """Every snapshot is in another frame, so the colliding plan is never checked, and the bag goes on past
+    the plan's end ("plan finished", OK): the replay must not say "no collision" (exit 1, not 0)."""
+    name = "s101_0002_ur5_time_shift"
+    scenario = load_scenario(str(SCENARIOS / f"{name}.yaml"))
+    assert labels[name][0]["collision"]
+    start = _plan_start()
+    stamps = list(range(start - 10**8, start + int((scenario.plan.window[1] + 1.0) * 1e9), 10**8))
+    messages = [("/plan", bag.PLAN_TYPE, conv.plan_to_msg(scenario.plan, start))]
+    messages += [("/obstacles", bag.OBSTACLES_TYPE, conv.obstacles_to_markers(scenario.obstacles, start, "camera_link"))
+                 for _ in stamps]
+    path = tmp_path / "foreign_frame"
+    _write_bag(path, messages, [start - 2 * 10**8, *stamps])
+    proc = _cli("replay", str(path), "--json", "--no-timer")
+    lines = [json.loads(line) for line in proc.stdout.splitlines()]
+    assert lines[-1]["message"] == "plan finished" and lines[-1]["status"] == "OK"
+    assert any(line["status"] == "ERROR" and "camera_link" in line["message"] for line in lines)
+    assert proc.returncode == 1, (proc.stdout[-500:], proc.stderr[-500:])
+
+
+@pytest.mark.parametrize("option", [("--lead", "inf"), ("--lead", "1e300"), ("--snapshot-period", "nan"),
+                                    ("--snapshot-period", "1e-300"), ("--snapshot-period", "inf")])
+def test_scenario_to_bag_refuses_unusable_timing_in_one_line_and_writes_nothing(tmp_path, option):
+    out = tmp_path / "never"
+    proc = _cli("scenario-to-bag", str(SCENARIOS / "s101_0000_ur5_normal.yaml"), str(out), *option)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "scenario-to-bag needs" in proc.stderr, proc.stderr
+    assert not out.exists()

@@ -94,6 +94,14 @@ def test_cuts_the_fuzz_skips_are_complete_scenarios():
      b"{t: 1, positions: [1]}]}\n", "missing field 'scenario.obstacles'"),
     (b"plan: {joint_names: [a], points: [{t: 1" + b"0" * 400 + b", positions: [0]}]}\nobstacles: []\n",
      "too large"),
+    # the semantics hold a joint neither planned nor fixed at 0, the URDF moves this one with finger 1
+    (b"robot: {model: panda, fixed_joints: {panda_finger_joint1: 0.04}}\nplan: {joint_names: [panda_joint1], "
+     b"points: [{t: 0, positions: [0]}, {t: 1, positions: [1]}]}\nobstacles: []\n",
+     "'panda_finger_joint2' mimics 'panda_finger_joint1'"),
+    (b"plan: {joint_names: [shoulder_pan_joint], points: [{t: 0, positions: [0]}, {t: 1, positions: [1]}]}\n"
+     b"obstacles: []\nexecution: {start_delay: .nan}\n", "execution needs start_delay in [0, 3600]"),
+    (b"plan: {joint_names: [shoulder_pan_joint], points: [{t: 0, positions: [0]}, {t: 1, positions: [1]}]}\n"
+     b"obstacles: []\nexecution: {speed_scale: 1.0e-300}\n", "speed_scale in [0.01, 1]"),
 ])
 def test_malformed_scenarios_give_a_reason(tmp_path, content, reason):
     path = tmp_path / "bad.yaml"

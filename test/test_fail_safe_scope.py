@@ -317,3 +317,16 @@ def test_links_drawn_without_collision_geometry_are_named_in_diagnostics():
     assert robot.links_without_collision == ["link3"]
     j = WatchdogSession(robot, SessionConfig()).judge(NOW)
     assert j.values["links without collision geometry"] == "link3"
+
+
+@pytest.mark.parametrize("t0", [0.0, 2.0])
+def test_a_lone_point_plan_the_watchdog_refuses_flags_the_motion_to_it(ur5, t0):
+    """A one-point trajectory is a motion whenever its point lies: the controller goes there from wherever
+    the robot stands (at once for time_from_start 0). Without a start state the watchdog cannot judge it, and
+    its fail-safe must flag that motion (segment -1), not publish the empty list that means "clear"."""
+    session = WatchdogSession(ur5, SessionConfig(require_predictions=False))
+    msg = conv.plan_msg_from_arrays(list(ur5.joint_names), np.array([t0]), HOME[None, :], NOW)
+    session.on_plan(serialize_message(msg), NOW)
+    j = session.judge(NOW)
+    _assert_fails_safe(j)
+    assert j.at_risk_segments == [-1]

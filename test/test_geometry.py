@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from paci_watchdog import paper
+from paci_watchdog import kernels, paper
 from paci_watchdog.errors import InputError
 from paci_watchdog.obstacles import make_obstacle, segment_frames
 from paci_watchdog.plan import make_plan
@@ -90,6 +90,18 @@ def test_obstacle_frame_curved_vertical_and_standing_paths():
     np.testing.assert_allclose(standing[0][:, 0], [1, 0, 0])  # never moved: +x
     later = segment_frames(np.array([[0.0, 0, 0], [0, 0, 0], [0, 1, 0]]))
     np.testing.assert_allclose(later[0][:, 0], [0, 1, 0])  # no earlier motion: the later one
+
+
+@pytest.mark.parametrize("jitter", [5e-10, 1e-9])
+def test_a_step_up_to_a_nanometre_is_standing_as_in_the_scenario_semantics(jitter):
+    """The semantics (shared tools' semantics.py: a step counts as motion when longer than 1e-9 m) give a
+    jittering standing obstacle the +x frame; a 90-degree turn of an elongated ellipsoid would hide it."""
+    positions = np.array([[0.0, 0, 0], [0, jitter, 0]])
+    for frames in (segment_frames(positions), kernels.segment_frames(positions, 0.0)):
+        np.testing.assert_allclose(frames[0][:, 0], [1, 0, 0])
+    moved = np.array([[0.0, 0, 0], [0, 2e-9, 0]])
+    for frames in (segment_frames(moved), kernels.segment_frames(moved, 0.0)):
+        np.testing.assert_allclose(frames[0][:, 0], [0, 1, 0])
 
 
 def test_roll_rotates_normal_and_binormal_about_the_tangent():

@@ -308,7 +308,6 @@ def test_markers_show_sweeps_and_collisions_in_red(harness):
 
 
 def test_path_topics_are_obstacles_too():
-    from geometry_msgs.msg import PoseStamped
     from nav_msgs.msg import Path
 
     h = Harness(path_topics=["person_path"], path_sizes=[0.6, 0.8, 0.8], uncertainty_growth_rate=0.02,
@@ -322,13 +321,7 @@ def test_path_topics_are_obstacles_too():
         assert h.spin_until(lambda: path_pub.get_subscription_count() > 0, 10.0)
         ob = scenario.obstacles[0]
         assert (ob.width, ob.height, ob.depth, ob.growth_rate, ob.roll) == (0.6, 0.8, 0.8, 0.02, 0.0)
-        path = Path()
-        for t, p in zip(ob.times, ob.positions, strict=True):
-            pose = PoseStamped()
-            pose.header.stamp = conv.to_stamp(start + int(round(t * 1e9)))
-            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(v) for v in p)
-            path.poses.append(pose)
-        path_pub.publish(path)
+        path_pub.publish(conv.path_to_msg(ob.times, ob.positions, start))
         j = h.settle(lambda j: j.level == WARN)
         assert j.at_risk_segments == expected.at_risk_segments
         assert j.values["closest obstacle"] == "person_path"

@@ -122,3 +122,43 @@ def test_live_generator_writes_execution_blocks_labelled_in_wall_time(tmp_path):
         ex = data["execution"]
         assert 0.0 <= ex["start_delay"] <= 0.6 and 0.7 <= ex["speed_scale"] <= 1.0
         assert reference.mismatches(reference.label_data(data), found) == []
+
+
+def _standing_ur5(obstacle: dict) -> dict:
+    """A UR5 standing for 1 s and one obstacle: a scenario both checkers read from the same dict."""
+    pose = [0.0, -1.2, 1.0, -1.4, -1.57, 0.0]
+    return {"name": "edge", "robot": {"model": "ur5"},
+            "plan": {"joint_names": ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
+                                     "wrist_2_joint", "wrist_3_joint"],
+                     "points": [{"t": 0.0, "positions": pose}, {"t": 1.0, "positions": pose}]},
+            "obstacles": [obstacle]}
+
+
+# Corners of the semantics where the check once read a scenario otherwise than the reference (review 2026-12-17):
+EDGE_OBSTACLES = {
+    # a sample's size that gives only width and height: its depth is the obstacle's (0.6), not min(w, h)
+    "partial sample size": {"id": "o", "size": {"width": 0.1, "height": 0.1, "depth": 0.6}, "samples": [
+        {"t": 0.0, "position": [0.92794, 0.11100, 0.50178], "size": {"width": 0.1, "height": 0.1}},
+        {"t": 1.0, "position": [0.92894, 0.11100, 0.50178], "size": {"width": 0.1, "height": 0.1}}]},
+    # a standing obstacle whose second sample moved 0.5 nm: standing (+x frame), not turned to +y
+    "sub-nanometre step": {"id": "o", "size": {"width": 1.5, "height": 0.05, "depth": 0.05}, "samples": [
+        {"t": 0.0, "position": [0.01614857417, 0.7044473316431046, 0.14127088196]},
+        {"t": 1.0, "position": [0.01614857417, 0.7044473321431046, 0.14127088196]}]},
+}
+
+
+@pytest.mark.parametrize("case", sorted(EDGE_OBSTACLES))
+def test_the_check_reads_edge_scenarios_as_the_reference_does(case):
+    """The reference's exact distance is the truth: both cases touch the robot; the check must flag them and
+    its separation bound must not exceed the reference's distance."""
+    from paci_watchdog.scenario import parse_scenario
+    from paci_watchdog.watchdog import Watchdog
+
+    data = _standing_ur5(EDGE_OBSTACLES[case])
+    (truth,) = reference.label_data(data)
+    assert truth["collision"], truth
+    scenario = parse_scenario(data)
+    dog = Watchdog(scenario.robot)
+    dog.set_plan(scenario.plan)
+    (got,) = dog.check(scenario.obstacles).obstacles
+    assert got.collision and got.min_separation <= truth["min_distance"] + 1e-9, (got, truth)

@@ -7,7 +7,6 @@ import math
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float64, Int32MultiArray
@@ -31,14 +30,9 @@ def colliding():
 
 
 def _path(ob, start_ns: int, frame: str = "", pose_frames: dict[int, str] | None = None) -> Path:
-    msg = Path()
-    msg.header.frame_id = frame
-    for i, (t, p) in enumerate(zip(ob.times, ob.positions, strict=True)):
-        pose = PoseStamped()
-        pose.header.stamp = conv.to_stamp(start_ns + int(round(t * 1e9)))
-        pose.header.frame_id = (pose_frames or {}).get(i, "")
-        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(v) for v in p)
-        msg.poses.append(pose)
+    msg = conv.path_to_msg(ob.times, ob.positions, start_ns, frame)
+    for i, pose_frame in (pose_frames or {}).items():
+        msg.poses[i].header.frame_id = pose_frame
     return msg
 
 
