@@ -309,7 +309,7 @@ def _play_into_node(h: Harness, path) -> list:
 
     /clock is set to each message's bag stamp and the message is delivered before the next one
     (re-sent if a best-effort sample dropped), so the node's callbacks see the very clock and order
-    the replay does. Returns the node's judgement after each plan and obstacle message from the first plan on."""
+    the replay does. Returns every judgement the node made on a message, from the first plan on."""
     clock_pub = h.peer.create_publisher(Clock, "/clock", 10)
     states_pub = h.peer.create_publisher(JointState, "joint_states", wd.JOINT_STATES_QOS)
     assert h.spin_until(lambda: clock_pub.get_subscription_count() > 0 and states_pub.get_subscription_count() > 0)
@@ -329,13 +329,13 @@ def _play_into_node(h: Harness, path) -> list:
                     break
             assert h.now_ns() == stamp
             kind, pub, received = inputs[conn.topic]
-            msg, before = deserialize_message(data, kind), received()
+            msg, before, judged_before = deserialize_message(data, kind), received(), h.judgement()
             for _ in range(5):
                 pub.publish(msg)
                 if h.spin_until(lambda b=before, r=received: r() != b, 0.5):
                     break
             assert received() != before, f"{conn.topic} at {stamp} never arrived"
-            if conn.topic in ("/plan", "/obstacles") and session.plans_received:
+            if session.plans_received and h.judgement() is not judged_before:
                 judged.append(h.judgement())
     return judged
 
@@ -347,16 +347,26 @@ def _comparable(level, message, segments, ttc, separation, values) -> tuple:
     return level, message, list(segments), round(ttc, 9), round(separation, 9), timing
 
 
-@pytest.mark.parametrize("name", ["s101_0002_ur5_time_shift", "live/s105_0001_ur5_approach_exec"])
-def test_bag_played_into_the_live_node_matches_the_offline_replay(tmp_path, name):
-    """The replay feeds the session as the node does: the same bag, joint_states included, played
-    into the node over DDS on the bag's clock gives the same verdict after every plan and snapshot."""
+@pytest.mark.parametrize("name,states_after_plan", [("s101_0002_ur5_time_shift", False),
+                                                     ("live/s105_0001_ur5_approach_exec", False),
+                                                     ("live/s105_0001_ur5_approach_exec", True)])
+def test_bag_played_into_the_live_node_matches_the_offline_replay(tmp_path, name, states_after_plan):
+    """The replay feeds the session as the node does and judges where it judges: the same bag, joint_states
+    included, played into the node over DDS on the bag's clock gives the same verdicts, one for one. With
+    the joint_states before the plan cut out, the plan waits for its approach's start state, and both judge
+    again on the joint_states that bring it."""
     scenario = load_scenario(str(SCENARIOS / f"{name}.yaml"))
     path = tmp_path / "live"
     bag.scenario_to_bag(scenario, str(path))
+    if states_after_plan:
+        full, path = path, tmp_path / "states_after_plan"
+        plan_at = bag.BAG_EPOCH_NS + bag.PLAN_AT_NS
+        _filtered(full, path, keep=lambda topic, stamp: topic != "/joint_states" or stamp > plan_at)
     values = {"prediction_timeout": 5.0, "check_rate": 0.1, "publish_markers": False}  # timer: beyond the bag
+    replayed = [v for v in bag.replay(str(path), None, SessionConfig(**values)) if v.plan_index >= 0]
+    assert ("joint_states" in {v.trigger for v in replayed}) == states_after_plan
     offline = [_comparable(v.level, v.message, v.at_risk_segments, v.time_to_collision, v.min_separation, v.values)
-               for v in bag.replay(str(path), None, SessionConfig(**values)) if v.plan_index >= 0]
+               for v in replayed]
     h = Harness(use_sim_time=True, **values)
     try:
         h.wait_connected()
@@ -365,7 +375,8 @@ def test_bag_played_into_the_live_node_matches_the_offline_replay(tmp_path, name
     finally:
         h.close()
     assert live == offline
-    assert any(v[2] for v in offline) and {v[5].get("timing") for v in offline} == {MEASURED}
+    timings = {v[5].get("timing") for v in offline}  # nominal only while no joint_states have come
+    assert any(v[2] for v in offline) and timings == ({MEASURED, NOMINAL} if states_after_plan else {MEASURED})
 
 
 def test_a_replay_whose_verdicts_failed_safe_does_not_exit_clear(tmp_path):

@@ -229,3 +229,46 @@ def test_ros_reads_the_yaml_file_with_the_declared_types(tmp_path):
         assert node.node.config == expected
     finally:
         node.close()
+
+
+# ------------------------------------------------------- the node's parameters file, read without ROS (replay)
+def test_the_shipped_parameters_file_reads_back_as_the_defaults():
+    """config/paci_watchdog.yaml (what `--params-file` is given on a cell) read as the replay reads it: the
+    schema's defaults, every one, with their types (lists as tuples)."""
+    values = schema.read_params_file(str(YAML_PATH))
+    assert set(values) == set(PARAMETERS)
+    assert SessionConfig.from_values(values) == SessionConfig()
+
+
+@pytest.mark.parametrize("text,reason", [
+    ("a: [1, 2\n", "is not valid YAML"),
+    ("- 1\n", "expected node names as keys"),
+    ("/other_node:\n  ros__parameters: {check_rate: 5.0}\n",
+     "no entry for the node 'paci_watchdog' (keys: /other_node)"),
+    ("paci_watchdog:\n  check_rate: 5.0\n", "'paci_watchdog' needs a 'ros__parameters' mapping"),
+])
+def test_a_parameters_file_that_cannot_be_read_says_why(tmp_path, text, reason):
+    path = tmp_path / "p.yaml"
+    path.write_text(text)
+    with pytest.raises(InputError, match=re.escape(reason)) as info:
+        schema.read_params_file(str(path))
+    assert str(path) in str(info.value)
+    with pytest.raises(InputError, match="cannot be read"):
+        schema.read_params_file(str(tmp_path / "missing.yaml"))
+
+
+def test_a_parameters_file_applies_as_ros_applies_it_to_the_node(tmp_path):
+    """Entries for the node in any namespace and the wildcards, in file order; other nodes' entries, rclpy's
+    own parameters and nested QoS overrides left out; a value out of range or unknown is refused by name."""
+    path = tmp_path / "p.yaml"
+    path.write_text("/**:\n  ros__parameters: {check_rate: 5.0, prediction_timeout: 2.0}\n"
+                    "/cell/paci_watchdog:\n  ros__parameters:\n    check_rate: 7.0\n    use_sim_time: true\n"
+                    "    qos_overrides: {/plan: {subscription: {depth: 3}}}\n"
+                    "/cell/other:\n  ros__parameters: {check_rate: 9.0}\n")
+    assert schema.read_params_file(str(path)) == {"check_rate": 7.0, "prediction_timeout": 2.0}
+    path.write_text("paci_watchdog:\n  ros__parameters: {check_rate: 0.0, no_such_parameter: 1}\n")
+    with pytest.raises(InputError, match="unknown parameters: no_such_parameter"):
+        SessionConfig.from_values(schema.read_params_file(str(path)))
+    path.write_text("paci_watchdog:\n  ros__parameters: {check_rate: 0.0}\n")
+    with pytest.raises(InputError, match=r"check_rate must be in \[0.1, 1000.0\]"):
+        SessionConfig.from_values(schema.read_params_file(str(path)))
