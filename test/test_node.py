@@ -122,7 +122,8 @@ def test_bad_plans_fail_safe_with_every_segment_flagged_then_recover(harness, ca
     msg = BAD_PLANS[case](start)
     harness.plan_pub.publish(msg)
     j = harness.settle(lambda j: j.level == ERROR)
-    assert j.at_risk_segments == list(range(max(len(msg.points) - 1, 0)))
+    # every segment; a lone point is the motion to it (-1); an empty plan is refused and nothing runs
+    assert j.at_risk_segments == ([-1] if len(msg.points) == 1 else list(range(max(len(msg.points) - 1, 0))))
     assert "invalid plan" in j.message
     status = harness.last_status() if harness.spin_until(
         lambda: harness.last_status() is not None and harness.last_status().level == DiagnosticStatus.ERROR) else None
