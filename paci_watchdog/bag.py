@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import shutil
 from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -297,7 +297,8 @@ def _check_sqlite_size(file: Path) -> None:
 def replay(path: str, robot: RobotModel | None, config: SessionConfig, plan_topic: str = "/plan",
            obstacles_topic: str = "/obstacles", description_topic: str = "/robot_description",
            out: str | None = None, storage: str = "mcap",
-           joint_states_topic: str = "/joint_states", timer: bool = True) -> Iterator[ReplayVerdict]:
+           joint_states_topic: str = "/joint_states", timer: bool = True,
+           resolve: Callable[[str], str] = lambda topic: topic) -> Iterator[ReplayVerdict]:
     """Yield a verdict wherever the node judges, on the bag's clock.
 
     After every plan, obstacle snapshot, configured path (config.path_topics) and robot_description
@@ -305,12 +306,14 @@ def replay(path: str, robot: RobotModel | None, config: SessionConfig, plan_topi
     stored, not judged); with `timer`, at every tick of the node's re-check timer (check_rate from the
     bag's first message; a tick within half a period of a judgement is skipped, as the node skips it),
     so predictions that stop fail safe here too. robot: None starts from config's robot_model/urdf_path.
+    resolve: a configured path topic's name in the bag (the node resolves relative names in its namespace).
     Obstacle messages that cannot be decoded fail safe as in the node, and once the bag is done raise
     InputError: a bag holding them is malformed, whatever the verdicts said."""
     reader = _open(path)
     try:
         sizes = np.asarray(config.path_sizes, dtype=float)  # three per topic (SessionConfig refuses others)
-        path_sizes = {t: sizes[3 * i:3 * i + 3] for i, t in enumerate(config.path_topic_names)}
+        path_sizes = {resolve(t): sizes[3 * i:3 * i + 3] for i, t in enumerate(config.path_topic_names)}
+        path_names = {resolve(t): t for t in config.path_topic_names}  # the session knows them as configured
         kinds = {plan_topic: PLAN_TYPE, obstacles_topic: OBSTACLES_TYPE, description_topic: DESCRIPTION_TYPE,
                  joint_states_topic: JOINT_STATES_TYPE, **dict.fromkeys(path_sizes, PATH_TYPE)}
         topics = (plan_topic, obstacles_topic, description_topic, joint_states_topic, *path_sizes)
@@ -321,17 +324,16 @@ def replay(path: str, robot: RobotModel | None, config: SessionConfig, plan_topi
         for c in connections:
             if c.msgtype != kinds[c.topic]:
                 raise InputError(f"bag {path}: topic {c.topic} has type {c.msgtype}, expected {kinds[c.topic]}")
-        inputs = (plan_topic, obstacles_topic, *path_sizes)
-        if not any(c.topic in inputs for c in connections):
+        if not any(c.topic == plan_topic for c in connections):  # without a plan every verdict would be "waiting"
             found = ", ".join(f"{c.topic} ({c.msgtype})" for c in reader.connections) or "none"
-            raise InputError(f"bag {path} has none of the topics {', '.join(inputs)}; it has: {found}")
+            raise InputError(f"bag {path} has no plan on {plan_topic} ({PLAN_TYPE}), nothing to judge; it has: {found}")
         ticks = reader.duration * 1e-9 * config.check_rate if timer else 0.0
         if ticks > MAX_TIMER_TICKS:
             raise InputError(f"bag {path} spans {reader.duration * 1e-9:.0f} s: {ticks:.0f} re-check timer ticks at "
                              f"check_rate {config.check_rate} Hz (at most {MAX_TIMER_TICKS}); replay without the "
                              "timer or at a lower check_rate")
         session = WatchdogSession(robot or initial_robot(config), config)
-        names = _Topics(plan_topic, obstacles_topic, description_topic, joint_states_topic, path_sizes)
+        names = _Topics(plan_topic, obstacles_topic, description_topic, joint_states_topic, path_sizes, path_names)
         writer = _OutputWriter(out, storage) if out else None
         yield from _judged_messages(reader, connections, path, session, names, writer, timer)
     finally:
@@ -345,6 +347,7 @@ class _Topics:
     description: str
     joint_states: str
     paths: dict[str, np.ndarray]  # topic -> width, height, depth
+    path_names: dict[str, str]  # topic -> its name in path_topics
 
 
 def _judged_messages(reader, connections, path: str, session: WatchdogSession, topics: _Topics,
@@ -405,7 +408,7 @@ def _judged_messages(reader, connections, path: str, session: WatchdogSession, t
                 plan_index += 1
                 yield judged("plan", stamp)
             else:
-                session.on_path(topic, topics.paths[topic], msg, stamp)
+                session.on_path(topics.path_names[topic], topics.paths[topic], msg, stamp)
                 yield judged(f"path {topic}", stamp)
         if undecodable:
             raise InputError(f"bag {path}: {len(undecodable)} message(s) on {topics.obstacles} cannot be decoded "

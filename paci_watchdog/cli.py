@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING
 
 from .errors import InputError
-from .settings import PARAMETERS, ParameterSpec, WatchdogSettings, specs
+from .settings import NODE_NAME, PARAMETERS, ParameterSpec, WatchdogSettings, specs
 from .watchdog import Watchdog, segments_text
 
 if TYPE_CHECKING:
@@ -156,7 +156,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         ttc = "-" if v.time_to_collision == float("inf") else f"{v.time_to_collision:.2f} s"
         level = {0: "OK", 1: "WARN", 2: "ERROR"}[v.level]
         at_risk = segments_text(v.at_risk_segments)
-        print(f"  +{(v.stamp_ns - first_stamp) * 1e-9:7.3f} s  {v.trigger:<10.10} {level:<5} at-risk {at_risk:<10} "
+        print(f"  +{(v.stamp_ns - first_stamp) * 1e-9:7.3f} s  {v.trigger:<10} {level:<5} at-risk {at_risk:<10} "
               f"time to collision {ttc:<8} | {v.message}")
     if args.out:
         print(f"written {args.out}", file=sys.stderr)
@@ -176,13 +176,30 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def replay_config(args: argparse.Namespace) -> SessionConfig:
-    """The replay's parameters: the schema's defaults, then --params-file, then the options given."""
+    """The replay's parameters: the schema's defaults, then --params-file as the node --node-name would read
+    it, then the options given (--robot-model replaces a urdf_path from the file, as urdf_path wins)."""
     from .session import SessionConfig
-    from .settings import read_params_file
 
-    values = read_params_file(args.params_file) if args.params_file else {}
+    values: dict = {}
+    if args.params_file:
+        from .node import parameters_from_file
+
+        values = parameters_from_file(args.params_file, args.node_name)
     values.update({name: getattr(args, name) for name in PARAMETERS if getattr(args, name) is not None})
+    if args.robot_model is not None:
+        values["urdf_path"] = ""
     return SessionConfig.from_values(values)
+
+
+def resolve_topic(name: str, node_name: str) -> str:
+    """A topic name as the node --node-name resolves it (no remapping): absolute as it is, `~/x` under the
+    node's name, any other relative one under its namespace."""
+    if name.startswith("/"):
+        return name
+    if name.startswith("~"):
+        return node_name + name[1:]
+    namespace = node_name.rpartition("/")[0]
+    return f"{namespace}/{name}"
 
 
 def _replayed(args: argparse.Namespace, config):
@@ -190,9 +207,11 @@ def _replayed(args: argparse.Namespace, config):
     from .bag import replay
 
     try:
-        yield from replay(args.bag, None, config, args.plan_topic, args.obstacles_topic,
-                          args.robot_description_topic, args.out, args.storage, args.joint_states_topic,
-                          timer=not args.no_timer)
+        topics = [resolve_topic(t, args.node_name) for t in (args.plan_topic, args.obstacles_topic,
+                                                              args.robot_description_topic, args.joint_states_topic)]
+        plan, obstacles, description, joint_states = topics
+        yield from replay(args.bag, None, config, plan, obstacles, description, args.out, args.storage, joint_states,
+                          timer=not args.no_timer, resolve=lambda topic: resolve_topic(topic, args.node_name))
     except (InputError, KeyboardInterrupt, BrokenPipeError):
         raise
     except Exception as exc:
@@ -235,13 +254,14 @@ def build_parser() -> argparse.ArgumentParser:
     check.set_defaults(func=cmd_check)
     rep = sub.add_parser("replay", help="replay a rosbag2 bag (sqlite3 or MCAP) through the watchdog, offline")
     rep.add_argument("bag")
-    rep.add_argument("--plan-topic", default="/plan")
-    rep.add_argument("--obstacles-topic", default="/obstacles")
-    rep.add_argument("--robot-description-topic", default="/robot_description")
-    rep.add_argument("--joint-states-topic", default="/joint_states",
-                     help="sensor_msgs/JointState topic: the measured timing model (absent: nominal timing)")
+    rep.add_argument("--node-name", default="/" + NODE_NAME, help="the node's fully qualified name: which entries "
+                     "of --params-file apply, and the namespace relative topic names resolve in (default: "
+                     "%(default)s)")
+    for topic in ("plan", "obstacles", "robot_description", "joint_states"):
+        rep.add_argument(f"--{topic.replace('_', '-')}-topic", default=topic,
+                         help=f"the node's {topic} topic (default: %(default)s, resolved as the node resolves it)")
     rep.add_argument("--params-file", metavar="YAML", help="the node's ROS 2 parameters file (as given to "
-                     "--ros-args --params-file): its paci_watchdog entries, before the options below")
+                     "--ros-args --params-file), read as the node --node-name reads it, before the options below")
     robot = rep.add_mutually_exclusive_group()  # the model until the bag's robot_description replaces it
     robot_specs = [PARAMETERS["robot_model"], PARAMETERS["urdf_path"]]
     add_parameter_options(robot, robot_specs, unset=True, aliases=REPLAY_ALIASES)

@@ -12,6 +12,7 @@ import os
 import re
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import rclpy
@@ -19,6 +20,11 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.event_handler import PublisherEventCallbacks
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterUninitializedException,
+)
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -35,9 +41,7 @@ from .errors import InputError
 from .executor import NodeExecutor
 from .model import RobotModel
 from .session import ERROR, OK, WARN, Judgement, SessionConfig, WatchdogSession, initial_robot
-from .settings import PARAMETERS, ParameterSpec
-
-NODE_NAME = "paci_watchdog"
+from .settings import NODE_NAME, NONE, PARAMETERS, ParameterSpec
 
 # QoS per topic, named for what the topic is.
 PLAN_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
@@ -75,16 +79,61 @@ def _ros_value(value: object) -> object:
     return list(value) if isinstance(value, tuple) else value
 
 
+def declare_schema_parameters(node: Node) -> dict[str, Any]:
+    """Declare every schema parameter on a node (its default and descriptor); their values by name.
+
+    A value from the command line or a parameters file that ROS refuses for the declared type or range,
+    or leaves without a type (an empty list), is an InputError naming the parameter: the node cannot
+    start with it, and says so in one line (run()), not with rclpy's traceback."""
+    for name, spec in PARAMETERS.items():
+        try:
+            node.declare_parameter(name, _ros_value(spec.default), _descriptor(spec))
+        except InvalidParameterTypeException as exc:
+            raise InputError(f"parameter '{name}': {exc} (a double needs its decimal point: 1.0, not 1)") from None
+        except InvalidParameterValueException as exc:
+            raise InputError(f"parameter '{name}': {exc}") from None
+    try:
+        return {name: node.get_parameter(name).value for name in PARAMETERS}
+    except ParameterUninitializedException as exc:
+        raise InputError(f"{exc}: an empty list has no type in ROS, write [{NONE}] for none") from None
+
+
+def parameters_from_file(path: str, node_name: str = "/" + NODE_NAME) -> dict[str, Any]:
+    """The values the node starting with `--ros-args --params-file path` under the fully qualified name
+    node_name gets: rcl's own parser and matching (namespaces, nested keys, /** and * wildcards, file order),
+    the node's own declarations (types, ranges); names it does not declare are ignored, as the node ignores
+    them. For the bag replay: a context of its own, nothing subscribed or published, shut down at once."""
+    if not os.path.isfile(path):
+        raise InputError(f"parameters file {path}: not found")
+    namespace, _, name = node_name.rpartition("/")
+    context = rclpy.Context()
+    try:
+        rclpy.init(args=[NODE_NAME, "--ros-args", "--params-file", path], context=context)
+    except Exception as exc:  # rcl's parser: malformed YAML, mixed-type lists, keys it cannot match
+        raise InputError(f"parameters file {path} is refused by ROS: {exc}") from None
+    try:
+        node = Node(name, namespace=namespace or "/", context=context, enable_rosout=False,
+                    start_parameter_services=False)
+        try:
+            return declare_schema_parameters(node)
+        finally:
+            node.destroy_node()
+    except InputError as exc:
+        raise InputError(f"parameters file {path}: {exc}") from None
+    except Exception as exc:  # an invalid node name or namespace
+        raise InputError(f"parameters file {path} for node '{node_name}': {exc}") from None
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
 class PaciWatchdogNode(Node):
     """Subscribes to plans and obstacle predictions; publishes at-risk segments and diagnostics."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        for name, spec in PARAMETERS.items():
-            self.declare_parameter(name, _ros_value(spec.default), _descriptor(spec))
+        config = SessionConfig.from_values(declare_schema_parameters(self))
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._guarded("parameters", self._apply_parameters))
-        config = SessionConfig.from_values(self._parameter_values())
         self.session = WatchdogSession(initial_robot(config), config)
         self.last_latency_ms = 0.0
         self.last_judgement: Judgement | None = None

@@ -26,6 +26,7 @@ from typing import Any
 
 from .errors import InputError
 
+NODE_NAME = "paci_watchdog"  # the node's name: parameters files address it by this
 METHODS = ("conservative", "paper")
 NONE = "__none__"  # stands for an empty list: ROS cannot infer the type of an empty array parameter
 SPEC = "paci_parameter"  # the field-metadata key holding a field's ParameterSpec
@@ -332,57 +333,6 @@ PARAMETERS: dict[str, ParameterSpec] = {
     s.name: s for s in sorted((s for cls in (WatchdogSettings, SessionConfig) for s in specs(cls) if not s.internal),
                               key=lambda s: GROUPS.index(s.group))}
 
-
-NODE_NAME = "paci_watchdog"
-# parameters a ROS parameters file may hold for the node that are rclpy's, not the schema's
-ROS_OWN_PARAMETERS = ("use_sim_time", "start_type_description_service")
-ROS_OWN_PREFIXES = ("qos_overrides.",)
-
-
-def read_params_file(path: str, node_name: str = NODE_NAME) -> dict[str, Any]:
-    """The schema's parameter values in a ROS 2 parameters file (`--ros-args --params-file`), by name.
-
-    The entries that apply to the node as `ros2 run` starts it are merged in file order: keys naming it
-    with any namespace (`paci_watchdog`, `/cell/paci_watchdog`, `/**/paci_watchdog`) and the wildcards
-    (`/**`, `*`). Nested names are joined with dots, as ROS does; rclpy's own parameters (use_sim_time,
-    qos_overrides.*) are left out. InputError names the file and what is wrong with it."""
-    import yaml
-
-    try:
-        with open(path, encoding="utf-8") as handle:
-            document = yaml.safe_load(handle)
-    except OSError as exc:
-        raise InputError(f"parameters file {path}: cannot be read ({exc.strerror or exc})") from exc
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise InputError(f"parameters file {path} is not valid YAML: {exc}") from exc
-    if not isinstance(document, dict):
-        raise InputError(f"parameters file {path}: expected node names as keys, got {type(document).__name__}")
-    values: dict[str, Any] = {}
-    matched = []
-    for key, entry in document.items():
-        parts = str(key).strip("/").split("/")
-        if parts[-1] not in (node_name, "*", "**"):
-            continue
-        if not isinstance(entry, dict) or not isinstance(entry.get("ros__parameters"), dict):
-            raise InputError(f"parameters file {path}: '{key}' needs a 'ros__parameters' mapping")
-        matched.append(str(key))
-        values.update(_flattened(entry["ros__parameters"]))
-    if not matched:
-        found = ", ".join(map(str, document)) or "none"
-        raise InputError(f"parameters file {path} has no entry for the node '{node_name}' (keys: {found})")
-    return {name: value for name, value in values.items()
-            if name not in ROS_OWN_PARAMETERS and not name.startswith(ROS_OWN_PREFIXES)}
-
-
-def _flattened(mapping: Mapping[Any, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in mapping.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, dict):
-            out.update(_flattened(value, name + "."))
-        else:
-            out[name] = tuple(value) if isinstance(value, list) else value
-    return out
 
 
 # ------------------------------------------------------------------ generated files

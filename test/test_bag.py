@@ -277,7 +277,7 @@ def _write_bag(path, topics, stamps=None):
 def test_malformed_bags_fail_cleanly(tmp_path):
     missing = tmp_path / "missing"
     _write_bag(missing, [("/chatter", "std_msgs/msg/String", String(data="hi"))])
-    with pytest.raises(InputError, match="none of the topics"):
+    with pytest.raises(InputError, match="has no plan on /plan"):
         list(bag.replay(str(missing), None, SessionConfig()))
     wrong = tmp_path / "wrong"
     _write_bag(wrong, [("/plan", "std_msgs/msg/String", String(data="not a plan"))])
@@ -299,7 +299,7 @@ def test_malformed_bags_fail_cleanly(tmp_path):
         assert proc.returncode == 2, (storage, proc.stdout[-500:], proc.stderr[-500:])
         assert "Traceback" not in proc.stderr and "error" in proc.stderr
     proc = _cli("replay", str(missing))
-    assert proc.returncode == 2 and "none of the topics" in proc.stderr
+    assert proc.returncode == 2 and "has no plan on /plan" in proc.stderr
     proc = _cli("replay", str(tmp_path / "nope"))
     assert proc.returncode == 2 and "not found" in proc.stderr
 
@@ -471,36 +471,45 @@ def test_path_topics_configured_are_replayed_as_obstacles(tmp_path, labels, name
                                 for v in unconfigured)
 
 
-def test_replay_reads_the_nodes_parameters_file(tmp_path, labels):
-    """`--params-file`: the node's ROS 2 parameters file, its paci_watchdog entries (any namespace, the
-    wildcard) merged in order, rclpy's own parameters and other nodes' entries left out; options override."""
-    name = "s101_0002_ur5_time_shift"
+def test_replay_reads_the_nodes_parameters_file_as_the_named_node(tmp_path, labels):
+    """`--params-file` as ROS applies it to the node `--node-name`: the wildcard entry, then the node's own
+    (here in the nested namespace form), another node's entry left out; a relative path topic resolves in
+    the node's namespace. The person passes clear by 0.48 m: only the node's own entry (growth 0.02, the
+    person on cell/person) judges it clear; the wildcard's growth 0.5 or its path topic would flag it."""
+    name = "s101_0000_ur5_normal"
     scenario = load_scenario(str(SCENARIOS / f"{name}.yaml"))
+    assert labels[name][0]["min_distance"] > CLEAR_MARGIN
     full, paths = tmp_path / "full", tmp_path / "paths"
     bag.scenario_to_bag(scenario, str(full))
-    _path_bag(scenario, full, paths)
+    _path_bag(scenario, full, paths, topic="/cell/person")
     params = tmp_path / "cell.yaml"
     params.write_text(
-        "/other_node:\n  ros__parameters:\n    path_topics: [/somebody_else]\n"
-        "/**/paci_watchdog:\n  ros__parameters:\n    use_sim_time: true\n"
-        "    qos_overrides:\n      /plan:\n        subscription:\n          durability: transient_local\n"
-        "    path_topics: [/person]\n    path_sizes: [0.6, 0.8, 0.8]\n    uncertainty_growth_rate: 0.5\n"
-        "/cell/paci_watchdog:\n  ros__parameters:\n    uncertainty_growth_rate: 0.02\n")
-    proc = _cli("replay", str(paths), "--json", "--params-file", str(params))
+        "/**:\n  ros__parameters: {path_topics: [/nobody], path_sizes: [1.0, 1.0, 1.0], uncertainty_growth_rate: 0.5,"
+        " publish_frequency: 2.0}\n"
+        "cell:\n  paci_watchdog:\n    ros__parameters:\n      path_topics: [person]\n"
+        "      path_sizes: [0.6, 0.8, 0.8]\n      uncertainty_growth_rate: 0.02\n"
+        "/cell/other_node:\n  ros__parameters: {uncertainty_growth_rate: 0.5}\n")
+    recorded = ["--plan-topic", "/plan", "--obstacles-topic", "/obstacles", "--joint-states-topic", "/joint_states"]
+    proc = _cli("replay", str(paths), "--node-name", "/cell/paci_watchdog")
+    assert proc.returncode == 2 and "has no plan on /cell/plan" in proc.stderr  # the node's plan resolves there
+    proc = _cli("replay", str(paths), "--json", "--params-file", str(params), "--node-name", "/cell/paci_watchdog",
+                *recorded)
+    assert proc.returncode == 0, (proc.stdout[-800:], proc.stderr)
+    lines = [json.loads(line) for line in proc.stdout.splitlines()]
+    judged = [line for line in lines if line["plan_index"] == 0 and line["obstacles"]]
+    assert judged and all(line["message"] == "clear" and line["obstacles"][0]["id"] == "person" for line in judged)
+    assert "path /cell/person" in {line["trigger"] for line in lines}  # the topic it came on
+    proc = _cli("replay", str(paths), "--json", "--params-file", str(params))  # as /paci_watchdog: the wildcard only
     assert proc.returncode == 1, proc.stderr
-    lines = [json.loads(line) for line in proc.stdout.splitlines()]
-    judged = next(line for line in lines if line["plan_index"] == 0 and line["obstacles"])
-    assert judged["obstacles"][0]["id"] == "/person" and judged["obstacles"][0]["collision"]
-    assert set(labels[name][0]["at_risk_segments"]) <= set(judged["at_risk_segments"])
-    proc = _cli("replay", str(paths), "--json", "--params-file", str(params), "--path-topics", "/nobody",
-                "--path-sizes", "1", "1", "1")
-    assert proc.returncode == 1, proc.stderr  # flagged, not judged: /person is no longer read, /nobody is silent
-    lines = [json.loads(line) for line in proc.stdout.splitlines()]
-    running = [line for line in lines if line["plan_index"] == 0 and line["message"] != "plan finished"]
+    running = [json.loads(line) for line in proc.stdout.splitlines()]
+    running = [line for line in running if line["plan_index"] == 0 and line["message"] != "plan finished"]
     assert running and all(line["message"] == "cannot judge: no predictions yet" for line in running)
-    params.write_text("/**/paci_watchdog:\n  ros__parameters:\n    path_topics: [/person]\n")
+    proc = _cli("replay", str(paths), "--json", "--params-file", str(params), "--node-name", "/cell/paci_watchdog",
+                *recorded, "--growth-rate", "0.5")  # an option overrides the file: the person now grows into the arm
+    assert proc.returncode == 1 and any(json.loads(line)["status"] == "WARN" for line in proc.stdout.splitlines())
+    params.write_text("/**/paci_watchdog:\n  ros__parameters:\n    path_topics: [/person]\n    safety_margin: 0\n")
     proc = _cli("replay", str(paths), "--params-file", str(params))
-    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "path_sizes" in proc.stderr
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "parameter 'safety_margin'" in proc.stderr
 
 
 def test_a_replay_that_failed_safe_until_its_plan_finished_does_not_exit_clear(tmp_path, labels):

@@ -183,7 +183,13 @@ def test_a_path_topic_without_its_size_is_refused_not_left_unwatched(sizes):
     SessionConfig(path_topics=("person_path",), path_sizes=(0.6, 0.8, 0.8))  # the right count: taken
 
 
-def test_the_node_does_not_start_with_parameters_it_cannot_use(tmp_path):
+@pytest.mark.parametrize("arguments,reason", [
+    (["-p", "path_topics:=[person_path]", "-p", "path_sizes:=[0.6, 0.8]"], "cannot start: path_sizes needs a positive"),
+    (["-p", "safety_margin:=0"], "cannot start: parameter 'safety_margin'"),  # an integer for a double: rclpy refuses
+    (["-p", "check_rate:=0.0"], "cannot start: parameter 'check_rate'"),  # outside the declared range
+    (["-p", "path_sizes:=[]"], "write [__none__] for none"),  # an empty list: ROS cannot type it
+])
+def test_the_node_does_not_start_with_parameters_it_cannot_use(arguments, reason):
     """One line naming the problem and exit code 2, no traceback (ros2 run shows it; launch respawn sees it)."""
     import os
     import subprocess
@@ -192,11 +198,10 @@ def test_the_node_does_not_start_with_parameters_it_cannot_use(tmp_path):
 
     exe = Path(sys.executable).with_name("paci_watchdog")
     env = dict(os.environ, ROS_DOMAIN_ID="77", ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    proc = subprocess.run([str(exe), "--ros-args", "-p", "path_topics:=[person_path]", "-p", "path_sizes:=[0.6, 0.8]"],
-                          env=env, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run([str(exe), "--ros-args", *arguments], env=env, capture_output=True, text=True, timeout=120)
     out = proc.stdout + proc.stderr
     assert proc.returncode == 2, out
-    assert "cannot start: path_sizes needs a positive width" in out and "Traceback" not in out, out
+    assert reason in out and "Traceback" not in out, out
 
 
 def test_every_configured_path_topic_must_have_spoken_before_clear(ur5):

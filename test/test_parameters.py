@@ -231,44 +231,53 @@ def test_ros_reads_the_yaml_file_with_the_declared_types(tmp_path):
         node.close()
 
 
-# ------------------------------------------------------- the node's parameters file, read without ROS (replay)
+# ------------------------------------------------ the node's parameters file, read for the replay as the node reads it
 def test_the_shipped_parameters_file_reads_back_as_the_defaults():
-    """config/paci_watchdog.yaml (what `--params-file` is given on a cell) read as the replay reads it: the
-    schema's defaults, every one, with their types (lists as tuples)."""
-    values = schema.read_params_file(str(YAML_PATH))
-    assert set(values) == set(PARAMETERS)
-    assert SessionConfig.from_values(values) == SessionConfig()
+    """config/paci_watchdog.yaml (what a cell passes with --params-file) gives every schema default."""
+    assert SessionConfig.from_values(wd.parameters_from_file(str(YAML_PATH))) == SessionConfig()
+
+
+CELL_FILE = """\
+/**:
+  ros__parameters: {check_rate: 5.0, prediction_timeout: 2.0, publish_frequency: 3.0}
+cell:
+  paci_watchdog:
+    ros__parameters:
+      check_rate: 7.0
+      use_sim_time: true
+      qos_overrides: {/plan: {subscription: {depth: 3}}}
+/other/paci_watchdog:
+  ros__parameters: {check_rate: 9.0, safety_margin: 0.3}
+/cell/other:
+  ros__parameters: {check_rate: 11.0}
+"""
+
+
+@pytest.mark.parametrize("node_name,check_rate,prediction_timeout,safety_margin", [
+    ("/paci_watchdog", 5.0, 2.0, 0.0), ("/cell/paci_watchdog", 7.0, 2.0, 0.0), ("/other/paci_watchdog", 9.0, 2.0, 0.3)])
+def test_a_parameters_file_gives_each_node_name_its_own_entries(tmp_path, node_name, check_rate, prediction_timeout,
+                                                                safety_margin):
+    """As ROS applies a file to the node: the wildcard entry, then the node's own (the nested namespace form
+    too); another namespace's entry and another node's are not its; names it does not declare are ignored."""
+    path = tmp_path / "cell.yaml"
+    path.write_text(CELL_FILE)
+    values = wd.parameters_from_file(str(path), node_name)
+    assert (values["check_rate"], values["prediction_timeout"], values["safety_margin"]) == (
+        check_rate, prediction_timeout, safety_margin)
 
 
 @pytest.mark.parametrize("text,reason", [
-    ("a: [1, 2\n", "is not valid YAML"),
-    ("- 1\n", "expected node names as keys"),
-    ("/other_node:\n  ros__parameters: {check_rate: 5.0}\n",
-     "no entry for the node 'paci_watchdog' (keys: /other_node)"),
-    ("paci_watchdog:\n  check_rate: 5.0\n", "'paci_watchdog' needs a 'ros__parameters' mapping"),
+    ("a: [1, 2\n", "refused by ROS"),
+    ("paci_watchdog:\n  ros__parameters: {path_sizes: [1, 2.5, 1]}\n", "refused by ROS"),
+    ("paci_watchdog:\n  ros__parameters: {safety_margin: 0}\n", "parameter 'safety_margin'"),
+    ("paci_watchdog:\n  ros__parameters: {check_rate: 0.0}\n", "parameter 'check_rate'"),
+    ("paci_watchdog:\n  ros__parameters: {path_sizes: []}\n", "write [__none__] for none"),
 ])
-def test_a_parameters_file_that_cannot_be_read_says_why(tmp_path, text, reason):
+def test_a_parameters_file_the_node_cannot_start_with_is_refused_by_name(tmp_path, text, reason):
     path = tmp_path / "p.yaml"
     path.write_text(text)
     with pytest.raises(InputError, match=re.escape(reason)) as info:
-        schema.read_params_file(str(path))
+        wd.parameters_from_file(str(path))
     assert str(path) in str(info.value)
-    with pytest.raises(InputError, match="cannot be read"):
-        schema.read_params_file(str(tmp_path / "missing.yaml"))
-
-
-def test_a_parameters_file_applies_as_ros_applies_it_to_the_node(tmp_path):
-    """Entries for the node in any namespace and the wildcards, in file order; other nodes' entries, rclpy's
-    own parameters and nested QoS overrides left out; a value out of range or unknown is refused by name."""
-    path = tmp_path / "p.yaml"
-    path.write_text("/**:\n  ros__parameters: {check_rate: 5.0, prediction_timeout: 2.0}\n"
-                    "/cell/paci_watchdog:\n  ros__parameters:\n    check_rate: 7.0\n    use_sim_time: true\n"
-                    "    qos_overrides: {/plan: {subscription: {depth: 3}}}\n"
-                    "/cell/other:\n  ros__parameters: {check_rate: 9.0}\n")
-    assert schema.read_params_file(str(path)) == {"check_rate": 7.0, "prediction_timeout": 2.0}
-    path.write_text("paci_watchdog:\n  ros__parameters: {check_rate: 0.0, no_such_parameter: 1}\n")
-    with pytest.raises(InputError, match="unknown parameters: no_such_parameter"):
-        SessionConfig.from_values(schema.read_params_file(str(path)))
-    path.write_text("paci_watchdog:\n  ros__parameters: {check_rate: 0.0}\n")
-    with pytest.raises(InputError, match=r"check_rate must be in \[0.1, 1000.0\]"):
-        SessionConfig.from_values(schema.read_params_file(str(path)))
+    with pytest.raises(InputError, match="not found"):
+        wd.parameters_from_file(str(tmp_path / "missing.yaml"))
