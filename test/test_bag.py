@@ -309,7 +309,8 @@ def _play_into_node(h: Harness, path) -> list:
 
     /clock is set to each message's bag stamp and the message is delivered before the next one
     (re-sent if a best-effort sample dropped), so the node's callbacks see the very clock and order
-    the replay does. Returns every judgement the node made on a message, from the first plan on."""
+    the replay does. Returns (clock, judgement) of every judgement the node made from the first plan on: on
+    a message, or on its re-check timer as the clock moved to the message's stamp."""
     clock_pub = h.peer.create_publisher(Clock, "/clock", 10)
     states_pub = h.peer.create_publisher(JointState, "joint_states", wd.JOINT_STATES_QOS)
     assert h.spin_until(lambda: clock_pub.get_subscription_count() > 0 and states_pub.get_subscription_count() > 0)
@@ -323,11 +324,15 @@ def _play_into_node(h: Harness, path) -> list:
 
     with Reader(path) as reader:
         for conn, stamp, data in reader.messages():
+            judged_before = h.judgement()
             for _ in range(5):
                 clock_pub.publish(Clock(clock=conv.to_stamp(stamp)))
                 if h.spin_until(lambda s=stamp: h.now_ns() == s, 0.5):
                     break
             assert h.now_ns() == stamp
+            h.spin_until(lambda: False, 0.02)  # a timer due at this clock fires now, before the message
+            if session.plans_received and h.judgement() is not judged_before:
+                judged.append((stamp, h.judgement()))
             kind, pub, received = inputs[conn.topic]
             msg, before, judged_before = deserialize_message(data, kind), received(), h.judgement()
             for _ in range(5):
@@ -336,7 +341,7 @@ def _play_into_node(h: Harness, path) -> list:
                     break
             assert received() != before, f"{conn.topic} at {stamp} never arrived"
             if session.plans_received and h.judgement() is not judged_before:
-                judged.append(h.judgement())
+                judged.append((stamp, h.judgement()))
     return judged
 
 
@@ -371,7 +376,7 @@ def test_bag_played_into_the_live_node_matches_the_offline_replay(tmp_path, name
     try:
         h.wait_connected()
         live = [_comparable(j.level, j.message, j.at_risk_segments, j.time_to_collision, j.min_separation, j.values)
-                for j in _play_into_node(h, path)]
+                for _, j in _play_into_node(h, path)]
     finally:
         h.close()
     assert live == offline
@@ -430,6 +435,35 @@ def test_the_replay_timer_fails_safe_when_predictions_stop(tmp_path):
     arrivals = list(bag.replay(str(cut), None, config, timer=False))
     assert not [v for v in arrivals if last < v.stamp_ns < executed_end]
     assert [v.stamp_ns for v in arrivals] == [v.stamp_ns for v in verdicts if v.trigger != "timer"]
+
+
+def test_the_replay_timer_fails_safe_within_a_period_of_the_node_timer(tmp_path):
+    """The same cut bag played into the node over DDS on the bag's clock: its own re-check timer fails safe
+    on the stale predictions within one period of the timeout, as the replay's does (the two timers' phases
+    differ, and the node's clock moves in the bag's 10 ms steps), and both flag the segment the executing
+    robot is in and every later one."""
+    scenario = load_scenario(str(LIVE / "s105_0004_ur5_plain_exec.yaml"))
+    full, cut = tmp_path / "full", tmp_path / "cut"
+    bag.scenario_to_bag(scenario, str(full))
+    _filtered(full, cut, keep=lambda topic, stamp: topic != "/obstacles" or stamp <= _plan_start() + 10**9)
+    values = {"prediction_timeout": 0.3, "check_rate": 10.0, "publish_markers": False}
+    replayed = list(bag.replay(str(cut), None, SessionConfig(**values)))
+    last = max(v.stamp_ns for v in replayed if v.trigger == "obstacles")
+    h = Harness(use_sim_time=True, **values)
+    try:
+        h.wait_connected()
+        played = _play_into_node(h, cut)
+    finally:
+        h.close()
+    timeout, period, step = int(0.3e9), int(0.1e9), int(bag.JOINT_STATES_PERIOD * 1e9)
+    replay_at = next(v.stamp_ns for v in replayed if v.level == session.ERROR and "stale" in v.message)
+    node_at, node_j = next((t, j) for t, j in played if j.level == session.ERROR and "stale" in j.message)
+    assert last + timeout < replay_at <= last + timeout + period
+    assert last + timeout < node_at <= last + timeout + period + step
+    for at, segments in ((replay_at, next(v for v in replayed if v.stamp_ns == replay_at).at_risk_segments),
+                         (node_at, node_j.at_risk_segments)):
+        now = _executed_segment(scenario, at)
+        assert set(range(now, scenario.plan.segment_count)) <= set(segments), (at, now, segments)
 
 
 def _path_bag(scenario, source, target, topic: str = "/person") -> None:
