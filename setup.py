@@ -29,7 +29,7 @@ setup(
     entry_points={
         "console_scripts": [
             "paci-watchdog = paci_watchdog.cli:main",
-            "paci_watchdog = paci_watchdog.node:main",
+            "paci_watchdog = paci_watchdog.entry:main",
         ],
     },
 )

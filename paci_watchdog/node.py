@@ -19,6 +19,8 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType, JumpThreshold, ROSClock, TimeJump
+from rclpy.duration import Duration
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.exceptions import (
     InvalidParameterTypeException,
@@ -40,7 +42,16 @@ from . import kernels
 from .errors import InputError
 from .executor import NodeExecutor
 from .model import RobotModel
-from .session import ERROR, OK, WARN, Judgement, SessionConfig, WatchdogSession, initial_robot
+from .session import (
+    CLOCK_JUMP_FORWARD_NS,
+    ERROR,
+    OK,
+    WARN,
+    Judgement,
+    SessionConfig,
+    WatchdogSession,
+    initial_robot,
+)
 from .settings import NODE_NAME, NONE, PARAMETERS, ParameterSpec
 
 # QoS per topic, named for what the topic is.
@@ -172,6 +183,14 @@ class PaciWatchdogNode(Node):
                                  ROBOT_DESCRIPTION_QOS)
         self._create_path_subscriptions()
         self._start_timer()
+        # a sim clock that leaps ahead would make the nominal schedule run through the leap (backward jumps the
+        # session sees itself); one that stops is watched on the steady clock, which it cannot stop
+        self._jump_handler = self.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=Duration(nanoseconds=CLOCK_JUMP_FORWARD_NS), min_backward=None,
+                          on_clock_change=False), post_callback=self._guarded("clock jump", self._on_clock_jump))
+        self._ros_time_seen: tuple[int, float] | None = None  # (ROS time, steady time when it last changed)
+        self.create_timer(1.0, self._guarded("clock watch", self._watch_clock),
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"watching plans for robot '{self.robot.name}' in frame '{self.planning_frame}' "
                                f"with method '{self.config.settings.method}'")
         self._warn_uncovered_links()
@@ -193,7 +212,10 @@ class PaciWatchdogNode(Node):
         return {name: self.get_parameter(name).value for name in PARAMETERS}
 
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        """Refuse a change (with the schema's reason) unless the whole resulting set is valid."""
+        """Refuse a change (with the schema's reason) unless the whole resulting set is valid; use_sim_time is
+        read at start-up only (a switch of clocks mid-plan would move every stamp's meaning)."""
+        if any(p.name == "use_sim_time" for p in parameters):
+            return SetParametersResult(successful=False, reason="use_sim_time is read at start-up only")
         values = self._parameter_values()
         values.update({p.name: p.value for p in parameters if p.name in PARAMETERS})
         try:
@@ -296,6 +318,30 @@ class PaciWatchdogNode(Node):
         """Judge without new input (time to collision counts down, inputs that stopped fail safe); not when
         an input was judged within the last half period (snapshots at a higher rate keep the verdict fresh)."""
         if self.session.timer_due(self._now_ns()):
+            self._evaluate()
+
+    def _on_clock_jump(self, jump: TimeJump) -> None:
+        self.session.clock_jumped_forward(jump.delta.nanoseconds, self._now_ns())
+        self._evaluate()
+
+    def _watch_clock(self) -> None:
+        """Under use_sim_time, a /clock that has not advanced for prediction_timeout of wall time (stopped, or
+        never started) fails safe: the timer on ROS time would stop with it and leave the last verdict latched."""
+        now, steady = self._now_ns(), time.monotonic()
+        if self._ros_time_seen is None or self._ros_time_seen[0] != now:
+            self._ros_time_seen = (now, steady)
+        stalled = steady - self._ros_time_seen[1]
+        errors = self.session.internal_errors
+        clock = self.get_clock()
+        if isinstance(clock, ROSClock) and clock.ros_time_is_active and stalled > self.config.prediction_timeout:
+            reason = (f"the ROS clock has not advanced for {stalled:.1f} s of wall time (use_sim_time: is /clock "
+                      "published?)")
+            first = "clock" not in errors
+            errors["clock"] = reason
+            if first:
+                self.get_logger().error(reason)
+            self._evaluate()
+        elif errors.pop("clock", None) is not None:
             self._evaluate()
 
     def _now_ns(self) -> int:

@@ -30,6 +30,7 @@ from .watchdog import Verdict, Watchdog, all_segments, segments_text
 
 OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
 CLOCK_JUMP_TOLERANCE_NS = 500_000_000  # backward steps smaller than this are jitter, not a jump
+CLOCK_JUMP_FORWARD_NS = 1_000_000_000  # a sim clock advancing more in one step has jumped (it ticks at >= 10 Hz)
 START_STATE_TOLERANCE = 1e-3  # rad or m: a start state that moved less than this keeps the sweep
 DIAGNOSTICS_PERIOD = 1.0  # s between /diagnostics messages while the verdict stays the same (diagnostic_updater's)
 # a plan whose bytes do not even say how many points it has: segments -1 (the approach) to this - 1 are flagged,
@@ -243,23 +244,34 @@ class WatchdogSession:
         """Notice the clock going backwards (sim time restarted, a bag looping): everything stamped
         before the jump is discarded, and the watchdog fails safe until a new plan and predictions arrive."""
         if self.latest_now_ns is not None and now_ns < self.latest_now_ns - CLOCK_JUMP_TOLERANCE_NS:
-            jump = (self.latest_now_ns - now_ns) * 1e-9
-            self.clock_error = (f"the clock jumped back by {jump:.2f} s: plan and predictions from before the jump "
-                                "were discarded; waiting for new ones")
-            if self.snapshot is not None or self.snapshot_error is not None:  # as paths: until /obstacles sends
-                self.snapshot_error = self.clock_error  # again (a new path must not make these obstacles vanish)
-            self.snapshot, self.snapshot_received_ns = None, None
-            self._drop_paths(self.clock_error)
-            self._predictions_version += 1
-            old = self.plan_state
-            if old is not None:  # not judged again, but what it may still move through is flagged
-                self.plan_state = PlanState(start_ns=old.start_ns, point_count=old.point_count, error=self.clock_error,
-                                            undecoded=old.undecoded, approach=self._may_approach(old),
-                                            previous=self._running(old))
-                self.watchdog.clear_plan()
-            self.latest_now_ns = now_ns  # re-anchored on the new timeline
+            self._new_timeline(f"the clock jumped back by {(self.latest_now_ns - now_ns) * 1e-9:.2f} s", now_ns)
         else:
             self.latest_now_ns = now_ns if self.latest_now_ns is None else max(now_ns, self.latest_now_ns)
+
+    def clock_jumped_forward(self, jump_ns: int, now_ns: int) -> None:
+        """The clock leapt ahead (a sim clock starting or skipping, a bag played from later): the nominal
+        schedule would count the plan as run through the leap and the predictions as current. Told by the
+        node's clock (a jump handler); handled as a backward jump is."""
+        if self.plan_state is None and self.snapshot is None and not self.path_obstacles:
+            self.latest_now_ns = now_ns  # nothing stamped yet (the sim clock starting): no timeline to leave
+            return
+        self._new_timeline(f"the clock jumped forward by {jump_ns * 1e-9:.2f} s", now_ns)
+
+    def _new_timeline(self, what: str, now_ns: int) -> None:
+        """Everything stamped on the old timeline is discarded: fail safe until new plans and predictions."""
+        self.clock_error = f"{what}: plan and predictions from before the jump were discarded; waiting for new ones"
+        if self.snapshot is not None or self.snapshot_error is not None:  # as paths: until /obstacles sends
+            self.snapshot_error = self.clock_error  # again (a new path must not make these obstacles vanish)
+        self.snapshot, self.snapshot_received_ns = None, None
+        self._drop_paths(self.clock_error)
+        self._predictions_version += 1
+        old = self.plan_state
+        if old is not None:  # not judged again, but what it may still move through is flagged
+            self.plan_state = PlanState(start_ns=old.start_ns, point_count=old.point_count, error=self.clock_error,
+                                        undecoded=old.undecoded, approach=self._may_approach(old),
+                                        previous=self._running(old))
+            self.watchdog.clear_plan()
+        self.latest_now_ns = now_ns  # re-anchored on the new timeline
 
     def on_plan(self, msg: conv.PlanInput, now_ns: int) -> None:
         """A JointTrajectory (a message object, its CDR bytes or a PlanMessage): header.stamp is the plan's
@@ -686,6 +698,8 @@ class WatchdogSession:
 
     def _judge(self, now_ns: int) -> Judgement:
         state = self.plan_state
+        if now_ns <= 0:  # ROS time 0: use_sim_time and no /clock yet; nothing can be placed on the plan's clock
+            return self._fail_safe("the clock reads 0 (use_sim_time and no /clock yet)", now_ns)
         if self.internal_errors:
             return self._fail_safe("; ".join(self.internal_errors.values()), now_ns)
         if self.robot_error and state is not None:

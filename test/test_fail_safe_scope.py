@@ -335,3 +335,14 @@ def test_a_lone_point_plan_the_watchdog_refuses_flags_the_motion_to_it(ur5, t0):
     j = session.judge(NOW)
     _assert_fails_safe(j)
     assert j.at_risk_segments == [-1]
+
+
+def test_a_clock_that_reads_zero_cannot_place_anything_on_the_plan(ur5, colliding):
+    """ROS time 0 is use_sim_time before the first /clock: a plan stamped 0 would start "now" = 0 and, once the
+    clock runs, look long finished. Judged at 0: ERROR, the plan's segments flagged, never clear."""
+    scenario, expected = colliding
+    session = WatchdogSession(ur5, SessionConfig(require_predictions=False))
+    session.on_plan(conv.plan_to_msg(scenario.plan, 0), 0)
+    j = session.judge(0)
+    _assert_fails_safe(j)
+    assert "clock reads 0" in j.message and set(expected.at_risk_segments) <= set(j.at_risk_segments)

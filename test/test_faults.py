@@ -150,6 +150,90 @@ def test_clock_jumping_back_under_sim_time_fails_safe_then_recovers():
         h.close()
 
 
+def _sim_clock(h: Harness):
+    clock_pub = h.peer.create_publisher(Clock, "/clock", 10)
+
+    def tick(ns: int) -> None:
+        clock_pub.publish(Clock(clock=conv.to_stamp(ns)))
+        assert h.spin_until(lambda: h.now_ns() == ns, 5.0)
+
+    return tick
+
+
+def test_clock_jumping_forward_under_sim_time_fails_safe_then_recovers():
+    """A sim clock that leaps past the plan's end: on the nominal schedule the plan would read "finished"
+    (clear) though nothing was checked through the leap; the node fails safe, every segment flagged."""
+    h = Harness(use_sim_time=True, prediction_timeout=5.0, check_rate=10.0, publish_markers=False)
+    try:
+        h.wait_connected()
+        tick = _sim_clock(h)
+        scenario, expected = offline(COLLIDING)
+        base = 1_000 * 10**9
+        tick(base)
+        plan_msg, markers = scenario_inputs(scenario, base + 2 * 10**9)
+        h.plan_pub.publish(plan_msg)
+        h.obstacles_pub.publish(markers)
+        h.settle(lambda j: j.level == WARN)
+        tick(base + 100 * 10**9)
+        j = h.settle(lambda j: j.level == ERROR)
+        assert "clock jumped forward" in j.message and j.at_risk_segments == list(range(scenario.plan.segment_count))
+        plan_msg, markers = scenario_inputs(scenario, base + 102 * 10**9)
+        h.plan_pub.publish(plan_msg)
+        h.obstacles_pub.publish(markers)
+        assert h.settle(lambda j: j.level == WARN).at_risk_segments == expected.at_risk_segments
+    finally:
+        h.close()
+
+
+def test_a_plan_that_arrives_before_the_sim_clock_starts_is_never_judged_finished():
+    """Stamped 0 (start on receipt) while ROS time still reads 0: when /clock starts at 1000 s the plan is
+    not "finished" (clear): it fails safe with every segment flagged until a plan on the running clock."""
+    h = Harness(use_sim_time=True, prediction_timeout=5.0, check_rate=10.0, publish_markers=False)
+    try:
+        h.wait_connected()
+        scenario, _ = offline(COLLIDING)
+        plan_msg, markers = scenario_inputs(scenario, 0)
+        h.plan_pub.publish(plan_msg)
+        h.obstacles_pub.publish(markers)
+        j = h.settle(lambda j: j.level == ERROR and h.node.session.snapshots_received > 0)
+        assert j.at_risk_segments == list(range(scenario.plan.segment_count))
+        _sim_clock(h)(1_000 * 10**9)
+        j = h.settle(lambda j: "clock jumped forward" in j.message)
+        assert j.level == ERROR and j.at_risk_segments == list(range(scenario.plan.segment_count))
+        h.spin_until(lambda: False, 0.5)
+        assert h.judgement().level == ERROR and h.judgement().message != "plan finished"
+    finally:
+        h.close()
+
+
+def test_a_sim_clock_that_stops_fails_safe_on_the_wall_clock_then_recovers():
+    """/clock stops mid-plan: the re-check timer runs on ROS time and stops with it, so the last verdict would
+    stay latched; within prediction_timeout of wall time (plus the 1 s watch) the node fails safe instead."""
+    h = Harness(use_sim_time=True, prediction_timeout=1.0, check_rate=10.0, publish_markers=False)
+    try:
+        h.wait_connected()
+        tick = _sim_clock(h)
+        scenario, expected = offline(COLLIDING)
+        base = 1_000 * 10**9
+        tick(base)
+        plan_msg, markers = scenario_inputs(scenario, base + 2 * 10**9)
+        h.plan_pub.publish(plan_msg)
+        h.obstacles_pub.publish(markers)
+        h.settle(lambda j: j.level == WARN)
+        stopped = time.monotonic()
+        j = h.settle(lambda j: j.level == ERROR, timeout=10.0)
+        assert time.monotonic() - stopped > 1.0 and "has not advanced" in j.message
+        assert j.at_risk_segments == list(range(scenario.plan.segment_count))
+        tick(base + 100_000_000)
+        assert h.settle(lambda j: j.level == WARN, timeout=10.0).at_risk_segments == expected.at_risk_segments
+        from rclpy.parameter import Parameter
+
+        (result,) = h.node.set_parameters([Parameter("use_sim_time", value=False)])
+        assert not result.successful and "start-up only" in result.reason
+    finally:
+        h.close()
+
+
 def test_plans_racing_each_other_never_mix_in_one_verdict():
     h = Harness(prediction_timeout=30.0, check_rate=50.0, publish_markers=False)
     try:
@@ -264,3 +348,20 @@ def test_stopping_while_snapshots_stream_in_is_a_quiet_clean_exit(sig, executor)
     assert code == 0, out
     assert "Traceback" not in out and "internal error" not in out and "context" not in out, out
     assert ("spinning rclpy's SingleThreadedExecutor" in out) == (executor == "rclpy"), out
+
+
+@pytest.mark.parametrize("delay", [0.2, 0.6])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_while_the_node_is_still_starting_is_a_quiet_clean_exit(sig, delay):
+    """Ctrl-C or a launch shutdown within the first second (the node's imports, before rclpy installs its
+    handlers): exit 0 and no traceback, as later on."""
+    proc = _start_node(DOMAIN_ID + 8)
+    try:
+        time.sleep(delay)
+        proc.send_signal(sig)
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0 and "Traceback" not in out, (proc.returncode, out[-800:])
