@@ -160,20 +160,30 @@ def _sim_clock(h: Harness):
     return tick
 
 
+SIM_BASE = 1_000 * 10**9  # ns: the sim clock's time when the colliding plan is sent, 2 s before it starts
+
+
+def _warned_on_sim_clock(h: Harness):
+    """The colliding plan and its person sent at SIM_BASE on the sim clock, judged WARN: (tick, scenario,
+    expected)."""
+    h.wait_connected()
+    tick = _sim_clock(h)
+    scenario, expected = offline(COLLIDING)
+    tick(SIM_BASE)
+    plan_msg, markers = scenario_inputs(scenario, SIM_BASE + 2 * 10**9)
+    h.plan_pub.publish(plan_msg)
+    h.obstacles_pub.publish(markers)
+    h.settle(lambda j: j.level == WARN)
+    return tick, scenario, expected
+
+
 def test_clock_jumping_forward_under_sim_time_fails_safe_then_recovers():
     """A sim clock that leaps past the plan's end: on the nominal schedule the plan would read "finished"
     (clear) though nothing was checked through the leap; the node fails safe, every segment flagged."""
     h = Harness(use_sim_time=True, prediction_timeout=5.0, check_rate=10.0, publish_markers=False)
     try:
-        h.wait_connected()
-        tick = _sim_clock(h)
-        scenario, expected = offline(COLLIDING)
-        base = 1_000 * 10**9
-        tick(base)
-        plan_msg, markers = scenario_inputs(scenario, base + 2 * 10**9)
-        h.plan_pub.publish(plan_msg)
-        h.obstacles_pub.publish(markers)
-        h.settle(lambda j: j.level == WARN)
+        tick, scenario, expected = _warned_on_sim_clock(h)
+        base = SIM_BASE
         tick(base + 100 * 10**9)
         j = h.settle(lambda j: j.level == ERROR)
         assert "clock jumped forward" in j.message and j.at_risk_segments == list(range(scenario.plan.segment_count))
@@ -211,20 +221,12 @@ def test_a_sim_clock_that_stops_fails_safe_on_the_wall_clock_then_recovers():
     stay latched; within prediction_timeout of wall time (plus the 1 s watch) the node fails safe instead."""
     h = Harness(use_sim_time=True, prediction_timeout=1.0, check_rate=10.0, publish_markers=False)
     try:
-        h.wait_connected()
-        tick = _sim_clock(h)
-        scenario, expected = offline(COLLIDING)
-        base = 1_000 * 10**9
-        tick(base)
-        plan_msg, markers = scenario_inputs(scenario, base + 2 * 10**9)
-        h.plan_pub.publish(plan_msg)
-        h.obstacles_pub.publish(markers)
-        h.settle(lambda j: j.level == WARN)
+        tick, scenario, expected = _warned_on_sim_clock(h)
         stopped = time.monotonic()
         j = h.settle(lambda j: j.level == ERROR, timeout=10.0)
         assert time.monotonic() - stopped > 1.0 and "has not advanced" in j.message
         assert j.at_risk_segments == list(range(scenario.plan.segment_count))
-        tick(base + 100_000_000)
+        tick(SIM_BASE + 100_000_000)
         assert h.settle(lambda j: j.level == WARN, timeout=10.0).at_risk_segments == expected.at_risk_segments
         from rclpy.parameter import Parameter
 
