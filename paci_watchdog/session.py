@@ -207,12 +207,17 @@ class WatchdogSession:
                                                         np.empty((0, 3)), f"path '{topic}': {reason}")
 
     @staticmethod
+    def _ended_by(record: conv.PlanMessage, now_ns: int) -> float:
+        """How long before now_ns a plan with a non-zero stamp ended (s; <= 0: it has not, or stamp 0)."""
+        if not record.stamp_ns or not record.point_count or not np.isfinite(record.times[-1]):
+            return 0.0  # stamp 0: from receipt; a plan without points fails on its own
+        return (now_ns - record.stamp_ns) * 1e-9 - float(record.times[-1])
+
+    @staticmethod
     def _ended_on_arrival(record: conv.PlanMessage, now_ns: int) -> str | None:
         """Why the Jazzy joint_trajectory_controller ignores this plan (it keeps what it runs): a non-zero
         stamp whose plan ends before now; None when it takes it."""
-        if not record.stamp_ns or not record.point_count or not np.isfinite(record.times[-1]):
-            return None  # stamp 0: from receipt; a plan without points fails on its own
-        ended = (now_ns - record.stamp_ns) * 1e-9 - float(record.times[-1])
+        ended = WatchdogSession._ended_by(record, now_ns)
         if ended <= 0.0:
             return None
         return (f"a plan stamped {conv.stamp_text(record.stamp_ns)} ended {ended:.2f} s before it arrived: a "
@@ -289,6 +294,16 @@ class WatchdogSession:
             self.watchdog.clear_plan()
             return
         self.ignored_plan = self._ended_on_arrival(record, now_ns)
+        ended = self._ended_by(record, now_ns)
+        if ended > self.config.max_prediction_lead:  # not a late plan: another clock, which a controller may share
+            self.ignored_plan = None
+            self.plan_state = PlanState(start_ns=record.stamp_ns, point_count=record.point_count, raw=record,
+                                        error=f"a plan stamped {conv.stamp_text(record.stamp_ns)} ended {ended:.0f} s "
+                                        f"before it arrived (more than max_prediction_lead "
+                                        f"{self.config.max_prediction_lead:g} s): the planner is on another clock; "
+                                        "check the clocks, use_sim_time", previous=running)
+            self.watchdog.clear_plan()
+            return
         if self.ignored_plan is not None:
             return  # as the controller does: the plan it runs (or none) stays the one judged
         state = PlanState(start_ns=record.stamp_ns or now_ns, point_count=record.point_count, raw=record,
