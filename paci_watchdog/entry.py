@@ -24,4 +24,7 @@ def main() -> None:
 
     signal.signal(signal.SIGINT, signal.default_int_handler)  # rclpy.init chains to these: keep them plain
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    node_main()
+    try:
+        node_main()
+    except KeyboardInterrupt:  # a Ctrl-C between these handlers and rclpy's: as quiet as any other
+        raise SystemExit(0) from None

@@ -426,11 +426,15 @@ def spin(node: Node) -> None:
 
 def run(spin: Callable[[PaciWatchdogNode], None], args: list[str] | None = None, warm_up: bool = True) -> None:
     """Start rclpy and the node, spin it, and exit cleanly however the spin ends (benchmarks pass other spins)."""
-    rclpy.init(args=args)
-    if warm_up:
-        kernels.start_warm_up()  # load (or compile) the narrow-phase kernel off the first verdict's path
+    try:
+        rclpy.init(args=args)  # a bad command line raises here, as rclpy says it
+    except KeyboardInterrupt:  # a Ctrl-C before rclpy's own handlers are in: nothing started yet
+        rclpy.try_shutdown()
+        return
     node = None
     try:
+        if warm_up:
+            kernels.start_warm_up()  # load (or compile) the narrow-phase kernel off the first verdict's path
         node = PaciWatchdogNode()
         spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):

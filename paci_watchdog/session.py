@@ -30,7 +30,10 @@ from .watchdog import Verdict, Watchdog, all_segments, segments_text
 
 OK, WARN, ERROR = 0, 1, 2  # diagnostic_msgs/DiagnosticStatus levels
 CLOCK_JUMP_TOLERANCE_NS = 500_000_000  # backward steps smaller than this are jitter, not a jump
-CLOCK_JUMP_FORWARD_NS = 1_000_000_000  # a sim clock advancing more in one step has jumped (it ticks at >= 10 Hz)
+# A sim clock step longer than this and than prediction_timeout is a jump: a step the predictions could not
+# outlive (a fast, coarse /clock, a bag played at 40x with 1 s steps, is not one as long as they can)
+CLOCK_JUMP_FORWARD_NS = 1_000_000_000
+OTHER_CLOCK_S = 86_400.0  # a plan that "ended" over a day before it arrived is stamped on another clock
 START_STATE_TOLERANCE = 1e-3  # rad or m: a start state that moved less than this keeps the sweep
 DIAGNOSTICS_PERIOD = 1.0  # s between /diagnostics messages while the verdict stays the same (diagnostic_updater's)
 # a plan whose bytes do not even say how many points it has: segments -1 (the approach) to this - 1 are flagged,
@@ -256,7 +259,10 @@ class WatchdogSession:
     def clock_jumped_forward(self, jump_ns: int, now_ns: int) -> None:
         """The clock leapt ahead (a sim clock starting or skipping, a bag played from later): the nominal
         schedule would count the plan as run through the leap and the predictions as current. Told by the
-        node's clock (a jump handler); handled as a backward jump is."""
+        node's clock (a jump handler); handled as a backward jump is. A step no longer than
+        prediction_timeout (and CLOCK_JUMP_FORWARD_NS) is a coarse clock's tick, not a jump."""
+        if jump_ns <= max(CLOCK_JUMP_FORWARD_NS, self.config.prediction_timeout * 1e9):
+            return
         if self.plan_state is None and self.snapshot is None and not self.path_obstacles:
             self.latest_now_ns = now_ns  # nothing stamped yet (the sim clock starting): no timeline to leave
             return
@@ -295,12 +301,11 @@ class WatchdogSession:
             return
         self.ignored_plan = self._ended_on_arrival(record, now_ns)
         ended = self._ended_by(record, now_ns)
-        if ended > self.config.max_prediction_lead:  # not a late plan: another clock, which a controller may share
+        if ended > OTHER_CLOCK_S:  # not a late (or latched) plan: another clock, which a controller may share
             self.ignored_plan = None
             self.plan_state = PlanState(start_ns=record.stamp_ns, point_count=record.point_count, raw=record,
                                         error=f"a plan stamped {conv.stamp_text(record.stamp_ns)} ended {ended:.0f} s "
-                                        f"before it arrived (more than max_prediction_lead "
-                                        f"{self.config.max_prediction_lead:g} s): the planner is on another clock; "
+                                        f"before it arrived (more than a day): the planner is on another clock; "
                                         "check the clocks, use_sim_time", previous=running)
             self.watchdog.clear_plan()
             return

@@ -346,3 +346,22 @@ def test_a_clock_that_reads_zero_cannot_place_anything_on_the_plan(ur5, collidin
     j = session.judge(0)
     _assert_fails_safe(j)
     assert "clock reads 0" in j.message and set(expected.at_risk_segments) <= set(j.at_risk_segments)
+
+
+def test_a_coarse_sim_clock_is_not_a_jump_but_a_leap_the_predictions_cannot_outlive_is(ur5, colliding):
+    """A sim clock stepping 1 s per /clock message (a bag played fast) is a clock, not a jump: judged as before.
+    A step longer than prediction_timeout (2 s here) would leave every prediction stale at once: a jump, the
+    old timeline discarded, the plan's segments flagged."""
+    scenario, expected = colliding
+    config = SessionConfig(uncertainty_growth_rate=scenario.obstacles[0].growth_rate, prediction_timeout=2.0)
+    session = WatchdogSession(ur5, config)
+    start = NOW + 10 * S
+    session.on_plan(conv.plan_to_msg(scenario.plan, start), NOW)
+    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, start), NOW)
+    for step in (1 * S, 2 * S):
+        session.clock_jumped_forward(step, NOW + step)
+        assert session.judge(NOW + step).at_risk_segments == expected.at_risk_segments
+    session.clock_jumped_forward(2 * S + 1, NOW + 4 * S + 1)
+    j = session.judge(NOW + 4 * S + 1)
+    _assert_fails_safe(j)
+    assert "jumped forward" in j.message and j.at_risk_segments == list(range(scenario.plan.segment_count))

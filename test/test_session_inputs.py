@@ -423,7 +423,8 @@ def test_a_plan_that_ended_before_it_arrived_is_ignored_as_the_controller_ignore
 def test_a_plan_from_another_clock_is_not_taken_for_a_late_one(ur5, colliding):
     """A plan that "ended" decades before it arrived comes from a planner on another clock (sim time against
     wall time), and a controller on that clock runs it now: fail safe, its segments flagged, not "waiting
-    for a plan" (clear). A plan late by less than max_prediction_lead is still ignored as the controller does."""
+    for a plan" (clear). A plan late by a minute (a latched plan a restarted node picks up) is still ignored,
+    as the controller ignores it."""
     scenario, _ = colliding
     session = WatchdogSession(ur5, SessionConfig(require_predictions=False, max_prediction_lead=60.0))
     session.on_plan(serialize_message(conv.plan_to_msg(scenario.plan, 1_000 * 10**9)), NOW)  # sim time 1000 s
@@ -432,7 +433,7 @@ def test_a_plan_from_another_clock_is_not_taken_for_a_late_one(ur5, colliding):
     assert j.at_risk_segments == list(range(scenario.plan.segment_count))
     duration_ns = int(scenario.plan.times[-1] * 1e9)
     late = WatchdogSession(ur5, SessionConfig(require_predictions=False, max_prediction_lead=60.0))
-    late.on_plan(serialize_message(conv.plan_to_msg(scenario.plan, NOW - duration_ns - 50 * 10**9)), NOW)
+    late.on_plan(serialize_message(conv.plan_to_msg(scenario.plan, NOW - duration_ns - 61 * 10**9)), NOW)
     assert late.judge(NOW).message == "waiting for a plan"
 
 
