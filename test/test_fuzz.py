@@ -86,12 +86,14 @@ def _assert_fail_safe_or_judged(session, judgement, now, plan_msg):
     if judgement.level == ERROR:
         assert judgement.message.startswith("cannot judge: ") and len(judgement.message) > 20
         if state is not None:
-            # a first point in the future means an approach from an unknown state: segment -1 too
+            # a first point in the future means an approach from an unknown state: segment -1 too, as does a
+            # lone point (the controller goes there from wherever the robot is, at once at time 0)
             points = plan_msg.points
             first_t = points[0].time_from_start.sec + points[0].time_from_start.nanosec * 1e-9 if points else 0.0
             t_now = (now - state.start_ns) * 1e-9
             if state.plan is None:
-                expected = [-1] * int(first_t > 0) + list(range(max(state.point_count - 1, 0)))
+                approach = first_t > 0 or state.point_count == 1
+                expected = [-1] * int(approach) + list(range(max(state.point_count - 1, 0)))
             else:
                 times = state.plan.times
                 current = int(np.clip(np.searchsorted(times, t_now, side="right") - 1, 0, len(times) - 2))
