@@ -21,7 +21,7 @@ from nav_msgs.msg import Path
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType, JumpThreshold, ROSClock, TimeJump
 from rclpy.duration import Duration
-from rclpy.event_handler import PublisherEventCallbacks
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
@@ -30,8 +30,17 @@ from rclpy.exceptions import (
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSCompatibility,
+    QoSPolicyKind,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_check_compatible,
+)
 from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Int32MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
@@ -71,7 +80,38 @@ LATCHED_VERDICT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
 STREAM_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
+PUBLISHER_WATCH_PERIOD = 1.0  # s of steady time between looks at the input topics' publishers
+
 __all__ = ["ERROR", "OK", "WARN", "PaciWatchdogNode", "main"]  # levels = DiagnosticStatus OK/WARN/ERROR
+
+
+def type_name(msg_type: Any) -> str:
+    """A message class's ROS type name as the graph reports it: 'trajectory_msgs/msg/JointTrajectory'."""
+    return f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
+
+
+def unheard_publishers(node: Node, subscriptions: list[Subscription]) -> dict[str, str]:
+    """Input topic -> why one or more of its publishers cannot reach the subscription: another message type,
+    or QoS that rmw says cannot match (a WARNING, policies it cannot tell, is not counted)."""
+    unheard: dict[str, str] = {}
+    for sub in subscriptions:
+        ours = type_name(sub.msg_type)
+        reasons = []
+        for pub in node.get_publishers_info_by_topic(sub.topic_name):
+            who = f"publisher of node '{pub.node_namespace.rstrip('/')}/{pub.node_name}'"
+            if pub.topic_type != ours:
+                reasons.append(f"{who} sends {pub.topic_type}, the watchdog reads {ours}")
+                continue
+            compatibility, why = qos_check_compatible(pub.qos_profile, sub.qos_profile)
+            if compatibility == QoSCompatibility.ERROR:
+                reasons.append(f"{who} has QoS the watchdog's subscription cannot match ({why.strip().rstrip(';')}; "
+                               f"it offers {pub.qos_profile.reliability.name} {pub.qos_profile.durability.name}, "
+                               f"the watchdog requests {sub.qos_profile.reliability.name} "
+                               f"{sub.qos_profile.durability.name})")
+        if reasons:
+            unheard[sub.topic_name] = f"'{sub.topic_name}' has publishers the watchdog cannot hear: " + "; ".join(
+                reasons)
+    return unheard
 
 def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     """The ROS descriptor of a schema parameter: `ros2 param describe` shows its text, range and read-only."""
@@ -170,17 +210,15 @@ class PaciWatchdogNode(Node):
         # The executor takes the messages ready in one wake in the order of their subscriptions: joint_states,
         # then predictions, then plans, so that a plan arriving with them (at start-up, say) is judged with the
         # robot's state (its approach starts there) and the predictions, not flagged for want of them.
-        self.create_subscription(JointState, "joint_states", self._guarded("joint_states", self._on_joint_states),
-                                 JOINT_STATES_QOS)
+        self._inputs: list[Subscription] = []  # watched for publishers they cannot hear (_watch_publishers)
+        self._input(JointState, "joint_states", self._on_joint_states, JOINT_STATES_QOS)
         # Obstacle snapshots arrive at high rates: take the raw CDR bytes and decode them straight into
         # arrays (conversions.read_marker_array_cdr), never into per-marker Python objects (bench/ingest.py).
-        self.create_subscription(MarkerArray, "obstacles", self._guarded("obstacles", self._on_obstacles),
-                                 OBSTACLES_QOS, raw=True, qos_overriding_options=overrides)
-        self.create_subscription(JointTrajectory, "plan", self._guarded("plan", self._on_plan), PLAN_QOS,
-                                 raw=True, qos_overriding_options=overrides)  # CDR bytes: decoded into arrays
-        self.create_subscription(String, "robot_description", self._guarded("robot_description",
-                                                                            self._on_robot_description),
-                                 ROBOT_DESCRIPTION_QOS)
+        self._input(MarkerArray, "obstacles", self._on_obstacles, OBSTACLES_QOS, raw=True,
+                    qos_overriding_options=overrides)
+        self._input(JointTrajectory, "plan", self._on_plan, PLAN_QOS, raw=True,
+                    qos_overriding_options=overrides)  # CDR bytes: decoded into arrays
+        self._input(String, "robot_description", self._on_robot_description, ROBOT_DESCRIPTION_QOS)
         self._create_path_subscriptions()
         self._start_timer()
         # a sim clock that leaps ahead would make the nominal schedule run through the leap (backward jumps the
@@ -190,6 +228,8 @@ class PaciWatchdogNode(Node):
                           on_clock_change=False), post_callback=self._guarded("clock jump", self._on_clock_jump))
         self._ros_time_seen: tuple[int, float] | None = None  # (ROS time, steady time when it last changed)
         self.create_timer(1.0, self._guarded("clock watch", self._watch_clock),
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(PUBLISHER_WATCH_PERIOD, self._guarded("publisher watch", self._watch_publishers),
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"watching plans for robot '{self.robot.name}' in frame '{self.planning_frame}' "
                                f"with method '{self.config.settings.method}'")
@@ -306,8 +346,33 @@ class PaciWatchdogNode(Node):
         sizes = list(self.config.path_sizes)  # three per topic, positive (SessionConfig refuses anything else)
         for i, topic in enumerate(topics):
             size = np.array(sizes[3 * i: 3 * i + 3], dtype=float)
-            self.create_subscription(Path, topic, self._guarded(f"path {topic}", lambda msg, t=topic, s=size:
-                                                                self._on_path(t, s, msg)), OBSTACLES_QOS)
+            self._input(Path, topic, lambda msg, t=topic, s=size: self._on_path(t, s, msg), OBSTACLES_QOS,
+                        name=f"path {topic}")
+
+    def _input(self, msg_type: type, topic: str, callback: Callable, qos: QoSProfile, name: str | None = None,
+               **options: Any) -> None:
+        """Subscribe to an input, guarded, and watch it for publishers it cannot hear: a discovered publisher
+        with incompatible QoS or another type is checked at once (_watch_publishers), not a period later."""
+        def unheard(_info: object) -> None:
+            self._watch_publishers()
+
+        events = SubscriptionEventCallbacks(incompatible_qos=self._guarded("publisher watch", unheard),
+                                            incompatible_type=self._guarded("publisher watch", unheard))
+        self._inputs.append(self.create_subscription(msg_type, topic, self._guarded(name or topic, callback), qos,
+                                                     event_callbacks=events, **options))
+
+    def _watch_publishers(self) -> None:
+        """Fail safe while any publisher on an input topic cannot reach the watchdog.
+
+        A planner whose plan publisher is BEST_EFFORT (the watchdog's plan subscription is RELIABLE), or that
+        publishes another message type on the topic, is matched by nothing: its plans never arrive, and the
+        watchdog would say "waiting for a plan" while the robot runs them. Checked on the ROS graph every
+        PUBLISHER_WATCH_PERIOD and on the middleware's incompatible QoS or type events; cleared when such
+        publishers are gone."""
+        unheard = unheard_publishers(self, self._inputs)
+        if unheard != self.session.unheard_publishers:
+            self.session.unheard_publishers = unheard
+            self._evaluate()  # the fail-safe verdict logs the reason
 
     def _on_path(self, topic: str, size: np.ndarray, msg: Path) -> None:
         self.session.on_path(topic, size, msg, self._now_ns())

@@ -164,6 +164,9 @@ class WatchdogSession:
         self.joint_states_received = 0
         self.joint_state_error: str | None = None
         self.internal_errors: dict[str, str] = {}  # callback name -> why it failed (cleared when it next works)
+        # input topic -> why a publisher on it cannot reach the watchdog (incompatible QoS or type): its plans or
+        # predictions would never arrive, and the watchdog would judge without them
+        self.unheard_publishers: dict[str, str] = {}
         self._last_markers_ns: int | None = None
         self._last_diagnostics_ns: int | None = None
         self._diagnostics_key: tuple | None = None  # what the last /diagnostics said, numbers aside
@@ -722,6 +725,8 @@ class WatchdogSession:
             return self._fail_safe("the clock reads 0 (use_sim_time and no /clock yet)", now_ns)
         if self.internal_errors:
             return self._fail_safe("; ".join(self.internal_errors.values()), now_ns)
+        if self.unheard_publishers:
+            return self._fail_safe("; ".join(self.unheard_publishers.values()), now_ns)
         if self.robot_error and state is not None:
             return self._fail_safe(self.robot_error, now_ns)
         if state is None:

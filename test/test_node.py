@@ -6,8 +6,12 @@ import math
 
 import numpy as np
 import pytest
+import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from paci_watchdog import conversions as conv
@@ -16,7 +20,7 @@ from paci_watchdog.scenario import load_scenario
 from paci_watchdog.watchdog import Watchdog, WatchdogSettings
 
 from .conftest import SCENARIOS
-from .ros_harness import Harness, offline
+from .ros_harness import DOMAIN_ID, Harness, offline
 
 COLLIDING = SCENARIOS / "s101_0002_ur5_time_shift.yaml"
 CLEAR = SCENARIOS / "s101_0000_ur5_normal.yaml"
@@ -385,3 +389,42 @@ def test_a_parameter_change_that_fails_to_apply_fails_safe_and_never_escapes(har
     assert harness.node.set_parameters([Parameter("safety_margin", value=0.0)])[0].successful
     j = harness.settle(lambda j: j.level == WARN)
     assert j.at_risk_segments == expected.at_risk_segments
+
+
+def test_a_plan_publisher_the_watchdog_cannot_hear_fails_safe_until_it_is_gone(harness):
+    """A second planner whose plan publisher is BEST_EFFORT matches nothing on the watchdog's RELIABLE plan
+    subscription: its plans would run unseen. ERROR naming the topic and the policy, the running plan's
+    segments flagged; back to the plan's own verdict when that publisher is gone."""
+    scenario, _ = offline(CLEAR)
+    start = harness.now_ns() + int(LEAD_S * 1e9)
+    _send(harness, scenario, start)
+    harness.settle(lambda j: j.level == OK and "no obstacle" not in j.message)
+    best_effort = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+    unheard = harness.peer.create_publisher(JointTrajectory, "plan", best_effort)
+    j = harness.settle(lambda j: j.level == ERROR, timeout=5.0)
+    assert "'/plan'" in j.message and "paci_test_peer" in j.message and "BEST_EFFORT" in j.message
+    assert j.at_risk_segments == list(range(scenario.plan.segment_count))
+    harness.peer.destroy_publisher(unheard)
+    harness.settle(lambda j: j.level == OK and "no obstacle" not in j.message, timeout=5.0)
+
+
+def test_a_publisher_of_another_type_on_an_input_topic_fails_safe_until_it_is_gone():
+    """Another participant publishing std_msgs/String on 'obstacles' (a predictor wired to the wrong topic):
+    ERROR naming both types, with no plan known yet (the robot may run one this watchdog never sees)."""
+    h = Harness(publish_markers=False, require_predictions=False)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=DOMAIN_ID)
+    other = rclpy.create_node("wrongly_wired_predictor", context=context)
+    try:
+        h.wait_connected()
+        h.settle(lambda j: j.level == OK)  # waiting for a plan
+        publisher = other.create_publisher(String, "obstacles", 1)
+        j = h.settle(lambda j: j.level == ERROR, timeout=10.0)
+        assert "'/obstacles'" in j.message and "wrongly_wired_predictor" in j.message
+        assert "std_msgs/msg/String" in j.message and "visualization_msgs/msg/MarkerArray" in j.message
+        other.destroy_publisher(publisher)
+        h.settle(lambda j: j.level == OK, timeout=10.0)
+    finally:
+        other.destroy_node()
+        rclpy.try_shutdown(context=context)
+        h.close()
