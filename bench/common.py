@@ -144,7 +144,8 @@ def running_node(probe_name: str, *params: str, command: list[str] | None = None
     env = dict(os.environ, **(env or {}), ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     args = [*(command or [str(Path(sys.executable).with_name("paci_watchdog"))]), "--ros-args", "--log-level",
             "error"]
-    for p in ("publish_markers:=false", "prediction_timeout:=30.0", *params):
+    # predictions go out on the plan's clock, for plans up to a minute ahead: max_prediction_lead raised for them
+    for p in ("publish_markers:=false", "prediction_timeout:=30.0", "max_prediction_lead:=60.0", *params):
         args += ["-p", p]
     proc = subprocess.Popen(args, env=env)
     context = rclpy.Context()

@@ -126,6 +126,7 @@ def start(people_count: int, markers: bool):
     rclpy.init(context=context, args=["node_stages", "--ros-args", "--log-level", "error"])  # as the benchmarks
     node = wd.PaciWatchdogNode(context=context, parameter_overrides=[
         Parameter("publish_markers", value=markers), Parameter("prediction_timeout", value=30.0),
+        Parameter("max_prediction_lead", value=60.0),  # predictions on the plan's clock, 40 s ahead
         Parameter("check_rate", value=1.0)])
     robot = cached_robot("ur5", None, ())
     plan_start = node.get_clock().now().nanoseconds + int(40e9)

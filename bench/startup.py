@@ -75,7 +75,8 @@ def first_verdict_s(command: list[str], env: dict, timeout: float = 60.0, detail
     plan_pub.publish(conv.plan_to_msg(smooth_plan(robot), start_ns))
     near = conv.obstacles_to_markers([person(0.3)], start_ns)
     args = [*command, "--ros-args", "--log-level", "error", "-p", "publish_markers:=false",
-            "-p", "prediction_timeout:=30.0", "-p", "qos_overrides./plan.subscription.durability:=transient_local"]
+            "-p", "prediction_timeout:=30.0", "-p", "max_prediction_lead:=60.0",
+            "-p", "qos_overrides./plan.subscription.durability:=transient_local"]
     env = dict(os.environ, **env, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     started = time.perf_counter()
     proc = subprocess.Popen(args, env=env)

@@ -47,8 +47,8 @@
     uncertainty_growth_rate: 0.05
     # predictions older than this fail safe (s) -- [0.001, 3600.0]
     prediction_timeout: 1.0
-    # predictions starting further ahead than this are rejected (s) -- [0.0, 86400.0]
-    max_prediction_lead: 60.0
+    # an obstacle whose first step lies further ahead than this fails safe (a predictor clock ahead of the watchdog's: a live predictor's first step is the present, set its latency here) (s) -- [0.0, 86400.0]
+    max_prediction_lead: 2.0
     # until the first obstacle snapshot arrives, fail safe (ERROR 'no predictions yet', the plan flagged); false accepts an empty world
     require_predictions: true
     # take obstacle orientation from the markers (x axis = depth)

@@ -27,8 +27,8 @@ from visualization_msgs.msg import MarkerArray
 from . import conversions as conv
 from . import kernels
 from . import node as wd
+from .bag import predicted_from
 from .model import RobotModel
-from .obstacles import make_obstacle
 from .situations import Situation, paper_situations
 from .watchdog import Watchdog, WatchdogSettings, segments_text
 
@@ -48,6 +48,7 @@ class Stage:
         self.plan_pub = self.node.create_publisher(JointTrajectory, "plan", wd.PLAN_QOS)
         self.obstacles_pub = self.node.create_publisher(MarkerArray, "obstacles", wd.OBSTACLES_QOS)
         self.joint_states_pub = self.node.create_publisher(JointState, "joint_states", wd.JOINT_STATES_QOS)
+        self.last_state: JointState | None = None  # where the simulated robot stands between situations
         self.segments: list[int] = []
         self.ttc = math.inf
         self.separation = math.inf
@@ -67,15 +68,6 @@ class Stage:
         self.segments = [] if segments == "none" else [int(v) for v in segments.split(",")]
         self.ttc = float(values.get("time to first collision (s)", "inf"))
         self.separation = float(values.get("min separation (m)", "inf"))
-
-
-def _held_until(obstacle, t_end: float):
-    """The prediction as a live predictor keeps sending it: the person is still predicted at t_end."""
-    if obstacle.times[-1] >= t_end:
-        return obstacle
-    return make_obstacle(obstacle.id, obstacle.width, obstacle.height, obstacle.depth,
-                         np.append(obstacle.times, t_end), np.vstack([obstacle.positions, obstacle.positions[-1:]]),
-                         obstacle.growth_rate, obstacle.roll, np.vstack([obstacle.extents, obstacle.extents[-1:]]))
 
 
 def _timing_parameters(watchdog: wd.PaciWatchdogNode, situation: Situation) -> str:
@@ -101,19 +93,39 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
         state = JointState(name=joints, position=[float(v) for v in q])
         state.header.stamp = conv.to_stamp(clock_ns)
         stage.joint_states_pub.publish(state)
+        stage.last_state = state
 
     execution = situation.execution
     late = execution.end(plan.window) - plan.window[1]  # how much longer than planned it runs
     t_end = plan.window[1] + late + 1.0
-    markers = conv.obstacles_to_markers([_held_until(o, t_end) for o in situation.obstacles], start)
+
+    def predictions(clock_ns: int) -> MarkerArray:  # the person's predictor: from the present on, held to t_end
+        return conv.obstacles_to_markers(predicted_from(situation.obstacles, (clock_ns - start) * 1e-9, t_end), start)
+
     timing = _timing_parameters(watchdog, situation)
-    # the robot is back at the plan's start and this situation's predictions are out before the plan
-    # (the last situation's person would otherwise still stand there: obstacles never vanish)
-    for _ in range(10):
-        publish_state(node.get_clock().now().nanoseconds)
-        stage.obstacles_pub.publish(markers)
-        executor.spin_once(timeout_sec=0.01)
+    # This situation's predictions go out before its plan (the last situation's person would otherwise still
+    # stand there: obstacles never vanish), judged against the finished plan with the robot standing where that
+    # plan left it, each taken before the next is sent (rclpy's spin_once runs one callback: a queue of old
+    # states would otherwise still be waiting when the plan arrives). Then the robot is placed at this plan's
+    # start and the plan goes out at once: taken in one wake, joint_states first, so the plan's approach starts
+    # there and no plan is judged against a robot that left it (the watchdog's ERROR "not following the plan").
+    session = watchdog.session
+    for _ in range(5):
+        states = session.joint_states_received + (stage.last_state is not None)
+        snapshots = session.snapshots_received + 1
+        if stage.last_state is not None:
+            stage.last_state.header.stamp = conv.to_stamp(node.get_clock().now().nanoseconds)
+            stage.joint_states_pub.publish(stage.last_state)
+        stage.obstacles_pub.publish(predictions(node.get_clock().now().nanoseconds))
+        deadline = time.monotonic() + 1.0
+        while (session.joint_states_received < states or session.snapshots_received < snapshots) and (
+                time.monotonic() < deadline):
+            executor.spin_once(timeout_sec=0.01)
+    publish_state(node.get_clock().now().nanoseconds)
     stage.plan_pub.publish(conv.plan_to_msg(plan, start))
+    deadline = time.monotonic() + 1.0  # taken before the next snapshot goes out (one queued between them would
+    while (session.plan_state is None or session.plan_state.start_ns != start) and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.01)  # be judged first, against the finished plan)
     stamp = conv.stamp_text(start)
     end = time.monotonic() + lead + float(plan.times[-1]) + 0.3
     next_prediction = 0.0
@@ -134,7 +146,7 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
     while time.monotonic() < end:
         now = time.monotonic()
         if now >= next_prediction:  # the person's predictor sends a fresh snapshot at 20 Hz
-            stage.obstacles_pub.publish(markers)
+            stage.obstacles_pub.publish(predictions(node.get_clock().now().nanoseconds))
             next_prediction = now + 0.05
         if now >= next_state:  # 100 Hz
             publish_state(node.get_clock().now().nanoseconds)

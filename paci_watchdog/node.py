@@ -7,6 +7,7 @@ plan cannot be judged, diagnostics say ERROR and every remaining segment is flag
 
 from __future__ import annotations
 
+import difflib
 import math
 import os
 import re
@@ -28,6 +29,7 @@ from rclpy.exceptions import (
     ParameterUninitializedException,
 )
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
@@ -62,6 +64,7 @@ from .session import (
     initial_robot,
 )
 from .settings import NODE_NAME, NONE, PARAMETERS, ParameterSpec
+from .watchdog import segments_text
 
 # QoS per topic, named for what the topic is.
 PLAN_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
@@ -80,6 +83,7 @@ LATCHED_VERDICT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
 STREAM_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
+RCLError = _rclpy.RCLError
 PUBLISHER_WATCH_PERIOD = 1.0  # s of steady time between looks at the input topics' publishers
 
 __all__ = ["ERROR", "OK", "WARN", "PaciWatchdogNode", "main"]  # levels = DiagnosticStatus OK/WARN/ERROR
@@ -88,6 +92,24 @@ __all__ = ["ERROR", "OK", "WARN", "PaciWatchdogNode", "main"]  # levels = Diagno
 def type_name(msg_type: Any) -> str:
     """A message class's ROS type name as the graph reports it: 'trajectory_msgs/msg/JointTrajectory'."""
     return f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
+
+
+def rcl_reason(exc: Exception) -> str:
+    """rcl's error without the source locations it appends (", at /project/src/parser.c:271")."""
+    return re.sub(r",? at [^,]*\.c:\d+", "", str(exc)).strip()
+
+
+def undeclared_overrides(node: Node) -> list[str]:
+    """Parameters given to the node (command line, parameters files) that it does not declare, each with the
+    declared name it most resembles: ROS ignores them silently, so "saftey_margin: 0.5" would leave the margin
+    at its default without a word. QoS overrides count (a misspelled policy is ignored the same way)."""
+    declared = set(node.list_parameters([], 0).names)
+    given = getattr(node, "_parameter_overrides", {})  # rclpy keeps no public list of them
+    ignored = []
+    for name in sorted(set(given) - declared):
+        close = difflib.get_close_matches(name, declared, n=1, cutoff=0.75)
+        ignored.append(f"{name} (did you mean {close[0]}?)" if close else name)
+    return ignored
 
 
 def unheard_publishers(node: Node, subscriptions: list[Subscription]) -> dict[str, str]:
@@ -161,7 +183,7 @@ def parameters_from_file(path: str, node_name: str = "/" + NODE_NAME) -> dict[st
     try:
         rclpy.init(args=[NODE_NAME, "--ros-args", "--params-file", path], context=context)
     except Exception as exc:  # rcl's parser: malformed YAML, mixed-type lists, keys it cannot match
-        raise InputError(f"parameters file {path} is refused by ROS: {exc}") from None
+        raise InputError(f"parameters file {path} is refused by ROS: {rcl_reason(exc)}") from None
     try:
         node = Node(name, namespace=namespace or "/", context=context, enable_rosout=False,
                     start_parameter_services=False)
@@ -182,7 +204,8 @@ class PaciWatchdogNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(NODE_NAME, **kwargs)
-        config = SessionConfig.from_values(declare_schema_parameters(self))
+        values = declare_schema_parameters(self)
+        config = SessionConfig.from_values(values)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._guarded("parameters", self._apply_parameters))
         self.session = WatchdogSession(initial_robot(config), config)
@@ -234,6 +257,18 @@ class PaciWatchdogNode(Node):
         self.get_logger().info(f"watching plans for robot '{self.robot.name}' in frame '{self.planning_frame}' "
                                f"with method '{self.config.settings.method}'")
         self._warn_uncovered_links()
+        self._report_parameters(values)
+
+    def _report_parameters(self, values: dict[str, Any]) -> None:
+        """Say at start-up which parameters differ from their defaults, and which given ones this node ignores
+        (a misspelled name in a parameters file or on the command line: ROS drops it without a word)."""
+        changed = [f"{name}={value}" for name, value in values.items() if value != _ros_value(PARAMETERS[name].default)]
+        self.get_logger().info("parameters not at their defaults: " + (", ".join(changed) or "none"))
+        ignored = undeclared_overrides(self)
+        if ignored:
+            self.session.ignored_parameters = ", ".join(ignored)
+            self.get_logger().warn(f"ignored parameters (this node does not declare them): "
+                                   f"{self.session.ignored_parameters}")
 
     def _warn_uncovered_links(self) -> None:
         if self.robot.links_without_collision:
@@ -358,8 +393,14 @@ class PaciWatchdogNode(Node):
 
         events = SubscriptionEventCallbacks(incompatible_qos=self._guarded("publisher watch", unheard),
                                             incompatible_type=self._guarded("publisher watch", unheard))
-        self._inputs.append(self.create_subscription(msg_type, topic, self._guarded(name or topic, callback), qos,
-                                                     event_callbacks=events, **options))
+        try:
+            subscription = self.create_subscription(msg_type, topic, self._guarded(name or topic, callback), qos,
+                                                    event_callbacks=events, **options)
+        except (RuntimeError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
+            if "qos" not in str(exc).lower():
+                raise
+            raise InputError(f"QoS override of '{topic}': {exc}") from None  # cannot start: one line, exit 2
+        self._inputs.append(subscription)
 
     def _watch_publishers(self) -> None:
         """Fail safe while any publisher on an input topic cannot reach the watchdog.
@@ -425,9 +466,10 @@ class PaciWatchdogNode(Node):
         judgement.values["last check latency (ms)"] = f"{self.last_latency_ms:.3f}"
         judgement.values["check"] = kernels.state()
         if judgement.level == ERROR:  # throttled per reason: the same reason with other numbers is one key
+            segments = judgement.at_risk_segments
+            flagged = f"segments {segments_text(segments)}" if segments else "no segments (no plan)"
             self._warn_throttled(re.sub(r"[-+\d.]+", "#", judgement.message),
-                                 f"{judgement.message}; flagging {len(judgement.at_risk_segments)} segments",
-                                 error=True)
+                                 f"{judgement.message}; flagging {flagged}", error=True)
         try:
             self._publish(judgement, now)
         except Exception as exc:
@@ -496,6 +538,9 @@ def run(spin: Callable[[PaciWatchdogNode], None], args: list[str] | None = None,
     except KeyboardInterrupt:  # a Ctrl-C before rclpy's own handlers are in: nothing started yet
         rclpy.try_shutdown()
         return
+    except RCLError as exc:  # rcl refuses the arguments: a parameters file it cannot open or parse, say
+        rclpy.logging.get_logger(NODE_NAME).fatal(f"cannot start: {rcl_reason(exc)}")
+        raise SystemExit(2) from None
     node = None
     try:
         if warm_up:

@@ -167,6 +167,7 @@ class WatchdogSession:
         # input topic -> why a publisher on it cannot reach the watchdog (incompatible QoS or type): its plans or
         # predictions would never arrive, and the watchdog would judge without them
         self.unheard_publishers: dict[str, str] = {}
+        self.ignored_parameters: str | None = None  # given to the node but not declared by it (typos), said
         self._last_markers_ns: int | None = None
         self._last_diagnostics_ns: int | None = None
         self._diagnostics_key: tuple | None = None  # what the last /diagnostics said, numbers aside
@@ -712,6 +713,8 @@ class WatchdogSession:
                 for n in unnamed)
         if self.ignored_plan:
             values["ignored plan"] = self.ignored_plan
+        if self.ignored_parameters:
+            values["ignored parameters"] = self.ignored_parameters
         if self.robot.links_without_collision:  # drawn but never checked: the URDF must contain the robot
             values["links without collision geometry"] = ", ".join(self.robot.links_without_collision)
         if self.ignored_marker_types:  # markers that describe no obstacle here: said, not silently dropped

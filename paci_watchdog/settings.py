@@ -235,8 +235,10 @@ class SessionConfig:
                                            "predicted step", unit="m/s", min=0.0, max=10.0, group="obstacles")
     prediction_timeout: float = param(1.0, "predictions older than this fail safe", unit="s", min=1e-3, max=3600.0,
                                       group="obstacles")
-    max_prediction_lead: float = param(60.0, "predictions starting further ahead than this are rejected",
-                                       unit="s", min=0.0, max=86400.0, group="obstacles")
+    max_prediction_lead: float = param(2.0, "an obstacle whose first step lies further ahead than this fails safe "
+                                       "(a predictor clock ahead of the watchdog's: a live predictor's first step is "
+                                       "the present, set its latency here)", unit="s", min=0.0, max=86400.0,
+                                       group="obstacles")
     require_predictions: bool = param(True, "until the first obstacle snapshot arrives, fail safe (ERROR 'no "
                                       "predictions yet', the plan flagged); false accepts an empty world",
                                       group="obstacles")

@@ -28,6 +28,9 @@ class Harness:
     def __init__(self, **parameters: Any) -> None:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=DOMAIN_ID)
+        # the tests publish predictions on the plan's clock, for plans starting up to a minute ahead (the default
+        # max_prediction_lead, 2 s, is for a live predictor whose first step is the present)
+        parameters = {"max_prediction_lead": 60.0, **parameters}
         overrides = [Parameter(k, value=v) for k, v in parameters.items()]
         self.node = wd.PaciWatchdogNode(context=self.context, parameter_overrides=overrides)
         self.peer = rclpy.create_node("paci_test_peer", context=self.context)

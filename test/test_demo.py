@@ -25,3 +25,6 @@ def test_demo_runs_every_situation_as_expected_and_writes_pictures(tmp_path):
         picture = tmp_path / f"{name}.png"
         assert picture.exists() and picture.stat().st_size > 10_000
     assert "WARN" in proc.stdout and "at-risk segments" in proc.stdout
+    # between situations the simulated robot is placed at the next plan's start as that plan goes out: never
+    # judged against the finished plan it left (the node's ERROR "not following the plan", a demo artefact)
+    assert "not following the plan" not in proc.stdout + proc.stderr

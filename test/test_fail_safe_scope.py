@@ -188,6 +188,11 @@ def test_a_path_topic_without_its_size_is_refused_not_left_unwatched(sizes):
     (["-p", "safety_margin:=0"], "cannot start: parameter 'safety_margin'"),  # an integer for a double: rclpy refuses
     (["-p", "check_rate:=0.0"], "cannot start: parameter 'check_rate'"),  # outside the declared range
     (["-p", "path_sizes:=[]"], "write [__none__] for none"),  # an empty list: ROS cannot type it
+    (["--params-file", "/nonexistent/paci.yaml"], "cannot start: failed to initialize rcl: Couldn't parse params "
+     "file: '--params-file /nonexistent/paci.yaml'. Error: Error opening YAML file\n"),  # rcl's, its sources cut
+    (["-p", "qos_overrides./plan.subscription.durability:=transient_lokal"],
+     "cannot start: QoS override of 'plan': Unexpected QoS override for policy `durability`: `transient_lokal`"),
+    (["-p", "qos_overrides./obstacles.subscription.depth:=5.0"], "cannot start: QoS override of 'obstacles': "),
 ])
 def test_the_node_does_not_start_with_parameters_it_cannot_use(arguments, reason):
     """One line naming the problem and exit code 2, no traceback (ros2 run shows it; launch respawn sees it)."""
@@ -353,7 +358,8 @@ def test_a_coarse_sim_clock_is_not_a_jump_but_a_leap_the_predictions_cannot_outl
     A step longer than prediction_timeout (2 s here) would leave every prediction stale at once: a jump, the
     old timeline discarded, the plan's segments flagged."""
     scenario, expected = colliding
-    config = SessionConfig(uncertainty_growth_rate=scenario.obstacles[0].growth_rate, prediction_timeout=2.0)
+    config = SessionConfig(uncertainty_growth_rate=scenario.obstacles[0].growth_rate, prediction_timeout=2.0,
+                           max_prediction_lead=60.0)  # predictions on the plan's clock, 10 s ahead
     session = WatchdogSession(ur5, config)
     start = NOW + 10 * S
     session.on_plan(conv.plan_to_msg(scenario.plan, start), NOW)

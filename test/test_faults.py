@@ -73,7 +73,9 @@ class Peer:
 def _start_node(domain: int, *params: str, env: dict[str, str] | None = None) -> subprocess.Popen:
     exe = Path(sys.executable).with_name("paci_watchdog")
     env = dict(os.environ, **(env or {}), ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    args = [str(exe), "--ros-args", "-p", "publish_markers:=false", "-p", "prediction_timeout:=30.0"]
+    # predictions on the plan's clock, for plans starting seconds ahead: max_prediction_lead raised for them
+    args = [str(exe), "--ros-args", "-p", "publish_markers:=false", "-p", "prediction_timeout:=30.0",
+            "-p", "max_prediction_lead:=60.0"]
     for p in params:
         args += ["-p", p]
     return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)

@@ -116,7 +116,7 @@ def _assert_recovers(session, scenario, expected, now):
 def test_fuzzed_plans_never_raise_and_fail_safe(ur5, reference, msg, offset, as_bytes):
     """As message objects (the bag path before) and as CDR bytes (the node's raw subscription)."""
     scenario, expected = reference
-    session = WatchdogSession(ur5, SessionConfig())
+    session = WatchdogSession(ur5, SessionConfig(max_prediction_lead=60.0))  # predictions for plans 20 s ahead
     now = NOW + offset
     session.on_obstacles(MarkerArray(), now)  # an empty world: a valid plan is judged, not refused for lack of it
     session.on_plan(serialize_message(msg) if as_bytes else msg, now)
@@ -128,7 +128,7 @@ def test_fuzzed_plans_never_raise_and_fail_safe(ur5, reference, msg, offset, as_
 @given(data=st.data())
 def test_fuzzed_obstacle_snapshots_never_raise_and_fail_safe(ur5, reference, data):
     scenario, expected = reference
-    session = WatchdogSession(ur5, SessionConfig())
+    session = WatchdogSession(ur5, SessionConfig(max_prediction_lead=60.0))  # predictions for plans 20 s ahead
     start = NOW + 20 * 10**9
     plan_msg, _ = scenario_inputs(scenario, start)
     session.on_plan(plan_msg, NOW)

@@ -428,3 +428,25 @@ def test_a_publisher_of_another_type_on_an_input_topic_fails_safe_until_it_is_go
         other.destroy_node()
         rclpy.try_shutdown(context=context)
         h.close()
+
+
+def test_parameters_the_node_does_not_declare_are_named_with_the_one_meant():
+    """A misspelled parameter (or QoS override policy) is ignored by ROS without a word: the node names it, with
+    the declared name it resembles, in its log and in every /diagnostics message, and the value meant is unused."""
+    h = Harness(publish_markers=False, saftey_margin=0.5,
+                **{"qos_overrides./plan.subscription.durabilty": "transient_local"})
+    try:
+        expected = ("qos_overrides./plan.subscription.durabilty (did you mean qos_overrides./plan.subscription."
+                    "durability?), saftey_margin (did you mean safety_margin?)")
+        assert h.node.session.ignored_parameters == expected
+        assert h.node.config.settings.safety_margin == WatchdogSettings().safety_margin
+        h.wait_connected()
+        assert h.spin_until(lambda: h.last_status() is not None)
+        assert {kv.key: kv.value for kv in h.last_status().values}["ignored parameters"] == expected
+    finally:
+        h.close()
+    clean = Harness(publish_markers=False, safety_margin=0.05)
+    try:
+        assert clean.node.session.ignored_parameters is None
+    finally:
+        clean.close()

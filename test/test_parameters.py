@@ -32,7 +32,7 @@ EXPECTED = {
     "joint_uncertainty": (0.0, 0.0, 1.0), "prismatic_uncertainty": (0.0, 0.0, 1.0),
     "interpolation_tolerance": (0.015, 1e-4, 1.0), "max_slab_duration": (0.02, 1e-4, 10.0),
     "max_slabs": (200_000, 1, 100_000_000), "uncertainty_growth_rate": (0.05, 0.0, 10.0),
-    "prediction_timeout": (1.0, 1e-3, 3600.0), "max_prediction_lead": (60.0, 0.0, 86400.0),
+    "prediction_timeout": (1.0, 1e-3, 3600.0), "max_prediction_lead": (2.0, 0.0, 86400.0),
     "require_predictions": (True, None, None), "planning_frame": ("", None, None),
     "use_marker_orientation": (False, None, None), "fixed_joint_names": (("__none__",), None, None),
     "fixed_joint_values": ((0.0,), None, None), "path_topics": (("__none__",), None, None),

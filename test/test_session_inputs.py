@@ -37,7 +37,10 @@ def _path(ob, start_ns: int, frame: str = "", pose_frames: dict[int, str] | None
 
 
 def _session(ur5, scenario, start_ns: int, **config) -> WatchdogSession:
+    """A session with the scenario's plan from start_ns; its predictions are sent on the plan's clock, for plans up
+    to a minute ahead (the default max_prediction_lead is for a live predictor whose first step is the present)."""
     ob = scenario.obstacles[0]
+    config = {"max_prediction_lead": 60.0, **config}
     session = WatchdogSession(ur5, SessionConfig(uncertainty_growth_rate=ob.growth_rate, **config))
     session.on_plan(conv.plan_to_msg(scenario.plan, start_ns), NOW)
     return session
@@ -282,7 +285,7 @@ def test_the_marker_bytes_are_the_marker_messages(ur5, colliding, method):
 
     scenario, _ = colliding
     start = NOW + 20 * 10**9
-    session = WatchdogSession(ur5, SessionConfig(settings=WatchdogSettings(method=method)))
+    session = WatchdogSession(ur5, SessionConfig(settings=WatchdogSettings(method=method), max_prediction_lead=60.0))
     session.on_plan(conv.plan_to_msg(scenario.plan, start), NOW)
     session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, start), NOW)
     judgement = session.judge(NOW + 123_456_789)
@@ -466,3 +469,22 @@ def test_a_panda_plan_leaving_out_its_fingers_follows_the_measured_leader(panda)
                                                                     want.min_separation)
     assert got.values["joints not in the plan"] == "panda_finger_joint1 (joint_states)"
     assert want.values["joints not in the plan"] == "panda_finger_joint1 (fixed_joints)"
+
+
+@pytest.mark.parametrize("ahead_s,judged", [(1.5, True), (3.0, False), (30.0, False)])
+def test_by_default_a_predictor_clock_seconds_ahead_fails_safe(ur5, colliding, ahead_s, judged):
+    """The default max_prediction_lead (2 s: a live predictor's first step is the present; a plan's lead of a second
+    or so still fits) catches a predictor whose clock runs seconds ahead of the watchdog's. Its person would be held
+    at their first step for those seconds, then move late: a miss."""
+    scenario, _ = colliding
+    assert SessionConfig().max_prediction_lead == 2.0  # the README's default
+    session = WatchdogSession(ur5, SessionConfig(uncertainty_growth_rate=scenario.obstacles[0].growth_rate))
+    session.on_plan(conv.plan_to_msg(scenario.plan, NOW), NOW)
+    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, NOW + int(ahead_s * 1e9)), NOW)
+    j = session.judge(NOW)
+    if judged:
+        assert j.level in (OK, WARN)
+    else:
+        assert j.level == ERROR and (f"obstacle predictions are future-dated: 'obstacle_0' starts {ahead_s:.1f} s "
+                                     "ahead (max_prediction_lead 2.0 s); check the clocks") in j.message, j.message
+        assert j.at_risk_segments == list(range(scenario.plan.segment_count))

@@ -1,0 +1,125 @@
+"""Two source trees' obstacle callbacks, alternated message by message in one process: the node's Python work
+per snapshot (decode, judge, outputs), measured as a ratio that a machine drifting by tens of percent cannot blur.
+
+usage: .venv/bin/python bench/callback_ab.py TREE_A TREE_B [--people 1 10] [--messages 3000] [--runs 2]
+                                             [--name callback_ab]   (writes bench/results/NAME.json)
+Each tree's package is imported under an alias (bench/common.load_tree) with a numba cache of its own, and
+each runs its own PaciWatchdogNode in an rclpy Context of its own (its own domain, nothing listening), as
+bench/node_stages.py's direct loop does but without its timing wrappers: a UR5 100-waypoint plan 40 s ahead,
+snapshots alternating between people in the arm's way and people passing by, so every message changes the
+verdict (and /diagnostics is built each time). Message i goes to A then B (B then A on odd rounds), 2 ms
+apart as at a few hundred Hz; per tree p50/p99, and B / A at the median and as the median of per-message
+ratios. Every message's verdict (level, at-risk segments, time to collision, separation) is compared
+between the trees.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import importlib
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import load_tree, write
+from latency import people
+from timing import smooth_plan
+
+
+class TreeNode:
+    """One tree's node, fed its obstacle callback directly."""
+
+    def __init__(self, path: str, alias: str, domain: int, people_count: int, start: int) -> None:
+        import numba
+
+        load_tree(path, alias)
+        digest = hashlib.sha1(os.path.realpath(path).encode()).hexdigest()[:12]
+        numba.config.CACHE_DIR = os.path.join(tempfile.gettempdir(), f"paci_callback_ab-{os.getuid()}",
+                                              f"{alias}-{digest}")
+        kernels = importlib.import_module(f"{alias}.kernels")
+        if not kernels.ready():
+            raise SystemExit(f"{path}: the compiled kernel is unavailable: {kernels.compile_error}")
+        node_module = importlib.import_module(f"{alias}.node")
+        conv = importlib.import_module(f"{alias}.conversions")
+        robot = importlib.import_module(f"{alias}.scenario").cached_robot("ur5", None, ())
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain, args=["callback_ab", "--ros-args", "--log-level", "fatal"])
+        self.node = node_module.PaciWatchdogNode(context=self.context, parameter_overrides=[
+            Parameter("publish_markers", value=False), Parameter("prediction_timeout", value=60.0),
+            Parameter("max_prediction_lead", value=60.0),  # predictions on the plan's clock, 40 s ahead
+            Parameter("check_rate", value=1.0)])
+        self.node._on_plan(conv.plan_to_msg(smooth_plan(robot), start))
+        self.messages = [serialize_message(conv.obstacles_to_markers(people(people_count, near), start))
+                         for near in (True, False)]
+        self.callback = next(s for s in self.node.subscriptions if s.topic_name.endswith("/obstacles")).callback
+
+    def run(self, i: int) -> tuple[float, tuple]:
+        message = self.messages[i % 2]
+        t = time.perf_counter()
+        self.callback(message)
+        spent = (time.perf_counter() - t) * 1e3
+        j = self.node.last_judgement
+        return spent, (j.level, tuple(j.at_risk_segments), j.time_to_collision, round(j.min_separation, 9))
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def one_run(args, count: int) -> dict:
+    start = time.time_ns() + int(40e9)  # both plans on one schedule: their times to collision agree
+    a = TreeNode(args.tree_a, "paci_cb_a", 91, count, start)
+    b = TreeNode(args.tree_b, "paci_cb_b", 92, count, start)
+    try:
+        for i in range(300):  # warm up: kernels, caches
+            a.run(i), b.run(i)
+        times_a, times_b, differ = [], [], 0
+        for i in range(args.messages):
+            order = (a, b) if i % 4 < 2 else (b, a)  # each message parity in both orders
+            results = {}
+            for tree in order:
+                results[id(tree)] = tree.run(i)
+                time.sleep(0.002)
+            (ta, va), (tb, vb) = results[id(a)], results[id(b)]
+            times_a.append(ta)
+            times_b.append(tb)
+            differ += va[:2] != vb[:2] or va[3] != vb[3] or not abs(va[2] - vb[2]) <= 0.05  # 2 ms apart
+        ta, tb = np.array(times_a), np.array(times_b)
+        row = {"people": count, "messages": args.messages, "verdicts_differ": differ,
+               "a_p50_ms": float(np.median(ta)), "a_p99_ms": float(np.percentile(ta, 99)),
+               "b_p50_ms": float(np.median(tb)), "b_p99_ms": float(np.percentile(tb, 99)),
+               "b_over_a_p50": float(np.median(tb) / np.median(ta)), "b_over_a_median_ratio": float(np.median(tb / ta))}
+        print(f"{count:>2} people: A p50 {row['a_p50_ms']:.3f} p99 {row['a_p99_ms']:.3f} ms | "
+              f"B p50 {row['b_p50_ms']:.3f} p99 {row['b_p99_ms']:.3f} ms | "
+              f"B/A p50 {row['b_over_a_p50']:.3f}, median ratio {row['b_over_a_median_ratio']:.3f}"
+              f" | verdicts differ {differ}", flush=True)
+        return row
+    finally:
+        a.close()
+        b.close()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("tree_a")
+    ap.add_argument("tree_b")
+    ap.add_argument("--people", type=int, nargs="+", default=[1, 10])
+    ap.add_argument("--messages", type=int, default=3000)
+    ap.add_argument("--runs", type=int, default=2)
+    ap.add_argument("--name", default="callback_ab")
+    args = ap.parse_args()
+    rows = [one_run(args, count) for _ in range(args.runs) for count in args.people]
+    write(args.name, {"tree_a": args.tree_a, "tree_b": args.tree_b, "rows": rows})
+
+
+if __name__ == "__main__":
+    main()
