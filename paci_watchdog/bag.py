@@ -13,8 +13,10 @@ predicting every obstacle from that instant on.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import shutil
+import sqlite3
 from collections import Counter
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -24,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from . import conversions as conv
-from .errors import InputError
+from .errors import InputError, cannot_write
 from .model import RobotModel
 from .obstacles import ObstaclePrediction
 from .scenario import Execution
@@ -57,6 +59,24 @@ PREDICTION_STEP = 0.1  # s between the predicted steps of one snapshot
 SHORT_HORIZON = 1.0  # s: a prediction whose samples span less keeps its own horizon length
 # the diagnostics' keys that describe the timing model of a check (WatchdogSession._timing)
 TIMING_KEYS = ("timing", "progress (s)", "progress rate", "tracking error", "lag behind schedule (s)")
+
+
+WRITE_ERRORS = (OSError, sqlite3.Error)  # a path the OS refuses, a full disk, a file system gone read-only
+
+
+def _new_bag(path: Path, storage: str):
+    """A new bag opened for writing at `path`: one that exists is refused (never overwritten), and one the OS
+    refuses is bad input naming `path` and the reason, not the input the bag was to be written from."""
+    from rosbags.rosbag2 import Writer
+
+    if path.exists():
+        raise InputError(f"{path} already exists: choose a new bag path")
+    writer = Writer(path, version=9, storage_plugin=_storage(storage))
+    try:
+        writer.open()
+    except WRITE_ERRORS as exc:
+        raise cannot_write(path, exc) from exc
+    return writer
 
 
 def _storage(name: str):
@@ -167,8 +187,6 @@ def scenario_to_bag(scenario, out: str, storage: str = "mcap", lead: float = 1.0
     after the first state and snapshot. Both streams run until the executed window ends.
     """
     path = Path(out)
-    if path.exists():
-        raise InputError(f"{out} already exists: choose a new bag path")
     if not (0.0 <= lead <= MAX_LEAD and MIN_SNAPSHOT_PERIOD <= snapshot_period <= MAX_LEAD):  # NaN fails
         raise InputError(f"scenario-to-bag needs lead in [0, {MAX_LEAD:g}] s and snapshot_period in "
                          f"[{MIN_SNAPSHOT_PERIOD:g}, {MAX_LEAD:g}] s, got {lead}, {snapshot_period}")
@@ -177,18 +195,25 @@ def scenario_to_bag(scenario, out: str, storage: str = "mcap", lead: float = 1.0
     if not count <= MAX_BAG_MESSAGES:
         raise InputError(f"scenario-to-bag would write about {count:.3g} messages over {span:.3g} s (at most "
                          f"{MAX_BAG_MESSAGES}): shorten the plan or the execution block, or lengthen snapshot_period")
+    writer = _new_bag(path, storage)
     try:
-        return _write_scenario_bag(scenario, path, storage, lead, snapshot_period, with_robot_description,
-                                   joint_states, joint_states_topic)
-    except BaseException:
+        count = _write_scenario_bag(scenario, writer, lead, snapshot_period, with_robot_description, joint_states,
+                                    joint_states_topic)
+        writer.close()
+        return count
+    except BaseException as exc:
+        with contextlib.suppress(Exception):
+            writer.abort()
         if path.exists():  # never leave a half-written bag behind
             shutil.rmtree(path, ignore_errors=True)
+        if isinstance(exc, WRITE_ERRORS):
+            raise cannot_write(path, exc) from exc
         raise
 
 
-def _write_scenario_bag(scenario, path: Path, storage: str, lead: float, snapshot_period: float,
-                        with_robot_description: bool, joint_states: bool, joint_states_topic: str) -> int:
-    from rosbags.rosbag2 import Writer
+def _write_scenario_bag(scenario, writer, lead: float, snapshot_period: float, with_robot_description: bool,
+                        joint_states: bool, joint_states_topic: str) -> int:
+    """scenario_to_bag's messages, into a bag just opened (the caller closes it)."""
     from std_msgs.msg import String
 
     store = conv.jazzy_typestore()
@@ -202,27 +227,26 @@ def _write_scenario_bag(scenario, path: Path, storage: str, lead: float, snapsho
     def plan_time(ns: np.ndarray | int) -> np.ndarray:
         return (np.asarray(ns, dtype=np.int64) - start) * 1e-9
 
-    with Writer(path, version=9, storage_plugin=_storage(storage)) as writer:
-        messages: list[tuple[int, Any, bytes]] = []  # (stamp, connection, data), written in time order
-        if with_robot_description and scenario.robot.urdf_xml:
-            conn = writer.add_connection("/robot_description", DESCRIPTION_TYPE, typestore=store)
-            messages.append((BAG_EPOCH_NS + DESCRIPTION_AT_NS, conn, _serialize(String(data=scenario.robot.urdf_xml))))
-        conn = writer.add_connection("/plan", PLAN_TYPE, typestore=store)
-        messages.append((BAG_EPOCH_NS + PLAN_AT_NS, conn, _serialize(conv.plan_to_msg(plan, start))))
-        if joint_states:
-            conn = writer.add_connection(joint_states_topic, JOINT_STATES_TYPE, typestore=store)
-            times = stamps(JOINT_STATES_AT_NS, JOINT_STATES_PERIOD)
-            names = list(plan.joint_names)
-            for stamp, q in zip(times, executed_positions(scenario, plan_time(times)), strict=True):
-                messages.append((int(stamp), conn, _serialize(_joint_state(names, q, int(stamp)))))
-        conn = writer.add_connection("/obstacles", OBSTACLES_TYPE, typestore=store)
-        t_end = executed_end(scenario)
-        for stamp in stamps(OBSTACLES_AT_NS, snapshot_period):
-            snapshot = predicted_from(scenario.obstacles, float(plan_time(stamp)), t_end)
-            messages.append((int(stamp), conn, _serialize(conv.obstacles_to_markers(snapshot, start))))
-        messages.sort(key=lambda m: m[0])
-        for stamp, conn, data in messages:
-            writer.write(conn, stamp, data)
+    messages: list[tuple[int, Any, bytes]] = []  # (stamp, connection, data), written in time order
+    if with_robot_description and scenario.robot.urdf_xml:
+        conn = writer.add_connection("/robot_description", DESCRIPTION_TYPE, typestore=store)
+        messages.append((BAG_EPOCH_NS + DESCRIPTION_AT_NS, conn, _serialize(String(data=scenario.robot.urdf_xml))))
+    conn = writer.add_connection("/plan", PLAN_TYPE, typestore=store)
+    messages.append((BAG_EPOCH_NS + PLAN_AT_NS, conn, _serialize(conv.plan_to_msg(plan, start))))
+    if joint_states:
+        conn = writer.add_connection(joint_states_topic, JOINT_STATES_TYPE, typestore=store)
+        times = stamps(JOINT_STATES_AT_NS, JOINT_STATES_PERIOD)
+        names = list(plan.joint_names)
+        for stamp, q in zip(times, executed_positions(scenario, plan_time(times)), strict=True):
+            messages.append((int(stamp), conn, _serialize(_joint_state(names, q, int(stamp)))))
+    conn = writer.add_connection("/obstacles", OBSTACLES_TYPE, typestore=store)
+    t_end = executed_end(scenario)
+    for stamp in stamps(OBSTACLES_AT_NS, snapshot_period):
+        snapshot = predicted_from(scenario.obstacles, float(plan_time(stamp)), t_end)
+        messages.append((int(stamp), conn, _serialize(conv.obstacles_to_markers(snapshot, start))))
+    messages.sort(key=lambda m: m[0])
+    for stamp, conn, data in messages:
+        writer.write(conn, stamp, data)
     return len(messages)
 
 
@@ -257,11 +281,20 @@ class ReplayVerdict:
                 "min_separation": num(self.min_separation), "timing": self.timing, "obstacles": self.obstacles}
 
 
+def played_topic(name: str) -> str:
+    """A bag's topic as `ros2 bag play` publishes it, so as the node hears it: `ros2 bag record` stores resolved
+    names, and a relative one (`joint_states`, from a hand-written bag) resolves in the player's root namespace."""
+    return name if name.startswith("/") else "/" + name
+
+
 def _open(path: str):
     from rosbags.rosbag2 import Reader
 
     if not Path(path).exists():
         raise InputError(f"bag not found: {path}")
+    if Path(path).is_dir() and not (Path(path) / "metadata.yaml").is_file():  # rosbags: "Expected metadata file"
+        raise InputError(f"bag {path}: the folder has no metadata.yaml, which a rosbag2 bag folder holds "
+                         "(`ros2 bag reindex` rebuilds it from the bag's files)")
     try:
         reader = Reader(path)
         reader.open()
@@ -298,7 +331,8 @@ def replay(path: str, robot: RobotModel | None, config: SessionConfig, plan_topi
            obstacles_topic: str = "/obstacles", description_topic: str = "/robot_description",
            out: str | None = None, storage: str = "mcap",
            joint_states_topic: str = "/joint_states", timer: bool = True,
-           resolve: Callable[[str], str] = lambda topic: topic) -> Iterator[ReplayVerdict]:
+           resolve: Callable[[str], str] = lambda topic: topic,
+           on_unused_joint_states: Callable[[list[str]], None] = lambda topics: None) -> Iterator[ReplayVerdict]:
     """Yield a verdict wherever the node judges, on the bag's clock.
 
     After every plan, obstacle snapshot, configured path (config.path_topics) and robot_description
@@ -307,6 +341,9 @@ def replay(path: str, robot: RobotModel | None, config: SessionConfig, plan_topi
     bag's first message; a tick within half a period of a judgement is skipped, as the node skips it),
     so predictions that stop fail safe here too. robot: None starts from config's robot_model/urdf_path.
     resolve: a configured path topic's name in the bag (the node resolves relative names in its namespace).
+    The bag's own topic names are read as `ros2 bag play` publishes them (played_topic). on_unused_joint_states:
+    called once, before the first verdict, with the bag's JointState topics other than joint_states_topic
+    (sorted), which the replay leaves out: the caller can say so, else it silently times the plan nominally.
     Obstacle messages that cannot be decoded fail safe as in the node, and once the bag is done raise
     InputError: a bag holding them is malformed, whatever the verdicts said."""
     reader = _open(path)
@@ -320,11 +357,12 @@ def replay(path: str, robot: RobotModel | None, config: SessionConfig, plan_topi
         if len(kinds) < len(topics):
             raise InputError(f"the plan, obstacles, robot_description, joint_states and path topics must differ: "
                              f"{topics}")
-        connections = [c for c in reader.connections if c.topic in kinds]
+        connections = [c for c in reader.connections if played_topic(c.topic) in kinds]
         for c in connections:
-            if c.msgtype != kinds[c.topic]:
-                raise InputError(f"bag {path}: topic {c.topic} has type {c.msgtype}, expected {kinds[c.topic]}")
-        if not any(c.topic == plan_topic for c in connections):  # without a plan every verdict would be "waiting"
+            if c.msgtype != kinds[played_topic(c.topic)]:
+                raise InputError(f"bag {path}: topic {c.topic} has type {c.msgtype}, expected "
+                                 f"{kinds[played_topic(c.topic)]}")
+        if not any(played_topic(c.topic) == plan_topic for c in connections):  # else every verdict: "waiting"
             found = ", ".join(f"{c.topic} ({c.msgtype})" for c in reader.connections) or "none"
             raise InputError(f"bag {path} has no plan on {plan_topic} ({PLAN_TYPE}), nothing to judge; it has: {found}")
         ticks = reader.duration * 1e-9 * config.check_rate if timer else 0.0
@@ -332,6 +370,10 @@ def replay(path: str, robot: RobotModel | None, config: SessionConfig, plan_topi
             raise InputError(f"bag {path} spans {reader.duration * 1e-9:.0f} s: {ticks:.0f} re-check timer ticks at "
                              f"check_rate {config.check_rate} Hz (at most {MAX_TIMER_TICKS}); replay without the "
                              "timer or at a lower check_rate")
+        unused = sorted({played_topic(c.topic) for c in reader.connections
+                         if c.msgtype == JOINT_STATES_TYPE and played_topic(c.topic) != joint_states_topic})
+        if unused:
+            on_unused_joint_states(unused)
         session = WatchdogSession(robot or initial_robot(config), config)
         names = _Topics(plan_topic, obstacles_topic, description_topic, joint_states_topic, path_sizes, path_names)
         writer = _OutputWriter(out, storage) if out else None
@@ -381,7 +423,7 @@ def _judged_messages(reader, connections, path: str, session: WatchdogSession, t
                     next_tick += period_ns
             if writer is not None:
                 writer.copy(conn, stamp, data)
-            topic = conn.topic
+            topic = played_topic(conn.topic)
             if topic == topics.obstacles:
                 try:  # decoded as the node decodes it; a corrupt one fails safe there, and is reported
                     snapshot: Any = conv.read_marker_array_cdr(data)
@@ -441,12 +483,8 @@ class _OutputWriter:
     """A new bag: the input topics as they were, plus the node's outputs as it would publish them."""
 
     def __init__(self, out: str, storage: str) -> None:
-        from rosbags.rosbag2 import Writer
-
-        if Path(out).exists():
-            raise InputError(f"{out} already exists: choose a new bag path")
-        self.writer = Writer(Path(out), version=9, storage_plugin=_storage(storage))
-        self.writer.open()
+        self.path = Path(out)
+        self.writer = _new_bag(self.path, storage)
         self.store = store = conv.jazzy_typestore()
         self.inputs: dict[int, Any] = {}
         self.out = {name: self.writer.add_connection(topic, kind, typestore=store)
@@ -455,12 +493,22 @@ class _OutputWriter:
     def copy(self, conn, stamp: int, data: bytes) -> None:
         if conn.id not in self.inputs:
             self.inputs[conn.id] = self.writer.add_connection(conn.topic, conn.msgtype, typestore=self.store)
-        self.writer.write(self.inputs[conn.id], stamp, data)
+        self._write(self.inputs[conn.id], stamp, data)
 
     def outputs(self, judgement, stamp: int, session: WatchdogSession) -> None:
         for name, msg in session.outputs(judgement, stamp, "/paci_watchdog").items():
-            self.writer.write(self.out[name], stamp, msg if isinstance(msg, bytes) else _serialize(msg))
+            self._write(self.out[name], stamp, msg if isinstance(msg, bytes) else _serialize(msg))
+
+    def _write(self, conn, stamp: int, data: bytes) -> None:
+        """One message; the OS refusing it (a full disk) is bad input naming this bag, not the one replayed."""
+        try:
+            self.writer.write(conn, stamp, data)
+        except WRITE_ERRORS as exc:
+            raise cannot_write(self.path, exc) from exc
 
     def close(self) -> None:
-        self.writer.close()
+        try:
+            self.writer.close()
+        except WRITE_ERRORS as exc:
+            raise cannot_write(self.path, exc) from exc
 

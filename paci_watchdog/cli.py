@@ -1,14 +1,17 @@
-"""`paci-watchdog` command line: check scenarios offline (and, later, replay bags and run the demo).
+"""`paci-watchdog` command line: check scenarios offline, replay bags, write scenarios as bags, draw, run the demo.
 
-Exit codes: 0 no collision predicted, 1 a collision predicted, 2 bad input (message on stderr).
+Exit codes: 0 no collision predicted, 1 a collision predicted, 2 bad input or an output that cannot be written
+(one line on stderr naming it).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import sys
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING
 
@@ -22,6 +25,7 @@ if TYPE_CHECKING:
 EXIT_CLEAR, EXIT_COLLISION, EXIT_BAD_INPUT = 0, 1, 2
 # replay options named otherwise than their parameter (the parameter's own name works too)
 REPLAY_ALIASES = {"uncertainty_growth_rate": ("--growth-rate",), "urdf_path": ("--urdf",)}
+TOPIC_OPTIONS = ("plan", "obstacles", "robot_description", "joint_states")  # replay's --<name>-topic options
 
 
 def _method_specs() -> list[ParameterSpec]:
@@ -58,10 +62,15 @@ def settings_from_args(args: argparse.Namespace) -> WatchdogSettings:
     return WatchdogSettings(**{spec.name: getattr(args, spec.name) for spec in _method_specs()})
 
 
-def error_line(reason: object) -> str:
+def error_line(reason: object, kind: str = "error") -> str:
     """The one stderr line of a bad input: whitespace (YAML marks, rosbags' messages) folded, length bounded."""
     text = " ".join(str(reason).split())
-    return f"paci-watchdog: error: {text if len(text) <= 600 else text[:600] + '...'}"
+    return f"paci-watchdog: {kind}: {text if len(text) <= 600 else text[:600] + '...'}"
+
+
+def warning_line(reason: object) -> str:
+    """One stderr line about input that is judged all the same, but perhaps not as meant."""
+    return error_line(reason, "warning")
 
 
 def _fmt_time(value: float | None) -> str:
@@ -74,13 +83,48 @@ def _fmt_sep(value: float | None) -> str:
     return "inf" if value == float("inf") else f"{value:+.3f}"
 
 
+def picture_paths(plot: str, files: Sequence[str]) -> list[str]:
+    """Where `check --plot` draws each file, decided before any is judged so that a wrong path fails at once.
+
+    One file: the path as given (a directory, existing or ending in /: DIR/<file name>.png). Several files:
+    --plot names a directory (created if needed) and each picture is DIR/<file name>.png; a file, or a name
+    with a picture suffix, is refused rather than silently replaced."""
+    from .plot import picture_format, picture_formats
+
+    folder = plot.endswith(("/", os.sep)) or os.path.isdir(plot)
+    if len(files) == 1 and not folder:
+        picture_format(plot)
+        return [plot]
+    if len(files) > 1 and not folder and (os.path.exists(plot) or
+                                          os.path.splitext(plot)[1][1:].lower() in picture_formats()):
+        raise InputError(f"--plot {plot}: with several scenario files --plot names a directory for their "
+                         "pictures (each DIR/<file name>.png), not a file")
+    names = [os.path.splitext(os.path.basename(f))[0] for f in files]
+    twice = sorted(n for n, count in Counter(names).items() if count > 1)
+    if twice:
+        raise InputError(f"--plot {plot}: several scenario files are named {twice[0]}: their pictures "
+                         "would overwrite one another")
+    return [os.path.join(plot, f"{name}.png") for name in names]
+
+
+def load_kernel(settings: WatchdogSettings) -> None:
+    """Load (or compile) the conservative method's compiled check now, before anything is timed: else the first
+    check of a run reports the kernel's load time as its own."""
+    if settings.method == "conservative":
+        from . import kernels
+
+        kernels.ready()
+
+
 def cmd_check(args: argparse.Namespace) -> int:
     from .scenario import load_scenario
 
     settings = settings_from_args(args)
+    pictures = picture_paths(args.plot, args.files) if args.plot else [None] * len(args.files)
+    load_kernel(settings)
     any_collision = False
     bad = False
-    for path in args.files:
+    for path, picture in zip(args.files, pictures, strict=True):
         try:
             scenario = load_scenario(path)
             dog = Watchdog(scenario.robot, settings)
@@ -104,20 +148,28 @@ def cmd_check(args: argparse.Namespace) -> int:
                               "obstacles": [o.to_json() for o in verdict.obstacles],
                               "timing_ms": {"sweep": round(dog.sweep_ms, 3), "check": round(verdict.check_ms, 3)}}),
                   flush=True)
-            continue
-        print(f"{scenario.name}  robot={scenario.robot.name}  method={verdict.method}  "
-              f"resolution={verdict.resolution}  segments={scenario.plan.segment_count}  "
-              f"sweep={dog.sweep_ms:.1f} ms  check={verdict.check_ms:.2f} ms")
-        print(f"  {'obstacle':<16} {'verdict':<10} {'first (s)':>9} {'min sep (m)':>11}  at-risk segments")
-        for o in verdict.obstacles:
-            print(f"  {o.id:<16} {'COLLISION' if o.collision else 'clear':<10} {_fmt_time(o.first_collision_time):>9} "
-                  f"{_fmt_sep(o.min_separation):>11}  {segments_text(o.at_risk_segments)}")
-        if args.plot:
+        else:
+            print(f"{scenario.name}  robot={scenario.robot.name}  method={verdict.method}  "
+                  f"resolution={verdict.resolution}  segments={scenario.plan.segment_count}  "
+                  f"sweep={dog.sweep_ms:.1f} ms  check={verdict.check_ms:.2f} ms")
+            print(f"  {'obstacle':<16} {'verdict':<10} {'first (s)':>9} {'min sep (m)':>11}  at-risk segments")
+            for o in verdict.obstacles:
+                print(f"  {o.id:<16} {'COLLISION' if o.collision else 'clear':<10} "
+                      f"{_fmt_time(o.first_collision_time):>9} {_fmt_sep(o.min_separation):>11}  "
+                      f"{segments_text(o.at_risk_segments)}")
+        if picture is not None:
             from .plot import plot_scenario
 
-            out = f"{scenario.name}.png" if len(args.files) > 1 or not args.plot.endswith(".png") else args.plot
-            plot_scenario(scenario, settings, out)
-            print(f"  picture: {out}")
+            try:
+                plot_scenario(scenario, settings, picture)
+            except InputError as exc:
+                print(error_line(exc), file=sys.stderr)
+                bad = True
+                continue
+            if args.json:  # stdout holds the JSON lines only: the picture is said on stderr, as replay says its files
+                print(f"picture: {picture}", file=sys.stderr)
+            else:
+                print(f"  picture: {picture}")
     if bad:
         return EXIT_BAD_INPUT
     return EXIT_COLLISION if any_collision else EXIT_CLEAR
@@ -127,6 +179,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
     from .session import ERROR, WARN
 
     config = replay_config(args)
+    if args.plot:
+        from .plot import picture_format
+
+        picture_format(args.plot)
     any_collision = False
     unchecked: dict[int, bool] = {}  # per plan: failed safe with segments flagged, not checked since
     plan_names: dict[int, str] = {}
@@ -167,8 +223,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
             from .plot import plot_judgement
 
             robot_model, plan, predictions = last_judged
-            print(plot_judgement(robot_model, plan, predictions, config.settings, args.plot,
-                                 f"{args.bag}: the last plan against the last predictions"), file=sys.stderr)
+            plot_judgement(robot_model, plan, predictions, config.settings, args.plot,
+                           f"{args.bag}: the last plan against the last predictions")
+            print(f"picture: {args.plot}", file=sys.stderr)
     # not ruled out either: a plan that failed safe (segments flagged) and was not checked again after it,
     # whatever came later ("plan finished" is no check)
     unjudged = any(unchecked.values())
@@ -191,27 +248,47 @@ def replay_config(args: argparse.Namespace) -> SessionConfig:
     return SessionConfig.from_values(values)
 
 
-def resolve_topic(name: str, node_name: str) -> str:
+def resolve_topic(name: str, node_name: str, option: str = "topic") -> str:
     """A topic name as the node --node-name resolves it (no remapping): absolute as it is, `~/x` under the
-    node's name, any other relative one under its namespace."""
-    if name.startswith("/"):
-        return name
-    if name.startswith("~"):
-        return node_name + name[1:]
-    namespace = node_name.rpartition("/")[0]
-    return f"{namespace}/{name}"
+    node's name, any other relative one under its namespace. A name ROS would refuse (`bad topic!`, `/a//b`,
+    a `{substitution}`) is bad input naming `option`, not a topic that silently never matches."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+    from rclpy.validate_topic_name import validate_topic_name
+
+    try:
+        validate_topic_name(name)
+        if name.startswith("/"):
+            resolved = name
+        elif name.startswith("~"):
+            resolved = node_name + name[1:]
+        else:
+            resolved = f"{node_name.rpartition('/')[0]}/{name}"
+        validate_full_topic_name(resolved)
+    except InvalidTopicNameException as exc:  # its message: a first line, then the name with a caret under it
+        reason = str(exc).splitlines()[0].removeprefix("Invalid topic name: ").rstrip(":")
+        raise InputError(f"{option} {name!r} is not a ROS topic name: {reason}") from None
+    return resolved
 
 
 def _replayed(args: argparse.Namespace, config):
     """The replay's verdicts; any failure of reading the bag is bad input naming it, never a traceback."""
-    from .bag import replay
+    from .bag import JOINT_STATES_TYPE, replay
+
+    plan, obstacles, description, joint_states = (
+        resolve_topic(getattr(args, f"{topic}_topic"), args.node_name, f"--{topic.replace('_', '-')}-topic")
+        for topic in TOPIC_OPTIONS)
+
+    def unused(topics: list[str]) -> None:  # said once, before the timeline: else it silently times nominally
+        print(warning_line(f"bag {args.bag} has {JOINT_STATES_TYPE} on {', '.join(topics)}, which this replay does "
+                           f"not read (it reads {joint_states}); to time the plan by "
+                           f"{'them' if len(topics) == 1 else 'one of them'}, give --joint-states-topic "
+                           f"{topics[0] if len(topics) == 1 else 'TOPIC'}"), file=sys.stderr)
 
     try:
-        topics = [resolve_topic(t, args.node_name) for t in (args.plan_topic, args.obstacles_topic,
-                                                              args.robot_description_topic, args.joint_states_topic)]
-        plan, obstacles, description, joint_states = topics
         yield from replay(args.bag, None, config, plan, obstacles, description, args.out, args.storage, joint_states,
-                          timer=not args.no_timer, resolve=lambda topic: resolve_topic(topic, args.node_name))
+                          timer=not args.no_timer, on_unused_joint_states=unused,
+                          resolve=lambda topic: resolve_topic(topic, args.node_name, "path topic"))
     except (InputError, KeyboardInterrupt, BrokenPipeError):
         raise
     except Exception as exc:
@@ -222,11 +299,13 @@ def cmd_scenario_to_bag(args: argparse.Namespace) -> int:
     from .bag import scenario_to_bag
     from .scenario import load_scenario
 
+    # resolved as replay resolves it by default, so `replay --joint-states-topic X` reads what this wrote
+    joint_states_topic = resolve_topic(args.joint_states_topic, "/" + NODE_NAME, "--joint-states-topic")
     scenario = load_scenario(args.scenario)
     try:
         count = scenario_to_bag(scenario, args.out, args.storage, args.lead, args.snapshot_period,
                                 with_robot_description=not args.no_robot_description,
-                                joint_states=not args.no_joint_states, joint_states_topic=args.joint_states_topic)
+                                joint_states=not args.no_joint_states, joint_states_topic=joint_states_topic)
     except (InputError, KeyboardInterrupt, BrokenPipeError):
         raise
     except Exception as exc:  # said in one line (exit 2), never a traceback whose exit code reads "collision"
@@ -236,9 +315,10 @@ def cmd_scenario_to_bag(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from .plot import plot_scenario
+    from .plot import picture_format, plot_scenario
     from .scenario import load_scenario
 
+    picture_format(args.output)
     print(plot_scenario(load_scenario(args.scenario), settings_from_args(args), args.output))
     return EXIT_CLEAR
 
@@ -250,14 +330,17 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("files", nargs="+", help="scenario YAML files")
     add_method_options(check)
     check.add_argument("--json", action="store_true", help="one JSON line per scenario")
-    check.add_argument("--plot", metavar="FIG.png", default=None, help="write a picture per scenario")
+    check.add_argument("--plot", metavar="PATH", default=None,
+                       help="write a picture per scenario: with one file at PATH as given (the format from its "
+                       "suffix: .png, .svg, .pdf, ...), or PATH/<file name>.png when PATH is a directory; with "
+                       "several files PATH is a directory (created if needed) holding one <file name>.png each")
     check.set_defaults(func=cmd_check)
     rep = sub.add_parser("replay", help="replay a rosbag2 bag (sqlite3 or MCAP) through the watchdog, offline")
-    rep.add_argument("bag")
+    rep.add_argument("bag", help="a rosbag2 bag folder (with its metadata.yaml)")
     rep.add_argument("--node-name", default="/" + NODE_NAME, help="the node's fully qualified name: which entries "
                      "of --params-file apply, and the namespace relative topic names resolve in (default: "
                      "%(default)s)")
-    for topic in ("plan", "obstacles", "robot_description", "joint_states"):
+    for topic in TOPIC_OPTIONS:
         rep.add_argument(f"--{topic.replace('_', '-')}-topic", default=topic,
                          help=f"the node's {topic} topic (default: %(default)s, resolved as the node resolves it)")
     rep.add_argument("--params-file", metavar="YAML", help="the node's ROS 2 parameters file (as given to "
@@ -272,27 +355,34 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--no-timer", action="store_true", help="judge on arrivals only, not at check_rate between "
                      "them as the node's re-check timer does")
     rep.add_argument("--json", action="store_true", help="one JSON line per verdict")
-    rep.add_argument("--out", help="write a bag with the inputs and the node's outputs")
-    rep.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap", help="storage of --out")
-    rep.add_argument("--plot", metavar="FIG.png", help="draw the last plan against the last predictions")
+    rep.add_argument("--out", metavar="OUT_BAG", help="write a new bag (a folder that must not exist) with the "
+                     "inputs and the node's outputs")
+    rep.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
+                     help="storage of --out (default: %(default)s)")
+    rep.add_argument("--plot", metavar="FIG.png", help="draw the last plan against the last predictions (the "
+                     "format from the suffix: .png, .svg, .pdf, ...)")
     rep.set_defaults(func=cmd_replay)
     s2b = sub.add_parser("scenario-to-bag", help="write a scenario as a live cell records it: the plan, "
                          "the executed /joint_states (100 Hz) and predictor snapshots every 0.1 s")
-    s2b.add_argument("scenario")
-    s2b.add_argument("out")
-    s2b.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
-    s2b.add_argument("--no-robot-description", action="store_true")
+    s2b.add_argument("scenario", help="scenario YAML file")
+    s2b.add_argument("out", metavar="OUT_BAG", help="the bag to write: a folder that must not exist")
+    s2b.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
+                     help="storage of the bag (default: %(default)s)")
+    s2b.add_argument("--no-robot-description", action="store_true", help="write no /robot_description (a "
+                     "replay then takes the robot from --robot-model or --urdf)")
     s2b.add_argument("--lead", type=float, default=1.0, help="s from the bag's start to the plan's start "
                      "(default: %(default)s)")
     s2b.add_argument("--snapshot-period", type=float, default=0.1, help="s between obstacle snapshots "
                      "(default: %(default)s)")
     s2b.add_argument("--joint-states-topic", default="/joint_states",
-                     help="topic of the executed robot's sensor_msgs/JointState at 100 Hz (default: %(default)s)")
+                     help="topic of the executed robot's sensor_msgs/JointState at 100 Hz; a relative name is put "
+                     "under /, as replay resolves it with its default --node-name (default: %(default)s)")
     s2b.add_argument("--no-joint-states", action="store_true", help="write no joint_states (nominal timing)")
     s2b.set_defaults(func=cmd_scenario_to_bag)
     plot = sub.add_parser("plot", help="draw a scenario: sweeps coloured by time, collisions in red")
-    plot.add_argument("scenario")
-    plot.add_argument("-o", "--output", required=True, help="PNG file")
+    plot.add_argument("scenario", help="scenario YAML file")
+    plot.add_argument("-o", "--output", required=True, metavar="FIG.png",
+                      help="picture file (the format from its suffix: .png, .svg, .pdf, ...)")
     add_method_options(plot)
     plot.set_defaults(func=cmd_plot)
     from . import demo

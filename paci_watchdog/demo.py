@@ -214,7 +214,7 @@ def run_demo(out_dir: str = "out/demo", forever: bool = False, pictures: bool = 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     demo = sub.add_parser("demo", help="run the watchdog node with a plan publisher and a simulated person")
-    demo.add_argument("--out", default="out/demo", help="folder for the pictures")
+    demo.add_argument("--out", default="out/demo", help="folder for the pictures (default: %(default)s)")
     demo.add_argument("--forever", action="store_true", help="repeat the situations until Ctrl-C")
     demo.add_argument("--no-pictures", action="store_true", help="skip the pictures")
     demo.set_defaults(func=lambda args: run_demo(args.out, args.forever, not args.no_pictures))

@@ -859,6 +859,8 @@ def _compile() -> None:
             # silently compiling for seconds mid-run (the wrappers always pass these types)
             cast(Any, _check_kernel).disable_compile()
             cast(Any, _reread_kernel).disable_compile()
+            # the dispatcher's first typeof of an array imports numpy.ma (tens of ms): here, not in the first check
+            import numpy.ma  # noqa: F401
         except Exception as exc:
             compile_error = repr(exc)
             return

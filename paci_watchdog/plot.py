@@ -9,6 +9,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from . import conservative, paper
+from .errors import InputError, cannot_write
 from .model import RobotModel
 from .obstacles import ObstaclePrediction
 from .plan import Plan
@@ -93,11 +94,44 @@ def plot_judgement(robot: RobotModel, plan: Plan, obstacles: Sequence[ObstaclePr
         tl.legend(loc="best")
     fig.suptitle(title)
     fig.tight_layout()
-    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-    fig.savefig(out, dpi=90)
-    plt.close(fig)
+    try:
+        _save(fig, out)
+    finally:
+        plt.close(fig)
     return out
 
 
+def picture_formats() -> set[str]:
+    """The file suffixes (no dot) matplotlib writes pictures in: png, svg, pdf, ..."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return set(FigureCanvasBase.get_supported_filetypes())
+
+
+def picture_format(out: str) -> str:
+    """The format a picture at `out` is written in: its suffix, none meaning PNG. The commands ask before
+    they judge, so a long replay never ends in "no such format"."""
+    kind = os.path.splitext(out)[1][1:].lower() or "png"
+    known = picture_formats()
+    if kind not in known:
+        raise InputError(f"cannot write {out}: no picture format '{kind}' (use one of {', '.join(sorted(known))})")
+    return kind
+
+
+def _save(fig, out: str) -> None:
+    """Write the figure exactly at `out` (matplotlib would append `.png` to a name without a suffix). A path
+    the OS refuses is bad input naming `out`: one line and exit 2, never a traceback whose exit code reads
+    "collision"."""
+    kind = picture_format(out)
+    parent = os.path.dirname(os.path.abspath(out))
+    try:
+        if not os.path.exists(parent):  # a file there: savefig says "Not a directory", not makedirs' "File exists"
+            os.makedirs(parent)
+        fig.savefig(out, dpi=90, format=kind)
+    except OSError as exc:
+        raise cannot_write(out, exc) from exc
+
+
 def plot_scenario(scenario, settings: WatchdogSettings, out: str) -> str:
+    """A scenario's picture (plot_judgement), titled with its name."""
     return plot_judgement(scenario.robot, scenario.plan, scenario.obstacles, settings, out, scenario.name)

@@ -253,11 +253,14 @@ def test_cli_round_trip_and_json_lines(tmp_path):
     judged = [line["timing"] for line in lines if line["plan_index"] == 0]
     assert judged and all(t["timing"] == MEASURED and "progress (s)" in t for t in judged)
     assert lines[[line["plan_index"] for line in lines].index(0)]["stamp_ns"] == bag.BAG_EPOCH_NS + bag.PLAN_AT_NS
-    proc = _cli("replay", str(path), "--json")  # the default topic is not in this bag: nominal timing
+    proc = _cli("replay", str(path), "--json")  # the default topic is not in this bag: nominal timing, and it says so
     assert {json.loads(line)["timing"].get("timing") for line in proc.stdout.splitlines()} == {None, NOMINAL}
+    assert proc.stderr.count("\n") == 1 and "warning" in proc.stderr
+    assert proc.stderr.rstrip().endswith("give --joint-states-topic /arm/joint_states")
     picture = tmp_path / "replay.png"
     proc = _cli("replay", str(path), "--plot", str(picture), "--joint-states-topic", "/arm/joint_states")
     assert proc.returncode == 1 and "WARN" in proc.stdout and "plan 0" in proc.stdout
+    assert proc.stderr == f"picture: {picture}\n"
     assert picture.exists() and picture.stat().st_size > 10_000
 
 

@@ -6,8 +6,12 @@ Runs `cli.main` in-process (fast enough for hypothesis) and once as a real proce
 
 from __future__ import annotations
 
+import argparse
 import contextlib
+import errno
 import io
+import json
+import os
 import shutil
 import subprocess
 import sys
@@ -123,10 +127,11 @@ def test_one_bad_file_among_good_ones_still_exits_2(tmp_path):
     assert code == 2 and "s101_0002_ur5_time_shift" in out and len(err.splitlines()) == 1
 
 
-def test_binary_file_through_the_real_process(tmp_path):
+@pytest.mark.parametrize("module", ["paci_watchdog.cli", "paci_watchdog"])
+def test_binary_file_through_the_real_process(tmp_path, module):
     path = tmp_path / "image.bin"
     path.write_bytes(bytes(range(256)) * 4)
-    proc = subprocess.run([sys.executable, "-m", "paci_watchdog.cli", "check", str(path)], capture_output=True,
+    proc = subprocess.run([sys.executable, "-m", module, "check", str(path)], capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode == 2, proc
     assert proc.stderr.count("\n") == 1 and str(path) in proc.stderr and "Traceback" not in proc.stderr
@@ -205,3 +210,239 @@ def test_a_bag_with_undecodable_obstacle_messages_is_bad_input(tmp_path):
     assert_bad_input((code, out, err), str(path))
     assert "cannot be decoded" in err and "ERROR" in out  # the timeline shows it failed safe on it
     assert Path(path).exists()
+
+
+def test_a_folder_without_metadata_yaml_is_named_as_such(tmp_path, good_bags):
+    """Not rosbags' "Expected metadata file ... does not exist", which names the folder as if it were the file."""
+    target = tmp_path / "nometa"
+    shutil.copytree(good_bags["mcap"], target)
+    (target / "metadata.yaml").unlink()
+    result = run("replay", str(target))
+    assert_bad_input(result, str(target))
+    assert "no metadata.yaml" in result[2] and "Expected metadata file" not in result[2]
+
+
+# ------------------------------------------------------------------ outputs
+def _unwritable(tmp_path: Path, name: str) -> Path:
+    """A path no one can write, root included: under a regular file."""
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    return blocker / name
+
+
+def _assert_cannot_write(result: tuple[int, str, str], path: Path, reason: str) -> None:
+    """Exit 2 and one line naming the output and the OS's reason; the input's name is not blamed."""
+    code, _, err = result
+    assert code == cli.EXIT_BAD_INPUT, result
+    assert err.count("\n") == 1 and f"paci-watchdog: error: cannot write {path}: {reason}" in err, err
+
+
+def test_a_picture_that_cannot_be_written_is_bad_input_naming_it(tmp_path, good_bags):
+    picture = _unwritable(tmp_path, "x.png")
+    _assert_cannot_write(run("plot", str(SCENARIO), "-o", str(picture)), picture, "Not a directory")
+    _assert_cannot_write(run("check", str(SCENARIO), "--plot", str(picture)), picture, "Not a directory")
+    _assert_cannot_write(run("check", str(SCENARIO), "--plot", str(picture), "--json"), picture, "Not a directory")
+    code, out, err = run("replay", str(good_bags["mcap"]), "--plot", str(picture))
+    assert "WARN" in out  # the timeline, then the one line: exit 2, not 1 ("collision")
+    _assert_cannot_write((code, "", err), picture, "Not a directory")
+    for bad in ("fig.xyz", "figs/fig.xyz"):  # refused before anything is judged: no table, no timeline
+        for argv in (("plot", str(SCENARIO), "-o"), ("check", str(SCENARIO), "--plot"),
+                     ("replay", str(good_bags["mcap"]), "--plot")):
+            code, out, err = run(*argv, str(tmp_path / bad))
+            _assert_cannot_write((code, "", err), tmp_path / bad, "no picture format 'xyz'")
+            assert out == ""
+
+
+def test_a_picture_is_written_exactly_at_the_path_given(tmp_path):
+    """One file: the path as given, whatever its suffix says (matplotlib alone would append .png to `fig`)."""
+    for name, magic in (("fig", b"\x89PNG"), ("fig.png", b"\x89PNG"), ("fig.svg", b"<?xml"), ("sub/fig.pdf", b"%PDF")):
+        picture = tmp_path / name
+        code, out, _ = run("check", str(SCENARIO), "--plot", str(picture))
+        assert code == cli.EXIT_COLLISION and f"picture: {picture}" in out
+        assert picture.read_bytes().startswith(magic)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig", "fig.png", "fig.svg", "sub"]
+
+
+def test_check_json_writes_its_pictures_too(tmp_path):
+    """--json used to skip the picture silently; stdout stays one JSON line per scenario."""
+    picture = tmp_path / "fig.png"
+    code, out, err = run("check", str(SCENARIO), "--json", "--plot", str(picture))
+    assert code == cli.EXIT_COLLISION
+    assert [json.loads(line)["scenario"] for line in out.splitlines()] == [SCENARIO.stem]
+    assert picture.stat().st_size > 10_000 and err == f"picture: {picture}\n"
+
+
+def test_check_plot_with_several_files_names_a_directory(tmp_path):
+    files = [str(SCENARIO), str(TWO_OBSTACLES)]
+    folder = tmp_path / "figs"
+    code, out, _ = run("check", *files, "--plot", str(folder))
+    assert code == cli.EXIT_COLLISION
+    want = sorted(f"{Path(f).stem}.png" for f in files)
+    assert sorted(p.name for p in folder.iterdir()) == want
+    assert all(f"picture: {folder / name}" in out for name in want)
+    one = tmp_path / "one"
+    one.mkdir()
+    run("check", str(SCENARIO), "--plot", str(one))  # one file into an existing directory: DIR/<file name>.png
+    assert [p.name for p in one.iterdir()] == [f"{SCENARIO.stem}.png"]
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    for target in (tmp_path / "x.png", blocker):  # a picture's name or a file: refused before judging, not replaced
+        code, out, err = run("check", *files, "--plot", str(target))
+        assert_bad_input((code, out, err), f"--plot {target}: with several scenario files --plot names a directory")
+        assert out == "" and not (tmp_path / "x.png").exists()
+    twin = tmp_path / "twin" / SCENARIO.name
+    twin.parent.mkdir()
+    shutil.copy(SCENARIO, twin)
+    assert_bad_input(run("check", str(SCENARIO), str(twin), "--plot", str(folder)),
+                     f"several scenario files are named {SCENARIO.stem}")
+
+
+def test_a_bag_that_cannot_be_written_names_itself_not_the_input(tmp_path, good_bags):
+    out = _unwritable(tmp_path, "xbag")
+    _assert_cannot_write(run("scenario-to-bag", str(SCENARIO), str(out)), out, "Not a directory")
+    _assert_cannot_write(run("replay", str(good_bags["mcap"]), "--out", str(out)), out, "Not a directory")
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_bag_the_disk_refuses_midway_names_itself_and_is_not_left_half_written(tmp_path, good_bags, monkeypatch,
+                                                                                 storage):
+    from rosbags.rosbag2 import Writer
+
+    def full(self, *args):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(Writer, "write", full)
+    out = tmp_path / "full"
+    _assert_cannot_write(run("scenario-to-bag", str(SCENARIO), str(out), "--storage", storage), out,
+                         "No space left on device")
+    assert not out.exists()
+    code, _, err = run("replay", str(good_bags[storage]), "--out", str(out), "--storage", storage)
+    _assert_cannot_write((code, "", err), out, "No space left on device")
+
+
+# ------------------------------------------------------------------ topics
+@pytest.mark.parametrize("topic,reason", [("bad topic!", "must not contain characters"), ("/a//b", "repeated '/'"),
+                                          ("/a/", "must not end with a forward slash"), ("", "must not be empty")])
+def test_topic_options_that_are_no_ros_topic_name_are_refused(tmp_path, good_bags, topic, reason):
+    out = tmp_path / "never"
+    result = run("scenario-to-bag", str(SCENARIO), str(out), "--joint-states-topic", topic)
+    assert_bad_input(result, f"--joint-states-topic {topic!r} is not a ROS topic name")
+    assert reason in result[2] and not out.exists()
+    for option in ("--joint-states-topic", "--plan-topic"):
+        result = run("replay", str(good_bags["mcap"]), option, topic)
+        assert_bad_input(result, f"{option} {topic!r} is not a ROS topic name")
+        assert result[1] == ""
+
+
+def _timings(out: str) -> set:
+    return {json.loads(line)["timing"].get("timing") for line in out.splitlines()
+            if json.loads(line)["plan_index"] == 0}
+
+
+MEASURED, NOMINAL = "measured (joint_states)", "nominal (no joint_states)"
+
+
+def test_scenario_to_bag_resolves_a_relative_topic_as_replay_does(tmp_path):
+    """`robot/joint_states` is written as /robot/joint_states: what `replay --joint-states-topic robot/joint_states`
+    reads (the default --node-name's namespace, /), so the round trip is timed by the joint states."""
+    path = tmp_path / "b"
+    assert run("scenario-to-bag", str(SCENARIO), str(path), "--joint-states-topic", "robot/joint_states")[0] == 0
+    from rosbags.rosbag2 import Reader
+
+    with Reader(path) as reader:
+        assert bag.JOINT_STATES_TYPE in {c.msgtype for c in reader.connections if c.topic == "/robot/joint_states"}
+    code, out, err = run("replay", str(path), "--json", "--joint-states-topic", "robot/joint_states")
+    assert code == cli.EXIT_COLLISION and _timings(out) == {MEASURED} and err == ""
+
+
+def test_replay_warns_once_of_joint_states_it_does_not_read(tmp_path):
+    path = tmp_path / "b"
+    run("scenario-to-bag", str(SCENARIO), str(path), "--joint-states-topic", "/robot/joint_states")
+    for argv in ((), ("--json",)):
+        code, out, err = run("replay", str(path), *argv)
+        assert code == cli.EXIT_COLLISION
+        assert err.splitlines() == [f"paci-watchdog: warning: bag {path} has sensor_msgs/msg/JointState on "
+                                    "/robot/joint_states, which this replay does not read (it reads /joint_states); "
+                                    "to time the plan by them, give --joint-states-topic /robot/joint_states"]
+    assert _timings(out) == {NOMINAL}
+    code, out, err = run("replay", str(path), "--json", "--joint-states-topic", "/robot/joint_states")
+    assert _timings(out) == {MEASURED} and err == ""
+
+
+def test_a_relative_topic_in_a_bag_is_read_as_ros2_bag_play_publishes_it(tmp_path):
+    """A hand-written bag's `joint_states` (no leading slash) is played on /joint_states, so the node hears it there:
+    the replay reads it, timed by the joint states, and warns of nothing."""
+    from rosbags.rosbag2 import Reader, Writer
+
+    source, relative = tmp_path / "source", tmp_path / "relative"
+    run("scenario-to-bag", str(SCENARIO), str(source))
+    with Reader(source) as reader, Writer(relative, version=9) as writer:
+        conns = {c.id: writer.add_connection(c.topic.lstrip("/"), c.msgtype, typestore=bag.conv.jazzy_typestore())
+                 for c in reader.connections}
+        for conn, stamp, data in reader.messages():
+            writer.write(conns[conn.id], stamp, data)
+    code, out, err = run("replay", str(relative), "--json")
+    assert code == cli.EXIT_COLLISION and _timings(out) == {MEASURED} and err == ""
+
+
+# ------------------------------------------------------------------ timing, entry points, help, README
+def test_the_first_check_of_a_run_does_not_count_the_kernels_load(tmp_path):
+    """A fresh process: the compiled check is loaded before anything is timed, so the same scenario checked
+    twice reports about the same check time (the load, hundreds of ms, used to land on the first)."""
+    proc = subprocess.run([sys.executable, "-m", "paci_watchdog", "check", str(SCENARIO), str(SCENARIO), "--json"],
+                          capture_output=True, text=True, timeout=300)
+    first, second = (json.loads(line)["timing_ms"]["check"] for line in proc.stdout.splitlines())
+    assert first < max(50.0, 10 * second), (first, second)
+
+
+def _options(parser) -> dict[str, argparse.Action]:
+    """Every option and positional of every command: 'command --option' -> its argparse action."""
+    commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
+    return {f"{name} {action.option_strings[-1] if action.option_strings else action.dest}": action
+            for name, sub in commands.items() for action in sub._actions if action.dest != "help"}
+
+
+def test_every_option_says_what_it_does_and_its_default():
+    options = _options(cli.build_parser())
+    assert "scenario-to-bag --storage" in options and "demo --out" in options
+    silent = [name for name, action in options.items() if not action.help]
+    assert not silent, silent
+    unstated = [name for name, action in options.items() if action.option_strings and action.default not in
+                (None, False, argparse.SUPPRESS) and not action.required and "(default: " not in action.help]
+    assert not unstated, unstated
+
+
+def _command_line_section() -> str:
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    return text[text.index("## Command line"):text.index("\n## ", text.index("## Command line") + 3)]
+
+
+def test_the_readme_synopsis_names_every_option_of_check_scenario_to_bag_and_demo():
+    """(replay's synopsis names its node parameters as a class: `--<any node parameter>`.)"""
+    section = _command_line_section()
+    synopsis = section[section.index("paci-watchdog check"):section.index("```", section.index("paci-watchdog check"))]
+    options = [name.split(" ") for name in _options(cli.build_parser())]
+    missing = [option for command, option in options if command in ("check", "scenario-to-bag", "demo")
+               and option.startswith("--") and f"[{option}" not in synopsis]
+    assert not missing, missing
+
+
+def _rounded(value):
+    """Floats to 9 places, in any JSON value: the compiled and the numpy check agree to rounding."""
+    if isinstance(value, float):
+        return round(value, 9)
+    if isinstance(value, list):
+        return [_rounded(v) for v in value]
+    return {k: _rounded(v) for k, v in value.items()} if isinstance(value, dict) else value
+
+
+def test_the_readme_check_json_example_is_real_output():
+    """Everything but the timings (this machine's) as `check --json` prints it for that scenario."""
+    section = _command_line_section()
+    block = section[section.index("```json") + len("```json"):]
+    shown = json.loads(block[:block.index("```")])
+    result = run("check", str(SCENARIOS / f"{shown['scenario']}.yaml"), "--json")
+    assert result[0] == (cli.EXIT_COLLISION if shown["collision"] else cli.EXIT_CLEAR), result
+    real = json.loads(result[1])
+    assert set(shown.pop("timing_ms")) == set(real.pop("timing_ms"))
+    assert _rounded(shown) == _rounded(real)
