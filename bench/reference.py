@@ -13,6 +13,7 @@ Implements scenario format version 2 (test/scenarios/README.md) from the raw YAM
   tau = w0 + max(0, t - w0 - start_delay) * speed_scale, the window ending when tau reaches the
   last point; label times are wall times;
 - contact where coal's signed distance is <= 0, on 2 ms steps from the window's start.
+A key the format does not define where it stands is refused (ValueError), not read as an absent one.
 It imports nothing from paci_watchdog, so it can judge it.
 
 usage: .venv/bin/python bench/reference.py FILE.yaml ...       print the labels as JSON
@@ -333,11 +334,36 @@ def wall_steps(motion: Motion) -> np.ndarray:
     return motion.w0 + STEP * np.arange(n + 1)
 
 
+# The keys the format defines where they stand (items of a list: "[]"), robot.urdf/package_dirs included. A
+# misspelt optional key must not be labelled as absent (a linear segment, a default depth): refused instead.
+FORMAT_KEYS = {
+    "": {"name", "robot", "plan", "obstacles", "execution"},
+    "robot": {"model", "fixed_joints", "initial_positions", "urdf", "package_dirs"},
+    "plan": {"joint_names", "points"}, "plan.points[]": {"t", "positions", "velocities", "accelerations"},
+    "obstacles[]": {"id", "size", "growth_rate", "roll", "samples"}, "obstacles[].size": {"width", "height", "depth"},
+    "obstacles[].samples[]": {"t", "position", "size"}, "obstacles[].samples[].size": {"width", "height", "depth"},
+    "execution": {"start_delay", "speed_scale"},
+}
+
+
+def refuse_unknown_keys(node, place: str = "") -> None:
+    """ValueError for the first key of a raw scenario that FORMAT_KEYS does not hold at its place."""
+    if isinstance(node, list):
+        for item in node:
+            refuse_unknown_keys(item, place + "[]")
+    elif isinstance(node, dict) and place in FORMAT_KEYS:
+        for key, value in node.items():
+            if key not in FORMAT_KEYS[place]:
+                raise ValueError(f"unknown key {key!r} in {place or 'the scenario'}")
+            refuse_unknown_keys(value, f"{place}.{key}" if place else key)
+
+
 def label_data(data: dict, base_dir: str = ".", check_times: np.ndarray | None = None) -> list[dict]:
     """Labels of every obstacle of one raw scenario (a parsed YAML mapping).
 
     check_times replaces the dense steps (e.g. the plan's own waypoints, for the baseline that
     checks exact geometry only there)."""
+    refuse_unknown_keys(data)
     robot = robot_of(data, base_dir)
     motion = motion_of(data)
     wall = wall_steps(motion) if check_times is None else np.asarray(check_times, dtype=float)

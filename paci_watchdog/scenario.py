@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import difflib
 import os
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -31,6 +32,47 @@ class Scenario:
 def cached_robot(model: str | None, urdf: str | None, package_dirs: tuple[str, ...]) -> RobotModel:
     """Robots are loaded once per process: many scenarios share a model."""
     return load_robot(model, urdf, package_dirs)
+
+
+# The keys format version 2 (test/scenarios/README.md) defines at each place of a scenario file, plus this
+# project's robot.urdf and robot.package_dirs (README "Scenario files"); `name` is informational. A place is
+# a path with list items as `[]`; a key whose place is listed here is checked there too. Any other key is
+# refused, naming its path: a misspelt optional key (`velocites:`) would otherwise be read as absent, its
+# default (a linear segment, depth min(width, height), growth 0, the UR5, no delay) silently judged instead.
+# robot.fixed_joints is not listed: its keys are joint names, checked against the model.
+_SIZE_KEYS = ("width", "height", "depth")
+SCENARIO_KEYS: dict[str, tuple[str, ...]] = {
+    "": ("name", "robot", "plan", "obstacles", "execution"),
+    "robot": ("model", "fixed_joints", "initial_positions", "urdf", "package_dirs"),
+    "plan": ("joint_names", "points"),
+    "plan.points[]": ("t", "positions", "velocities", "accelerations"),
+    "obstacles[]": ("id", "size", "growth_rate", "roll", "samples"),
+    "obstacles[].size": _SIZE_KEYS,
+    "obstacles[].samples[]": ("t", "position", "size"),
+    "obstacles[].samples[].size": _SIZE_KEYS,
+    "execution": ("start_delay", "speed_scale"),
+}
+
+
+def check_keys(data: Any, place: str = "", path: str = "") -> None:
+    """Refuse the first key of `data` (a scenario's mapping, or the part of it at `place`) that the format
+    does not define where it stands: an InputError naming its path and the nearest known key. Values of
+    the wrong type are left to the loader, which names them."""
+    if not isinstance(data, dict):
+        return
+    allowed = SCENARIO_KEYS[place]
+    for key, value in data.items():
+        where = f"{path}.{key}" if path else str(key)
+        if not isinstance(key, str) or key not in allowed:
+            near = difflib.get_close_matches(str(key), allowed, n=1)
+            hint = f"did you mean '{near[0]}'?" if near else "known keys here: " + ", ".join(allowed)
+            raise InputError(f"unknown key '{where}' ({hint})")
+        child = f"{place}.{key}" if place else key
+        if child in SCENARIO_KEYS:
+            check_keys(value, child, where)
+        elif f"{child}[]" in SCENARIO_KEYS and isinstance(value, list):
+            for i, item in enumerate(value):
+                check_keys(item, f"{child}[]", f"{where}[{i}]")
 
 
 def _require(mapping: Any, key: str, where: str) -> Any:
@@ -68,6 +110,7 @@ def parse_scenario(data: Any, name_hint: str = "scenario", base_dir: str = ".") 
     """Build a Scenario from parsed YAML; errors name the offending field."""
     if not isinstance(data, dict):
         raise InputError(f"scenario must be a mapping at the top level, got {type(data).__name__}")
+    check_keys(data)
     name = str(data.get("name", name_hint))
     robot_spec = data.get("robot", {"model": "ur5"})
     if not isinstance(robot_spec, dict):
