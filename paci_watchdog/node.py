@@ -162,7 +162,8 @@ def declare_schema_parameters(node: Node) -> dict[str, Any]:
         try:
             node.declare_parameter(name, _ros_value(spec.default), _descriptor(spec))
         except InvalidParameterTypeException as exc:
-            raise InputError(f"parameter '{name}': {exc} (a double needs its decimal point: 1.0, not 1)") from None
+            hint = " (a double needs its decimal point: 1.0, not 1)" if "type 'INTEGER'" in str(exc) else ""
+            raise InputError(f"parameter '{name}': {exc}{hint}") from None
         except InvalidParameterValueException as exc:
             raise InputError(f"parameter '{name}': {exc}") from None
     try:
