@@ -329,6 +329,12 @@ class ObstacleSnapshot:
         return min(((int(o.stamps_ns[-1]), o.id) for o in self.obstacles), default=None)
 
     @cached_property
+    def earliest_start(self) -> tuple[int, str] | None:
+        """The obstacle whose first step is the oldest: (that stamp in ns, its id); None without obstacles. A
+        prediction starts at the present: one that starts long past comes from a clock behind the watchdog's."""
+        return min(((int(o.stamps_ns[0]), o.id) for o in self.obstacles), default=None)
+
+    @cached_property
     def latest_start(self) -> tuple[int, str] | None:
         """The obstacle whose first step lies furthest ahead: (that stamp in ns, its id); None without them."""
         return max(((int(o.stamps_ns[0]), o.id) for o in self.obstacles), default=None)

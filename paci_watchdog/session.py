@@ -567,6 +567,11 @@ class WatchdogSession:
                 raise InputError(f"obstacle predictions are stale: the newest step of '{stalest[1]}' is "
                                  f"{(now_ns - stalest[0]) * 1e-9:.2f} s in the past "
                                  f"(prediction_timeout {cfg.prediction_timeout} s)")
+            earliest = self.snapshot.earliest_start
+            if earliest is not None and (now_ns - earliest[0]) * 1e-9 > cfg.prediction_timeout:
+                raise InputError(f"obstacle predictions are stale: '{earliest[1]}' starts "
+                                 f"{(now_ns - earliest[0]) * 1e-9:.2f} s in the past (prediction_timeout "
+                                 f"{cfg.prediction_timeout} s): a prediction starts at the present; check the clocks")
             latest = self.snapshot.latest_start
             if latest is not None and (latest[0] - now_ns) * 1e-9 > cfg.max_prediction_lead:
                 raise InputError(f"obstacle predictions are future-dated: '{latest[1]}' starts "
@@ -603,6 +608,10 @@ class WatchdogSession:
         if behind > cfg.prediction_timeout:
             raise InputError(f"path '{path.topic}' is stale: its newest pose is {behind:.2f} s in the past "
                              f"(prediction_timeout {cfg.prediction_timeout} s)")
+        behind = (now_ns - int(path.stamps_ns[0])) * 1e-9
+        if behind > cfg.prediction_timeout:
+            raise InputError(f"path '{path.topic}' is stale: it starts {behind:.2f} s in the past (prediction_timeout "
+                             f"{cfg.prediction_timeout} s): a prediction starts at the present; check the clocks")
         ahead = (int(path.stamps_ns[0]) - now_ns) * 1e-9
         if ahead > cfg.max_prediction_lead:
             raise InputError(f"path '{path.topic}' is future-dated: it starts {ahead:.1f} s ahead "

@@ -71,6 +71,7 @@ def test_a_valid_path_is_judged_as_the_offline_check(ur5, colliding):
     ("repeated stamp", "path 'person_path' pose stamps must increase strictly (pose 1)"),
     ("old", "path 'person_path' is stale: its newest pose is 30"),
     ("future", "path 'person_path' is future-dated: it starts 120.0 s ahead"),
+    ("behind", "path 'person_path' is stale: it starts 1.50 s in the past (prediction_timeout 1.0 s)"),
     ("far", "obstacle 'person_path': sample 1 is 1e+155 m from the origin (the limit is 100000 m)"),
 ])
 def test_bad_paths_fail_safe_naming_the_topic_then_recover(ur5, colliding, case, reason):
@@ -93,6 +94,8 @@ def test_bad_paths_fail_safe_naming_the_topic_then_recover(ur5, colliding, case,
         msg = _path(ob, NOW - 30 * 10**9 - int(ob.times[-1] * 1e9))
     elif case == "future":
         msg = _path(ob, NOW + 120 * 10**9)
+    elif case == "behind":  # a predictor clock 1.5 s behind: its first pose long past, its newest still ahead
+        msg = _path(ob, NOW - 1_500_000_000 - int(ob.times[0] * 1e9))
     elif case == "far":  # finite, but its squares would overflow the distance bounds
         msg.poses[1].pose.position.x = 1e155
     session.on_path(TOPIC, _size(ob), msg, NOW)
@@ -487,4 +490,26 @@ def test_by_default_a_predictor_clock_seconds_ahead_fails_safe(ur5, colliding, a
     else:
         assert j.level == ERROR and (f"obstacle predictions are future-dated: 'obstacle_0' starts {ahead_s:.1f} s "
                                      "ahead (max_prediction_lead 2.0 s); check the clocks") in j.message, j.message
+        assert j.at_risk_segments == list(range(scenario.plan.segment_count))
+
+
+@pytest.mark.parametrize("behind_s,judged", [(0.5, True), (1.5, False), (3.0, False)])
+def test_a_predictor_clock_seconds_behind_fails_safe(ur5, colliding, behind_s, judged):
+    """A prediction starts at the present. One whose first step is more than prediction_timeout (1 s) in the past,
+    while its newest steps are still ahead (a 4 s horizon here), comes from a clock behind the watchdog's: its
+    person would be taken as further along their path than they are. Fails safe naming the obstacle."""
+    scenario, _ = colliding
+    obstacle = scenario.obstacles[0]
+    assert obstacle.times[-1] - obstacle.times[0] > behind_s + 0.5  # its newest step is still ahead: not stale
+    session = WatchdogSession(ur5, SessionConfig(uncertainty_growth_rate=obstacle.growth_rate))
+    assert session.config.prediction_timeout == 1.0  # the README's default
+    session.on_plan(conv.plan_to_msg(scenario.plan, NOW), NOW)
+    first = NOW - int(behind_s * 1e9)
+    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, first - int(obstacle.times[0] * 1e9)), NOW)
+    j = session.judge(NOW)
+    if judged:
+        assert j.level in (OK, WARN)
+    else:
+        assert j.level == ERROR and (f"obstacle predictions are stale: 'obstacle_0' starts {behind_s:.2f} s in the "
+                                     "past (prediction_timeout 1.0 s)") in j.message, j.message
         assert j.at_risk_segments == list(range(scenario.plan.segment_count))
