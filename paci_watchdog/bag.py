@@ -211,6 +211,19 @@ def scenario_to_bag(scenario, out: str, storage: str = "mcap", lead: float = 1.0
         raise
 
 
+def _offered_qos(reliable: bool, latched: bool = False):
+    """A publisher's QoS as rosbag2 records it (metadata offered_qos_profiles): `ros2 bag play` publishes with
+    it. Without one it plays every topic RELIABLE and VOLATILE, which the node's TRANSIENT_LOCAL
+    robot_description subscription cannot match (the node then fails safe: a publisher it cannot hear)."""
+    from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+
+    default = QosTime(0, 0)  # rmw's "unspecified": infinite deadline, lifespan and lease
+    return Qos(QosHistory.KEEP_LAST, 1 if latched else 10,
+               QosReliability.RELIABLE if reliable else QosReliability.BEST_EFFORT,
+               QosDurability.TRANSIENT_LOCAL if latched else QosDurability.VOLATILE, default, default,
+               QosLiveliness.AUTOMATIC, default, False)
+
+
 def _write_scenario_bag(scenario, writer, lead: float, snapshot_period: float, with_robot_description: bool,
                         joint_states: bool, joint_states_topic: str) -> int:
     """scenario_to_bag's messages, into a bag just opened (the caller closes it)."""
@@ -228,18 +241,22 @@ def _write_scenario_bag(scenario, writer, lead: float, snapshot_period: float, w
         return (np.asarray(ns, dtype=np.int64) - start) * 1e-9
 
     messages: list[tuple[int, Any, bytes]] = []  # (stamp, connection, data), written in time order
-    if with_robot_description and scenario.robot.urdf_xml:
-        conn = writer.add_connection("/robot_description", DESCRIPTION_TYPE, typestore=store)
+    if with_robot_description and scenario.robot.urdf_xml:  # latched, as robot_state_publisher offers it
+        conn = writer.add_connection("/robot_description", DESCRIPTION_TYPE, typestore=store,
+                                     offered_qos_profiles=[_offered_qos(reliable=True, latched=True)])
         messages.append((BAG_EPOCH_NS + DESCRIPTION_AT_NS, conn, _serialize(String(data=scenario.robot.urdf_xml))))
-    conn = writer.add_connection("/plan", PLAN_TYPE, typestore=store)
+    conn = writer.add_connection("/plan", PLAN_TYPE, typestore=store,
+                                 offered_qos_profiles=[_offered_qos(reliable=True)])
     messages.append((BAG_EPOCH_NS + PLAN_AT_NS, conn, _serialize(conv.plan_to_msg(plan, start))))
     if joint_states:
-        conn = writer.add_connection(joint_states_topic, JOINT_STATES_TYPE, typestore=store)
+        conn = writer.add_connection(joint_states_topic, JOINT_STATES_TYPE, typestore=store,
+                                 offered_qos_profiles=[_offered_qos(reliable=True)])
         times = stamps(JOINT_STATES_AT_NS, JOINT_STATES_PERIOD)
         names = list(plan.joint_names)
         for stamp, q in zip(times, executed_positions(scenario, plan_time(times)), strict=True):
             messages.append((int(stamp), conn, _serialize(_joint_state(names, q, int(stamp)))))
-    conn = writer.add_connection("/obstacles", OBSTACLES_TYPE, typestore=store)
+    conn = writer.add_connection("/obstacles", OBSTACLES_TYPE, typestore=store,
+                                 offered_qos_profiles=[_offered_qos(reliable=False)])
     t_end = executed_end(scenario)
     for stamp in stamps(OBSTACLES_AT_NS, snapshot_period):
         snapshot = predicted_from(scenario.obstacles, float(plan_time(stamp)), t_end)

@@ -241,7 +241,11 @@ def replay_config(args: argparse.Namespace) -> SessionConfig:
     if args.params_file:
         from .node import parameters_from_file
 
-        values = parameters_from_file(args.params_file, args.node_name)
+        ignored: list[str] = []
+        values = parameters_from_file(args.params_file, args.node_name, ignored)
+        if ignored:  # a misspelled name: the node names it in its log and diagnostics, the replay on stderr
+            print(warning_line(f"parameters file {args.params_file}: ignored parameters (the node does not declare "
+                               f"them): {', '.join(ignored)}"), file=sys.stderr)
     values.update({name: getattr(args, name) for name in PARAMETERS if getattr(args, name) is not None})
     if args.robot_model is not None:
         values["urdf_path"] = ""

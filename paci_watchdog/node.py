@@ -7,6 +7,7 @@ plan cannot be judged, diagnostics say ERROR and every remaining segment is flag
 
 from __future__ import annotations
 
+import copy
 import difflib
 import math
 import os
@@ -84,6 +85,8 @@ LATCHED_VERDICT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE
 STREAM_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 RCLError = _rclpy.RCLError
+# how a latched unheard-publisher reason ends once that publisher has left (what it sent may still run)
+GONE = " (gone now, but what it sent may still be in use: until the watchdog hears this topic again)"
 PUBLISHER_WATCH_PERIOD = 1.0  # s of steady time between looks at the input topics' publishers
 
 __all__ = ["ERROR", "OK", "WARN", "PaciWatchdogNode", "main"]  # levels = DiagnosticStatus OK/WARN/ERROR
@@ -120,13 +123,15 @@ def unheard_publishers(node: Node, subscriptions: list[Subscription]) -> dict[st
         ours = type_name(sub.msg_type)
         reasons = []
         for pub in node.get_publishers_info_by_topic(sub.topic_name):
-            who = f"publisher of node '{pub.node_namespace.rstrip('/')}/{pub.node_name}'"
+            who = ("a publisher (its node not discovered yet)" if pub.node_name == "_NODE_NAME_UNKNOWN_" else
+                   f"publisher of node '{pub.node_namespace.rstrip('/')}/{pub.node_name}'")
             if pub.topic_type != ours:
                 reasons.append(f"{who} sends {pub.topic_type}, the watchdog reads {ours}")
                 continue
             compatibility, why = qos_check_compatible(pub.qos_profile, sub.qos_profile)
             if compatibility == QoSCompatibility.ERROR:
-                reasons.append(f"{who} has QoS the watchdog's subscription cannot match ({why.strip().rstrip(';')}; "
+                why = "; ".join(part.strip() for part in why.split(";") if part.strip())
+                reasons.append(f"{who} has QoS the watchdog's subscription cannot match ({why}; "
                                f"it offers {pub.qos_profile.reliability.name} {pub.qos_profile.durability.name}, "
                                f"the watchdog requests {sub.qos_profile.reliability.name} "
                                f"{sub.qos_profile.durability.name})")
@@ -162,7 +167,8 @@ def declare_schema_parameters(node: Node) -> dict[str, Any]:
         try:
             node.declare_parameter(name, _ros_value(spec.default), _descriptor(spec))
         except InvalidParameterTypeException as exc:
-            hint = " (a double needs its decimal point: 1.0, not 1)" if "type 'INTEGER'" in str(exc) else ""
+            integer_for_double = spec.kind is float and "of type 'INTEGER'" in str(exc)
+            hint = " (a double needs its decimal point: 1.0, not 1)" if integer_for_double else ""
             raise InputError(f"parameter '{name}': {exc}{hint}") from None
         except InvalidParameterValueException as exc:
             raise InputError(f"parameter '{name}': {exc}") from None
@@ -172,11 +178,13 @@ def declare_schema_parameters(node: Node) -> dict[str, Any]:
         raise InputError(f"{exc}: an empty list has no type in ROS, write [{NONE}] for none") from None
 
 
-def parameters_from_file(path: str, node_name: str = "/" + NODE_NAME) -> dict[str, Any]:
+def parameters_from_file(path: str, node_name: str = "/" + NODE_NAME, ignored: list[str] | None = None
+                         ) -> dict[str, Any]:
     """The values the node starting with `--ros-args --params-file path` under the fully qualified name
     node_name gets: rcl's own parser and matching (namespaces, nested keys, /** and * wildcards, file order),
     the node's own declarations (types, ranges); names it does not declare are ignored, as the node ignores
-    them. For the bag replay: a context of its own, nothing subscribed or published, shut down at once."""
+    them (`ignored`, when given, gets them as undeclared_overrides names them, as the node logs them). For the
+    bag replay: a context of its own, nothing subscribed or published, shut down at once."""
     if not os.path.isfile(path):
         raise InputError(f"parameters file {path}: not found")
     namespace, _, name = node_name.rpartition("/")
@@ -189,7 +197,11 @@ def parameters_from_file(path: str, node_name: str = "/" + NODE_NAME) -> dict[st
         node = Node(name, namespace=namespace or "/", context=context, enable_rosout=False,
                     start_parameter_services=False)
         try:
-            return declare_schema_parameters(node)
+            values = declare_schema_parameters(node)
+            if ignored is not None:
+                ignored.extend(name for name in undeclared_overrides(node)
+                               if not name.startswith("qos_overrides."))  # the replay subscribes to nothing
+            return values
         finally:
             node.destroy_node()
     except InputError as exc:
@@ -235,6 +247,7 @@ class PaciWatchdogNode(Node):
         # then predictions, then plans, so that a plan arriving with them (at start-up, say) is judged with the
         # robot's state (its approach starts there) and the predictions, not flagged for want of them.
         self._inputs: list[Subscription] = []  # watched for publishers they cannot hear (_watch_publishers)
+        self._unheard_now: dict[str, str] = {}  # the last look at the graph (session.unheard_publishers: latched)
         self._input(JointState, "joint_states", self._on_joint_states, JOINT_STATES_QOS)
         # Obstacle snapshots arrive at high rates: take the raw CDR bytes and decode them straight into
         # arrays (conversions.read_marker_array_cdr), never into per-marker Python objects (bench/ingest.py).
@@ -388,33 +401,53 @@ class PaciWatchdogNode(Node):
     def _input(self, msg_type: type, topic: str, callback: Callable, qos: QoSProfile, name: str | None = None,
                **options: Any) -> None:
         """Subscribe to an input, guarded, and watch it for publishers it cannot hear: a discovered publisher
-        with incompatible QoS or another type is checked at once (_watch_publishers), not a period later."""
+        with incompatible QoS or another type is checked at once (_watch_publishers), not a period later.
+
+        The profile is copied: QoS overrides are applied to the profile passed in, which would otherwise change
+        the module's constant for every later node of the process."""
         def unheard(_info: object) -> None:
             self._watch_publishers()
+
+        def heard(msg: Any) -> None:
+            self._heard(subscription.topic_name)
+            callback(msg)
 
         events = SubscriptionEventCallbacks(incompatible_qos=self._guarded("publisher watch", unheard),
                                             incompatible_type=self._guarded("publisher watch", unheard))
         try:
-            subscription = self.create_subscription(msg_type, topic, self._guarded(name or topic, callback), qos,
-                                                    event_callbacks=events, **options)
-        except (RuntimeError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
-            if "qos" not in str(exc).lower():
+            subscription = self.create_subscription(msg_type, topic, self._guarded(name or topic, heard),
+                                                    copy.copy(qos), event_callbacks=events, **options)
+        except Exception as exc:  # rclpy and rcl refuse an override value in several ways (a depth of -1, 5.0)
+            if "qos_overriding_options" not in options:
                 raise
             raise InputError(f"QoS override of '{topic}': {exc}") from None  # cannot start: one line, exit 2
         self._inputs.append(subscription)
 
     def _watch_publishers(self) -> None:
-        """Fail safe while any publisher on an input topic cannot reach the watchdog.
+        """Fail safe while any publisher on an input topic cannot reach the watchdog, and after it is gone until
+        the watchdog hears that topic again.
 
         A planner whose plan publisher is BEST_EFFORT (the watchdog's plan subscription is RELIABLE), or that
         publishes another message type on the topic, is matched by nothing: its plans never arrive, and the
-        watchdog would say "waiting for a plan" while the robot runs them. Checked on the ROS graph every
-        PUBLISHER_WATCH_PERIOD and on the middleware's incompatible QoS or type events; cleared when such
-        publishers are gone."""
-        unheard = unheard_publishers(self, self._inputs)
-        if unheard != self.session.unheard_publishers:
-            self.session.unheard_publishers = unheard
+        watchdog would say "waiting for a plan" while the robot runs them. A planner that sent one plan and left
+        (`ros2 topic pub --once`, one publisher per request) leaves that plan running: the ERROR stays until a
+        message on the topic arrives from a publisher it hears (a plan that replaces the unseen one). Checked on
+        the ROS graph every PUBLISHER_WATCH_PERIOD and on the middleware's incompatible QoS or type events."""
+        self._unheard_now = unheard_publishers(self, self._inputs)
+        latched = dict(self.session.unheard_publishers)
+        for topic, reason in self._unheard_now.items():
+            latched[topic] = reason
+        for topic, reason in latched.items():
+            if topic not in self._unheard_now and not reason.endswith(GONE):
+                latched[topic] = reason + GONE
+        if latched != self.session.unheard_publishers:
+            self.session.unheard_publishers = latched
             self._evaluate()  # the fail-safe verdict logs the reason
+
+    def _heard(self, topic: str) -> None:
+        """A message arrived on an input topic: an unheard publisher that has gone from it is superseded."""
+        if self.session.unheard_publishers and topic not in self._unheard_now:
+            self.session.unheard_publishers.pop(topic, None)  # the callback judges next
 
     def _on_path(self, topic: str, size: np.ndarray, msg: Path) -> None:
         self.session.on_path(topic, size, msg, self._now_ns())
@@ -468,9 +501,8 @@ class PaciWatchdogNode(Node):
         judgement.values["check"] = kernels.state()
         if judgement.level == ERROR:  # throttled per reason: the same reason with other numbers is one key
             segments = judgement.at_risk_segments
-            flagged = f"segments {segments_text(segments)}" if segments else "no segments (no plan)"
             self._warn_throttled(re.sub(r"[-+\d.]+", "#", judgement.message),
-                                 f"{judgement.message}; flagging {flagged}", error=True)
+                                 f"{judgement.message}; flagging segments {segments_text(segments)}", error=True)
         try:
             self._publish(judgement, now)
         except Exception as exc:

@@ -618,11 +618,12 @@ class WatchdogSession:
                              f"(max_prediction_lead {cfg.max_prediction_lead} s); check the clocks")
 
     def _fail_safe(self, reason: str, now_ns: int) -> Judgement:
-        """ERROR, every segment not yet executed flagged (all of them when the plan is unreadable), and those
-        of the plan running before it when this one could not be judged; time to collision 0 and separation
-        -inf whatever is flagged: an ERROR never publishes the numbers of "clear"."""
+        """ERROR, every segment not yet executed flagged (all of them when the plan is unreadable; -1 without a
+        plan), and those of the plan running before it when this one could not be judged; time to collision 0 and
+        separation -inf whatever is flagged: an ERROR never publishes the numbers of "clear"."""
         state = self.plan_state
-        segments = self._unexecuted_segments(state, now_ns) if state is not None else []
+        # without a plan: segment -1, the motion to whatever plan comes (an empty list would read as clear)
+        segments = self._unexecuted_segments(state, now_ns) if state is not None else [APPROACH]
         if state is not None and state.plan is None and state.previous:
             segments = sorted({*segments, *(s for p in state.previous for s in self._unexecuted_segments(p, now_ns))})
         return Judgement(ERROR, f"cannot judge: {reason}", segments, 0.0, -math.inf, self._base_values(state, segments))

@@ -547,6 +547,11 @@ def test_replay_reads_the_nodes_parameters_file_as_the_named_node(tmp_path, labe
     params.write_text("/**/paci_watchdog:\n  ros__parameters:\n    path_topics: [/person]\n    safety_margin: 0\n")
     proc = _cli("replay", str(paths), "--params-file", str(params))
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "parameter 'safety_margin'" in proc.stderr
+    # a misspelled name is ignored by ROS without a word: the replay names it, as the node does in its log
+    params.write_text("/**/paci_watchdog:\n  ros__parameters:\n    path_topics: [/person]\n    saftey_margin: 0.5\n")
+    proc = _cli("replay", str(paths), "--params-file", str(params), *recorded)
+    warnings = [line for line in proc.stderr.splitlines() if "ignored parameters" in line]
+    assert len(warnings) == 1 and "saftey_margin (did you mean safety_margin?)" in warnings[0], proc.stderr
 
 
 def test_a_replay_that_failed_safe_until_its_plan_finished_does_not_exit_clear(tmp_path, labels):
@@ -576,3 +581,33 @@ def test_scenario_to_bag_refuses_unusable_timing_in_one_line_and_writes_nothing(
     proc = _cli("scenario-to-bag", str(SCENARIOS / "s101_0000_ur5_normal.yaml"), str(out), *option)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "scenario-to-bag needs" in proc.stderr, proc.stderr
     assert not out.exists()
+
+
+def test_scenario_bags_offer_the_qos_the_node_subscribes_with(tmp_path):
+    """`ros2 bag play` publishes each topic with the QoS recorded for it (RELIABLE VOLATILE when none is): each
+    must match the node's subscription, by rmw's own compatibility check, or the node, hearing a publisher it
+    cannot match, fails safe (robot_description: the node's subscription is TRANSIENT_LOCAL)."""
+    from rclpy.qos import (
+        DurabilityPolicy,
+        HistoryPolicy,
+        QoSCompatibility,
+        QoSProfile,
+        ReliabilityPolicy,
+        qos_check_compatible,
+    )
+    from rosbags.rosbag2 import Reader
+
+    scenario = load_scenario(str(SCENARIOS / "s101_0002_ur5_time_shift.yaml"))
+    path = tmp_path / "b"
+    bag.scenario_to_bag(scenario, str(path))
+    subscriptions = {"/robot_description": wd.ROBOT_DESCRIPTION_QOS, "/plan": wd.PLAN_QOS,
+                     "/obstacles": wd.OBSTACLES_QOS, "/joint_states": wd.JOINT_STATES_QOS}
+    with Reader(path) as reader:
+        assert {c.topic for c in reader.connections} == set(subscriptions)
+        for connection in reader.connections:
+            (offered,) = connection.ext.offered_qos_profiles
+            publisher = QoSProfile(history=HistoryPolicy(offered.history.value), depth=offered.depth,
+                                   reliability=ReliabilityPolicy(offered.reliability.value),
+                                   durability=DurabilityPolicy(offered.durability.value))
+            compatibility, why = qos_check_compatible(publisher, subscriptions[connection.topic])
+            assert compatibility != QoSCompatibility.ERROR, (connection.topic, why)

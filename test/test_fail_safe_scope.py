@@ -78,12 +78,14 @@ def test_a_plan_the_controller_refuses_leaves_the_running_plan_flagged(ur5, coll
     assert j.level == WARN and j.at_risk_segments == expected.at_risk_segments
 
 
-def test_an_error_without_a_plan_flags_nothing_but_publishes_no_clear_numbers(ur5):
+def test_an_error_without_a_plan_flags_the_motion_to_the_next_plan_and_publishes_no_clear_numbers(ur5):
+    """Segment -1 (the approach: the motion to whatever plan comes), never [], which on ~/at_risk_segments reads
+    as clear to a consumer that does not read /diagnostics."""
     session = WatchdogSession(ur5, SessionConfig())
     session.internal_errors["test"] = "a bug"
     j = session.judge(NOW)
     _assert_fails_safe(j)
-    assert j.at_risk_segments == []
+    assert j.at_risk_segments == [-1]
 
 
 def _swing(ur5, first: float = 0.0):
@@ -193,6 +195,8 @@ def test_a_path_topic_without_its_size_is_refused_not_left_unwatched(sizes):
     (["-p", "qos_overrides./plan.subscription.durability:=transient_lokal"],
      "cannot start: QoS override of 'plan': Unexpected QoS override for policy `durability`: `transient_lokal`"),
     (["-p", "qos_overrides./obstacles.subscription.depth:=5.0"], "cannot start: QoS override of 'obstacles': "),
+    (["-p", "qos_overrides./plan.subscription.depth:=-1"], "cannot start: QoS override of 'plan': "),  # rcl refuses
+    (["-p", "max_slabs:=5.0"], "expecting type 'INTEGER': max_slabs\n"),  # no "decimal point" hint for an integer
 ])
 def test_the_node_does_not_start_with_parameters_it_cannot_use(arguments, reason):
     """One line naming the problem and exit code 2, no traceback (ros2 run shows it; launch respawn sees it)."""

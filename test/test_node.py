@@ -405,12 +405,18 @@ def test_a_plan_publisher_the_watchdog_cannot_hear_fails_safe_until_it_is_gone(h
     assert "'/plan'" in j.message and "paci_test_peer" in j.message and "BEST_EFFORT" in j.message
     assert j.at_risk_segments == list(range(scenario.plan.segment_count))
     harness.peer.destroy_publisher(unheard)
+    # gone, but a plan it sent may still be running: ERROR until a plan arrives from a publisher the node hears
+    j = harness.settle(lambda j: j.level == ERROR and "gone now" in j.message, timeout=5.0)
+    harness.spin(1.5)
+    assert harness.judgement().level == ERROR and harness.judgement().at_risk_segments == j.at_risk_segments
+    harness.plan_pub.publish(conv.plan_to_msg(scenario.plan, start))
     harness.settle(lambda j: j.level == OK and "no obstacle" not in j.message, timeout=5.0)
 
 
 def test_a_publisher_of_another_type_on_an_input_topic_fails_safe_until_it_is_gone():
     """Another participant publishing std_msgs/String on 'obstacles' (a predictor wired to the wrong topic):
-    ERROR naming both types, with no plan known yet (the robot may run one this watchdog never sees)."""
+    ERROR naming both types, with no plan known yet (the robot may run one this watchdog never sees): segment -1
+    flagged, the motion to whatever plan comes. Once it is gone, the next snapshot the node hears clears it."""
     h = Harness(publish_markers=False, require_predictions=False)
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=DOMAIN_ID)
@@ -422,7 +428,10 @@ def test_a_publisher_of_another_type_on_an_input_topic_fails_safe_until_it_is_go
         j = h.settle(lambda j: j.level == ERROR, timeout=10.0)
         assert "'/obstacles'" in j.message and "wrongly_wired_predictor" in j.message
         assert "std_msgs/msg/String" in j.message and "visualization_msgs/msg/MarkerArray" in j.message
+        assert j.at_risk_segments == [-1]
         other.destroy_publisher(publisher)
+        h.settle(lambda j: j.level == ERROR and "gone now" in j.message, timeout=10.0)
+        h.obstacles_pub.publish(MarkerArray())
         h.settle(lambda j: j.level == OK, timeout=10.0)
     finally:
         other.destroy_node()
