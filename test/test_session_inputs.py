@@ -474,42 +474,27 @@ def test_a_panda_plan_leaving_out_its_fingers_follows_the_measured_leader(panda)
     assert want.values["joints not in the plan"] == "panda_finger_joint1 (fixed_joints)"
 
 
-@pytest.mark.parametrize("ahead_s,judged", [(1.5, True), (3.0, False), (30.0, False)])
-def test_by_default_a_predictor_clock_seconds_ahead_fails_safe(ur5, colliding, ahead_s, judged):
-    """The default max_prediction_lead (2 s: a live predictor's first step is the present; a plan's lead of a second
-    or so still fits) catches a predictor whose clock runs seconds ahead of the watchdog's. Its person would be held
-    at their first step for those seconds, then move late: a miss."""
-    scenario, _ = colliding
-    assert SessionConfig().max_prediction_lead == 2.0  # the README's default
-    session = WatchdogSession(ur5, SessionConfig(uncertainty_growth_rate=scenario.obstacles[0].growth_rate))
-    session.on_plan(conv.plan_to_msg(scenario.plan, NOW), NOW)
-    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, NOW + int(ahead_s * 1e9)), NOW)
-    j = session.judge(NOW)
-    if judged:
-        assert j.level in (OK, WARN)
-    else:
-        assert j.level == ERROR and (f"obstacle predictions are future-dated: 'obstacle_0' starts {ahead_s:.1f} s "
-                                     "ahead (max_prediction_lead 2.0 s); check the clocks") in j.message, j.message
-        assert j.at_risk_segments == list(range(scenario.plan.segment_count))
-
-
-@pytest.mark.parametrize("behind_s,judged", [(0.5, True), (1.5, False), (3.0, False)])
-def test_a_predictor_clock_seconds_behind_fails_safe(ur5, colliding, behind_s, judged):
-    """A prediction starts at the present. One whose first step is more than prediction_timeout (1 s) in the past,
-    while its newest steps are still ahead (a 4 s horizon here), comes from a clock behind the watchdog's: its
-    person would be taken as further along their path than they are. Fails safe naming the obstacle."""
+@pytest.mark.parametrize("offset_s,judged", [(1.5, True), (3.0, False), (30.0, False),
+                                             (-0.5, True), (-1.5, False), (-3.0, False)])
+def test_by_default_a_predictor_clock_seconds_off_fails_safe(ur5, colliding, offset_s, judged):
+    """A live prediction starts at the present. Ahead by more than the default max_prediction_lead (2 s; a plan's
+    lead of a second or so still fits), its person would be held at their first step for those seconds, then move
+    late; behind by more than prediction_timeout (1 s) while its newest steps are still ahead (a 4 s horizon here),
+    they would be taken as further along their path than they are. Either is a miss: fails safe, naming it."""
     scenario, _ = colliding
     obstacle = scenario.obstacles[0]
-    assert obstacle.times[-1] - obstacle.times[0] > behind_s + 0.5  # its newest step is still ahead: not stale
+    assert obstacle.times[-1] - obstacle.times[0] > -offset_s + 0.5  # its newest step is still ahead: not stale
     session = WatchdogSession(ur5, SessionConfig(uncertainty_growth_rate=obstacle.growth_rate))
-    assert session.config.prediction_timeout == 1.0  # the README's default
+    assert (session.config.max_prediction_lead, session.config.prediction_timeout) == (2.0, 1.0)  # the README's
     session.on_plan(conv.plan_to_msg(scenario.plan, NOW), NOW)
-    first = NOW - int(behind_s * 1e9)
+    first = NOW + int(offset_s * 1e9)  # the obstacle's first step, on the predictor's clock
     session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, first - int(obstacle.times[0] * 1e9)), NOW)
     j = session.judge(NOW)
     if judged:
         assert j.level in (OK, WARN)
-    else:
-        assert j.level == ERROR and (f"obstacle predictions are stale: 'obstacle_0' starts {behind_s:.2f} s in the "
-                                     "past (prediction_timeout 1.0 s)") in j.message, j.message
-        assert j.at_risk_segments == list(range(scenario.plan.segment_count))
+        return
+    reason = (f"obstacle predictions are future-dated: 'obstacle_0' starts {offset_s:.1f} s ahead (max_prediction_lead "
+              "2.0 s); check the clocks" if offset_s > 0 else f"obstacle predictions are stale: 'obstacle_0' starts "
+              f"{-offset_s:.2f} s in the past (prediction_timeout 1.0 s)")
+    assert j.level == ERROR and reason in j.message, j.message
+    assert j.at_risk_segments == list(range(scenario.plan.segment_count))
