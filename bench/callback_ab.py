@@ -92,7 +92,7 @@ def one_run(args, count: int) -> dict:
             (ta, va), (tb, vb) = results[id(a)], results[id(b)]
             times_a.append(ta)
             times_b.append(tb)
-            differ += va[:2] != vb[:2] or va[3] != vb[3] or not abs(va[2] - vb[2]) <= 0.05  # 2 ms apart
+            differ += va[:2] != vb[:2] or va[3] != vb[3] or not (va[2] == vb[2] or abs(va[2] - vb[2]) <= 0.05)
         ta, tb = np.array(times_a), np.array(times_b)
         row = {"people": count, "messages": args.messages, "verdicts_differ": differ,
                "a_p50_ms": float(np.median(ta)), "a_p99_ms": float(np.percentile(ta, 99)),
