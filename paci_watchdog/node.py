@@ -248,6 +248,7 @@ class PaciWatchdogNode(Node):
         # robot's state (its approach starts there) and the predictions, not flagged for want of them.
         self._inputs: list[Subscription] = []  # watched for publishers they cannot hear (_watch_publishers)
         self._unheard_now: dict[str, str] = {}  # the last look at the graph (session.unheard_publishers: latched)
+        self._latching: set[str] = set()  # input topics whose unheard publishers stay an ERROR after they leave
         self._input(JointState, "joint_states", self._on_joint_states, JOINT_STATES_QOS)
         # Obstacle snapshots arrive at high rates: take the raw CDR bytes and decode them straight into
         # arrays (conversions.read_marker_array_cdr), never into per-marker Python objects (bench/ingest.py).
@@ -418,10 +419,13 @@ class PaciWatchdogNode(Node):
             subscription = self.create_subscription(msg_type, topic, self._guarded(name or topic, heard),
                                                     copy.copy(qos), event_callbacks=events, **options)
         except Exception as exc:  # rclpy and rcl refuse an override value in several ways (a depth of -1, 5.0)
-            if "qos_overriding_options" not in options:
+            overridden = any(n.startswith("qos_overrides.") for n in getattr(self, "_parameter_overrides", {}))
+            if "qos_overriding_options" not in options or not overridden:
                 raise
             raise InputError(f"QoS override of '{topic}': {exc}") from None  # cannot start: one line, exit 2
         self._inputs.append(subscription)
+        if msg_type is not String:  # all but robot_description: what an unheard publisher sent may still be in use
+            self._latching.add(subscription.topic_name)
 
     def _watch_publishers(self) -> None:
         """Fail safe while any publisher on an input topic cannot reach the watchdog, and after it is gone until
@@ -431,22 +435,33 @@ class PaciWatchdogNode(Node):
         publishes another message type on the topic, is matched by nothing: its plans never arrive, and the
         watchdog would say "waiting for a plan" while the robot runs them. A planner that sent one plan and left
         (`ros2 topic pub --once`, one publisher per request) leaves that plan running: the ERROR stays until a
-        message on the topic arrives from a publisher it hears (a plan that replaces the unseen one). Checked on
+        message on the topic arrives from a publisher it hears (a plan that replaces the unseen one); not on
+        robot_description, which its publisher sends once, latched, so nothing would ever clear it. Checked on
         the ROS graph every PUBLISHER_WATCH_PERIOD and on the middleware's incompatible QoS or type events."""
         self._unheard_now = unheard_publishers(self, self._inputs)
         latched = dict(self.session.unheard_publishers)
         for topic, reason in self._unheard_now.items():
             latched[topic] = reason
-        for topic, reason in latched.items():
-            if topic not in self._unheard_now and not reason.endswith(GONE):
+        for topic, reason in list(latched.items()):
+            if topic in self._unheard_now or reason.endswith(GONE):
+                continue
+            if topic in self._latching:
                 latched[topic] = reason + GONE
+            else:  # robot_description: sent once, latched by its publisher; nothing is heard on it again
+                del latched[topic]
         if latched != self.session.unheard_publishers:
             self.session.unheard_publishers = latched
             self._evaluate()  # the fail-safe verdict logs the reason
 
     def _heard(self, topic: str) -> None:
-        """A message arrived on an input topic: an unheard publisher that has gone from it is superseded."""
-        if self.session.unheard_publishers and topic not in self._unheard_now:
+        """A message arrived on an input topic: an unheard publisher that has gone from it is superseded. Its
+        departure is looked up on the graph now (only while that topic is latched), not at the last periodic
+        look: a plan sent right after that publisher left is the one the controller runs."""
+        if topic not in self.session.unheard_publishers:
+            return
+        still = unheard_publishers(self, [s for s in self._inputs if s.topic_name == topic])
+        self._unheard_now = {**{t: r for t, r in self._unheard_now.items() if t != topic}, **still}
+        if topic not in still:
             self.session.unheard_publishers.pop(topic, None)  # the callback judges next
 
     def _on_path(self, topic: str, size: np.ndarray, msg: Path) -> None:

@@ -9,7 +9,7 @@ import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
@@ -459,3 +459,36 @@ def test_parameters_the_node_does_not_declare_are_named_with_the_one_meant():
         assert clean.node.session.ignored_parameters is None
     finally:
         clean.close()
+
+
+def test_a_plan_sent_right_after_an_unheard_planner_left_clears_the_error(harness):
+    """The unheard publisher's departure is looked up when the next plan arrives, not at the next periodic look
+    at the graph: the plan a planner sends once, just after the other one left, is judged, not left flagged."""
+    scenario, _ = offline(CLEAR)
+    start = harness.now_ns() + int(LEAD_S * 1e9)
+    _send(harness, scenario, start)
+    harness.settle(lambda j: j.level == OK and "no obstacle" not in j.message)
+    unheard = harness.peer.create_publisher(JointTrajectory, "plan",
+                                            QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+    harness.settle(lambda j: j.level == ERROR, timeout=5.0)
+    harness.peer.destroy_publisher(unheard)
+    harness.spin(0.05)  # well inside the period of the graph look
+    harness.plan_pub.publish(conv.plan_to_msg(scenario.plan, start + 1))  # the replacement, heard
+    assert harness.spin_until(lambda: harness.node.session.plan_state.start_ns == start + 1, 3.0)
+    harness.spin(2.5)  # past two looks at the graph
+    assert harness.judgement().level == OK, harness.judgement().message
+
+
+def test_an_unheard_robot_description_publisher_that_left_is_not_latched(harness):
+    """robot_state_publisher sends the description once, latched: a short-lived publisher the node could not hear
+    (a VOLATILE one against its TRANSIENT_LOCAL subscription) is an ERROR while it is there, not forever after."""
+    scenario, _ = offline(CLEAR)
+    start = harness.now_ns() + int(LEAD_S * 1e9)
+    _send(harness, scenario, start)
+    harness.settle(lambda j: j.level == OK and "no obstacle" not in j.message)
+    volatile = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+    unheard = harness.peer.create_publisher(String, "robot_description", volatile)
+    j = harness.settle(lambda j: j.level == ERROR, timeout=5.0)
+    assert "'/robot_description'" in j.message and "VOLATILE" in j.message
+    harness.peer.destroy_publisher(unheard)
+    harness.settle(lambda j: j.level == OK and "no obstacle" not in j.message, timeout=5.0)
