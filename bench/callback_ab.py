@@ -5,12 +5,12 @@ usage: .venv/bin/python bench/callback_ab.py TREE_A TREE_B [--people 1 10] [--me
                                              [--name callback_ab]   (writes bench/results/NAME.json)
 Each tree's package is imported under an alias (bench/common.load_tree) with a numba cache of its own, and
 each runs its own PaciWatchdogNode in an rclpy Context of its own (its own domain, nothing listening), as
-bench/node_stages.py's direct loop does but without its timing wrappers: a UR5 100-waypoint plan 40 s ahead,
-snapshots alternating between people in the arm's way and people passing by, so every message changes the
-verdict (and /diagnostics is built each time). Message i goes to A then B (B then A on odd rounds), 2 ms
-apart as at a few hundred Hz; per tree p50/p99, and B / A at the median and as the median of per-message
-ratios. Every message's verdict (level, at-risk segments, time to collision, separation) is compared
-between the trees.
+bench/node_stages.py's direct loop does but without its timing wrappers: a UR5 100-waypoint plan 20 min ahead
+(a run ends before it starts: both trees judge the same motion), snapshots alternating between people in the
+arm's way and people passing by, so every message changes the verdict (and /diagnostics is built each time).
+Message i goes to A then B (B then A on odd rounds), 2 ms apart as at a few hundred Hz; per tree p50/p99, and
+B / A at the median and as the median of per-message ratios. Every message's verdict (level, at-risk
+segments, time to collision, separation) is compared between the trees.
 """
 
 from __future__ import annotations
@@ -34,6 +34,8 @@ from common import load_tree, write
 from latency import people
 from timing import smooth_plan
 
+PLAN_LEAD_S = 1200.0  # s from a run's start to its plan's: a run on a slow machine takes minutes, not 20
+
 
 class TreeNode:
     """One tree's node, fed its obstacle callback directly."""
@@ -55,7 +57,7 @@ class TreeNode:
         rclpy.init(context=self.context, domain_id=domain, args=["callback_ab", "--ros-args", "--log-level", "fatal"])
         self.node = node_module.PaciWatchdogNode(context=self.context, parameter_overrides=[
             Parameter("publish_markers", value=False), Parameter("prediction_timeout", value=60.0),
-            Parameter("max_prediction_lead", value=60.0),  # predictions on the plan's clock, 40 s ahead
+            Parameter("max_prediction_lead", value=PLAN_LEAD_S + 60.0),  # predictions on the plan's clock
             Parameter("check_rate", value=1.0)])
         self.node._on_plan(conv.plan_to_msg(smooth_plan(robot), start))
         self.messages = [serialize_message(conv.obstacles_to_markers(people(people_count, near), start))
@@ -76,7 +78,8 @@ class TreeNode:
 
 
 def one_run(args, count: int) -> dict:
-    start = time.time_ns() + int(40e9)  # both plans on one schedule: their times to collision agree
+    # both plans on one schedule, far enough ahead that neither starts during the run: their verdicts agree
+    start = time.time_ns() + int(PLAN_LEAD_S * 1e9)
     a = TreeNode(args.tree_a, "paci_cb_a", 91, count, start)
     b = TreeNode(args.tree_b, "paci_cb_b", 92, count, start)
     try:

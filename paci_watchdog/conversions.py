@@ -13,8 +13,8 @@ import operator
 import os
 import struct
 from dataclasses import dataclass, field
-from functools import cached_property, lru_cache
-from typing import TypeAlias
+from functools import lru_cache
+from typing import NamedTuple, TypeAlias
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
@@ -298,6 +298,26 @@ ROLL_TOLERANCE = 1e-6  # rad: markers whose rolls differ by less (mod pi) share 
 SHAPE_TOLERANCE = 1e-9  # of the largest squared semi-axis: an orientation this close to the core's frame is exact
 
 
+class StampLimits(NamedTuple):
+    """A snapshot's extreme stamps (ns), each as (stamp, obstacle id); None without obstacles. Each obstacle's
+    prediction must be current, not just one of them: the stalest newest step, and the first steps' range."""
+
+    stalest: tuple[int, str] | None  # the obstacle whose newest step is the oldest
+    earliest_start: tuple[int, str] | None  # whose first step is the oldest (a clock behind the watchdog's)
+    latest_start: tuple[int, str] | None  # whose first step lies furthest ahead (a clock ahead)
+    newest: tuple[int, str] | None  # the newest step of all
+
+
+class Anchoring(NamedTuple):
+    """What anchoring a snapshot on a plan's clock needs, found once per snapshot (ObstacleSnapshot.anchored)."""
+
+    stamps: np.ndarray  # (R,) int64 every step's stamp, obstacle after obstacle
+    follows: np.ndarray | None  # (R-1,) bool: step i+1 is the same obstacle's as step i (None: one obstacle)
+    largest: list  # per obstacle [depth, width, height], the scalar size containing every step
+    accepted: bool  # make_obstacle accepts every obstacle whatever the plan's start (False: ask it)
+    strict: bool  # each obstacle's stamps are known to increase (validated on decoding)
+
+
 @dataclass(frozen=True, eq=False)
 class MarkerObstacle:
     """One obstacle of a snapshot: its steps in stamp order, times still absolute (ns)."""
@@ -322,35 +342,32 @@ class ObstacleSnapshot:
     delete_all: bool = False
     ignored_types: set[int] = field(default_factory=set)
 
-    @cached_property
-    def stalest(self) -> tuple[int, str] | None:
-        """The obstacle whose newest step is the oldest: (that stamp in ns, its id); None without obstacles.
-        Each obstacle's prediction must be current, not just one of them."""
-        return min(((int(o.stamps_ns[-1]), o.id) for o in self.obstacles), default=None)
+    def stamp_limits(self) -> StampLimits:
+        """The snapshot's extreme stamps, each with its obstacle's id (None without obstacles), found in one
+        pass and kept: every check of this snapshot asks (age, clocks, anchoring)."""
+        if self._limits is None:
+            obs = self.obstacles
+            if not obs:
+                self._limits = StampLimits(None, None, None, None)
+            else:
+                firsts = [(int(o.stamps_ns[0]), o.id) for o in obs]
+                lasts = [(int(o.stamps_ns[-1]), o.id) for o in obs]
+                self._limits = StampLimits(min(lasts), min(firsts), max(firsts), max(lasts))
+        return self._limits
 
-    @cached_property
-    def earliest_start(self) -> tuple[int, str] | None:
-        """The obstacle whose first step is the oldest: (that stamp in ns, its id); None without obstacles. A
-        prediction starts at the present: one that starts long past comes from a clock behind the watchdog's."""
-        return min(((int(o.stamps_ns[0]), o.id) for o in self.obstacles), default=None)
-
-    @cached_property
-    def latest_start(self) -> tuple[int, str] | None:
-        """The obstacle whose first step lies furthest ahead: (that stamp in ns, its id); None without them."""
-        return max(((int(o.stamps_ns[0]), o.id) for o in self.obstacles), default=None)
-
+    _limits: StampLimits | None = field(default=None, init=False, repr=False, compare=False)
     # what every anchoring needs (set by obstacles_from_markers, else found from the obstacles on first use)
-    anchoring: tuple[np.ndarray, np.ndarray | None, list, bool] | None = field(default=None, init=False, repr=False,
-                                                                          compare=False)
+    anchoring: Anchoring | None = field(default=None, init=False, repr=False, compare=False)
 
-    def _anchoring(self) -> tuple[np.ndarray, np.ndarray | None, list, bool] | None:
+    def _anchoring(self) -> Anchoring | None:
         if self.anchoring is None:
             self.anchoring = self._find_anchoring()
         return self.anchoring
 
-    def _find_anchoring(self) -> tuple[np.ndarray, np.ndarray | None, list, bool] | None:
+    def _find_anchoring(self) -> Anchoring | None:
         """All stamps, where an obstacle's next stamp follows, the scalar sizes (depth, width, height), and
-        whether make_obstacle accepts every obstacle whatever the plan's start (None: ask it)."""
+        whether make_obstacle accepts every obstacle whatever the plan's start (None: ask it); the stamps'
+        order is not known here (it is checked on anchoring)."""
         obs = self.obstacles
         if not obs or not all(o.stamps_ns.ndim == 1 and len(o.stamps_ns) and o.positions.dtype == o.extents.dtype
                               == np.float64 and o.positions.shape == o.extents.shape == (len(o.stamps_ns), 3)
@@ -366,7 +383,18 @@ class ObstacleSnapshot:
                         and (np.abs(np.concatenate([o.positions for o in obs])) <= MAX_LENGTH).all()
                         and (extents > 0).all() and (extents <= MAX_LENGTH).all()
                         and all(math.isfinite(o.roll) for o in obs))
-        return stamps, follows, largest.tolist(), accepted
+        return Anchoring(stamps, follows, largest.tolist(), accepted, False)
+
+    def _times_increase(self, anchoring: Anchoring, plan_start_ns: int) -> bool:
+        """Do stamps known to increase (by >= 1 ns) still increase once on the plan's clock in seconds? Surely
+        when every stamp is within 2**50 ns (13 days) of the plan's start: the integers convert exactly and
+        rounding (x 1e-9) moves each by at most 1/8 ns of seconds. Else the times are compared (anchored)."""
+        if not anchoring.strict:
+            return False
+        limits = self.stamp_limits()
+        if limits.earliest_start is None or limits.newest is None:
+            return True
+        return max(limits.newest[0] - plan_start_ns, plan_start_ns - limits.earliest_start[0]) < 2 ** 50
 
     def anchored(self, plan_start_ns: int, growth_rate: float) -> list[ObstaclePrediction]:
         """Predictions on the plan's clock (seconds from the plan's start), extents per step.
@@ -375,13 +403,10 @@ class ObstacleSnapshot:
         they pass (the markers were validated on receipt; only the times depend on the plan)."""
         anchoring = self._anchoring()
         rates = [growth_rate if o.growth_rate is None else max(o.growth_rate, 0.0) for o in self.obstacles]
-        if anchoring is not None and anchoring[3] and all(math.isfinite(r) and r >= 0 for r in rates):
-            stamps, follows, largest, _ = anchoring
+        if anchoring is not None and anchoring.accepted and all(math.isfinite(r) and r >= 0 for r in rates):
+            stamps, follows, largest = anchoring.stamps, anchoring.follows, anchoring.largest
             times = (stamps - plan_start_ns) * 1e-9  # finite: from integers
-            steps = np.diff(times)  # strictly increasing, unless the plan is so far away they round
-            if follows is not None:
-                steps = steps[follows]
-            if not len(steps) or steps.min() > 0:
+            if self._times_increase(anchoring, plan_start_ns) or _steps_positive(times, follows):
                 out, at = [], 0
                 for o, (depth, width, height), rate in zip(self.obstacles, largest, rates, strict=True):
                     count = len(o.stamps_ns)
@@ -395,6 +420,15 @@ class ObstacleSnapshot:
             out.append(make_obstacle(o.id, width, height, depth, (o.stamps_ns - plan_start_ns) * 1e-9, o.positions,
                                      rate, o.roll, extents=o.extents))
         return out
+
+
+def _steps_positive(times: np.ndarray, follows: np.ndarray | None) -> bool:
+    """Does each obstacle's next time follow its last (times strictly increasing, unless the plan is so far
+    away that they round to the same)?"""
+    steps = np.diff(times)
+    if follows is not None:
+        steps = steps[follows]
+    return not len(steps) or bool(steps.min() > 0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -964,7 +998,7 @@ def _snapshot(grouping: _Grouping, stamps: np.ndarray, positions: np.ndarray, qu
     # validated: positions within MAX_LENGTH, finite rolls and rates, stamps strictly increasing per obstacle;
     # the sizes are within MAX_LENGTH unless a containing shape (x sqrt 3, x sqrt 2) went beyond it
     follows = None if len(starts) == 1 else grouping.follows  # None: one obstacle, every step follows
-    snapshot.anchoring = (stamps, follows, largest, overall <= MAX_LENGTH)
+    snapshot.anchoring = Anchoring(stamps, follows, largest, overall <= MAX_LENGTH, True)
     return snapshot
 
 

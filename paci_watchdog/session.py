@@ -12,7 +12,7 @@ import contextlib
 import dataclasses
 import math
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -493,31 +493,30 @@ class WatchdogSession:
         return {name: build() for name, build in self.output_builders(judgement, now_ns, hardware_id)}
 
     def output_builders(self, judgement: Judgement, now_ns: int,
-                        hardware_id: str) -> list[tuple[str, Callable[[], object]]]:
-        """The outputs due for one judgement, at-risk segments first, each message built when called.
+                        hardware_id: str) -> Iterator[tuple[str, Callable[[], object]]]:
+        """The outputs due for one judgement, at-risk segments first, each message built when called; yielded
+        one by one, so whatever decides the later ones (is diagnostics due?) runs after the verdict has left.
 
         at_risk_segments, time_to_collision and min_separation: every judgement. diagnostics: when the
         verdict changes (level, at-risk segments, the reason without its numbers, the plan), else once per
         DIAGNOSTICS_PERIOD, as /diagnostics is read (aggregators, rqt_robot_monitor). markers: at most
         once per markers_period. Every message is serialized bytes (CDR, as rclpy publishes and rosbag2
         records them: at_risk_cdr, float64_cdr, diagnostics_cdr, markers_cdr)."""
-        cfg = self.config
-        due: list[tuple[str, Callable[[], object]]] = [
-            ("at_risk_segments", lambda: conv.at_risk_cdr(judgement.at_risk_segments)),
-            ("time_to_collision", lambda: conv.float64_cdr(judgement.time_to_collision)),
-            ("min_separation", lambda: conv.float64_cdr(judgement.min_separation))]
+        yield "at_risk_segments", lambda: conv.at_risk_cdr(judgement.at_risk_segments)
+        yield "time_to_collision", lambda: conv.float64_cdr(judgement.time_to_collision)
+        yield "min_separation", lambda: conv.float64_cdr(judgement.min_separation)
         key = (judgement.level, tuple(judgement.at_risk_segments), _NUMBERS.sub("#", judgement.message),
                judgement.values.get("plan stamp"))
         if key != self._diagnostics_key or _period_over(self._last_diagnostics_ns, now_ns, DIAGNOSTICS_PERIOD):
-            due.append(("diagnostics", lambda: self._built(conv.diagnostics_cdr(judgement, now_ns, hardware_id),
-                                                           _diagnostics_key=key, _last_diagnostics_ns=now_ns)))
+            yield "diagnostics", lambda: self._built(conv.diagnostics_cdr(judgement, now_ns, hardware_id),
+                                                     _diagnostics_key=key, _last_diagnostics_ns=now_ns)
+        cfg = self.config
         if cfg.publish_markers and _period_over(self._last_markers_ns, now_ns, cfg.markers_period):
             state = self.plan_state
             window = state.plan.window if state and state.plan else (0.0, 1.0)
-            due.append(("markers", lambda: self._built(markers_cdr(self.watchdog.drawing(judgement.verdict),
-                                                                   judgement.obstacles, self.planning_frame, now_ns,
-                                                                   window), _last_markers_ns=now_ns)))
-        return due
+            yield "markers", lambda: self._built(markers_cdr(self.watchdog.drawing(judgement.verdict),
+                                                             judgement.obstacles, self.planning_frame, now_ns,
+                                                             window), _last_markers_ns=now_ns)
 
     def _built(self, data: bytes, **sent: object) -> bytes:
         """An output counts as sent (its bookkeeping `sent` set) once built: one whose building failed is
@@ -562,17 +561,15 @@ class WatchdogSession:
             if age > cfg.prediction_timeout:
                 raise InputError(f"obstacle predictions are stale: the last arrived {age:.2f} s ago "
                                  f"(prediction_timeout {cfg.prediction_timeout} s)")
-            stalest = self.snapshot.stalest  # every obstacle's, not the newest of them: each must be current
+            stalest, earliest, latest, _ = self.snapshot.stamp_limits()  # each obstacle's must be current
             if stalest is not None and (now_ns - stalest[0]) * 1e-9 > cfg.prediction_timeout:
                 raise InputError(f"obstacle predictions are stale: the newest step of '{stalest[1]}' is "
                                  f"{(now_ns - stalest[0]) * 1e-9:.2f} s in the past "
                                  f"(prediction_timeout {cfg.prediction_timeout} s)")
-            earliest = self.snapshot.earliest_start
             if earliest is not None and (now_ns - earliest[0]) * 1e-9 > cfg.prediction_timeout:
                 raise InputError(f"obstacle predictions are stale: '{earliest[1]}' starts "
                                  f"{(now_ns - earliest[0]) * 1e-9:.2f} s in the past (prediction_timeout "
                                  f"{cfg.prediction_timeout} s): a prediction starts at the present; check the clocks")
-            latest = self.snapshot.latest_start
             if latest is not None and (latest[0] - now_ns) * 1e-9 > cfg.max_prediction_lead:
                 raise InputError(f"obstacle predictions are future-dated: '{latest[1]}' starts "
                                  f"{(latest[0] - now_ns) * 1e-9:.1f} s ahead (max_prediction_lead "

@@ -166,6 +166,26 @@ def test_anchoring_refuses_what_make_obstacle_refuses():
     assert len(close.anchored(T0, 0.0)[0].times) == 2
 
 
+def test_stamps_within_2_50_ns_of_the_plan_start_keep_their_order_in_seconds():
+    """anchored() does not compare the times of a decoded snapshot whose stamps all lie within 2**50 ns (13
+    days) of the plan's start: steps of 1 ns cannot round together there. The claim, checked on the floats
+    themselves (and shown to fail where the stamps are further away), and anchored() at both edges."""
+    rng = np.random.default_rng(5)
+    offsets = np.concatenate([rng.integers(-(2**50) + 1, 2**50 - 1, 200_000), 2**50 - 2 - np.arange(1000),
+                              -(2**50) + 1 + np.arange(1000)])
+    assert (((offsets + 1) * 1e-9) > (offsets * 1e-9)).all()
+    far = 2**54 + rng.integers(0, 2**40, 10_000)
+    assert not (((far + 1) * 1e-9) > (far * 1e-9)).all()  # beyond the bound the order is lost
+    for start in (T0 - (2**50 - 100), T0 + 2**50 - 100):
+        close = conv.obstacles_from_markers(MarkerArray(markers=[_marker("p", k, (k, 0, 1), (0.3, 0.3, 0.3),
+                                                                         stamp=T0 + k) for k in range(50)]), "world")
+        (got,), (want,) = close.anchored(start, 0.0), _made(close, start, 0.0)
+        np.testing.assert_array_equal(got.times, want.times)
+        assert (np.diff(got.times) > 0).all()
+    with pytest.raises(InputError, match="sample times must increase strictly"):  # 2**54 ns away: compared
+        close.anchored(T0 - 2**54, 0.0)
+
+
 # ------------------------------------------------------------- 2. roll per marker
 def test_equal_rolls_are_kept_exactly():
     markers = [_marker("p", k, (0.1 * k, 0, 1), (0.3, 0.8, 0.2), _roll_quat(0.4)) for k in range(3)]
