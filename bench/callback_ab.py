@@ -2,15 +2,16 @@
 per snapshot (decode, judge, outputs), measured as a ratio that a machine drifting by tens of percent cannot blur.
 
 usage: .venv/bin/python bench/callback_ab.py TREE_A TREE_B [--people 1 10] [--messages 3000] [--runs 2]
-                                             [--name callback_ab]   (writes bench/results/NAME.json)
+                                             [--pause 0.002] [--name callback_ab]   (writes bench/results/NAME.json)
 Each tree's package is imported under an alias (bench/common.load_tree) with a numba cache of its own, and
 each runs its own PaciWatchdogNode in an rclpy Context of its own (its own domain, nothing listening), as
 bench/node_stages.py's direct loop does but without its timing wrappers: a UR5 100-waypoint plan 20 min ahead
 (a run ends before it starts: both trees judge the same motion), snapshots alternating between people in the
 arm's way and people passing by, so every message changes the verdict (and /diagnostics is built each time).
-Message i goes to A then B (B then A on odd rounds), 2 ms apart as at a few hundred Hz; per tree p50/p99, and
-B / A at the median and as the median of per-message ratios. Every message's verdict (level, at-risk
-segments, time to collision, separation) is compared between the trees.
+Message i goes to A then B (B then A on odd rounds), --pause apart (2 ms: a few hundred Hz); per tree p50/p99,
+B / A at the median and as the median of per-message ratios, and the time until the verdict was published
+(~/at_risk_segments, the first output). Every message's verdict (level, at-risk segments, time to collision,
+separation) is compared between the trees.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import importlib
+import math
 import os
 import sys
 import tempfile
@@ -63,14 +65,28 @@ class TreeNode:
         self.messages = [serialize_message(conv.obstacles_to_markers(people(people_count, near), start))
                          for near in (True, False)]
         self.callback = next(s for s in self.node.subscriptions if s.topic_name.endswith("/obstacles")).callback
+        self.verdict_sent: float | None = None  # when the callback published ~/at_risk_segments (the verdict)
+        publisher = getattr(self.node, "publishers_by_output", {}).get("at_risk_segments")
+        if publisher is not None:
+            publish = publisher.publish
 
-    def run(self, i: int) -> tuple[float, tuple]:
+            def timed(msg) -> None:
+                self.verdict_sent = time.perf_counter()
+                publish(msg)
+
+            publisher.publish = timed
+
+    def run(self, i: int) -> tuple[float, float, tuple]:
+        """The callback's time on message i and its time until the verdict was published (ms), and the verdict."""
         message = self.messages[i % 2]
+        self.verdict_sent = None
         t = time.perf_counter()
         self.callback(message)
-        spent = (time.perf_counter() - t) * 1e3
+        end = time.perf_counter()
+        to_verdict = ((self.verdict_sent or math.nan) - t) * 1e3
         j = self.node.last_judgement
-        return spent, (j.level, tuple(j.at_risk_segments), j.time_to_collision, round(j.min_separation, 9))
+        return (end - t) * 1e3, to_verdict, (j.level, tuple(j.at_risk_segments), j.time_to_collision,
+                                             round(j.min_separation, 9))
 
     def close(self) -> None:
         self.node.destroy_node()
@@ -85,26 +101,32 @@ def one_run(args, count: int) -> dict:
     try:
         for i in range(300):  # warm up: kernels, caches
             a.run(i), b.run(i)
-        times_a, times_b, differ = [], [], 0
+        times_a, times_b, verdict_a, verdict_b, differ = [], [], [], [], 0
         for i in range(args.messages):
             order = (a, b) if i % 4 < 2 else (b, a)  # each message parity in both orders
             results = {}
             for tree in order:
                 results[id(tree)] = tree.run(i)
-                time.sleep(0.002)
-            (ta, va), (tb, vb) = results[id(a)], results[id(b)]
+                time.sleep(args.pause)
+            (ta, wa, va), (tb, wb, vb) = results[id(a)], results[id(b)]
             times_a.append(ta)
             times_b.append(tb)
+            verdict_a.append(wa)
+            verdict_b.append(wb)
             differ += va[:2] != vb[:2] or va[3] != vb[3] or not (va[2] == vb[2] or abs(va[2] - vb[2]) <= 0.05)
-        ta, tb = np.array(times_a), np.array(times_b)
-        row = {"people": count, "messages": args.messages, "verdicts_differ": differ,
+        ta, tb, wa, wb = (np.array(x) for x in (times_a, times_b, verdict_a, verdict_b))
+        row = {"people": count, "messages": args.messages, "pause_s": args.pause, "verdicts_differ": differ,
                "a_p50_ms": float(np.median(ta)), "a_p99_ms": float(np.percentile(ta, 99)),
                "b_p50_ms": float(np.median(tb)), "b_p99_ms": float(np.percentile(tb, 99)),
-               "b_over_a_p50": float(np.median(tb) / np.median(ta)), "b_over_a_median_ratio": float(np.median(tb / ta))}
+               "b_over_a_p50": float(np.median(tb) / np.median(ta)), "b_over_a_median_ratio": float(np.median(tb / ta)),
+               # until the verdict was published (NaN for a tree whose node has no publishers_by_output)
+               "a_to_verdict_p50_ms": float(np.median(wa)), "b_to_verdict_p50_ms": float(np.median(wb)),
+               "to_verdict_b_over_a_p50": float(np.median(wb) / np.median(wa))}
         print(f"{count:>2} people: A p50 {row['a_p50_ms']:.3f} p99 {row['a_p99_ms']:.3f} ms | "
               f"B p50 {row['b_p50_ms']:.3f} p99 {row['b_p99_ms']:.3f} ms | "
-              f"B/A p50 {row['b_over_a_p50']:.3f}, median ratio {row['b_over_a_median_ratio']:.3f}"
-              f" | verdicts differ {differ}", flush=True)
+              f"B/A p50 {row['b_over_a_p50']:.3f}, median ratio {row['b_over_a_median_ratio']:.3f} | "
+              f"to the verdict: A {row['a_to_verdict_p50_ms']:.3f} B {row['b_to_verdict_p50_ms']:.3f} ms, "
+              f"B/A {row['to_verdict_b_over_a_p50']:.3f} | verdicts differ {differ}", flush=True)
         return row
     finally:
         a.close()
@@ -118,6 +140,8 @@ def main() -> None:
     ap.add_argument("--people", type=int, nargs="+", default=[1, 10])
     ap.add_argument("--messages", type=int, default=3000)
     ap.add_argument("--runs", type=int, default=2)
+    ap.add_argument("--pause", type=float, default=0.002,
+                    help="s after each callback (0.01: at 100 Hz, each callback starts with cold caches)")
     ap.add_argument("--name", default="callback_ab")
     args = ap.parse_args()
     rows = [one_run(args, count) for _ in range(args.runs) for count in args.people]

@@ -512,8 +512,8 @@ class PaciWatchdogNode(Node):
         now = self._now_ns()
         judgement = self.session.judge(now)
         self.last_latency_ms = (time.perf_counter() - start) * 1e3
-        judgement.values["last check latency (ms)"] = f"{self.last_latency_ms:.3f}"
-        judgement.values["check"] = kernels.state()
+        judgement.extra["last check latency (ms)"] = f"{self.last_latency_ms:.3f}"
+        judgement.extra["check"] = kernels.state()
         if judgement.level == ERROR:  # throttled per reason: the same reason with other numbers is one key
             segments = judgement.at_risk_segments
             self._warn_throttled(re.sub(r"[-+\d.]+", "#", judgement.message),

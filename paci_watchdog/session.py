@@ -13,7 +13,7 @@ import dataclasses
 import math
 import re
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -121,18 +121,40 @@ class PathPrediction:
     error: str | None = None  # why it cannot be used: the watchdog fails safe while it is the newest
 
 
-@dataclass
-class Judgement:
-    """What is published for one check, computed once so every output agrees."""
+Values = dict[str, str]
 
-    level: int
-    message: str
-    at_risk_segments: list[int]
-    time_to_collision: float
-    min_separation: float
-    values: dict[str, str]
-    verdict: Verdict | None = None
-    obstacles: list[ObstaclePrediction] = field(default_factory=list)
+
+class Judgement:
+    """What is published for one check, computed once so every output agrees.
+
+    Its diagnostics key-values are described when first read (`values`), not before the verdict leaves: the
+    node publishes the at-risk segments first and /diagnostics is due at most once a second while nothing
+    changes. What they show is taken when judged (WatchdogSession._values); `extra` holds what the node adds."""
+
+    def __init__(self, level: int, message: str, at_risk_segments: list[int], time_to_collision: float,
+                 min_separation: float, values: Values | Callable[[], Values], verdict: Verdict | None = None,
+                 obstacles: list[ObstaclePrediction] | None = None) -> None:
+        self.level, self.message, self.at_risk_segments = level, message, at_risk_segments
+        self.time_to_collision, self.min_separation = time_to_collision, min_separation
+        self.verdict, self.obstacles = verdict, [] if obstacles is None else obstacles
+        self.extra: Values = {}
+        self._describe: Callable[[], Values] | None = None if isinstance(values, dict) else values
+        self._values: Values | None = values if isinstance(values, dict) else None
+
+    @property
+    def values(self) -> Values:
+        """The diagnostics key-values, with the node's `extra` (described once, on first read)."""
+        if self._values is None:
+            assert self._describe is not None
+            self._values = self._describe()
+        if self.extra:
+            self._values.update(self.extra)
+            self.extra = {}
+        return self._values
+
+    def __repr__(self) -> str:
+        return (f"Judgement(level={self.level}, message={self.message!r}, at_risk_segments={self.at_risk_segments}, "
+                f"time_to_collision={self.time_to_collision}, min_separation={self.min_separation})")
 
 
 def initial_robot(config: SessionConfig) -> RobotModel:
@@ -505,14 +527,14 @@ class WatchdogSession:
         yield "at_risk_segments", lambda: conv.at_risk_cdr(judgement.at_risk_segments)
         yield "time_to_collision", lambda: conv.float64_cdr(judgement.time_to_collision)
         yield "min_separation", lambda: conv.float64_cdr(judgement.min_separation)
+        state = self.plan_state
         key = (judgement.level, tuple(judgement.at_risk_segments), _NUMBERS.sub("#", judgement.message),
-               judgement.values.get("plan stamp"))
+               None if state is None else state.start_ns)
         if key != self._diagnostics_key or _period_over(self._last_diagnostics_ns, now_ns, DIAGNOSTICS_PERIOD):
             yield "diagnostics", lambda: self._built(conv.diagnostics_cdr(judgement, now_ns, hardware_id),
                                                      _diagnostics_key=key, _last_diagnostics_ns=now_ns)
         cfg = self.config
         if cfg.publish_markers and _period_over(self._last_markers_ns, now_ns, cfg.markers_period):
-            state = self.plan_state
             window = state.plan.window if state and state.plan else (0.0, 1.0)
             yield "markers", lambda: self._built(markers_cdr(self.watchdog.drawing(judgement.verdict),
                                                              judgement.obstacles, self.planning_frame, now_ns,
@@ -623,7 +645,7 @@ class WatchdogSession:
         segments = self._unexecuted_segments(state, now_ns) if state is not None else [APPROACH]
         if state is not None and state.plan is None and state.previous:
             segments = sorted({*segments, *(s for p in state.previous for s in self._unexecuted_segments(p, now_ns))})
-        return Judgement(ERROR, f"cannot judge: {reason}", segments, 0.0, -math.inf, self._base_values(state, segments))
+        return Judgement(ERROR, f"cannot judge: {reason}", segments, 0.0, -math.inf, self._values(state, segments))
 
     def _unexecuted_segments(self, state: PlanState, now_ns: int) -> list[int]:
         """The segments of one plan the robot may still move through."""
@@ -703,29 +725,47 @@ class WatchdogSession:
         return (not plan.has_approach and plan.times[0] > 0 and timing.now < plan.times[0]
                 and state.initial_positions is None)
 
-    def _base_values(self, state: PlanState | None, segments: list[int]) -> dict[str, str]:
+    def _values(self, state: PlanState | None, segments: list[int],
+                *more: Values | Callable[[], Values]) -> Callable[[], Values]:
+        """A judgement's diagnostics key-values, described when first read (Judgement.values): what may change
+        before then (the counts, the sweep's resolution, the model, the ignored inputs) is taken now; `more`
+        (dicts, or functions giving one) follow the common ones."""
+        facts = (self.plans_received, self.snapshots_received, self.joint_states_received, self.watchdog.resolution,
+                 self.robot, self.planning_frame, self.ignored_plan, self.ignored_parameters, self.ignored_marker_types)
+
+        def describe() -> Values:
+            values = self._described(state, segments, *facts)
+            for part in more:
+                values.update(part if isinstance(part, dict) else part())
+            return values
+
+        return describe
+
+    def _described(self, state: PlanState | None, segments: list[int], plans: int, predictions: int,
+                   joint_states: int, resolution: int, robot: RobotModel, frame: str, ignored_plan: str | None,
+                   ignored_parameters: str | None, ignored_marker_types: set[int]) -> Values:
         values = {"plan stamp": conv.stamp_text(state.start_ns) if state else "none",
                   "at-risk segments": ",".join(map(str, segments)) or "none",
                   "method": self.config.settings.method,
-                  "resolution": str(self.watchdog.resolution),
-                  "planning frame": self.planning_frame,
-                  "robot": self.robot.name,
-                  "plans received": str(self.plans_received),
-                  "predictions received": str(self.snapshots_received),
-                  "joint_states received": str(self.joint_states_received)}
+                  "resolution": str(resolution),
+                  "planning frame": frame,
+                  "robot": robot.name,
+                  "plans received": str(plans),
+                  "predictions received": str(predictions),
+                  "joint_states received": str(joint_states)}
         if state is not None and state.raw is not None and (unnamed := self._unnamed_joints(state.raw)):
             held, fixed = state.held_joints or {}, self.config.fixed_joints
             values["joints not in the plan"] = ", ".join(
                 f"{n} ({'joint_states' if n in held else 'fixed_joints' if n in fixed else 'neutral'})"
                 for n in unnamed)
-        if self.ignored_plan:
-            values["ignored plan"] = self.ignored_plan
-        if self.ignored_parameters:
-            values["ignored parameters"] = self.ignored_parameters
-        if self.robot.links_without_collision:  # drawn but never checked: the URDF must contain the robot
-            values["links without collision geometry"] = ", ".join(self.robot.links_without_collision)
-        if self.ignored_marker_types:  # markers that describe no obstacle here: said, not silently dropped
-            values["ignored marker types"] = (", ".join(map(str, sorted(self.ignored_marker_types)))
+        if ignored_plan:
+            values["ignored plan"] = ignored_plan
+        if ignored_parameters:
+            values["ignored parameters"] = ignored_parameters
+        if robot.links_without_collision:  # drawn but never checked: the URDF must contain the robot
+            values["links without collision geometry"] = ", ".join(robot.links_without_collision)
+        if ignored_marker_types:  # markers that describe no obstacle here: said, not silently dropped
+            values["ignored marker types"] = (", ".join(map(str, sorted(ignored_marker_types)))
                                               + " (only SPHERE 2, CUBE 1 and CYLINDER 3 are obstacles)")
         return values
 
@@ -740,7 +780,7 @@ class WatchdogSession:
         if self.robot_error and state is not None:
             return self._fail_safe(self.robot_error, now_ns)
         if state is None:
-            return Judgement(OK, "waiting for a plan", [], math.inf, math.inf, self._base_values(None, []))
+            return Judgement(OK, "waiting for a plan", [], math.inf, math.inf, self._values(None, []))
         if state.error or state.plan is None:
             return self._fail_safe(state.error or "plan not built", now_ns)
         self._seed_held_joints(state, now_ns)
@@ -754,9 +794,7 @@ class WatchdogSession:
             return self._fail_safe(str(exc), now_ns)
         if timing.progress_lo - timing.tolerance >= plan.window[1] or (
                 not timing.measured and timing.now > plan.window[1]):
-            values = self._base_values(state, [])
-            values.update(timing_values)
-            return Judgement(OK, "plan finished", [], math.inf, math.inf, values)
+            return Judgement(OK, "plan finished", [], math.inf, math.inf, self._values(state, [], timing_values))
         try:
             obstacles = self._obstacles_on_plan_clock(state.start_ns, now_ns)
             verdict = self.watchdog.check(obstacles, timing)
@@ -772,10 +810,9 @@ class WatchdogSession:
         if unchecked:
             segments = sorted({APPROACH, *segments})
             ttc = min(ttc, max(plan.window[0] - t_now, 0.0))
-        values = self._base_values(state, segments)
-        values.update(timing_values)
-        values.update({"time to first collision (s)": f"{ttc:.3f}", "min separation (m)": f"{separation:.3f}",
-                       "closest obstacle": verdict.closest_obstacle or "none", "obstacles": str(len(obstacles))})
+        values = self._values(state, segments, timing_values, lambda: {
+            "time to first collision (s)": f"{ttc:.3f}", "min separation (m)": f"{separation:.3f}",
+            "closest obstacle": verdict.closest_obstacle or "none", "obstacles": str(len(obstacles))})
         if unchecked:
             return Judgement(WARN, "approach (segment -1) not checked: the robot's start state is unknown "
                              "(no joint_states when the plan arrived)", segments, ttc, separation, values, verdict,

@@ -247,6 +247,26 @@ def test_diagnostics_follow_every_change_of_verdict_at_once_and_are_periodic_oth
     assert deserialize_message(outputs["min_separation"], Float64).data == judgement.min_separation
 
 
+def test_diagnostics_values_read_later_show_what_was_judged(ur5, colliding):
+    """A judgement's key-values are described on first read, after its verdict has left: read after more input
+    arrived (another snapshot, another plan), they still show the inputs it was judged on."""
+    scenario, _ = colliding
+    start = NOW + 20 * 10**9
+    session = _session(ur5, scenario, start, publish_markers=False)
+    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, start), NOW)
+    first = session.judge(NOW + 10**8)
+    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, start), NOW + 2 * 10**8)
+    session.on_obstacles(MarkerArray(), NOW + 3 * 10**8)
+    session.on_plan(conv.plan_to_msg(scenario.plan, start + 10**9), NOW + 3 * 10**8)
+    later = session.judge(NOW + 4 * 10**8)
+    assert (first.values["predictions received"], first.values["plans received"]) == ("1", "1")
+    assert (later.values["predictions received"], later.values["plans received"]) == ("3", "2")
+    assert first.values["at-risk segments"] == ",".join(map(str, first.at_risk_segments)) != "none"
+    assert later.values["at-risk segments"] == "none" and later.values["obstacles"] == "0"
+    assert first.values["obstacles"] == str(len(scenario.obstacles))
+    assert first.values["plan stamp"] == conv.stamp_text(start) != later.values["plan stamp"]
+
+
 def test_markers_are_throttled(ur5, colliding):
     scenario, _ = colliding
     session = _session(ur5, scenario, NOW + 20 * 10**9, markers_period=0.5)
