@@ -243,9 +243,9 @@ def replay_config(args: argparse.Namespace) -> SessionConfig:
 
         ignored: list[str] = []
         values = parameters_from_file(args.params_file, args.node_name, ignored)
-        if ignored:  # a misspelled name: the node names it in its log and diagnostics, the replay on stderr
+        if ignored:  # a misspelled name or node key: the node names it in its log and diagnostics, the replay here
             print(warning_line(f"parameters file {args.params_file}: ignored parameters (the node does not declare "
-                               f"them): {', '.join(ignored)}"), file=sys.stderr)
+                               f"them, or they are for no node of this name): {', '.join(ignored)}"), file=sys.stderr)
     values.update({name: getattr(args, name) for name in PARAMETERS if getattr(args, name) is not None})
     if args.robot_model is not None:
         values["urdf_path"] = ""

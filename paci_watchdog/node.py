@@ -12,12 +12,14 @@ import difflib
 import math
 import os
 import re
+import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import numpy as np
 import rclpy
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
@@ -115,6 +117,67 @@ def undeclared_overrides(node: Node) -> list[str]:
     return ignored
 
 
+def params_files(args: list[str]) -> list[str]:
+    """The --params-file paths among the ROS arguments of a command line (after --ros-args, until --), in order."""
+    files, ros = [], False
+    for i, arg in enumerate(args):
+        if arg == "--ros-args":
+            ros = True
+        elif arg == "--":
+            ros = False
+        elif ros and arg == "--params-file" and i + 1 < len(args):
+            files.append(args[i + 1])
+    return files
+
+
+def _sections(tree: object, path: tuple[str, ...] = ()) -> Iterator[tuple[str, set[str]]]:
+    """(node key, parameter names) of every ros__parameters section of a parameters file's YAML, the names
+    nested as rcl joins them (a: {b: 1} is a.b)."""
+    if not isinstance(tree, dict):
+        return
+    for key, value in tree.items():
+        if key == "ros__parameters":
+            yield "/".join(p.strip("/") for p in path if p.strip("/")), set(_names(value))
+        else:
+            yield from _sections(value, (*path, str(key)))
+
+
+def _names(tree: object, prefix: str = "") -> Iterator[str]:
+    if isinstance(tree, dict):
+        for key, value in tree.items():
+            yield from _names(value, f"{prefix}{key}.")
+    elif prefix:
+        yield prefix[:-1]
+
+
+def unapplied_sections(node: Node, files: list[str]) -> list[str]:
+    """Sections of the node's parameters files meant for it that never reached it: a misspelt node name
+    ("paci_watchdg:", which ROS ignores without a word, leaving every value at its default), or any section
+    setting its parameters when not one parameter reached it (a misspelt namespace). rcl decides what reached
+    the node; a section with a wildcard (/**, *), or another namespace's node of this name while this node
+    has its own values (a file for several cells), is not counted."""
+    declared = set(node.list_parameters([], 0).names)
+    received = set(getattr(node, "_parameter_overrides", {}))  # rclpy keeps no public list of them
+    name, fqn = node.get_name(), node.get_fully_qualified_name()
+    found = []
+    for path in files:
+        try:
+            with open(path, encoding="utf-8") as stream:
+                tree = yaml.safe_load(stream)
+        except (OSError, UnicodeDecodeError, yaml.YAMLError):
+            continue  # rcl read it (the node started): nothing more to tell from here
+        for key, names in _sections(tree):
+            ours = sorted(names & declared)
+            if "*" in key or not ours or received & set(ours):
+                continue
+            key_name = key.rpartition("/")[2]
+            misspelt = key_name != name and bool(difflib.get_close_matches(key_name, [name], n=1, cutoff=0.6))
+            if misspelt or not received:
+                shown = ", ".join(ours[:3]) + (", ..." if len(ours) > 3 else "")
+                found.append(f"section '{key}' of {path} ({shown}) is not for node '{fqn}'")
+    return found
+
+
 def unheard_publishers(node: Node, subscriptions: list[Subscription]) -> dict[str, str]:
     """Input topic -> why one or more of its publishers cannot reach the subscription: another message type,
     or QoS that rmw says cannot match (a WARNING, policies it cannot tell, is not counted)."""
@@ -201,6 +264,7 @@ def parameters_from_file(path: str, node_name: str = "/" + NODE_NAME, ignored: l
             if ignored is not None:
                 ignored.extend(name for name in undeclared_overrides(node)
                                if not name.startswith("qos_overrides."))  # the replay subscribes to nothing
+                ignored.extend(unapplied_sections(node, [path]))
             return values
         finally:
             node.destroy_node()
@@ -215,8 +279,11 @@ def parameters_from_file(path: str, node_name: str = "/" + NODE_NAME, ignored: l
 class PaciWatchdogNode(Node):
     """Subscribes to plans and obstacle predictions; publishes at-risk segments and diagnostics."""
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, cli_args: list[str] | None = None, **kwargs) -> None:
+        """cli_args: the command line rclpy was started with (its parameters files are looked through for
+        sections that never reached this node); kwargs: rclpy Node's."""
         super().__init__(NODE_NAME, **kwargs)
+        self._cli_args = cli_args or []
         values = declare_schema_parameters(self)
         config = SessionConfig.from_values(values)
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -280,6 +347,11 @@ class PaciWatchdogNode(Node):
         changed = [f"{name}={value}" for name, value in values.items() if value != _ros_value(PARAMETERS[name].default)]
         self.get_logger().info("parameters not at their defaults: " + (", ".join(changed) or "none"))
         ignored = undeclared_overrides(self)
+        unapplied = unapplied_sections(self, params_files(self._cli_args))
+        for section in unapplied:
+            self.get_logger().warn(f"parameters file section ignored: {section} (ROS gives it to no node of that "
+                                   "name; this node keeps its defaults for those parameters)")
+        ignored += unapplied
         if ignored:
             self.session.ignored_parameters = ", ".join(ignored)
             self.get_logger().warn(f"ignored parameters (this node does not declare them): "
@@ -593,7 +665,7 @@ def run(spin: Callable[[PaciWatchdogNode], None], args: list[str] | None = None,
     try:
         if warm_up:
             kernels.start_warm_up()  # load (or compile) the narrow-phase kernel off the first verdict's path
-        node = PaciWatchdogNode()
+        node = PaciWatchdogNode(cli_args=sys.argv if args is None else args)
         spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -156,7 +156,7 @@ class _Node:
     def __init__(self, args: list[str] | None = None) -> None:
         self.context = rclpy.Context()
         rclpy.init(args=args, context=self.context, domain_id=DOMAIN_ID)
-        self.node = wd.PaciWatchdogNode(context=self.context)
+        self.node = wd.PaciWatchdogNode(context=self.context, cli_args=args)  # as node.main() makes it
         self.executor = NodeExecutor(context=self.context)  # what node.main() spins
         self.executor.add_node(self.node)
 
@@ -264,6 +264,43 @@ def test_a_parameters_file_gives_each_node_name_its_own_entries(tmp_path, node_n
     values = wd.parameters_from_file(str(path), node_name)
     assert (values["check_rate"], values["prediction_timeout"], values["safety_margin"]) == (
         check_rate, prediction_timeout, safety_margin)
+
+
+@pytest.mark.parametrize("text,node_name,unapplied", [
+    ("paci_watchdg:\n  ros__parameters: {safety_margin: 0.3}\n", "/paci_watchdog", "paci_watchdg"),
+    ("/cel/paci_watchdog:\n  ros__parameters: {safety_margin: 0.3}\n", "/cell/paci_watchdog", "cel/paci_watchdog"),
+    ("/**:\n  ros__parameters: {check_rate: 5.0}\ncell:\n  paci_watchdg:\n    ros__parameters: {safety_margin: 0.3}\n",
+     "/cell/paci_watchdog", "cell/paci_watchdg"),
+    ("/**/paci_watchdg:\n  ros__parameters: {safety_margin: 0.3}\n", "/paci_watchdog", None),  # a wildcard
+    (CELL_FILE, "/paci_watchdog", None), (CELL_FILE, "/cell/paci_watchdog", None),
+    (CELL_FILE, "/other/paci_watchdog", None)])  # one file for several cells: others' sections are theirs
+def test_a_parameters_file_section_that_misses_the_node_is_named(tmp_path, text, node_name, unapplied):
+    """ROS gives a section under a misspelt node name or namespace to no node, without a word: the node keeps
+    its defaults. Such a section is named (rcl's matching decides what reached the node: its values here)."""
+    path = tmp_path / "p.yaml"
+    path.write_text(text)
+    ignored: list[str] = []
+    values = wd.parameters_from_file(str(path), node_name, ignored)
+    sections = [i for i in ignored if i.startswith("section")]
+    if unapplied is None:
+        assert sections == []
+    else:
+        assert values["safety_margin"] == PARAMETERS["safety_margin"].default  # ROS did not apply it
+        assert sections == [f"section '{unapplied}' of {path} (safety_margin) is not for node '{node_name}'"]
+
+
+def test_the_node_names_a_parameters_file_section_that_missed_it(tmp_path):
+    path = tmp_path / "p.yaml"
+    path.write_text("paci_watchdg:\n  ros__parameters: {safety_margin: 0.3, saftey_margin: 1.0}\n"
+                    "paci_watchdog:\n  ros__parameters: {saftey_margin: 0.3}\n")
+    node = _Node(["paci_watchdog", "--ros-args", "--params-file", str(path)])
+    try:
+        assert node.node.get_parameter("safety_margin").value == PARAMETERS["safety_margin"].default
+        assert node.node.session.ignored_parameters == (
+            f"saftey_margin (did you mean safety_margin?), section 'paci_watchdg' of {path} (safety_margin) is "
+            "not for node '/paci_watchdog'")
+    finally:
+        node.close()
 
 
 @pytest.mark.parametrize("text,reason", [
