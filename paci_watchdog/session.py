@@ -358,10 +358,10 @@ class WatchdogSession:
         may_run = (state,) if state.plan is not None else (state, *state.previous)[:MAX_UNJUDGED_PLANS]
         return tuple(dataclasses.replace(p, previous=()) for p in may_run)  # flat: no chain of older states kept
 
-    def _unnamed_joints(self, record: conv.PlanMessage) -> list[str]:
+    def _unnamed_joints(self, record: conv.PlanMessage, robot: RobotModel | None = None) -> list[str]:
         """Model joints the plan does not name (mimic followers excluded: they follow their leader)."""
-        named = set(record.joint_names)
-        return [n for n in self.robot.joint_names if n not in named and n not in self.robot.mimic]
+        named, robot = set(record.joint_names), robot or self.robot
+        return [n for n in robot.joint_names if n not in named and n not in robot.mimic]
 
     def _held_joints(self, record: conv.PlanMessage, sample: JointStateSample) -> dict[str, float]:
         measured = dict(zip(sample.names, sample.positions.tolist(), strict=True))
@@ -731,7 +731,8 @@ class WatchdogSession:
         before then (the counts, the sweep's resolution, the model, the ignored inputs) is taken now; `more`
         (dicts, or functions giving one) follow the common ones."""
         facts = (self.plans_received, self.snapshots_received, self.joint_states_received, self.watchdog.resolution,
-                 self.robot, self.planning_frame, self.ignored_plan, self.ignored_parameters, self.ignored_marker_types)
+                 self.robot, self.planning_frame, self.ignored_plan, self.ignored_parameters, self.ignored_marker_types,
+                 self.config, None if state is None else state.held_joints)  # held_joints: replaced, not changed
 
         def describe() -> Values:
             values = self._described(state, segments, *facts)
@@ -743,18 +744,19 @@ class WatchdogSession:
 
     def _described(self, state: PlanState | None, segments: list[int], plans: int, predictions: int,
                    joint_states: int, resolution: int, robot: RobotModel, frame: str, ignored_plan: str | None,
-                   ignored_parameters: str | None, ignored_marker_types: set[int]) -> Values:
+                   ignored_parameters: str | None, ignored_marker_types: set[int], config: SessionConfig,
+                   held_joints: dict[str, float] | None) -> Values:
         values = {"plan stamp": conv.stamp_text(state.start_ns) if state else "none",
                   "at-risk segments": ",".join(map(str, segments)) or "none",
-                  "method": self.config.settings.method,
+                  "method": config.settings.method,
                   "resolution": str(resolution),
                   "planning frame": frame,
                   "robot": robot.name,
                   "plans received": str(plans),
                   "predictions received": str(predictions),
                   "joint_states received": str(joint_states)}
-        if state is not None and state.raw is not None and (unnamed := self._unnamed_joints(state.raw)):
-            held, fixed = state.held_joints or {}, self.config.fixed_joints
+        if state is not None and state.raw is not None and (unnamed := self._unnamed_joints(state.raw, robot)):
+            held, fixed = held_joints or {}, config.fixed_joints
             values["joints not in the plan"] = ", ".join(
                 f"{n} ({'joint_states' if n in held else 'fixed_joints' if n in fixed else 'neutral'})"
                 for n in unnamed)

@@ -518,3 +518,32 @@ def test_by_default_a_predictor_clock_seconds_off_fails_safe(ur5, colliding, off
               f"{-offset_s:.2f} s in the past (prediction_timeout 1.0 s)")
     assert j.level == ERROR and reason in j.message, j.message
     assert j.at_risk_segments == list(range(scenario.plan.segment_count))
+
+
+def test_diagnostics_values_read_later_keep_the_config_model_and_held_joints_judged_on(ur5, colliding):
+    """Review: the lazy key-values must not read the session's config, model or the plan state's held joints
+    when first read: a later set_config (method), robot_description or joint_states seeding held joints
+    would show in an earlier judgement's diagnostics."""
+    import dataclasses
+
+    from sensor_msgs.msg import JointState
+
+    from paci_watchdog.settings import WatchdogSettings
+
+    scenario, _ = colliding
+    start = NOW + 2 * 10**9
+    pan = ur5.joint_names.index("shoulder_pan_joint")
+    positions = np.array(scenario.plan.positions, dtype=float)
+    partial = conv.plan_msg_from_arrays([n for n in ur5.joint_names if n != "shoulder_pan_joint"],
+                                        scenario.plan.times, np.delete(positions, pan, axis=1), start)
+    session = WatchdogSession(ur5, SessionConfig(uncertainty_growth_rate=scenario.obstacles[0].growth_rate))
+    session.on_plan(partial, NOW)  # before any joint_states: the unnamed joint is neutral
+    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, start), NOW)
+    first = session.judge(NOW)
+    state = JointState(name=list(ur5.joint_names), position=positions[0].tolist())
+    state.header.stamp = conv.to_stamp(NOW + 10**8)
+    session.on_joint_states(state, NOW + 10**8)
+    session.judge(NOW + 10**8)  # seeds the held joints of the same plan state
+    session.set_config(dataclasses.replace(session.config, settings=WatchdogSettings(method="paper")))
+    assert first.values["joints not in the plan"] == "shoulder_pan_joint (neutral)"
+    assert first.values["method"] == "conservative"
