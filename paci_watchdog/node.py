@@ -150,12 +150,33 @@ def _names(tree: object, prefix: str = "") -> Iterator[str]:
         yield prefix[:-1]
 
 
+def _typo_distance(a: str, b: str) -> int:
+    """Edits (insert, delete, substitute, swap two neighbours) from a to b: optimal string alignment."""
+    prev2, prev = None, list(range(len(b) + 1))
+    for i, ca in enumerate(a, 1):
+        row = [i]
+        for j, cb in enumerate(b, 1):
+            d = min(prev[j] + 1, row[j - 1] + 1, prev[j - 1] + (ca != cb))
+            if prev2 is not None and i > 1 and j > 1 and ca == b[j - 2] and a[i - 2] == cb:
+                d = min(d, prev2[j - 2] + 1)
+            row.append(d)
+        prev2, prev = prev, row
+    return prev[-1]
+
+
+def _misspelt(key_name: str, name: str) -> bool:
+    """A node key that is a typo of the node's name (at most 2 edits, 1 for names up to 6 characters): not
+    another node's name that merely resembles it (watchdog_left for watchdog_right, paci_watchdog_viz)."""
+    return key_name != name and _typo_distance(key_name, name) <= (1 if len(name) <= 6 else 2)
+
+
 def unapplied_sections(node: Node, files: list[str]) -> list[str]:
     """Sections of the node's parameters files meant for it that never reached it: a misspelt node name
-    ("paci_watchdg:", which ROS ignores without a word, leaving every value at its default), or any section
-    setting its parameters when not one parameter reached it (a misspelt namespace). rcl decides what reached
-    the node; a section with a wildcard (/**, *), or another namespace's node of this name while this node
-    has its own values (a file for several cells), is not counted."""
+    ("paci_watchdg:", which ROS ignores without a word, leaving every value at its default), or a section
+    for this node's name in another namespace setting its parameters when not one parameter reached it (a
+    misspelt namespace). rcl decides what reached the node; a section with a wildcard (/**, *), another
+    node's (another name: a file shared by several nodes), or another namespace's node of this name while
+    this node has its own values (a file for several cells), is not counted."""
     declared = set(node.list_parameters([], 0).names)
     received = set(getattr(node, "_parameter_overrides", {}))  # rclpy keeps no public list of them
     name, fqn = node.get_name(), node.get_fully_qualified_name()
@@ -171,8 +192,7 @@ def unapplied_sections(node: Node, files: list[str]) -> list[str]:
             if "*" in key or not ours or received & set(ours):
                 continue
             key_name = key.rpartition("/")[2]
-            misspelt = key_name != name and bool(difflib.get_close_matches(key_name, [name], n=1, cutoff=0.6))
-            if misspelt or not received:
+            if _misspelt(key_name, name) or (key_name == name and not received):
                 shown = ", ".join(ours[:3]) + (", ..." if len(ours) > 3 else "")
                 found.append(f"section '{key}' of {path} ({shown}) is not for node '{fqn}'")
     return found
@@ -279,11 +299,14 @@ def parameters_from_file(path: str, node_name: str = "/" + NODE_NAME, ignored: l
 class PaciWatchdogNode(Node):
     """Subscribes to plans and obstacle predictions; publishes at-risk segments and diagnostics."""
 
-    def __init__(self, cli_args: list[str] | None = None, **kwargs) -> None:
-        """cli_args: the command line rclpy was started with (its parameters files are looked through for
-        sections that never reached this node); kwargs: rclpy Node's."""
+    def __init__(self, command_line: list[str] | None = None, **kwargs) -> None:
+        """command_line: the command line rclpy was started with (its parameters files, and those of rclpy's
+        node-local cli_args, are looked through for sections that never reached this node); kwargs: rclpy
+        Node's (cli_args among them, as rclpy takes them)."""
         super().__init__(NODE_NAME, **kwargs)
-        self._cli_args = cli_args or []
+        local = list(kwargs.get("cli_args") or [])
+        self._cli_args = ([*command_line] if kwargs.get("use_global_arguments", True) and command_line else [])
+        self._cli_args += ["--", *local]  # rcl reads ROS arguments after --ros-args in each list
         values = declare_schema_parameters(self)
         config = SessionConfig.from_values(values)
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -665,7 +688,7 @@ def run(spin: Callable[[PaciWatchdogNode], None], args: list[str] | None = None,
     try:
         if warm_up:
             kernels.start_warm_up()  # load (or compile) the narrow-phase kernel off the first verdict's path
-        node = PaciWatchdogNode(cli_args=sys.argv if args is None else args)
+        node = PaciWatchdogNode(command_line=sys.argv if args is None else args)
         spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -156,7 +156,7 @@ class _Node:
     def __init__(self, args: list[str] | None = None) -> None:
         self.context = rclpy.Context()
         rclpy.init(args=args, context=self.context, domain_id=DOMAIN_ID)
-        self.node = wd.PaciWatchdogNode(context=self.context, cli_args=args)  # as node.main() makes it
+        self.node = wd.PaciWatchdogNode(context=self.context, command_line=args)  # as node.main() makes it
         self.executor = NodeExecutor(context=self.context)  # what node.main() spins
         self.executor.add_node(self.node)
 
@@ -287,6 +287,41 @@ def test_a_parameters_file_section_that_misses_the_node_is_named(tmp_path, text,
     else:
         assert values["safety_margin"] == PARAMETERS["safety_margin"].default  # ROS did not apply it
         assert sections == [f"section '{unapplied}' of {path} (safety_margin) is not for node '{node_name}'"]
+
+
+@pytest.mark.parametrize("text,node_name", [
+    ("controller_server:\n  ros__parameters: {use_sim_time: true}\n", "/paci_watchdog"),  # a shared (nav2) file
+    ("paci_watchdog:\n  ros__parameters: {safety_margin: 0.3}\npaci_watchdog_viz:\n  ros__parameters: "
+     "{use_sim_time: true}\n", "/paci_watchdog"),
+    ("watchdog_left:\n  ros__parameters: {safety_margin: 0.3}\nwatchdog_right:\n  ros__parameters: "
+     "{check_rate: 5.0}\n", "/watchdog_left")])  # two instances (__node:=) sharing one file
+def test_another_nodes_section_is_not_named(tmp_path, text, node_name):
+    """Review: a section for another node (another name, not a typo of this one) reaches that node, not no
+    node: it is not reported as ignored."""
+    path = tmp_path / "p.yaml"
+    path.write_text(text)
+    ignored: list[str] = []
+    wd.parameters_from_file(str(path), node_name, ignored)
+    assert [i for i in ignored if i.startswith("section")] == []
+
+
+def test_node_local_cli_args_still_reach_rclpy(tmp_path):
+    """Review: PaciWatchdogNode(cli_args=...) is rclpy Node's keyword (node-local ROS arguments): it must still
+    reach rclpy, and its parameters files are looked through too."""
+    path = tmp_path / "p.yaml"
+    path.write_text("paci_watchdg:\n  ros__parameters: {check_rate: 5.0}\n")
+    context = rclpy.Context()
+    rclpy.init(args=[], context=context, domain_id=DOMAIN_ID)
+    try:
+        node = wd.PaciWatchdogNode(context=context, cli_args=["--ros-args", "-p", "safety_margin:=0.3",
+                                                              "--params-file", str(path)])
+        try:
+            assert node.get_parameter("safety_margin").value == 0.3
+            assert "section 'paci_watchdg'" in (node.session.ignored_parameters or "")
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)
 
 
 def test_the_node_names_a_parameters_file_section_that_missed_it(tmp_path):
