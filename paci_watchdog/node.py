@@ -189,11 +189,12 @@ def unapplied_sections(node: Node, files: list[str]) -> list[str]:
             continue  # rcl read it (the node started): nothing more to tell from here
         for key, names in _sections(tree):
             ours = sorted(names & declared)
-            if "*" in key or not ours or received & set(ours):
-                continue
+            if "*" in key or not ours or received.issuperset(ours):  # every one reached the node (this section,
+                continue  # or another): a section sharing one name with /** still lost the rest
             key_name = key.rpartition("/")[2]
             if _misspelt(key_name, name) or (key_name == name and not received):
-                shown = ", ".join(ours[:3]) + (", ..." if len(ours) > 3 else "")
+                lost = [n for n in ours if n not in received]  # what this section alone would have set
+                shown = ", ".join(lost[:3]) + (", ..." if len(lost) > 3 else "")
                 found.append(f"section '{key}' of {path} ({shown}) is not for node '{fqn}'")
     return found
 

@@ -272,6 +272,8 @@ def test_a_parameters_file_gives_each_node_name_its_own_entries(tmp_path, node_n
     ("/**:\n  ros__parameters: {check_rate: 5.0}\ncell:\n  paci_watchdg:\n    ros__parameters: {safety_margin: 0.3}\n",
      "/cell/paci_watchdog", "cell/paci_watchdg"),
     ("/**/paci_watchdg:\n  ros__parameters: {safety_margin: 0.3}\n", "/paci_watchdog", None),  # a wildcard
+    ("/**:\n  ros__parameters: {check_rate: 5.0}\npaci_watchdg:\n  ros__parameters: {check_rate: 7.0, "
+     "safety_margin: 0.3}\n", "/paci_watchdog", "paci_watchdg"),  # review: check_rate came from /**, not the rest
     (CELL_FILE, "/paci_watchdog", None), (CELL_FILE, "/cell/paci_watchdog", None),
     (CELL_FILE, "/other/paci_watchdog", None)])  # one file for several cells: others' sections are theirs
 def test_a_parameters_file_section_that_misses_the_node_is_named(tmp_path, text, node_name, unapplied):
