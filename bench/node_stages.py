@@ -63,8 +63,20 @@ class Stages:
         self.rows: list[dict[str, float]] = []
 
     def wrap(self, owner, attr: str, name: str) -> None:
+        setattr(owner, attr, self.timed(getattr(owner, attr), name))
+
+    def wrap_builders(self, owner, attr: str, name: str) -> None:
+        """owner.attr gives (output, build) pairs (a list, or a generator run as the node publishes): each
+        build is timed as `name`, not the making of the pairs."""
         original = getattr(owner, attr)
 
+        def builders(*args, **kwargs):
+            for output, build in original(*args, **kwargs):
+                yield output, self.timed(build, name)
+
+        setattr(owner, attr, builders)
+
+    def timed(self, original, name: str):
         def timed(*args, **kwargs):
             parent = self.stack[-1] if self.stack else None
             self.stack.append(name)
@@ -78,7 +90,7 @@ class Stages:
                 if parent is not None:
                     self.child[parent] += spent
 
-        setattr(owner, attr, timed)
+        return timed
 
     def finish(self) -> None:
         row = {name: (total - self.child.get(name, 0.0)) * 1e3 for name, total in self.current.items()}
@@ -98,6 +110,9 @@ class Stages:
         return out
 
 
+PLAN_LEAD_S = 1200.0  # s to the plan's start: a run on a slow machine lasts minutes, and its verdicts must not move
+
+
 def instrument(node: wd.PaciWatchdogNode, stages: Stages, executor: Executor | None) -> None:
     session = node.session
     sub = next(s for s in node.subscriptions if s.topic_name.endswith("/obstacles"))
@@ -111,8 +126,10 @@ def instrument(node: wd.PaciWatchdogNode, stages: Stages, executor: Executor | N
     stages.wrap(session, "_obstacles_on_plan_clock", "anchor")
     stages.wrap(session, "_timing", "timing")
     stages.wrap(Watchdog, "check", "check")
-    for owner, attr in ((session, "outputs"), (session, "output_builders"), (conv, "diagnostics_msg"),
-                        (conv, "diagnostics_cdr"), (conv, "at_risk_msg"), (conv, "float_msg"), (conv, "to_stamp")):
+    if hasattr(session, "output_builders"):
+        stages.wrap_builders(session, "output_builders", "outputs")
+    for owner, attr in ((session, "outputs"), (conv, "diagnostics_msg"), (conv, "diagnostics_cdr"),
+                        (conv, "at_risk_msg"), (conv, "float_msg"), (conv, "to_stamp")):
         if hasattr(owner, attr):  # the node before and after the change: both are timed
             stages.wrap(owner, attr, "outputs")
     for name, pub in node.publishers_by_output.items():
@@ -126,10 +143,10 @@ def start(people_count: int, markers: bool):
     rclpy.init(context=context, args=["node_stages", "--ros-args", "--log-level", "error"])  # as the benchmarks
     node = wd.PaciWatchdogNode(context=context, parameter_overrides=[
         Parameter("publish_markers", value=markers), Parameter("prediction_timeout", value=30.0),
-        Parameter("max_prediction_lead", value=60.0),  # predictions on the plan's clock, 40 s ahead
+        Parameter("max_prediction_lead", value=PLAN_LEAD_S + 60.0),  # predictions on the plan's clock
         Parameter("check_rate", value=1.0)])
     robot = cached_robot("ur5", None, ())
-    plan_start = node.get_clock().now().nanoseconds + int(40e9)
+    plan_start = node.get_clock().now().nanoseconds + int(PLAN_LEAD_S * 1e9)
     node._on_plan(conv.plan_to_msg(smooth_plan(robot), plan_start))
     near = serialize_message(conv.obstacles_to_markers(people(people_count, True), plan_start))
     far = serialize_message(conv.obstacles_to_markers(people(people_count, False), plan_start))

@@ -370,16 +370,15 @@ class PaciWatchdogNode(Node):
         (a misspelled name in a parameters file or on the command line: ROS drops it without a word)."""
         changed = [f"{name}={value}" for name, value in values.items() if value != _ros_value(PARAMETERS[name].default)]
         self.get_logger().info("parameters not at their defaults: " + (", ".join(changed) or "none"))
-        ignored = undeclared_overrides(self)
+        undeclared = undeclared_overrides(self)
+        if undeclared:
+            self.get_logger().warn(f"ignored parameters (this node does not declare them): {', '.join(undeclared)}")
         unapplied = unapplied_sections(self, params_files(self._cli_args))
         for section in unapplied:
             self.get_logger().warn(f"parameters file section ignored: {section} (ROS gives it to no node of that "
                                    "name; this node keeps its defaults for those parameters)")
-        ignored += unapplied
-        if ignored:
-            self.session.ignored_parameters = ", ".join(ignored)
-            self.get_logger().warn(f"ignored parameters (this node does not declare them): "
-                                   f"{self.session.ignored_parameters}")
+        if undeclared or unapplied:  # both in every /diagnostics message
+            self.session.ignored_parameters = ", ".join([*undeclared, *unapplied])
 
     def _warn_uncovered_links(self) -> None:
         if self.robot.links_without_collision:
