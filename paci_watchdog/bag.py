@@ -430,6 +430,7 @@ def _judged_messages(reader, connections, path: str, session: WatchdogSession, t
                              (session.robot, state.plan, judgement.obstacles) if state and state.plan else (),
                              judgement.values, trigger, verdict is not None)
 
+    read_through = False  # every message replayed: the output bag is whole (else it is removed)
     try:
         for conn, stamp, data in _messages(reader, connections, path):
             if timer:  # the node's timer fires between messages, from the bag's start
@@ -469,9 +470,23 @@ def _judged_messages(reader, connections, path: str, session: WatchdogSession, t
             else:
                 session.on_path(topics.path_names[topic], topics.paths[topic], msg, stamp)
                 yield judged(f"path {topic}", stamp)
-        if undecodable:
+        read_through = True
+        if undecodable:  # the output bag is whole: it shows the watchdog failing safe on them
             raise InputError(f"bag {path}: {len(undecodable)} message(s) on {topics.obstacles} cannot be decoded "
                              f"(the watchdog failed safe on them); first {undecodable[0]}")
+    except Exception as exc:
+        if writer is None or read_through:
+            raise
+        # stopped part way (a bag cut short, say): an output bag that ends there would pass for a whole one
+        removed = writer.discard()
+        writer = None
+        what = str(exc) if isinstance(exc, InputError) else f"bag {path}: cannot be replayed: {exc!r}"
+        raise InputError(f"{what} ({removed} removed: the replay stopped part way)") from exc
+    except BaseException:  # an interrupt, or the consumer stopped: the same
+        if writer is not None and not read_through:
+            writer.discard()
+            writer = None
+        raise
     finally:
         if writer is not None:
             writer.close()
@@ -528,4 +543,11 @@ class _OutputWriter:
             self.writer.close()
         except WRITE_ERRORS as exc:
             raise cannot_write(self.path, exc) from exc
+
+    def discard(self) -> Path:
+        """The replay stopped part way: the bag is closed and removed (this writer made its folder); its path."""
+        with contextlib.suppress(Exception):  # removed either way; the replay's own error is the one to tell
+            self.writer.close()
+        shutil.rmtree(self.path, ignore_errors=True)
+        return self.path
 

@@ -210,6 +210,32 @@ def test_a_bag_with_undecodable_obstacle_messages_is_bad_input(tmp_path):
     assert_bad_input((code, out, err), str(path))
     assert "cannot be decoded" in err and "ERROR" in out  # the timeline shows it failed safe on it
     assert Path(path).exists()
+    written = tmp_path / "written"  # read through: the output bag is whole, the fail-safe verdict in it
+    code, out, err = run("replay", str(path), "--out", str(written))
+    assert_bad_input((code, out, err), str(path))
+    assert "removed" not in err and (written / "metadata.yaml").exists()
+
+
+def test_a_replay_that_stops_part_way_removes_its_output_bag(tmp_path, good_bags):
+    """--out of a bag that cannot be read to its end would end where the replay stopped and pass for a whole
+    one: it is removed, and the error says so. A bag read through whose bad messages failed safe is kept."""
+    for storage in ("mcap", "sqlite3"):
+        target = tmp_path / storage
+        shutil.copytree(good_bags[storage], target)
+        metadata = target / "metadata.yaml"
+        metadata.write_text(metadata.read_text().replace("message_count: 62", "message_count: 63"))
+        out = tmp_path / f"out-{storage}"
+        result = run("replay", str(target), "--out", str(out))
+        assert_bad_input(result, str(target))
+        assert f"({out} removed: the replay stopped part way)" in result[2] and not out.exists()
+    target = tmp_path / "short"
+    shutil.copytree(good_bags["sqlite3"], target)
+    payload = next(target.glob("*.db3"))
+    payload.write_bytes(payload.read_bytes()[:-63])
+    out = tmp_path / "out-short"
+    result = run("replay", str(target), "--out", str(out))
+    assert_bad_input(result, str(target))
+    assert "truncated" in result[2] and "removed" not in result[2] and not out.exists()  # refused before writing
 
 
 def test_a_folder_without_metadata_yaml_is_named_as_such(tmp_path, good_bags):
