@@ -347,7 +347,8 @@ class PaciWatchdogNode(Node):
                     qos_overriding_options=overrides)
         self._input(JointTrajectory, "plan", self._on_plan, PLAN_QOS, raw=True,
                     qos_overriding_options=overrides)  # CDR bytes: decoded into arrays
-        self._input(String, "robot_description", self._on_robot_description, ROBOT_DESCRIPTION_QOS)
+        self._input(String, "robot_description", self._on_robot_description, ROBOT_DESCRIPTION_QOS,
+                    latch=False)  # sent once, latched by its publisher: nothing would ever clear a latch
         self._create_path_subscriptions()
         self._start_timer()
         # a sim clock that leaps ahead would make the nominal schedule run through the leap (backward jumps the
@@ -495,9 +496,11 @@ class PaciWatchdogNode(Node):
                         name=f"path {topic}")
 
     def _input(self, msg_type: type, topic: str, callback: Callable, qos: QoSProfile, name: str | None = None,
-               **options: Any) -> None:
+               latch: bool = True, **options: Any) -> None:
         """Subscribe to an input, guarded, and watch it for publishers it cannot hear: a discovered publisher
         with incompatible QoS or another type is checked at once (_watch_publishers), not a period later.
+        latch: an unheard publisher stays an ERROR after it has left (what it sent may still be in use), until
+        the topic is heard again; not for a topic whose publisher sends once (robot_description).
 
         The profile is copied: QoS overrides are applied to the profile passed in, which would otherwise change
         the module's constant for every later node of the process."""
@@ -519,7 +522,7 @@ class PaciWatchdogNode(Node):
                 raise
             raise InputError(f"QoS override of '{topic}': {exc}") from None  # cannot start: one line, exit 2
         self._inputs.append(subscription)
-        if msg_type is not String:  # all but robot_description: what an unheard publisher sent may still be in use
+        if latch:
             self._latching.add(subscription.topic_name)
 
     def _watch_publishers(self) -> None:
