@@ -14,6 +14,7 @@ import math
 import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import numpy as np
 
@@ -155,6 +156,22 @@ class Judgement:
     def __repr__(self) -> str:
         return (f"Judgement(level={self.level}, message={self.message!r}, at_risk_segments={self.at_risk_segments}, "
                 f"time_to_collision={self.time_to_collision}, min_separation={self.min_separation})")
+
+
+class _Facts(NamedTuple):
+    """What a judgement's diagnostics show that may change before they are described (WatchdogSession._values)."""
+
+    plans: int
+    predictions: int
+    joint_states: int
+    resolution: int
+    robot: RobotModel
+    frame: str
+    ignored_plan: str | None
+    ignored_parameters: str | None
+    ignored_marker_types: set[int]
+    config: SessionConfig
+    held_joints: dict[str, float] | None
 
 
 def initial_robot(config: SessionConfig) -> RobotModel:
@@ -730,44 +747,43 @@ class WatchdogSession:
         """A judgement's diagnostics key-values, described when first read (Judgement.values): what may change
         before then (the counts, the sweep's resolution, the model, the ignored inputs) is taken now; `more`
         (dicts, or functions giving one) follow the common ones."""
-        facts = (self.plans_received, self.snapshots_received, self.joint_states_received, self.watchdog.resolution,
-                 self.robot, self.planning_frame, self.ignored_plan, self.ignored_parameters, self.ignored_marker_types,
-                 self.config, None if state is None else state.held_joints)  # held_joints: replaced, not changed
+        facts = _Facts(self.plans_received, self.snapshots_received, self.joint_states_received,
+                       self.watchdog.resolution, self.robot, self.planning_frame, self.ignored_plan,
+                       self.ignored_parameters, self.ignored_marker_types, self.config,
+                       None if state is None else state.held_joints)  # held_joints: replaced, not changed
 
         def describe() -> Values:
-            values = self._described(state, segments, *facts)
+            values = self._described(state, segments, facts)
             for part in more:
                 values.update(part if isinstance(part, dict) else part())
             return values
 
         return describe
 
-    def _described(self, state: PlanState | None, segments: list[int], plans: int, predictions: int,
-                   joint_states: int, resolution: int, robot: RobotModel, frame: str, ignored_plan: str | None,
-                   ignored_parameters: str | None, ignored_marker_types: set[int], config: SessionConfig,
-                   held_joints: dict[str, float] | None) -> Values:
+    def _described(self, state: PlanState | None, segments: list[int], facts: _Facts) -> Values:
+        config, robot, held_joints = facts.config, facts.robot, facts.held_joints
         values = {"plan stamp": conv.stamp_text(state.start_ns) if state else "none",
                   "at-risk segments": ",".join(map(str, segments)) or "none",
                   "method": config.settings.method,
-                  "resolution": str(resolution),
-                  "planning frame": frame,
+                  "resolution": str(facts.resolution),
+                  "planning frame": facts.frame,
                   "robot": robot.name,
-                  "plans received": str(plans),
-                  "predictions received": str(predictions),
-                  "joint_states received": str(joint_states)}
+                  "plans received": str(facts.plans),
+                  "predictions received": str(facts.predictions),
+                  "joint_states received": str(facts.joint_states)}
         if state is not None and state.raw is not None and (unnamed := self._unnamed_joints(state.raw, robot)):
             held, fixed = held_joints or {}, config.fixed_joints
             values["joints not in the plan"] = ", ".join(
                 f"{n} ({'joint_states' if n in held else 'fixed_joints' if n in fixed else 'neutral'})"
                 for n in unnamed)
-        if ignored_plan:
-            values["ignored plan"] = ignored_plan
-        if ignored_parameters:
-            values["ignored parameters"] = ignored_parameters
+        if facts.ignored_plan:
+            values["ignored plan"] = facts.ignored_plan
+        if facts.ignored_parameters:
+            values["ignored parameters"] = facts.ignored_parameters
         if robot.links_without_collision:  # drawn but never checked: the URDF must contain the robot
             values["links without collision geometry"] = ", ".join(robot.links_without_collision)
-        if ignored_marker_types:  # markers that describe no obstacle here: said, not silently dropped
-            values["ignored marker types"] = (", ".join(map(str, sorted(ignored_marker_types)))
+        if facts.ignored_marker_types:  # markers that describe no obstacle here: said, not silently dropped
+            values["ignored marker types"] = (", ".join(map(str, sorted(facts.ignored_marker_types)))
                                               + " (only SPHERE 2, CUBE 1 and CYLINDER 3 are obstacles)")
         return values
 
