@@ -1,15 +1,19 @@
-"""Soak the running node: obstacle snapshots at --rate (1 kHz) and plans at 10 Hz for a fixed time.
+"""Soak the running node: obstacle snapshots at --rate (1 kHz) and plans at --plan-rate (10 Hz) for a fixed time.
 
-usage: .venv/bin/python bench/soak.py [--seconds 60] [--rate 1000] [--baseline DIR]
-                                      (writes bench/results/soak.json)
+usage: .venv/bin/python bench/soak.py [--seconds 60] [--rate 1000] [--plan-rate 10] [--baseline DIR]
+                                      [--out soak]   (writes bench/results/soak.json)
+The soak starts once the node's diagnostics say its check is compiled (steady state: while the kernel
+loads, the node judges with numpy, and a run that started then lost twice the snapshots).
 Prints the verdict latency (the person is moved in and out of the arm's way every 50 ms inside the
 stream; latency = first publish of the new state -> changed ~/at_risk_segments), dropped plans
 (sent vs the node's own count), predictions processed vs sent (the node keeps only the newest),
-and the node's RSS over time. Snapshots are sent on a fixed schedule (catching up after a late
-one) as their serialized bytes: serializing the message objects took 0.8 ms each in this process,
-which held the stream below 800/s. --baseline DIR / --tree NAME=DIR: the same soak, in turns, with
-the node run from another source tree (PYTHONPATH=DIR, as bench/latency.py --baseline); --runs: turns
-of each; --cached-check: each also with Watchdog.check cached (the node without the check).
+the snapshots sent back to back (the sender woke late and caught up: the newest of such a burst
+supersedes the others), and the node's RSS over time. Snapshots are sent on a fixed schedule
+(catching up after a late one) as their serialized bytes: serializing the message objects took
+0.8 ms each in this process, which held the stream below 800/s.
+--baseline DIR / --tree NAME=DIR: the same soak, in turns, with the node run from another source
+tree (PYTHONPATH=DIR, as bench/latency.py --baseline); --runs: turns of each; --cached-check: each
+also with Watchdog.check cached (the node without the check).
 """
 
 from __future__ import annotations
@@ -32,6 +36,8 @@ from paci_watchdog import conversions as conv
 from paci_watchdog import node as wd
 from paci_watchdog.scenario import cached_robot
 
+BACK_TO_BACK_S = 0.0002  # a send this soon after the one before is a catch-up burst, not the schedule
+
 
 def rss_kib(pid: int) -> int:
     for line in Path(f"/proc/{pid}/status").read_text().splitlines():
@@ -45,6 +51,8 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--rate", type=float, default=1000.0, help="obstacle snapshots per second")
     ap.add_argument("--runs", type=int, default=1)
+    ap.add_argument("--plan-rate", type=float, default=10.0, help="plans re-sent per second")
+    ap.add_argument("--out", default="soak", help="results file name in bench/results (without .json)")
     ap.add_argument("--baseline", type=Path, help="a source tree to soak as well, in turns")
     ap.add_argument("--tree", action="append", default=[], metavar="NAME=DIR", help="another source tree, likewise")
     ap.add_argument("--cached-check", action="store_true",
@@ -66,7 +74,7 @@ def main() -> None:
             print(f"== {name}", flush=True)
             with running_node("paci_soak", command=command, env=env) as (proc, peer):
                 results[name].append(_run(args, proc, peer))
-    write("soak", {"command": " ".join(sys.argv[1:]), **results["node"][-1],
+    write(args.out, {"command": " ".join(sys.argv[1:]), **results["node"][-1],
                    "runs": {name: [{k: v for k, v in r.items() if k != "rss_kib"} for r in rs]
                             for name, rs in results.items()}})
 
@@ -81,11 +89,16 @@ def _run(args, proc, peer) -> dict:
     from diagnostic_msgs.msg import DiagnosticArray
 
     peer.create_subscription(DiagnosticArray, "/diagnostics",
-                             lambda m: status.append({kv.key: kv.value for kv in m.status[0].values}), wd.STREAM_QOS)
+                             lambda m: status.append({"at": time.monotonic(), **{kv.key: kv.value for kv in
+                                                                                  m.status[0].values}}),
+                             wd.STREAM_QOS)
     executor = SingleThreadedExecutor(context=peer.context)
     executor.add_node(peer)
     deadline = time.monotonic() + 30
     while (plan_pub.get_subscription_count() == 0 or not verdicts) and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    # steady state: the node's kernel loaded (until then it judges with numpy, at a third of the rate)
+    while not (status and status[-1].get("check") == "compiled") and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
     robot = cached_robot("ur5", None, ())
     plan = smooth_plan(robot)
@@ -93,7 +106,8 @@ def _run(args, proc, peer) -> dict:
     plan_msg = conv.plan_to_msg(plan, start)
     near = serialize_message(conv.obstacles_to_markers([person(0.3)], start))
     far = serialize_message(conv.obstacles_to_markers([person(3.0)], start))
-    plans_sent = obstacles_sent = 0
+    plans_sent = obstacles_sent = back_to_back = 0
+    last_send = -1.0
     latencies, rss = [], [(0.0, rss_kib(proc.pid))]
     state, toggled_at, waiting = False, None, False
     t0 = time.monotonic()
@@ -108,12 +122,15 @@ def _run(args, proc, peer) -> dict:
             plan_msg.header.stamp = conv.to_stamp(start)  # the same plan start: re-sent plans stay judged
             plan_pub.publish(plan_msg)
             plans_sent += 1
-            next_plan += 0.1
+            next_plan += 1.0 / args.plan_rate
         if now >= next_toggle:
             state, toggled_at, waiting = not state, time.perf_counter(), True
             next_toggle += 0.05
         obstacles_pub.publish(near if state else far)
         obstacles_sent += 1
+        sent_at = time.monotonic()
+        back_to_back += sent_at - last_send < BACK_TO_BACK_S  # caught up after a late wake: may be superseded
+        last_send = sent_at
         executor.spin_once(timeout_sec=0.0)
         if waiting and verdicts and verdicts[-1][1] == state and verdicts[-1][0] >= toggled_at:
             latencies.append((verdicts[-1][0] - toggled_at) * 1e3)
@@ -124,17 +141,22 @@ def _run(args, proc, peer) -> dict:
     end = time.monotonic() + 10
     while time.monotonic() < end and not (status and status[-1].get("plans received") == str(plans_sent)):
         executor.spin_once(timeout_sec=0.05)
+    checks = sorted({s.get("check", "?") for s in status if s["at"] >= t0})
     received = int(status[-1].get("plans received", 0)) if status else 0
     processed = int(status[-1].get("predictions received", 0)) if status else 0
     a = np.array(latencies)
     result = {"seconds": args.seconds, "plans_sent": plans_sent, "plans_judged": received,
               "dropped_plans": plans_sent - received, "obstacle_messages_sent": obstacles_sent,
-              "obstacle_messages_processed": processed, "toggles_measured": len(a),
+              "obstacle_messages_processed": processed, "sent_back_to_back": back_to_back, "checks": checks,
+              "toggles_measured": len(a),
               "latency_p50_ms": float(np.percentile(a, 50)), "latency_p99_ms": float(np.percentile(a, 99)),
               "latency_max_ms": float(a.max()), "rss_kib": rss}
     print(f"soak {args.seconds:.0f} s: {obstacles_sent / args.seconds:.0f} obstacle msg/s sent, "
           f"{processed / args.seconds:.0f}/s processed (newest kept); plans {plans_sent} sent, {received} "
-          f"judged, {plans_sent - received} dropped")
+          f"judged, {plans_sent - received} dropped; the node's check: {', '.join(checks)}")
+    print(f"snapshots sent back to back (< {BACK_TO_BACK_S * 1e3:.1f} ms after the one before: the sender woke late "
+          f"and caught up; the node keeps the newest): {back_to_back} of {obstacles_sent}, "
+          f"not processed: {obstacles_sent - processed}")
     print(f"verdict latency after a change: p50 {result['latency_p50_ms']:.1f} ms, p99 "
           f"{result['latency_p99_ms']:.1f} ms, max {result['latency_max_ms']:.1f} ms ({len(a)} changes)")
     print(f"node RSS: start {rss[0][1] / 1024:.1f} MiB, end {rss[-1][1] / 1024:.1f} MiB, "
