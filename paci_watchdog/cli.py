@@ -243,9 +243,10 @@ def replay_config(args: argparse.Namespace) -> SessionConfig:
 
         ignored: list[str] = []
         values = parameters_from_file(args.params_file, args.node_name, ignored)
-        if ignored:  # a misspelled name or node key: the node names it in its log and diagnostics, the replay here
+        if ignored:  # a misspelt name or node key, a value set twice: the node names it in its log and diagnostics
             print(warning_line(f"parameters file {args.params_file}: ignored parameters (the node does not declare "
-                               f"them, or they are for no node of this name): {', '.join(ignored)}"), file=sys.stderr)
+                               f"them, they are for no node of this name, or a later value replaces them): "
+                               f"{', '.join(ignored)}"), file=sys.stderr)
     values.update({name: getattr(args, name) for name in PARAMETERS if getattr(args, name) is not None})
     if args.robot_model is not None:
         values["urdf_path"] = ""

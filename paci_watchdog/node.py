@@ -14,8 +14,8 @@ import os
 import re
 import sys
 import time
-from collections.abc import Callable, Iterator
-from typing import Any
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import numpy as np
 import rclpy
@@ -52,7 +52,7 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from . import conversions as conv
-from . import kernels
+from . import kernels, yaml_keys
 from .errors import InputError
 from .executor import NodeExecutor
 from .model import RobotModel
@@ -130,24 +130,32 @@ def params_files(args: list[str]) -> list[str]:
     return files
 
 
-def _sections(tree: object, path: tuple[str, ...] = ()) -> Iterator[tuple[str, set[str]]]:
-    """(node key, parameter names) of every ros__parameters section of a parameters file's YAML, the names
-    nested as rcl joins them (a: {b: 1} is a.b)."""
-    if not isinstance(tree, dict):
-        return
-    for key, value in tree.items():
-        if key == "ros__parameters":
-            yield "/".join(p.strip("/") for p in path if p.strip("/")), set(_names(value))
-        else:
-            yield from _sections(value, (*path, str(key)))
+class ParameterEntry(NamedTuple):
+    """One parameter value in a parameters file: its section (the node key, as rcl joins it), its name
+    (nested keys joined with dots, as rcl joins them: a: {b: 1} is a.b) and the line of its key."""
+
+    section: str
+    name: str
+    line: int
 
 
-def _names(tree: object, prefix: str = "") -> Iterator[str]:
-    if isinstance(tree, dict):
-        for key, value in tree.items():
-            yield from _names(value, f"{prefix}{key}.")
-    elif prefix:
-        yield prefix[:-1]
+def parameter_entries(path: str) -> list[ParameterEntry] | None:
+    """Every parameter value a parameters file gives, in order, repeats included (rcl merges a repeated
+    section and keeps a parameter's last value); None when the file cannot be read as YAML."""
+    try:
+        with open(path, encoding="utf-8") as stream:
+            _, keys = yaml_keys.load(stream.read())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return None
+    entries = []
+    for key in keys:
+        if not key.leaf or "ros__parameters" not in key.path or any(p.startswith("[") for p in key.path):
+            continue
+        at = key.path.index("ros__parameters")
+        if at + 1 < len(key.path):
+            section = "/".join(p.strip("/") for p in key.path[:at] if p.strip("/"))
+            entries.append(ParameterEntry(section, ".".join(key.path[at + 1:]), key.line))
+    return entries
 
 
 def _typo_distance(a: str, b: str) -> int:
@@ -182,12 +190,10 @@ def unapplied_sections(node: Node, files: list[str]) -> list[str]:
     name, fqn = node.get_name(), node.get_fully_qualified_name()
     found = []
     for path in files:
-        try:
-            with open(path, encoding="utf-8") as stream:
-                tree = yaml.safe_load(stream)
-        except (OSError, UnicodeDecodeError, yaml.YAMLError):
-            continue  # rcl read it (the node started): nothing more to tell from here
-        for key, names in _sections(tree):
+        sections: dict[str, set[str]] = {}
+        for entry in parameter_entries(path) or ():  # unreadable here: rcl read it (the node started), nothing to tell
+            sections.setdefault(entry.section, set()).add(entry.name)
+        for key, names in sections.items():
             ours = sorted(names & declared)
             if "*" in key or not ours or received.issuperset(ours):  # every one reached the node (this section,
                 continue  # or another): a section sharing one name with /** still lost the rest
@@ -196,6 +202,23 @@ def unapplied_sections(node: Node, files: list[str]) -> list[str]:
                 lost = [n for n in ours if n not in received]  # what this section alone would have set
                 shown = ", ".join(lost[:3]) + (", ..." if len(lost) > 3 else "")
                 found.append(f"section '{key}' of {path} ({shown}) is not for node '{fqn}'")
+    return found
+
+
+def repeated_parameters(files: list[str]) -> list[str]:
+    """Parameters of this node's schema that a file sets more than once in one section: rcl uses the last value
+    without a word, so the earlier one, perhaps the one meant, is ignored."""
+    found = []
+    for path in files:
+        lines: dict[tuple[str, str], list[int]] = {}
+        for entry in parameter_entries(path) or ():
+            if entry.name in PARAMETERS:
+                lines.setdefault((entry.section, entry.name), []).append(entry.line)
+        for (section, name), at in lines.items():
+            if len(at) > 1:
+                where = ", ".join(map(str, at[:-1])) + f" and {at[-1]}"
+                found.append(f"'{name}' is set {len(at)} times in section '{section}' of {path} (lines {where}): "
+                             f"ROS uses the last")
     return found
 
 
@@ -286,6 +309,7 @@ def parameters_from_file(path: str, node_name: str = "/" + NODE_NAME, ignored: l
                 ignored.extend(name for name in undeclared_overrides(node)
                                if not name.startswith("qos_overrides."))  # the replay subscribes to nothing
                 ignored.extend(unapplied_sections(node, [path]))
+                ignored.extend(repeated_parameters([path]))
             return values
         finally:
             node.destroy_node()
@@ -378,8 +402,11 @@ class PaciWatchdogNode(Node):
         for section in unapplied:
             self.get_logger().warn(f"parameters file section ignored: {section} (ROS gives it to no node of that "
                                    "name; this node keeps its defaults for those parameters)")
-        if undeclared or unapplied:  # both in every /diagnostics message
-            self.session.ignored_parameters = ", ".join([*undeclared, *unapplied])
+        repeated = repeated_parameters(params_files(self._cli_args))
+        for repeat in repeated:
+            self.get_logger().warn(f"parameters file sets a parameter more than once: {repeat}")
+        if undeclared or unapplied or repeated:  # all in every /diagnostics message
+            self.session.ignored_parameters = ", ".join([*undeclared, *unapplied, *repeated])
 
     def _warn_uncovered_links(self) -> None:
         if self.robot.links_without_collision:

@@ -10,6 +10,7 @@ from typing import Any
 
 import yaml
 
+from . import yaml_keys
 from .errors import InputError
 from .model import MIMIC_TOLERANCE, RobotModel, load_robot
 from .obstacles import ObstaclePrediction, make_obstacle
@@ -250,7 +251,7 @@ def load_scenario(path: str) -> Scenario:
     except UnicodeDecodeError as exc:
         raise InputError(f"{path}: not a text file (not UTF-8 at byte {exc.start})") from None
     try:
-        data = yaml.safe_load(text)
+        data, keys = yaml_keys.load(text)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
@@ -261,6 +262,11 @@ def load_scenario(path: str) -> Scenario:
         raise InputError(f"{path}: malformed YAML: {exc}") from None
     if data is None:
         raise InputError(f"{path}: empty scenario file")
+    repeated = yaml_keys.first_repeated(keys)
+    if repeated is not None:  # YAML would keep the last one without a word: which one was meant?
+        earlier, again = repeated
+        raise InputError(f"{path}: malformed YAML: key '{yaml_keys.dotted(again.path)}' appears twice "
+                         f"({yaml_keys.lines(earlier, again)}); keys must be unique")
     hint = os.path.splitext(os.path.basename(path))[0]
     try:
         return parse_scenario(data, hint, os.path.dirname(os.path.abspath(path)))

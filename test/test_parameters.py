@@ -340,6 +340,43 @@ def test_the_node_names_a_parameters_file_section_that_missed_it(tmp_path):
         node.close()
 
 
+@pytest.mark.parametrize("text,value,repeats", [
+    ("paci_watchdog:\n  ros__parameters:\n    safety_margin: 0.3\n    check_rate: 5.0\n    safety_margin: 0.1\n",
+     0.1, ["'safety_margin' is set 2 times in section 'paci_watchdog' of {path} (lines 3 and 5): ROS uses the last"]),
+    # a repeated section: rcl merges the two, and the parameter both set takes the later value
+    ("/**:\n  ros__parameters: {safety_margin: 0.3, check_rate: 5.0}\n/**:\n  ros__parameters: {safety_margin: 0.2}\n",
+     0.2, ["'safety_margin' is set 2 times in section '**' of {path} (lines 2 and 4): ROS uses the last"]),
+    ("paci_watchdog:\n  ros__parameters:\n    safety_margin: 0.3\n    safety_margin: 0.2\n    safety_margin: 0.1\n",
+     0.1, ["'safety_margin' is set 3 times in section 'paci_watchdog' of {path} (lines 3, 4 and 5): ROS uses the "
+           "last"]),
+    # set once per section (the wildcard's and the node's own): ROS's order of precedence, not a repeat
+    ("/**:\n  ros__parameters: {safety_margin: 0.3}\npaci_watchdog:\n  ros__parameters: {safety_margin: 0.1}\n",
+     0.1, []),
+    ("paci_watchdog:\n  ros__parameters: {safety_margin: 0.1}\n", 0.1, []),
+])
+def test_a_parameter_a_file_sets_twice_is_named(tmp_path, text, value, repeats):
+    """rcl keeps a repeated parameter's last value without a word (the value ROS really gave the node is the
+    truth here); the earlier one, perhaps the one meant, is named as ignored."""
+    path = tmp_path / "p.yaml"
+    path.write_text(text)
+    ignored: list[str] = []
+    values = wd.parameters_from_file(str(path), "/paci_watchdog", ignored)
+    assert values["safety_margin"] == value
+    assert [i for i in ignored if "is set" in i] == [r.format(path=path) for r in repeats]
+
+
+def test_the_node_names_a_parameter_its_file_sets_twice(tmp_path):
+    path = tmp_path / "p.yaml"
+    path.write_text("paci_watchdog:\n  ros__parameters:\n    safety_margin: 0.3\n    safety_margin: 0.1\n")
+    node = _Node(["paci_watchdog", "--ros-args", "--params-file", str(path)])
+    try:
+        assert node.node.get_parameter("safety_margin").value == 0.1
+        assert node.node.session.ignored_parameters == (
+            f"'safety_margin' is set 2 times in section 'paci_watchdog' of {path} (lines 3 and 4): ROS uses the last")
+    finally:
+        node.close()
+
+
 @pytest.mark.parametrize("text,reason", [
     ("a: [1, 2\n", "refused by ROS"),
     ("paci_watchdog:\n  ros__parameters: {path_sizes: [1, 2.5, 1]}\n", "refused by ROS"),

@@ -4,13 +4,14 @@ of s107_0029_panda_overshoot, a labelled collision, into linear segments judged 
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
 import pytest
 import yaml
 
-from paci_watchdog import cli
+from paci_watchdog import cli, yaml_keys
 from paci_watchdog.errors import InputError
 from paci_watchdog.scenario import load_scenario
 
@@ -125,3 +126,50 @@ def test_every_shipped_scenario_loads_under_the_strict_reader(tmp_path):
     assert any(load_scenario(str(p)).fixed_joints for p in SHIPPED[:4])
     for path in SHIPPED:  # and by the reference
         reference.refuse_unknown_keys(reference.read(path))
+
+
+def test_a_repeated_key_is_refused_naming_its_path_and_both_lines(tmp_path, capsys):
+    """YAML keeps the last of a repeated key without a word: the overshoot's second point given zero velocities
+    a second time (a pasted line) would be judged as a stop there. Both lines are named, and nothing is judged."""
+    lines = OVERSHOOT.read_text().splitlines(keepends=True)
+    at = next(i for i, line in enumerate(lines) if line.startswith("    velocities: [1.372283"))
+    bad = tmp_path / OVERSHOOT.name
+    bad.write_text("".join([*lines[:at + 1], "    velocities: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]\n",
+                            *lines[at + 1:]]))
+    assert yaml.safe_load(bad.read_text())["plan"]["points"][1]["velocities"] == [0.0] * 7  # PyYAML: silently
+    message = f"{bad}: malformed YAML: key 'plan.points[1].velocities' appears twice (lines {at + 1} and {at + 2}); "
+    with pytest.raises(InputError) as caught:
+        load_scenario(str(bad))
+    assert str(caught.value) == message + "keys must be unique"
+    assert cli.main(["check", str(bad)]) == cli.EXIT_BAD_INPUT
+    assert capsys.readouterr().out == ""
+
+
+@pytest.mark.parametrize("text,where", [
+    ("a: 1\na: 2\n", "key 'a' appears twice (lines 1 and 2)"),
+    ("a: {b: 1, b: 2}\n", "key 'a.b' appears twice (line 1)"),
+    ("a:\n  - {x: 1}\n  - {x: 2, y: 3, x: 4}\n", "key 'a[1].x' appears twice (line 3)"),
+    ("plan: {}\nobstacles: []\nplan: {}\n", "key 'plan' appears twice (lines 1 and 3)"),
+])
+def test_repeated_keys_anywhere_are_named(tmp_path, text, where):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text)
+    with pytest.raises(InputError, match=re.escape(where)):
+        load_scenario(str(bad))
+
+
+def test_merge_keys_and_aliases_are_not_repeats():
+    """`<<` overrides what it merges by design; an alias repeats its anchor's keys; a recursive alias ends."""
+    data, keys = yaml_keys.load("base: &b {x: 1, y: 2}\nother:\n  <<: *b\n  x: 3\nagain: *b\nloop: &l [*l]\n")
+    assert data["other"] == {"x": 3, "y": 2} and data["again"] == {"x": 1, "y": 2}
+    assert yaml_keys.first_repeated(keys) is None
+    assert [k.path for k in keys] == [("base",), ("base", "x"), ("base", "y"), ("other",), ("other", "x"),
+                                      ("again",), ("loop",)]
+
+
+def test_the_keyed_reader_gives_the_data_pyyaml_gives():
+    """The strict reader parses with libyaml where PyYAML has it: the data of every shipped scenario is what
+    PyYAML's own safe_load gives."""
+    for path in SHIPPED:
+        text = path.read_text()
+        assert yaml_keys.load(text)[0] == yaml.load(text, Loader=yaml.SafeLoader), path
