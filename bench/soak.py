@@ -82,7 +82,9 @@ def main() -> None:
             with running_node("paci_soak", command=command, env=env) as (proc, peer):
                 results[name].append(_run(args, proc, peer))
     write(args.out, {"command": " ".join(sys.argv[1:]), **results["node"][-1],
-                   "runs": {name: [{k: v for k, v in r.items() if k != "rss_kib"} for r in rs]
+                   "runs": {name: [{**{k: v for k, v in r.items() if k != "rss_kib"},  # every run's RSS in brief
+                                    "rss_kib_start_max_end": [r["rss_kib"][0][1], max(k for _, k in r["rss_kib"]),
+                                                              r["rss_kib"][-1][1]]} for r in rs]
                             for name, rs in results.items()}})
 
 
