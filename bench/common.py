@@ -10,6 +10,7 @@ import random
 import signal
 import subprocess
 import sys
+import time
 from contextlib import contextmanager
 from pathlib import Path
 from types import ModuleType
@@ -23,9 +24,19 @@ CLEAR_MARGIN = 0.05
 LATE_TOLERANCE = 0.1
 
 
+def python_loop_s(additions: int = 10**7) -> float:
+    """Seconds for a plain Python loop of `additions` additions: how fast this shared machine ran when a result
+    was written (0.5-0.9 s on a day at its usual speed, 2.3-4.3 s on its slowest, as `python -c` timed it), so
+    that results of different days can be compared."""
+    start = time.perf_counter()
+    # at module level, as `python -c` runs it (the figures above): globals, not a function's fast locals
+    exec(f"total = 0\nfor i in range({int(additions)}):\n    total += i\n", {})
+    return round(time.perf_counter() - start, 2)
+
+
 def machine() -> dict:
     return {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(),
-            "python": platform.python_version(), "system": platform.platform()}
+            "python": platform.python_version(), "system": platform.platform(), "python_loop_1e7_s": python_loop_s()}
 
 
 GENERATED = REPO / "out" / "generated"
