@@ -98,8 +98,9 @@ _PATH_STEPS = np.diff(np.linspace(0.0, 1.0, PATH_SAMPLES + 1)[:, None] ** np.ara
 
 def _slab_counts(robot: RobotModel, plan: Plan, reach: np.ndarray, settings: WatchdogSettings,
                  unit: np.ndarray | None = None) -> np.ndarray:
-    """Slabs per piece: the motion bound over each slab about <= interpolation_tolerance, each slab
-    <= max_slab_duration. Only the subdivision depends on this estimate; the bound itself is exact.
+    """Slabs per piece (floats, whole numbers; inf or NaN for a motion too large to measure): the motion
+    bound over each slab about <= interpolation_tolerance, each slab <= max_slab_duration. Only the
+    subdivision depends on this estimate; the bound itself is exact.
     unit: the plan's `unit_coefficients()` when the caller has them."""
     unit = plan.unit_coefficients() if unit is None else unit
     durations = plan.piece_end - plan.piece_start
@@ -108,8 +109,9 @@ def _slab_counts(robot: RobotModel, plan: Plan, reach: np.ndarray, settings: Wat
     path = np.abs(moves).sum(axis=0)[robot.joint_q_index]  # (J, M) joint path length per piece
     estimate = 0.5 * np.einsum("jc,jm->cm", reach, path).max(axis=0)
     tol = max(settings.interpolation_tolerance, 1e-6)
-    return np.maximum.reduce([np.ones(len(durations)), np.ceil(estimate / tol),
-                              np.ceil(durations / max(settings.max_slab_duration, 1e-6))]).astype(np.int64)
+    with np.errstate(over="ignore", invalid="ignore"):  # a motion too large to measure: inf or NaN, refused
+        return np.maximum.reduce([np.ones(len(durations)), np.ceil(estimate / tol),
+                                  np.ceil(durations / max(settings.max_slab_duration, 1e-6))])
 
 
 def _plan_reach(robot: RobotModel, plan: Plan, settings: WatchdogSettings,
@@ -136,12 +138,22 @@ def build_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> Co
         raise InputError(f"robot '{robot.name}' has no collision geometry: the conservative method needs it")
     unit = plan.unit_coefficients()  # (6, ncoord, M): each piece as a polynomial on u in [0, 1]
     reach = _plan_reach(robot, plan, settings, unit)
-    pieces = _slab_counts(robot, plan, reach, settings, unit)
-    total = int(pieces.sum())
-    if total > settings.max_slabs:
-        raise InputError(f"plan needs {total} slabs at interpolation_tolerance={settings.interpolation_tolerance} m"
+    counts = _slab_counts(robot, plan, reach, settings, unit)  # floats: a huge motion must not wrap an integer
+    needed = float(counts.sum())
+    if not needed <= settings.max_slabs:  # NaN too: a motion too large to measure
+        if np.isfinite(needed):
+            text = f"{needed:.0f}" if needed < 1e15 else f"{needed:.3g}"
+        else:
+            text = "more than can be counted"
+        values = [np.abs(plan.positions).max(initial=0.0)] + [
+            np.nanmax(np.abs(rows), initial=0.0) for rows in (plan.velocities, plan.accelerations) if rows is not None]
+        raise InputError(f"plan needs {text} slabs at interpolation_tolerance={settings.interpolation_tolerance} m"
                          f" and max_slab_duration={settings.max_slab_duration} s; the limit is max_slabs="
-                         f"{settings.max_slabs}: refusing rather than building an unbounded sweep")
+                         f"{settings.max_slabs}: refusing rather than building an unbounded sweep (its largest "
+                         f"position, velocity or acceleration is {max(values):.3g}, its duration "
+                         f"{plan.window[1] - plan.window[0]:.3g} s)")
+    pieces = counts.astype(np.int64)
+    total = int(pieces.sum())
     piece = np.repeat(np.arange(len(pieces)), pieces)
     first = np.cumsum(pieces) - pieces
     local = np.arange(total) - np.repeat(first, pieces)

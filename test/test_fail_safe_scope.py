@@ -263,6 +263,26 @@ def test_a_sweep_that_cannot_be_built_fails_safe_with_its_reason(ur5, colliding,
     assert session.judge(NOW).at_risk_segments == expected.at_risk_segments
 
 
+@pytest.mark.parametrize("field, value", [("positions", 1e100), ("positions", 1e300), ("velocities", 1e100),
+                                          ("velocities", 1.7e308)])
+def test_a_plan_whose_motion_is_too_large_to_measure_is_refused_by_its_slab_count(ur5, field, value):
+    """A plan with finite but huge numbers (a position of 1e100 rad, a velocity of 1e300 rad/s) needs more slabs
+    than an int64 holds: the count must not wrap round (a negative or small count) into an error that names
+    numpy's repeat, but refuse the plan as any plan over max_slabs is refused, saying how large its numbers are."""
+    q, v = np.repeat(HOME[None, :], 3, axis=0), np.zeros((3, 6))
+    (q if field == "positions" else v)[1, 0] = value
+    msg = conv.plan_msg_from_arrays(list(ur5.joint_names[:6]), np.array([0.0, 1.0, 2.0]), q, NOW, velocities=v)
+    session = WatchdogSession(ur5, SessionConfig())
+    session.on_plan(serialize_message(msg), NOW)
+    session.on_obstacles(_far_person(), NOW)
+    j = session.judge(NOW)
+    _assert_fails_safe(j)
+    assert j.at_risk_segments == [0, 1]
+    assert "invalid plan: plan needs" in j.message and "the limit is max_slabs=200000" in j.message, j.message
+    assert f"its largest position, velocity or acceleration is {value:.3g}" in j.message, j.message
+    assert "repeats" not in j.message
+
+
 def test_the_paper_method_refuses_a_sweep_beyond_its_grid_keys(ur5):
     """Grid keys hold plan time in 15 bits: a sweep that leaves that range would go unchecked (its cells can
     match no obstacle key), so it is refused (fail safe) instead."""
