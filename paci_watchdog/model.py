@@ -11,6 +11,7 @@ in these coordinates, so a continuous joint may turn past +-pi without a jump.
 
 from __future__ import annotations
 
+import math
 import os
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
@@ -119,6 +120,11 @@ class RobotModel:
                 raise InputError(f"joint '{model.names[i]}' has unsupported type {short} (nq={joint.nq}, "
                                  f"nv={joint.nv}); only 1-dof revolute, continuous or prismatic joints are "
                                  f"supported{hint}")
+        for i in range(1, model.njoints):  # a URDF <axis xyz="0 0 0"/>: no direction (NaN once normalised)
+            norm = float(np.linalg.norm(axes[i]))
+            if not (math.isfinite(norm) and norm > 1e-9):
+                raise InputError(f"joint '{model.names[i]}' has a zero or non-finite axis {axes[i].tolist()}: it "
+                                 "has no direction to move along")
         self._kind = kinds  # per pinocchio joint index, 0 = universe
         self._axis = np.array(axes)  # (njoints, 3) in the joint frame
         self.ncoord = int(model.nv)

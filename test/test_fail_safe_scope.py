@@ -353,6 +353,44 @@ def test_links_drawn_without_collision_geometry_are_named_in_diagnostics():
     assert j.values["links without collision geometry"] == "link3"
 
 
+CHAIN_JOINTS = ["lift", "turn", "telescope", "pitch", "plunge"]
+
+
+def _chain_urdf() -> str:
+    from pathlib import Path
+
+    return (Path(__file__).parent / "urdf" / "prismatic_chain.urdf").read_text()
+
+
+def _judged_after_robot_description(xml: str) -> tuple[str | None, Judgement]:
+    """A prismatic_chain session judging a turn of its turntable against a person touching its mast (radius
+    0.05 m, on the z axis from 0.1 to 0.5 m: the person's centre 0.08 m from that axis, 0.05 m in radius): WARN
+    with its own URDF; then the robot_description `xml` arrives, and the same plan and person are judged."""
+    from paci_watchdog.model import load_robot
+
+    session = WatchdogSession(load_robot(urdf=_chain_urdf()), SessionConfig(uncertainty_growth_rate=0.0))
+    q = np.zeros((3, 5))
+    q[:, 1] = [0.0, 0.5, 1.0]
+    session.on_plan(conv.plan_msg_from_arrays(CHAIN_JOINTS, np.array([0.0, 1.0, 2.0]), q, NOW + S), NOW)
+    session.on_obstacles(conv.obstacles_to_markers([make_obstacle("p", 0.1, 0.1, 0.1, [0.0], [[0.08, 0.0, 0.3]])],
+                                                   NOW), NOW)
+    j = session.judge(NOW)
+    assert j.level == WARN and j.at_risk_segments == [0, 1], j
+    error = session.on_robot_description(xml, [])
+    return error, session.judge(NOW)
+
+
+def test_a_joint_axis_of_zero_is_refused_not_judged_clear():
+    """<axis xyz="0 0 0"/> loads (urdfdom and pinocchio take it), but normalising it gives NaN, every distance
+    NaN, and the verdict "clear" with separation +inf. The robot_description is refused naming the joint, and
+    the plan fails safe with every segment flagged."""
+    xml = _chain_urdf().replace('<axis xyz="0 1 0"/>', '<axis xyz="0 0 0"/>')
+    error, j = _judged_after_robot_description(xml)
+    assert error is not None and "joint 'pitch' has a zero or non-finite axis" in error, error
+    _assert_fails_safe(j)
+    assert "joint 'pitch' has a zero or non-finite axis" in j.message and j.at_risk_segments == [0, 1]
+
+
 @pytest.mark.parametrize("t0", [0.0, 2.0])
 def test_a_lone_point_plan_the_watchdog_refuses_flags_the_motion_to_it(ur5, t0):
     """A one-point trajectory is a motion whenever its point lies: the controller goes there from wherever
