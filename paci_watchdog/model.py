@@ -26,6 +26,7 @@ _REVOLUTE = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevolute
 _CONTINUOUS = {"JointModelRUBX", "JointModelRUBY", "JointModelRUBZ", "JointModelRevoluteUnboundedUnaligned"}
 _PRISMATIC = {"JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned"}
 MIN_LINK_LENGTH = 1e-6
+MAX_LENGTH = 1e5  # m: robot geometry beyond this is malformed, as obstacle positions are (obstacles.MAX_LENGTH)
 MIMIC_TOLERANCE = 1e-6  # a plan value given for a mimic follower must match its leader's to this
 
 
@@ -125,6 +126,10 @@ class RobotModel:
             if not (math.isfinite(norm) and norm > 1e-9):
                 raise InputError(f"joint '{model.names[i]}' has a zero or non-finite axis {axes[i].tolist()}: it "
                                  "has no direction to move along")
+            origin = np.asarray(model.jointPlacements[i].translation, dtype=float)
+            if not (np.abs(origin) <= MAX_LENGTH).all():  # squared distances would overflow
+                raise InputError(f"joint '{model.names[i]}' has a non-finite or far-off origin {origin.tolist()} (the "
+                                 f"limit is {MAX_LENGTH:g} m)")
         self._kind = kinds  # per pinocchio joint index, 0 = universe
         self._axis = np.array(axes)  # (njoints, 3) in the joint frame
         self.ncoord = int(model.nv)
@@ -399,7 +404,15 @@ class RobotModel:
         self._strict_ancestor = ancestor & ~np.eye(njoints, dtype=bool)
 
     def _build_capsules(self) -> None:
-        """Capsule arrays, and the limits-based reach kept for callers not yet on capsule_reach_for."""
+        """Capsule arrays, and the limits-based reach kept for callers not yet on capsule_reach_for. A capsule
+        with a negative or non-finite radius or ends (a URDF cylinder of radius -0.05) is refused: it would make
+        the link smaller than nothing, or every distance NaN."""
+        for c in self.capsules:  # NaN fails every comparison
+            if not (0.0 <= c.radius <= MAX_LENGTH and (np.abs(c.a) <= MAX_LENGTH).all()
+                    and (np.abs(c.b) <= MAX_LENGTH).all()):
+                raise InputError(f"collision geometry '{c.name}' has a negative, non-finite or huge size (capsule "
+                                 f"radius {c.radius:g}, ends {np.asarray(c.a).tolist()}, {np.asarray(c.b).tolist()}; "
+                                 f"the limit is {MAX_LENGTH:g} m)")
         self.capsule_joint = np.array([c.joint for c in self.capsules], dtype=int)
         self.capsule_a = np.array([c.a for c in self.capsules], dtype=float).reshape(-1, 3)
         self.capsule_b = np.array([c.b for c in self.capsules], dtype=float).reshape(-1, 3)

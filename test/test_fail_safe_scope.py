@@ -391,6 +391,27 @@ def test_a_joint_axis_of_zero_is_refused_not_judged_clear():
     assert "joint 'pitch' has a zero or non-finite axis" in j.message and j.at_risk_segments == [0, 1]
 
 
+@pytest.mark.parametrize("old, new, reason", [
+    ('<cylinder radius="0.05" length="0.4"/>', '<cylinder radius="-0.05" length="0.4"/>',
+     "collision geometry 'mast_0' has a negative, non-finite or huge size (capsule radius -0.05"),
+    ('<sphere radius="0.04"/>', '<sphere radius="-0.3"/>',
+     "collision geometry 'wrist_0' has a negative, non-finite or huge size (capsule radius -0.3"),
+    ('<origin xyz="0 0 0.4"/>', '<origin xyz="1e300 0 0.4"/>',
+     "joint 'turn' has a non-finite or far-off origin [1e+300, 0.0, 0.4] (the limit is 100000 m)"),
+])
+def test_collision_geometry_of_negative_or_huge_size_is_refused(old, new, reason):
+    """urdfdom takes a negative radius: the capsule's radius became -0.05, the mast thinner than its axis, and
+    the person touching it was judged clear. An origin 1e300 m away made squared distances overflow (and the
+    plan's refusal blame the plan). The robot_description is refused naming the geometry or joint, and the plan
+    fails safe with every segment flagged."""
+    xml = _chain_urdf().replace(old, new)
+    assert xml != _chain_urdf()
+    error, j = _judged_after_robot_description(xml)
+    assert error is not None and reason in error, error
+    _assert_fails_safe(j)
+    assert reason in j.message and j.at_risk_segments == [0, 1]
+
+
 @pytest.mark.parametrize("t0", [0.0, 2.0])
 def test_a_lone_point_plan_the_watchdog_refuses_flags_the_motion_to_it(ur5, t0):
     """A one-point trajectory is a motion whenever its point lies: the controller goes there from wherever
