@@ -82,6 +82,7 @@ class RobotModel:
         urdf = _urdf_root(self.urdf_xml)
         self.mimic: dict[str, Mimic] = _resolve_mimic(_parse_mimic(urdf), self.idx_q)
         self.links_without_collision = _links_without_collision(urdf)
+        _check_collisions_loaded(urdf, model, self.collision_model)
         follower = list(self.mimic.values())
         self._mimic_follower = np.array([self.idx_q[m.follower] for m in follower], dtype=int)
         self._mimic_leader = np.array([self.idx_q[m.leader] for m in follower], dtype=int)
@@ -501,6 +502,25 @@ def _links_without_collision(root: ET.Element | None) -> list[str]:
         return []
     return [str(link.get("name")) for link in root.iter("link")
             if link.find("visual") is not None and link.find("collision") is None]
+
+
+def _check_collisions_loaded(root: ET.Element | None, model: pin.Model, collision_model: pin.GeometryModel | None
+                             ) -> None:
+    """Every <collision> of the URDF became a collision geometry: the URDF parser drops one it cannot read (a
+    radius "nan", a mesh scale it cannot parse) with a line on stderr and loads the rest, which would leave that
+    link unchecked without a word. InputError naming the links."""
+    if root is None or collision_model is None:
+        return
+    loaded: dict[str, int] = {}
+    for geometry in collision_model.geometryObjects:
+        name = model.frames[geometry.parentFrame].name
+        loaded[name] = loaded.get(name, 0) + 1
+    dropped = [f"{link.get('name')} ({len(link.findall('collision')) - loaded.get(str(link.get('name')), 0)} of "
+               f"{len(link.findall('collision'))})" for link in root.iter("link")
+               if len(link.findall("collision")) > loaded.get(str(link.get("name")), 0)]
+    if dropped:
+        raise InputError(f"the URDF parser could not read the <collision> geometry of links {', '.join(dropped)} "
+                         "(a malformed number or size?): they would not be checked")
 
 
 def _parse_mimic(root: ET.Element | None) -> list[Mimic]:

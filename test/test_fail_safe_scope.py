@@ -412,6 +412,24 @@ def test_collision_geometry_of_negative_or_huge_size_is_refused(old, new, reason
     assert reason in j.message and j.at_risk_segments == [0, 1]
 
 
+@pytest.mark.parametrize("old, new, link", [
+    ('<cylinder radius="0.05" length="0.4"/>', '<cylinder radius="nan" length="0.4"/>', "mast"),
+    ('<cylinder radius="0.05" length="0.4"/>', '<cylinder radius="0.05cm" length="0.4"/>', "mast"),
+    ('<box size="0.3 0.3 0.1"/>', '<box size="0.3 0.3"/>', "base"),
+])
+def test_a_collision_element_the_urdf_parser_drops_is_refused_not_left_unchecked(old, new, link):
+    """urdfdom drops a <collision> it cannot read (a radius "nan", a size with two numbers) with a line on stderr
+    and loads the rest: the mast had no geometry and the person touching it was judged clear. The
+    robot_description is refused naming the link, and the plan fails safe with every segment flagged."""
+    xml = _chain_urdf().replace(old, new)
+    assert xml != _chain_urdf()
+    error, j = _judged_after_robot_description(xml)
+    reason = f"the URDF parser could not read the <collision> geometry of links {link} (1 of 1)"
+    assert error is not None and reason in error, error
+    _assert_fails_safe(j)
+    assert reason in j.message and j.at_risk_segments == [0, 1]
+
+
 @pytest.mark.parametrize("t0", [0.0, 2.0])
 def test_a_lone_point_plan_the_watchdog_refuses_flags_the_motion_to_it(ur5, t0):
     """A one-point trajectory is a motion whenever its point lies: the controller goes there from wherever
