@@ -795,7 +795,7 @@ class WatchdogSession:
             return self._fail_safe("; ".join(self.internal_errors.values()), now_ns)
         if self.unheard_publishers:
             return self._fail_safe("; ".join(self.unheard_publishers.values()), now_ns)
-        if self.robot_error and state is not None:
+        if self.robot_error:  # with or without a plan: no plan that comes can be judged on this model
             return self._fail_safe(self.robot_error, now_ns)
         if state is None:
             return Judgement(OK, "waiting for a plan", [], math.inf, math.inf, self._values(None, []))

@@ -430,6 +430,22 @@ def test_a_collision_element_the_urdf_parser_drops_is_refused_not_left_unchecked
     assert reason in j.message and j.at_risk_segments == [0, 1]
 
 
+def test_a_refused_robot_description_fails_safe_before_any_plan_arrives(ur5):
+    """A robot_description that cannot be used leaves the watchdog unable to judge whatever plan comes: ERROR
+    naming it and segment -1 flagged (the motion to that plan), not OK "waiting for a plan" with the empty list
+    that reads as clear; a usable one clears it."""
+    session = WatchdogSession(ur5, SessionConfig())
+    assert session.judge(NOW).level == OK
+    error = session.on_robot_description(_chain_urdf().replace('<axis xyz="0 1 0"/>', '<axis xyz="0 0 0"/>'), [])
+    assert error is not None
+    j = session.judge(NOW)
+    _assert_fails_safe(j)
+    assert j.message == f"cannot judge: {error}" and j.at_risk_segments == [-1]
+    assert session.on_robot_description(_chain_urdf(), []) is None
+    j = session.judge(NOW)
+    assert j.level == OK and j.message == "waiting for a plan" and j.at_risk_segments == []
+
+
 @pytest.mark.parametrize("t0", [0.0, 2.0])
 def test_a_lone_point_plan_the_watchdog_refuses_flags_the_motion_to_it(ur5, t0):
     """A one-point trajectory is a motion whenever its point lies: the controller goes there from wherever
