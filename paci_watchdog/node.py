@@ -518,6 +518,11 @@ class PaciWatchdogNode(Node):
         topics = self.config.path_topic_names
         sizes = list(self.config.path_sizes)  # three per topic, positive (SessionConfig refuses anything else)
         for i, topic in enumerate(topics):
+            try:  # a name rclpy refuses would stop the node with its traceback: one line, exit 2
+                self.resolve_topic_name(topic)
+            except Exception as exc:
+                raise InputError(f"parameter 'path_topics': '{topic}' is not a valid topic name: "
+                                 f"{rcl_reason(exc)}") from None
             size = np.array(sizes[3 * i: 3 * i + 3], dtype=float)
             self._input(Path, topic, lambda msg, t=topic, s=size: self._on_path(t, s, msg), OBSTACLES_QOS,
                         name=f"path {topic}")

@@ -197,6 +197,13 @@ def test_a_path_topic_without_its_size_is_refused_not_left_unwatched(sizes):
     (["-p", "qos_overrides./obstacles.subscription.depth:=5.0"], "cannot start: QoS override of 'obstacles': "),
     (["-p", "qos_overrides./plan.subscription.depth:=-1"], "cannot start: QoS override of 'plan': "),  # rcl refuses
     (["-p", "max_slabs:=5.0"], "expecting type 'INTEGER': max_slabs\n"),  # no "decimal point" hint for an integer
+    # a path topic rclpy cannot subscribe to: was its traceback and exit code 1
+    (["-p", "path_topics:=[person path]", "-p", "path_sizes:=[0.6, 0.8, 0.8]"],
+     "cannot start: parameter 'path_topics': 'person path' is not a valid topic name: failed to resolve name: topic "
+     "name must not contain characters other than alphanumerics"),
+    (["-p", "path_topics:=['~/{person}']", "-p", "path_sizes:=[0.6, 0.8, 0.8]"],
+     "cannot start: parameter 'path_topics': '~/{person}' is not a valid topic name: failed to resolve name: unknown "
+     "substitution: {person}"),
 ])
 def test_the_node_does_not_start_with_parameters_it_cannot_use(arguments, reason):
     """One line naming the problem and exit code 2, no traceback (ros2 run shows it; launch respawn sees it)."""
