@@ -277,8 +277,12 @@ class WatchdogSession:
         return None
 
     def on_robot_description(self, urdf_xml: str, package_dirs: list[str]) -> str | None:
-        """Replace the model; returns the error (and keeps failing safe) when the URDF is unusable."""
+        """Replace the model; returns the error (and keeps failing safe) when the URDF is unusable. The message
+        carries the URDF's XML itself: anything else (empty, a file name) is refused, never opened as a path."""
         try:
+            if not urdf_xml.lstrip().startswith("<"):
+                shown = repr(urdf_xml[:40]) + ("..." if len(urdf_xml) > 40 else "")
+                raise InputError(f"it is not URDF XML: {'empty' if not urdf_xml.strip() else shown}")
             robot = load_robot(urdf=urdf_xml, package_dirs=package_dirs)
         except InputError as exc:
             self.robot_error = f"robot_description rejected: {exc}"

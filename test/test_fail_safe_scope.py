@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import pathlib
 
 import numpy as np
 import pytest
@@ -451,6 +452,28 @@ def test_a_refused_robot_description_fails_safe_before_any_plan_arrives(ur5):
     assert session.on_robot_description(_chain_urdf(), []) is None
     j = session.judge(NOW)
     assert j.level == OK and j.message == "waiting for a plan" and j.at_risk_segments == []
+
+
+@pytest.mark.parametrize("data, reason", [
+    ("", "robot_description rejected: it is not URDF XML: empty"),
+    ("  \n", "robot_description rejected: it is not URDF XML: empty"),
+    ("hello", "robot_description rejected: it is not URDF XML: 'hello'"),
+    (str(pathlib.Path(__file__).parent / "urdf" / "prismatic_chain.urdf"),
+     "robot_description rejected: it is not URDF XML: "),
+])
+def test_a_robot_description_that_is_not_xml_is_named_so_and_never_opened_as_a_file(ur5, data, reason):
+    """robot_description carries the URDF itself: an empty one was reported as "URDF file not found: " and any
+    other text was opened as a file path on the watchdog's machine (a URDF file there replaced the model)."""
+    session = WatchdogSession(ur5, SessionConfig(require_predictions=False))
+    msg = conv.plan_msg_from_arrays(list(ur5.joint_names), np.array([0.0, 1.0]), np.repeat(HOME[None, :], 2, axis=0),
+                                    NOW)
+    session.on_plan(serialize_message(msg), NOW)
+    error = session.on_robot_description(data, [])
+    assert error is not None and error.startswith(reason), error
+    assert session.robot is ur5
+    j = session.judge(NOW)
+    _assert_fails_safe(j)
+    assert j.message == f"cannot judge: {error}" and j.at_risk_segments == [0]
 
 
 @pytest.mark.parametrize("t0", [0.0, 2.0])
