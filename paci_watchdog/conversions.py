@@ -284,7 +284,8 @@ def joint_state_arrays(msg) -> tuple[tuple[str, ...], np.ndarray]:
     if len(names) != len(positions):
         raise InputError(f"joint_states have {len(names)} names but {len(positions)} positions")
     if len(set(names)) != len(names):
-        raise InputError("joint_states name a joint twice")
+        twice = sorted({n for n in names if names.count(n) > 1})
+        raise InputError(f"joint_states name the joints {twice} more than once")
     bad = np.flatnonzero(~np.isfinite(positions))
     if len(bad):
         raise InputError(f"joint_states position of '{names[bad[0]]}' is not finite")

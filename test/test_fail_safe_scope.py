@@ -476,6 +476,23 @@ def test_a_robot_description_that_is_not_xml_is_named_so_and_never_opened_as_a_f
     assert j.message == f"cannot judge: {error}" and j.at_risk_segments == [0]
 
 
+def test_joint_states_naming_a_joint_twice_name_that_joint(ur5):
+    """Which joint a driver reports twice is what there is to fix: the refusal names it ("name a joint twice"
+    did not), and every segment of the plan stays flagged."""
+    plan = _swing(ur5)
+    session = WatchdogSession(ur5, SessionConfig())
+    session.on_plan(conv.plan_to_msg(plan, NOW), NOW)
+    session.on_obstacles(_far_person(), NOW)
+    names = list(ur5.joint_names[:6])
+    msg = JointState(name=[*names, "elbow_joint"], position=[*plan.positions[0].tolist(), 0.3])
+    msg.header.stamp = conv.to_stamp(NOW)
+    session.on_joint_states(msg, NOW)
+    j = session.judge(NOW)
+    _assert_fails_safe(j)
+    assert "joint_states rejected: joint_states name the joints ['elbow_joint'] more than once" in j.message
+    assert j.at_risk_segments == list(range(plan.segment_count))
+
+
 @pytest.mark.parametrize("t0", [0.0, 2.0])
 def test_a_lone_point_plan_the_watchdog_refuses_flags_the_motion_to_it(ur5, t0):
     """A one-point trajectory is a motion whenever its point lies: the controller goes there from wherever
