@@ -8,8 +8,8 @@ miss is an executed collision whose latest verdict `--warn` s before contact is 
 is a scenario whose executed truth is clear by more than 0.10 m and that is ever flagged. No wall
 clock, no DDS: the same answer on every run, unlike the real-time cell.
 
-usage: .venv/bin/python bench/live_replay.py [LIVE_DIR ...] [--warn 0.3]
-       (default test/scenarios/live and, when generated, out/generated_live*)
+usage: .venv/bin/python bench/live_replay.py [LIVE_DIR ...] [--warn 0.3] [--out live_replay]
+       (default test/scenarios/live and, when generated, out/generated_live*; writes bench/results/OUT.json)
 """
 
 from __future__ import annotations
@@ -62,8 +62,10 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("dirs", nargs="*", type=Path)
     ap.add_argument("--warn", type=float, default=0.3)
+    ap.add_argument("--out", default="live_replay", help="results file name in bench/results (without .json)")
     args = ap.parse_args()
-    dirs = args.dirs or [REPO / "test" / "scenarios" / "live", *sorted((REPO / "out").glob("generated_live*"))]
+    dirs = [d.resolve() for d in args.dirs] or [REPO / "test" / "scenarios" / "live",
+                                                *sorted((REPO / "out").glob("generated_live*"))]
     began = time.time()
     per_scenario = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -87,9 +89,10 @@ def main() -> None:
                      "mean_warning_lead_s": lead})
         print(f"{scale:>15} {tolerance:>9}  {missed:>3}/{len(collisions):<4}  {flagged:>5}/{len(clears):<6}  "
               f"{lead:>13.2f}")
-    write("live_replay", {"warn_s": args.warn, "corpora": [str(d.relative_to(REPO)) for d in dirs], "grid": rows,
-                          "scenarios": per_scenario, "seconds": time.time() - began})
-    print(f"({time.time() - began:.0f} s) written bench/results/live_replay.json")
+    corpora = [str(d.relative_to(REPO)) if d.is_relative_to(REPO) else str(d) for d in dirs]
+    path = write(args.out, {"warn_s": args.warn, "corpora": corpora, "grid": rows, "scenarios": per_scenario,
+                            "seconds": time.time() - began})
+    print(f"({time.time() - began:.0f} s) written {path}")
 
 
 if __name__ == "__main__":
