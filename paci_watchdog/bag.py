@@ -414,7 +414,7 @@ def _judged_messages(reader, connections, path: str, session: WatchdogSession, t
     """The replay's loop: each message fed to the session as the node feeds it, judged where the node judges."""
     store = conv.jazzy_typestore()
     plan_index = -1
-    undecodable: list[str] = []  # obstacle messages the CDR reader refused: the bag is malformed
+    undecodable: list[str] = []  # plans and obstacle messages the CDR reader refused: the bag is malformed
     period_ns = max(int(round(1e9 / session.config.check_rate)), 1)
     next_tick: int | None = None
 
@@ -446,16 +446,23 @@ def _judged_messages(reader, connections, path: str, session: WatchdogSession, t
                 try:  # decoded as the node decodes it; a corrupt one fails safe there, and is reported
                     snapshot: Any = conv.read_marker_array_cdr(data)
                 except InputError as exc:
-                    undecodable.append(f"at {stamp}: {exc}")
+                    undecodable.append(f"on {topic} at {stamp}: {exc}")
                     snapshot = data
                 session.on_obstacles(snapshot, stamp)
                 yield judged("obstacles", stamp)
                 continue
             msg: Any
-            try:  # a plan decoded as the node decodes it (its CDR bytes, without a loop over points)
-                msg = conv.plan_message(data) if topic == topics.plan else store.deserialize_cdr(data, conn.msgtype)
-            except Exception as exc:
-                raise InputError(f"bag {path}: message on {topic} at {stamp} cannot be decoded: {exc}") from exc
+            if topic == topics.plan:
+                try:  # decoded as the node decodes it (its CDR bytes, without a loop over points)
+                    msg = conv.plan_message(data)
+                except InputError as exc:  # as in the node: it replaces the plan, which cannot be judged (fail safe)
+                    undecodable.append(f"on {topic} at {stamp}: {exc}")
+                    msg = data
+            else:
+                try:
+                    msg = store.deserialize_cdr(data, conn.msgtype)
+                except Exception as exc:
+                    raise InputError(f"bag {path}: message on {topic} at {stamp} cannot be decoded: {exc}") from exc
             if topic == topics.joint_states:
                 session.on_joint_states(msg, stamp)
                 if session.start_state_arrived(stamp):
@@ -472,8 +479,8 @@ def _judged_messages(reader, connections, path: str, session: WatchdogSession, t
                 yield judged(f"path {topic}", stamp)
         read_through = True
         if undecodable:  # the output bag is whole: it shows the watchdog failing safe on them
-            raise InputError(f"bag {path}: {len(undecodable)} message(s) on {topics.obstacles} cannot be decoded "
-                             f"(the watchdog failed safe on them); first {undecodable[0]}")
+            raise InputError(f"bag {path}: {len(undecodable)} plan or obstacle message(s) cannot be decoded (the "
+                             f"watchdog failed safe on them); first {undecodable[0]}")
     except Exception as exc:
         if writer is None or read_through:
             raise

@@ -216,6 +216,44 @@ def test_a_bag_with_undecodable_obstacle_messages_is_bad_input(tmp_path):
     assert "removed" not in err and (written / "metadata.yaml").exists()
 
 
+def test_a_bag_with_an_undecodable_plan_fails_safe_as_the_node_does_and_is_read_through(tmp_path):
+    """The node takes a plan whose bytes it cannot decode as a plan that cannot be judged: every segment flagged
+    until the next plan. The replay does the same and goes on (it used to stop there), then says the bag is bad."""
+    from rosbags.rosbag2 import Writer
+
+    from paci_watchdog import conversions as conv
+
+    scenario = load_scenario(str(SCENARIO))
+    path = tmp_path / "corrupt_plan"
+    store = conv.jazzy_typestore()
+    start = bag.BAG_EPOCH_NS + 10**9
+    good = bag._serialize(conv.plan_to_msg(scenario.plan, start))
+    snapshot = bag._serialize(conv.obstacles_to_markers(scenario.obstacles, start))
+    with Writer(path, version=9) as writer:
+        plan = writer.add_connection("/plan", bag.PLAN_TYPE, typestore=store)
+        obstacles = writer.add_connection("/obstacles", bag.OBSTACLES_TYPE, typestore=store)
+        writer.write(plan, bag.BAG_EPOCH_NS, good)
+        writer.write(obstacles, bag.BAG_EPOCH_NS + 10**7, snapshot)
+        writer.write(plan, bag.BAG_EPOCH_NS + 2 * 10**7, good[:40])  # cut short: cannot be decoded
+        writer.write(obstacles, bag.BAG_EPOCH_NS + 3 * 10**7, snapshot)
+        writer.write(plan, bag.BAG_EPOCH_NS + 4 * 10**7, good)
+        writer.write(obstacles, bag.BAG_EPOCH_NS + 5 * 10**7, snapshot)
+    written = tmp_path / "written"
+    code, out, err = run("replay", str(path), "--json", "--out", str(written))
+    assert_bad_input((code, out, err), str(path))
+    assert "1 plan or obstacle message(s) cannot be decoded" in err and "on /plan at" in err
+    assert "removed" not in err and (written / "metadata.yaml").exists()  # read through: kept
+    timeline = [json.loads(line) for line in out.splitlines()]
+    count = len(scenario.plan.times) - 1
+    by_stamp = {v["stamp_ns"]: v for v in timeline if v["trigger"] == "obstacles"}
+    after_bad = by_stamp[bag.BAG_EPOCH_NS + 3 * 10**7]
+    assert after_bad["status"] == "ERROR" and set(range(count)) <= set(after_bad["at_risk_segments"])  # all
+    assert "invalid plan" in after_bad["message"]
+    judged_again = by_stamp[bag.BAG_EPOCH_NS + 5 * 10**7]  # the next good plan is judged again
+    assert judged_again["status"] != "ERROR"
+    assert judged_again["at_risk_segments"] == by_stamp[bag.BAG_EPOCH_NS + 10**7]["at_risk_segments"]
+
+
 def test_a_replay_that_stops_part_way_removes_its_output_bag(tmp_path, good_bags):
     """--out of a bag that cannot be read to its end would end where the replay stopped and pass for a whole
     one: it is removed, and the error says so. A bag read through whose bad messages failed safe is kept."""
