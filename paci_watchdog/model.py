@@ -73,6 +73,9 @@ class RobotModel:
     name: str
     urdf_xml: str | None = None
     capsules: list[Capsule] = field(default_factory=list)
+    # collision_model is what the parser made of urdf_xml's <collision> elements (not a loader's own edit of it:
+    # example-robot-data's panda_collision turns each cylinder and its end spheres into one capsule)
+    collisions_from_urdf: bool = True
 
     def __post_init__(self) -> None:
         model = self.model
@@ -82,7 +85,8 @@ class RobotModel:
         urdf = _urdf_root(self.urdf_xml)
         self.mimic: dict[str, Mimic] = _resolve_mimic(_parse_mimic(urdf), self.idx_q)
         self.links_without_collision = _links_without_collision(urdf)
-        _check_collisions_loaded(urdf, model, self.collision_model)
+        if self.collisions_from_urdf:
+            _check_collisions_loaded(urdf, model, self.collision_model)
         follower = list(self.mimic.values())
         self._mimic_follower = np.array([self.idx_q[m.follower] for m in follower], dtype=int)
         self._mimic_leader = np.array([self.idx_q[m.leader] for m in follower], dtype=int)
@@ -709,7 +713,7 @@ def load_robot(model: str | None = None, urdf: str | None = None,
             xml = handle.read()
     except (OSError, TypeError):
         pass
-    return RobotModel(robot.model, robot.collision_model, name, urdf_xml=xml)
+    return RobotModel(robot.model, robot.collision_model, name, urdf_xml=xml, collisions_from_urdf=False)
 
 
 def _load_urdf(urdf: str, package_dirs: list[str]) -> RobotModel:

@@ -79,6 +79,15 @@ def test_pinocchio_mimic_joints_are_refused_with_a_hint(panda):
         RobotModel(model, None, "panda-mimic")
 
 
+def test_a_robot_whose_loader_edits_its_collision_model_still_loads():
+    """example-robot-data's panda_collision loader replaces each cylinder and its two end spheres from the URDF
+    with one capsule, by design: fewer geometries than <collision> elements is the loader's model, not a URDF
+    the parser could not read (that check is for URDFs loaded here: test_fail_safe_scope)."""
+    robot = load_robot("panda_collision")
+    assert len(robot.capsules) == len(robot.collision_model.geometryObjects) == 19
+    assert len(robot.collision_model.geometryObjects) < robot.urdf_xml.count("<collision")
+
+
 # ---------------------------------------------------------------------- FK
 def test_batched_fk_matches_pinocchio_on_random_coordinates(any_robot):
     robot = any_robot
