@@ -205,14 +205,23 @@ def unapplied_sections(node: Node, files: list[str]) -> list[str]:
     return found
 
 
-def repeated_parameters(files: list[str]) -> list[str]:
-    """Parameters of this node's schema that a file sets more than once in one section: rcl uses the last value
-    without a word, so the earlier one, perhaps the one meant, is ignored."""
+def section_reaches(section: str, fqn: str) -> bool:
+    """Whether rcl gives a parameters-file section (its key as parameter_entries joins it) to the node of this
+    fully qualified name: '**' stands for any number of namespace tokens, '*' for one token."""
+    pattern = "".join("(/[^/]+)*" if token == "**" else "/[^/]+" if token == "*" else "/" + re.escape(token)
+                      for token in section.split("/") if token)
+    return re.fullmatch(pattern, fqn) is not None
+
+
+def repeated_parameters(files: list[str], fqn: str) -> list[str]:
+    """Parameters of this node's schema that a file sets more than once in one section that reaches the node
+    `fqn`: rcl uses the last value without a word, so the earlier one, perhaps the one meant, is ignored. Another
+    node's section (a file shared by several nodes) is that node's to report."""
     found = []
     for path in files:
         lines: dict[tuple[str, str], list[int]] = {}
         for entry in parameter_entries(path) or ():
-            if entry.name in PARAMETERS:
+            if entry.name in PARAMETERS and section_reaches(entry.section, fqn):
                 lines.setdefault((entry.section, entry.name), []).append(entry.line)
         for (section, name), at in lines.items():
             if len(at) > 1:
@@ -309,7 +318,7 @@ def parameters_from_file(path: str, node_name: str = "/" + NODE_NAME, ignored: l
                 ignored.extend(name for name in undeclared_overrides(node)
                                if not name.startswith("qos_overrides."))  # the replay subscribes to nothing
                 ignored.extend(unapplied_sections(node, [path]))
-                ignored.extend(repeated_parameters([path]))
+                ignored.extend(repeated_parameters([path], node.get_fully_qualified_name()))
             return values
         finally:
             node.destroy_node()
@@ -402,7 +411,7 @@ class PaciWatchdogNode(Node):
         for section in unapplied:
             self.get_logger().warn(f"parameters file section ignored: {section} (ROS gives it to no node of that "
                                    "name; this node keeps its defaults for those parameters)")
-        repeated = repeated_parameters(params_files(self._cli_args))
+        repeated = repeated_parameters(params_files(self._cli_args), self.get_fully_qualified_name())
         for repeat in repeated:
             self.get_logger().warn(f"parameters file sets a parameter more than once: {repeat}")
         if undeclared or unapplied or repeated:  # all in every /diagnostics message

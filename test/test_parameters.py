@@ -365,6 +365,28 @@ def test_a_parameter_a_file_sets_twice_is_named(tmp_path, text, value, repeats):
     assert [i for i in ignored if "is set" in i] == [r.format(path=path) for r in repeats]
 
 
+@pytest.mark.parametrize("node_name,repeats", [
+    ("/watchdog_right", ["'check_rate' is set 2 times in section '**' of {path} (lines 10 and 11): ROS uses the last"]),
+    ("/watchdog_left", ["'safety_margin' is set 2 times in section 'watchdog_left' of {path} (lines 3 and 4): ROS "
+                        "uses the last",
+                        "'check_rate' is set 2 times in section '**' of {path} (lines 10 and 11): ROS uses the last"]),
+    ("/cell2/watchdog_left", ["'check_rate' is set 2 times in section '**' of {path} (lines 10 and 11): ROS uses "
+                              "the last"]),
+])
+def test_a_parameter_set_twice_for_another_node_is_not_named(tmp_path, node_name, repeats):
+    """A file shared by two watchdogs (as unapplied_sections has it): the left one's repeated safety_margin is
+    the left one's to report; the right one got neither value, and naming it in the right one's ignored
+    parameters sent its operator after a parameter that is not theirs. A section that reaches both (/**) is
+    named by both."""
+    path = tmp_path / "p.yaml"
+    path.write_text("watchdog_left:\n  ros__parameters:\n    safety_margin: 0.3\n    safety_margin: 0.1\n"
+                    "watchdog_right:\n  ros__parameters:\n    safety_margin: 0.2\n"
+                    "/**:\n  ros__parameters:\n    check_rate: 5.0\n    check_rate: 10.0\n")
+    ignored: list[str] = []
+    wd.parameters_from_file(str(path), node_name, ignored)
+    assert [i for i in ignored if "is set" in i] == [r.format(path=path) for r in repeats]
+
+
 def test_the_node_names_a_parameter_its_file_sets_twice(tmp_path):
     path = tmp_path / "p.yaml"
     path.write_text("paci_watchdog:\n  ros__parameters:\n    safety_margin: 0.3\n    safety_margin: 0.1\n")
