@@ -524,7 +524,8 @@ def _check_collisions_loaded(root: ET.Element | None, model: pin.Model, collisio
                if len(link.findall("collision")) > loaded.get(str(link.get("name")), 0)]
     if dropped:
         raise InputError(f"the URDF parser could not read the <collision> geometry of links {', '.join(dropped)} "
-                         "(a malformed number or size?): they would not be checked")
+                         "(a malformed number or size, or a shape it does not support such as <capsule>?): they "
+                         "would not be checked")
 
 
 def _parse_mimic(root: ET.Element | None) -> list[Mimic]:
