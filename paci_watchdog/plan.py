@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike
 from .errors import InputError
 from .model import RobotModel
 
+MAX_PLAN_VALUE = 1e6  # a plan position, velocity or acceleration beyond this is malformed (rad or m, per s, per s²)
 APPROACH = -1  # segment index of the approach from the measured start state to point 0
 DEGREE = 5  # every piece is stored as a quintic (lower degrees have zero high coefficients)
 
@@ -194,6 +195,17 @@ def _optional_rows(rows: Sequence[Sequence[float] | None] | np.ndarray | None, c
     return out
 
 
+def _check_magnitude(table: np.ndarray, what: str, joint_names: Sequence[str]) -> None:
+    """InputError for a value beyond MAX_PLAN_VALUE (NaN rows: not carried): no robot moves so, and its
+    polynomial would overflow or lose every digit (cos(1e300) is noise: a pose judged that is no pose)."""
+    with np.errstate(invalid="ignore"):
+        beyond = np.abs(table) > MAX_PLAN_VALUE
+    if beyond.any():
+        i, j = (int(k) for k in np.argwhere(beyond)[0])
+        raise InputError(f"plan point {i} has a {what} of {table[i, j]:.3g} for joint '{joint_names[j]}': beyond "
+                         f"{MAX_PLAN_VALUE:.0e} (rad or m, per s, per s²), not a motion a robot makes")
+
+
 def segment_coefficients(p0: np.ndarray, v0: np.ndarray, a0: np.ndarray, p1: np.ndarray, v1: np.ndarray,
                          a1: np.ndarray, duration: np.ndarray) -> np.ndarray:
     """Power coefficients (S, 6, J) of the controller's segments; NaN v/a rows mean 'not carried'.
@@ -268,6 +280,8 @@ def make_plan(robot: RobotModel, joint_names: Sequence[str], times: ArrayLike, p
     count, width = pos.shape
     vel = _optional_rows(velocities, count, width, "velocities")
     acc = _optional_rows(accelerations, count, width, "accelerations")
+    for what, table in (("position", pos), ("velocity", vel), ("acceleration", acc)):
+        _check_magnitude(table, what, joint_names)
     init = None
     if initial_positions is not None:
         init = np.asarray(initial_positions, dtype=float).reshape(-1)
@@ -275,6 +289,10 @@ def make_plan(robot: RobotModel, joint_names: Sequence[str], times: ArrayLike, p
             raise InputError(f"initial positions have {len(init)} values for {width} joint names")
         if not np.all(np.isfinite(init)):
             raise InputError("initial positions have a NaN or infinite value")
+        if np.abs(init).max(initial=0.0) > MAX_PLAN_VALUE:
+            j = int(np.argmax(np.abs(init)))
+            raise InputError(f"initial position of joint '{joint_names[j]}' is {init[j]:.3g}: beyond "
+                             f"{MAX_PLAN_VALUE:.0e} (rad or m)")
     approach = init is not None and bool(times_arr[0] > 0)
     if count < 2 and not approach:
         raise InputError(f"plan has {count} point(s); at least 2 are needed (or 1 with time_from_start > 0 "
@@ -291,7 +309,13 @@ def make_plan(robot: RobotModel, joint_names: Sequence[str], times: ArrayLike, p
         a0, a1 = np.vstack([rest_a, a0]), np.vstack([acc[:1], a1])
         start, end = np.concatenate([[0.0], start]), np.concatenate([times_arr[:1], end])
         segment = np.concatenate([[APPROACH], segment])
-    plan_coeffs = segment_coefficients(p0, v0, a0, p1, v1, a1, end - start)  # (M, 6, J)
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # checked below
+        plan_coeffs = segment_coefficients(p0, v0, a0, p1, v1, a1, end - start)  # (M, 6, J)
+    overflowing = ~np.isfinite(plan_coeffs).all(axis=(1, 2))
+    if overflowing.any():  # points too close in time for their values: the polynomial has no finite form
+        k = int(np.argmax(overflowing))
+        raise InputError(f"plan segment {int(segment[k])} cannot be evaluated: its polynomial overflows over its "
+                         f"{end[k] - start[k]:.3g} s")
     pieces = len(start)
     # onto the model: the constant term carries fixed joints (and offsets), the others are rates
     flat = plan_coeffs.transpose(1, 0, 2)  # (6, M, J)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import pathlib
+import re
 
 import numpy as np
 import pytest
@@ -271,24 +272,54 @@ def test_a_sweep_that_cannot_be_built_fails_safe_with_its_reason(ur5, colliding,
     assert session.judge(NOW).at_risk_segments == expected.at_risk_segments
 
 
-@pytest.mark.parametrize("field, value", [("positions", 1e100), ("positions", 1e300), ("velocities", 1e100),
-                                          ("velocities", 1.7e308)])
-def test_a_plan_whose_motion_is_too_large_to_measure_is_refused_by_its_slab_count(ur5, field, value):
-    """A plan with finite but huge numbers (a position of 1e100 rad, a velocity of 1e300 rad/s) needs more slabs
-    than an int64 holds: the count must not wrap round (a negative or small count) into an error that names
-    numpy's repeat, but refuse the plan as any plan over max_slabs is refused, saying how large its numbers are."""
-    q, v = np.repeat(HOME[None, :], 3, axis=0), np.zeros((3, 6))
-    (q if field == "positions" else v)[1, 0] = value
-    msg = conv.plan_msg_from_arrays(list(ur5.joint_names[:6]), np.array([0.0, 1.0, 2.0]), q, NOW, velocities=v)
+@pytest.mark.parametrize("duration, value", [(1e9, 1.0), (2.0, 9e5)])
+def test_a_plan_whose_motion_is_too_large_to_measure_is_refused_by_its_slab_count(ur5, duration, value):
+    """A plan that lasts 1e9 s (time_from_start holds up to 2**31 s), or moves a joint by 9e5 rad in 1 s, needs
+    far more slabs than max_slabs: refused as any such plan is (slab counts are floats until then, so no count
+    can wrap round into an error that names numpy's repeat), saying how large its numbers are."""
+    q = np.repeat(HOME[None, :], 3, axis=0)
+    q[1, 0] = value
+    msg = conv.plan_msg_from_arrays(list(ur5.joint_names[:6]), np.array([0.0, 0.5, 1.0]) * duration, q, NOW)
     session = WatchdogSession(ur5, SessionConfig())
     session.on_plan(serialize_message(msg), NOW)
     session.on_obstacles(_far_person(), NOW)
     j = session.judge(NOW)
     _assert_fails_safe(j)
     assert j.at_risk_segments == [0, 1]
-    assert "invalid plan: plan needs" in j.message and "the limit is max_slabs=200000" in j.message, j.message
-    assert f"its largest position, velocity or acceleration is {value:.3g}" in j.message, j.message
-    assert "repeats" not in j.message
+    needed = re.search(r"invalid plan: plan needs (\d+) slabs at interpolation_tolerance", j.message)
+    assert needed and int(needed.group(1)) > 200000 and "the limit is max_slabs=200000" in j.message, j.message
+    assert f"its largest position, velocity or acceleration is {max(value, np.abs(HOME).max()):.3g}" in j.message
+    assert f"its duration {duration:.3g} s" in j.message and "repeats" not in j.message
+
+
+@pytest.mark.parametrize("field, value", [("positions", 1e100), ("positions", -2e6), ("velocities", 1e300),
+                                          ("velocities", 1.7e308), ("accelerations", 1e7)])
+@pytest.mark.parametrize("method", ["conservative", "paper"])
+def test_a_plan_value_no_robot_reaches_is_refused_naming_it(ur5, field, value, method):
+    """A position of 1e100 rad or a velocity of 1e300 rad/s is no motion: the paper method judged such a plan
+    "clear" (its poses at cos(1e300) are noise), and the conservative one refused it only by its slab count."""
+    q, v, a = np.repeat(HOME[None, :], 3, axis=0), np.zeros((3, 6)), np.zeros((3, 6))
+    {"positions": q, "velocities": v, "accelerations": a}[field][1, 2] = value
+    msg = conv.plan_msg_from_arrays(list(ur5.joint_names[:6]), np.array([0.0, 1.0, 2.0]), q, NOW, velocities=v,
+                                    accelerations=a)
+    session = WatchdogSession(ur5, SessionConfig.from_values({"method": method}))
+    session.on_plan(serialize_message(msg), NOW)
+    session.on_obstacles(_far_person(), NOW)
+    j = session.judge(NOW)
+    _assert_fails_safe(j)
+    assert j.at_risk_segments == [0, 1]
+    what = {"positions": "position", "velocities": "velocity", "accelerations": "acceleration"}[field]
+    assert f"plan point 1 has a {what} of {value:.3g} for joint '{ur5.joint_names[2]}': beyond 1e+06" in j.message
+
+
+def test_points_too_close_for_their_polynomial_are_refused(ur5):
+    """Points 1e-300 s apart: the cubic's coefficients (1/T^3) overflow to inf; refused, not swept as NaN."""
+    names = list(ur5.joint_names[:6])
+    q = np.repeat(HOME[None, :], 3, axis=0)
+    q[1, 0] += 0.1
+    with pytest.raises(InputError, match=r"plan segment 0 cannot be evaluated: its polynomial overflows over its "
+                                         r"1e-300 s"):
+        make_plan(ur5, names, [0.0, 1e-300, 1.0], q, velocities=np.zeros((3, 6)))
 
 
 def test_the_paper_method_refuses_a_sweep_beyond_its_grid_keys(ur5):
