@@ -18,6 +18,7 @@ import numpy as np
 from .plan import Plan
 
 SAMPLE_STEP = 0.01  # s between the plan poses the measured state is compared with
+MAX_SAMPLES = 1_000_000  # at most (a plan over 10 000 s is sampled more coarsely: memory stays bounded)
 RATE_WINDOW = 0.5  # s of history the progress rate is measured over
 
 
@@ -40,7 +41,7 @@ class ProgressTracker:
 
     def __init__(self, plan: Plan, coordinates: np.ndarray, ahead_margin: float = 0.5) -> None:
         start, end = plan.window
-        count = max(int(np.ceil((end - start) / SAMPLE_STEP)), 1) + 1
+        count = min(max(int(np.ceil((end - start) / SAMPLE_STEP)), 1), MAX_SAMPLES) + 1
         self.times = np.linspace(start, end, count)
         self.step = float(self.times[1] - self.times[0]) if count > 1 else 0.0
         self.coordinates = coordinates  # the plan's joints in the model's configuration

@@ -23,6 +23,7 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
 
 from paci_watchdog import conversions as conv
+from paci_watchdog import progress
 from paci_watchdog.obstacles import make_obstacle
 from paci_watchdog.plan import APPROACH, make_plan
 from paci_watchdog.progress import ProgressTracker
@@ -79,6 +80,18 @@ def test_a_dwell_matches_its_whole_duration(ur5):
     for t in np.arange(0.0, 1.5, 0.05):
         p = tracker.update(t, plan.positions_at(np.array([min(t, 1.0)]))[0, :6], 0.05)
     assert p.lo <= 1.0 + 0.02 and p.hi >= 1.5  # anywhere in the dwell, up to now
+
+
+def test_a_long_plan_is_tracked_with_bounded_memory(ur5):
+    """A 40 000 s plan (max_slabs raised) sampled every 10 ms would hold 4e6 poses: it is sampled more coarsely,
+    and the tracker still finds the robot where the plan has it, the interval widened by the coarser step."""
+    joints, times, q = _swing(ur5, duration=40_000.0, points=5)
+    plan = make_plan(ur5, joints, times, q)
+    tracker = ProgressTracker(plan, np.array([ur5.idx_q[n] for n in joints]))
+    assert len(tracker.times) <= progress.MAX_SAMPLES + 1 and tracker.step == pytest.approx(0.04)
+    tau = 12_345.678
+    p = tracker.update(tau, plan.positions_at(np.array([tau]))[0, :6], 0.05)
+    assert p.tracking and p.lo <= tau <= p.hi and p.hi - p.lo < 0.2
 
 
 def test_a_state_off_the_plan_is_not_tracking(ur5):
