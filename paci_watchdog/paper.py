@@ -101,7 +101,7 @@ def key_time(keys: np.ndarray, time_step: float) -> np.ndarray:
     return ((keys & ((1 << _TIME_BITS) - 1)) - _TIME_OFFSET) * time_step
 
 
-MAX_SWEEP_POINTS = 50_000_000  # about 2 GB of points and keys: beyond it a sweep is refused, never allocated
+MAX_SWEEP_POINTS = 50_000_000  # points of a robot sweep or of one obstacle's cloud: beyond it refused, never allocated
 
 
 def build_robot_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> PaperSweep:
@@ -160,15 +160,24 @@ def obstacle_cloud(obstacle: ObstaclePrediction, settings: WatchdogSettings,
     t0 = obstacle.times[0] if not np.isfinite(t_min) else t_min
     t1 = obstacle.times[-1] if not np.isfinite(t_max) else t_max
     dt = settings.time_step
-    k0, k1 = int(np.ceil(t0 / dt - 1e-9)), int(np.floor(t1 / dt + 1e-9))
-    if k1 < k0:
+    first, last = np.ceil(t0 / dt - 1e-9), np.floor(t1 / dt + 1e-9)  # floats: a span of 1e300 s must not wrap
+    if last < first:
         return np.empty((0, 4))
-    steps = np.arange(k0, k1 + 1) * dt
+    if last - first + 1 > MAX_SWEEP_POINTS:
+        raise InputError(f"the paper method's cloud of obstacle '{obstacle.id}' needs {last - first + 1:.3g} time "
+                         f"steps of {dt:g} s; the limit is {MAX_SWEEP_POINTS} points: refusing rather than "
+                         "allocating it")
+    steps = np.arange(int(first), int(last) + 1) * dt
     g = obstacle.growth(steps)
     extents = obstacle.extents_at(steps)
     semi_w = 0.5 * extents[:, 1] + g
     semi_h = 0.5 * extents[:, 2] + g
-    count = int(max(16, np.ceil(2 * np.pi * max(semi_w.max(), semi_h.max()) / settings.grid)))
+    perimeter = max(16.0, float(np.ceil(2 * np.pi * max(semi_w.max(), semi_h.max()) / settings.grid)))
+    if len(steps) * perimeter > MAX_SWEEP_POINTS:  # e.g. a 1 m person at grid 1e-4 m over 15 000 time steps
+        raise InputError(f"the paper method's cloud of obstacle '{obstacle.id}' needs {len(steps) * perimeter:.3g} "
+                         f"points ({len(steps)} time steps of {dt:g} s x {perimeter:.0f} perimeter points at grid "
+                         f"{settings.grid:g} m); the limit is {MAX_SWEEP_POINTS}: refusing rather than allocating it")
+    count = int(perimeter)
     theta = np.linspace(0.0, 2 * np.pi, count, endpoint=False)
     frames = obstacle.frames[obstacle.segment_index(steps)]  # (T, 3, 3) columns T, N, B
     centre = obstacle.centre(steps)

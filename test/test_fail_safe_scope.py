@@ -336,6 +336,34 @@ def test_the_paper_method_refuses_a_sweep_beyond_its_grid_keys(ur5):
         Watchdog(ur5, WatchdogSettings(method="paper", time_step=0.001)).set_plan(plan)
 
 
+@pytest.mark.parametrize("settings, duration, width", [({}, 100.0, 1e5),
+                                                      ({"grid": 1e-4, "time_step": 1e-4}, 1.5, 100.0)])
+def test_the_paper_method_refuses_an_obstacle_cloud_too_large_to_allocate(ur5, settings, duration, width):
+    """The paper method's obstacle cloud (a perimeter of 2 pi r / grid points at every time step) had no bound: a
+    100 km wide obstacle (the largest a snapshot may hold) over a 100 s plan at the default grid and time step, or
+    a 100 m one at grid and time_step 1e-4, asked for tens of billions of points: a MemoryError (or, some sizes
+    smaller, the node's memory exhausted). Refused before allocating, naming the obstacle (fail safe: ERROR,
+    every segment flagged); the same plan against a person of usual size is judged."""
+    q = np.repeat(HOME[None, :], 4, axis=0)
+    q[:, 0] = np.linspace(-1.0, 1.0, 4)
+    msg = conv.plan_msg_from_arrays(list(ur5.joint_names[:6]), np.linspace(0.0, duration, 4), q, NOW)
+    session = WatchdogSession(ur5, SessionConfig.from_values({"method": "paper", **settings,
+                                                             "prediction_timeout": 3600.0}))
+    session.on_plan(msg, NOW)
+    huge = make_obstacle("huge", width, 1.8, 0.4, [0.0, duration], [[0.5, 0.0, 0.5]] * 2)
+    session.on_obstacles(conv.obstacles_to_markers([huge], NOW), NOW)
+    j = session.judge(NOW)
+    _assert_fails_safe(j)
+    assert j.at_risk_segments == [0, 1, 2]
+    assert "the paper method's cloud of obstacle 'huge' needs" in j.message, j.message
+    assert "refusing rather than allocating it" in j.message and "MemoryError" not in j.message, j.message
+    person = make_obstacle("person", 0.6, 1.8, 0.4, [0.0, duration], [[3.0, 3.0, 0.5]] * 2)
+    session.on_obstacles(conv.obstacles_to_markers([person], NOW), NOW)
+    if not settings:  # a usual person at the usual grid: judged (a 1e-4 m grid makes even them too large)
+        j = session.judge(NOW)
+        assert (j.level, j.message) == (OK, "clear"), j.message
+
+
 def test_a_plan_the_watchdog_could_not_judge_stays_flagged_when_a_refused_one_follows(ur5):
     """A judged plan, then one in another frame (the controller ignores frame_id: it may run it, the watchdog
     cannot judge it), then an empty one (refused: the controller keeps what it runs): every segment of the
