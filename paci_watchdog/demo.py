@@ -28,6 +28,7 @@ from . import conversions as conv
 from . import kernels
 from . import node as wd
 from .bag import predicted_from
+from .errors import InputError
 from .model import RobotModel
 from .situations import Situation, paper_situations
 from .watchdog import Watchdog, WatchdogSettings, segments_text
@@ -173,12 +174,12 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
 def run_demo(out_dir: str = "out/demo", forever: bool = False, pictures: bool = True) -> int:
     """Start the node and the stage in one process (own Context, loopback DDS); play the situations."""
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    domain = demo_domain(os.environ.get("ROS_DOMAIN_ID", ""))
     if not kernels.ready(wait=False):  # the situations are live: a first check that compiles would be seconds late
         print("paci_watchdog demo: loading the compiled check (compiled once per install: up to a minute the first "
               "time) ...", flush=True)
         kernels.ready()
     context = rclpy.Context()
-    domain = int(os.environ.get("ROS_DOMAIN_ID", random.randint(100, 200)))
     rclpy.init(context=context, domain_id=domain)
     print(f"paci_watchdog demo: starting the watchdog node (UR5, conservative method) on ROS_DOMAIN_ID={domain}")
     watchdog = wd.PaciWatchdogNode(context=context, parameter_overrides=[
@@ -222,6 +223,23 @@ def run_demo(out_dir: str = "out/demo", forever: bool = False, pictures: bool = 
     print(f"\ndemo finished: {len(situations) - failures if not forever else 'all'} situation(s) as expected, "
           f"{failures} not")
     return 0 if failures == 0 else 1
+
+
+MAX_DOMAIN_ID = 232  # Fast DDS computes its ports from the domain: beyond this it ends the process without a word
+
+
+def demo_domain(value: str) -> int:
+    """The demo's ROS domain from ROS_DOMAIN_ID: unset or empty (as rcl reads an empty one), a random one in
+    100-200, away from a cell's; anything else must be a domain id, else bad input naming it."""
+    if not value.strip():
+        return random.randint(100, 200)
+    try:
+        domain = int(value)
+    except ValueError:
+        domain = -1
+    if not 0 <= domain <= MAX_DOMAIN_ID:
+        raise InputError(f"ROS_DOMAIN_ID={value!r} is not a ROS domain id (an integer in 0..{MAX_DOMAIN_ID})")
+    return domain
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

@@ -28,3 +28,18 @@ def test_demo_runs_every_situation_as_expected_and_writes_pictures(tmp_path):
     # between situations the simulated robot is placed at the next plan's start as that plan goes out: never
     # judged against the finished plan it left (the node's ERROR "not following the plan", a demo artefact)
     assert "not following the plan" not in proc.stdout + proc.stderr
+
+
+def test_demo_refuses_a_ros_domain_id_it_cannot_use(monkeypatch, capsys):
+    """ROS_DOMAIN_ID=abc ended the demo in int()'s traceback (exit 1, which reads as "not as expected"), an empty
+    one too, though rcl reads an empty one as unset; 300 let Fast DDS end the process without a word. A value that
+    is no domain id is bad input naming it (exit 2, before anything starts); an empty one is unset."""
+    from paci_watchdog import cli, demo
+
+    for value in ("abc", "300", "-1"):
+        monkeypatch.setenv("ROS_DOMAIN_ID", value)
+        assert cli.main(["demo", "--no-pictures"]) == 2
+        err = capsys.readouterr().err
+        assert err == (f"paci-watchdog: error: ROS_DOMAIN_ID={value!r} is not a ROS domain id (an integer in "
+                       "0..232)\n"), err
+    assert 100 <= demo.demo_domain("") <= 200 and demo.demo_domain("232") == 232
