@@ -188,7 +188,9 @@ def run_demo(out_dir: str = "out/demo", forever: bool = False, pictures: bool = 
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(watchdog)
     executor.add_node(stage.node)
-    failures = 0
+    failures = played = 0
+    interrupted = False
+    situations: list[Situation] = []
     try:
         deadline = time.monotonic() + 10.0
         while stage.plan_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
@@ -199,6 +201,7 @@ def run_demo(out_dir: str = "out/demo", forever: bool = False, pictures: bool = 
                 seen = _play(situation, stage, executor, watchdog)
                 ok = seen["warned"] == situation.expect_collision
                 failures += not ok
+                played += 1
                 verdict = "collision predicted" if seen["warned"] else "no collision predicted"
                 print(f"  -> {verdict} ({'as expected' if ok else 'NOT AS EXPECTED'})"
                       + (f"; segments {segments_text(sorted(seen['segments']))}, first warning "
@@ -215,16 +218,22 @@ def run_demo(out_dir: str = "out/demo", forever: bool = False, pictures: bool = 
                 print(f"picture: {path}")
     except KeyboardInterrupt:
         print("\ninterrupted")
+        interrupted = True
     finally:
         executor.shutdown()
         watchdog.destroy_node()
         stage.node.destroy_node()
         rclpy.try_shutdown(context=context)
-    print(f"\ndemo finished: {len(situations) - failures if not forever else 'all'} situation(s) as expected, "
+    if interrupted:  # what was not played was not seen as expected: never "every situation as expected"
+        print(f"\ndemo interrupted: {played} situation(s) played to the end ({played - failures} as expected, "
+              f"{failures} not), the rest not played")
+        return INTERRUPTED
+    print(f"\ndemo finished: {played - failures if not forever else 'all'} situation(s) as expected, "
           f"{failures} not")
     return 0 if failures == 0 else 1
 
 
+INTERRUPTED = 130  # the exit code of a command stopped by Ctrl-C (as cli.main returns for one)
 MAX_DOMAIN_ID = 232  # Fast DDS computes its ports from the domain: beyond this it ends the process without a word
 
 

@@ -43,3 +43,28 @@ def test_demo_refuses_a_ros_domain_id_it_cannot_use(monkeypatch, capsys):
         assert err == (f"paci-watchdog: error: ROS_DOMAIN_ID={value!r} is not a ROS domain id (an integer in "
                        "0..232)\n"), err
     assert 100 <= demo.demo_domain("") <= 200 and demo.demo_domain("232") == 232
+
+
+def test_an_interrupted_demo_does_not_report_every_situation_as_expected(monkeypatch, capsys):
+    """A Ctrl-C during situation B ended with "demo finished: 4 situation(s) as expected, 0 not" and exit 0, though
+    B, C and D were never played (and one before the first situation was an UnboundLocalError). It says how many
+    were played and exits 130, as any interrupted command does."""
+    from paci_watchdog import demo
+
+    from .ros_harness import DOMAIN_ID
+
+    played = []
+
+    def play(situation, *args, **kwargs):
+        if played:
+            raise KeyboardInterrupt
+        played.append(situation.name)
+        return {"warned": situation.expect_collision, "segments": set(), "first_ttc": 1.0}
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(DOMAIN_ID + 3))
+    monkeypatch.setattr(demo, "_play", play)
+    assert demo.run_demo(pictures=False) == 130
+    out = capsys.readouterr().out
+    assert "4 situation(s) as expected" not in out, out
+    assert out.splitlines()[-1] == ("demo interrupted: 1 situation(s) played to the end (1 as expected, 0 not), the "
+                                    "rest not played"), out
