@@ -594,3 +594,28 @@ def test_a_coarse_sim_clock_is_not_a_jump_but_a_leap_the_predictions_cannot_outl
     j = session.judge(NOW + 4 * S + 1)
     _assert_fails_safe(j)
     assert "jumped forward" in j.message and j.at_risk_segments == list(range(scenario.plan.segment_count))
+
+
+def test_a_sweep_max_slabs_allows_but_memory_cannot_hold_is_refused(ur5):
+    """max_slabs takes values up to 1e8, and a sweep holds about 1.6 kB per UR5 slab: at max_slabs 1e8 a plan of
+    4e6 slabs (400 s at max_slab_duration 1e-4 s) was built (6 GB, half a minute, in the plan callback), one of
+    1e8 would have taken 160 GB (the node's end, without a word). A sweep beyond MAX_SLAB_CAPSULES capsule-slabs is
+    refused before allocating, naming its size (fail safe: ERROR, the plan flagged); a smaller one is built."""
+    from paci_watchdog import conservative
+
+    q = np.repeat(HOME[None, :], 2, axis=0)
+    q[1, 0] += 0.1
+    values = {"max_slabs": 100_000_000, "max_slab_duration": 1e-4, "prediction_timeout": 3600.0}
+    for duration, built in ((400.0, False), (1.0, True)):
+        session = WatchdogSession(ur5, SessionConfig.from_values(values))
+        session.on_plan(conv.plan_msg_from_arrays(list(ur5.joint_names[:6]), np.array([0.0, duration]), q, NOW), NOW)
+        session.on_obstacles(_far_person(), NOW)
+        j = session.judge(NOW)
+        if built:
+            assert (j.level, j.message) == (OK, "clear"), j.message
+            continue
+        _assert_fails_safe(j)
+        assert j.at_risk_segments == [0]
+        assert (f"plan needs 4000000 slabs x {len(ur5.capsules)} capsules" in j.message
+                and f"the limit is {conservative.MAX_SLAB_CAPSULES} whatever max_slabs (100000000) allows" in j.message
+                and "refusing rather than allocating it" in j.message), j.message
