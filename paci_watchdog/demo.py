@@ -12,6 +12,7 @@ import argparse
 import math
 import os
 import random
+import tempfile
 import time
 from typing import Any
 
@@ -28,7 +29,7 @@ from . import conversions as conv
 from . import kernels
 from . import node as wd
 from .bag import predicted_from
-from .errors import InputError
+from .errors import InputError, cannot_write
 from .model import RobotModel
 from .situations import Situation, paper_situations
 from .watchdog import Watchdog, WatchdogSettings, segments_text
@@ -171,10 +172,23 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
     return seen
 
 
+def writable_folder(path: str) -> None:
+    """The pictures' folder, made and written to before the live run: one that cannot be written is named at
+    once, not after a minute of situations."""
+    try:
+        os.makedirs(path, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as exc:
+        raise cannot_write(path, exc) from None
+
+
 def run_demo(out_dir: str = "out/demo", forever: bool = False, pictures: bool = True) -> int:
     """Start the node and the stage in one process (own Context, loopback DDS); play the situations."""
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     domain = demo_domain(os.environ.get("ROS_DOMAIN_ID", ""))
+    if pictures:
+        writable_folder(out_dir)
     if not kernels.ready(wait=False):  # the situations are live: a first check that compiles would be seconds late
         print("paci_watchdog demo: loading the compiled check (compiled once per install: up to a minute the first "
               "time) ...", flush=True)

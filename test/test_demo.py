@@ -45,6 +45,19 @@ def test_demo_refuses_a_ros_domain_id_it_cannot_use(monkeypatch, capsys):
     assert 100 <= demo.demo_domain("") <= 200 and demo.demo_domain("232") == 232
 
 
+def test_demo_names_a_pictures_folder_it_cannot_write_before_the_live_run(tmp_path, capsys):
+    """--out naming a file (or a folder it cannot write) was found only when the pictures were drawn, after the
+    whole live run: it is named at once, before the node starts, exit 2."""
+    from paci_watchdog import cli
+
+    taken = tmp_path / "taken"
+    taken.write_text("a file, not a folder")
+    assert cli.main(["demo", "--out", str(taken / "pictures")]) == 2
+    out, err = capsys.readouterr()
+    assert err.startswith(f"paci-watchdog: error: cannot write {taken / 'pictures'}: ") and err.count("\n") == 1
+    assert "starting the watchdog node" not in out  # nothing ran
+
+
 def test_an_interrupted_demo_does_not_report_every_situation_as_expected(monkeypatch, capsys):
     """A Ctrl-C during situation B ended with "demo finished: 4 situation(s) as expected, 0 not" and exit 0, though
     B, C and D were never played (and one before the first situation was an UnboundLocalError). It says how many
