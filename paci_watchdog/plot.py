@@ -30,6 +30,15 @@ def _ellipse_rings(ob: ObstaclePrediction, count: int = 6) -> list[np.ndarray]:
     return rings
 
 
+def _segment_span(plan: Plan, segment: int) -> tuple[float, float]:
+    """The plan times of a segment: from point s to s + 1, the approach (-1) from the start to point 0 (indexing
+    plan.times by -1 would span the whole plan)."""
+    pieces = np.flatnonzero(plan.piece_segment == segment)
+    if not len(pieces):
+        return plan.window
+    return float(plan.piece_start[pieces[0]]), float(plan.piece_end[pieces[-1]])
+
+
 def plot_judgement(robot: RobotModel, plan: Plan, obstacles: Sequence[ObstaclePrediction],
                    settings: WatchdogSettings, out: str, title: str = "") -> str:
     """Write one PNG: 3-D sweeps (robot and obstacles coloured by time, collisions red) and a timeline."""
@@ -83,7 +92,7 @@ def plot_judgement(robot: RobotModel, plan: Plan, obstacles: Sequence[ObstaclePr
             mid = detail.timeline[:, :2].mean(axis=1)
             tl.plot(mid, detail.timeline[:, 2], label=f"{o.id}")
         for s in o.at_risk_segments:
-            tl.axvspan(plan.times[s], plan.times[s + 1], color="red", alpha=0.12)
+            tl.axvspan(*_segment_span(plan, s), color="red", alpha=0.12)
     for t in plan.times:
         tl.axvline(t, color="grey", linewidth=0.3)
     tl.axhline(0.0, color="red", linewidth=1.0)

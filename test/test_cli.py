@@ -327,6 +327,26 @@ def test_a_picture_is_written_exactly_at_the_path_given(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fig", "fig.png", "fig.svg", "sub"]
 
 
+def test_a_picture_shades_the_approach_over_the_approach_only(tmp_path, monkeypatch):
+    """Segment -1 (the approach from the measured state to point 0) was shaded from the plan's last point to its
+    first (times[-1] to times[0]: the whole plan); its band is from the plan's start to point 0."""
+    import matplotlib.axes
+
+    from paci_watchdog.plot import plot_judgement
+    from paci_watchdog.watchdog import Watchdog, WatchdogSettings
+
+    scenario = load_scenario(str(SCENARIOS / "s104_0006_ur5_approach.yaml"))
+    dog = Watchdog(scenario.robot, WatchdogSettings())
+    dog.set_plan(scenario.plan)
+    assert dog.check(scenario.obstacles).at_risk_segments == [-1]  # its labelled collision is on the approach
+    bands: list[tuple[float, float]] = []
+    shade = matplotlib.axes.Axes.axvspan
+    monkeypatch.setattr(matplotlib.axes.Axes, "axvspan",
+                        lambda self, lo, hi, **kw: bands.append((lo, hi)) or shade(self, lo, hi, **kw))
+    plot_judgement(scenario.robot, scenario.plan, scenario.obstacles, WatchdogSettings(), str(tmp_path / "a.png"))
+    assert bands == [(0.0, float(scenario.plan.times[0]))]
+
+
 def test_check_json_writes_its_pictures_too(tmp_path):
     """--json used to skip the picture silently; stdout stays one JSON line per scenario."""
     picture = tmp_path / "fig.png"
