@@ -219,9 +219,12 @@ def judge(robot: RobotModel, plan: Plan, obstacles: Sequence[ObstaclePrediction]
 
 
 def segments_text(segments: list[int]) -> str:
-    """Compact ranges for people: [3, 4, 5, 9] -> '3-5,9'."""
+    """Compact ranges for people: [3, 4, 5, 9] -> '3-5,9'; the approach (-1) stands alone: [-1, 0, 1] -> '-1,0-1'
+    (a range '-1-1' would read as minus one to minus one)."""
     if not segments:
         return "-"
+    if segments[0] < 0 and len(segments) > 1:
+        return f"{segments[0]},{segments_text(segments[1:])}"
     parts, start, prev = [], segments[0], segments[0]
     for s in [*segments[1:], None]:
         if s is not None and s == prev + 1:

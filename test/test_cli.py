@@ -530,3 +530,11 @@ def test_the_readme_check_json_example_is_real_output():
     real = json.loads(result[1])
     assert set(shown.pop("timing_ms")) == set(real.pop("timing_ms"))
     assert _rounded(shown) == _rounded(real)
+
+
+def test_segment_ranges_read_unambiguously():
+    """[-1, 0] was written '-1-0' (minus one to zero? minus one minus zero?): the approach stands on its own."""
+    from paci_watchdog.watchdog import segments_text
+
+    assert [segments_text(s) for s in ([], [4], [3, 4, 5, 9], [-1], [-1, 0], [-1, 0, 1, 2, 7])] == [
+        "-", "4", "3-5,9", "-1", "-1,0", "-1,0-2,7"]
