@@ -152,11 +152,12 @@ def build_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> Co
                          f"{settings.max_slabs}: refusing rather than building an unbounded sweep (its largest "
                          f"position, velocity or acceleration is {max(values):.3g}, its duration "
                          f"{plan.window[1] - plan.window[0]:.3g} s)")
-    if needed * len(robot.capsules) > MAX_SLAB_CAPSULES:  # max_slabs may allow far more than memory holds
+    slab_capsules = needed * (len(robot.capsules) + 1)  # a slab's own fields take about one capsule's
+    if slab_capsules > MAX_SLAB_CAPSULES:  # max_slabs may allow far more than memory holds
         raise InputError(f"plan needs {needed:.0f} slabs x {len(robot.capsules)} capsules at interpolation_tolerance="
                          f"{settings.interpolation_tolerance} m and max_slab_duration={settings.max_slab_duration} s: "
-                         f"{needed * len(robot.capsules):.0f} slab capsules, about "
-                         f"{needed * len(robot.capsules) * SLAB_CAPSULE_BYTES / 1e9:.0f} GB; the limit is "
+                         f"{slab_capsules:.0f} slab capsules (one more per slab for its own fields), about "
+                         f"{slab_capsules * SLAB_CAPSULE_BYTES / 1e9:.0f} GB; the limit is "
                          f"{MAX_SLAB_CAPSULES} whatever max_slabs ({settings.max_slabs}) allows: refusing rather than "
                          "allocating it")
     pieces = counts.astype(np.int64)
@@ -189,10 +190,12 @@ def build_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> Co
     return sweep
 
 
-# A sweep holds about SLAB_CAPSULE_BYTES per capsule and slab at its build's peak (2e6 slabs of the UR5's 8
-# capsules: 3.2 GB); beyond MAX_SLAB_CAPSULES (about 5 GB) it is refused before allocating, whatever max_slabs says
+# A sweep holds about SLAB_CAPSULE_BYTES per capsule and slab at its build's peak (176 bytes: 22 floats), and per
+# slab its own fields (times, indices, its robot sphere: 190 bytes, whatever its capsules), counted as one more
+# capsule (2e6 slabs of the UR5's 8 capsules: 3.2 GB; a one-capsule robot's slab takes 366 bytes, not 200); beyond
+# MAX_SLAB_CAPSULES (about 4.5 GB) it is refused before allocating, whatever max_slabs says
 MAX_SLAB_CAPSULES = 25_000_000
-SLAB_CAPSULE_BYTES = 200
+SLAB_CAPSULE_BYTES = 180
 
 # Slabs per pass of the per-slab work (about 0.2 ms of fixed cost per pass): its temporaries stay in
 # cache, and its matrix products stay small enough for OpenBLAS to run them on the calling thread

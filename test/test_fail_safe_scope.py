@@ -619,3 +619,39 @@ def test_a_sweep_max_slabs_allows_but_memory_cannot_hold_is_refused(ur5):
         assert (f"plan needs 4000000 slabs x {len(ur5.capsules)} capsules" in j.message
                 and f"the limit is {conservative.MAX_SLAB_CAPSULES} whatever max_slabs (100000000) allows" in j.message
                 and "refusing rather than allocating it" in j.message), j.message
+
+
+ONE_CAPSULE_URDF = """<robot name="one_capsule"><link name="base"/><link name="arm"><collision>
+<origin xyz="0 0 0.25"/><geometry><cylinder radius="0.05" length="0.5"/></geometry></collision></link>
+<joint name="swing" type="revolute"><parent link="base"/><child link="arm"/><axis xyz="0 0 1"/>
+<limit lower="-3" upper="3" effort="1" velocity="1"/></joint></robot>"""
+
+
+@pytest.mark.parametrize("share, refused", [(0.85, True), (1.15, False)])
+def test_the_slab_capsule_bound_counts_what_a_sweep_of_few_capsules_takes(monkeypatch, share, refused):
+    """A slab holds about 190 bytes of its own (times, indices, its robot sphere) beside its capsules' 176 each:
+    the bound counted capsules only, at 200 bytes each, so a one-capsule robot's sweep took 366 bytes per
+    slab-capsule and one at the limit about 9 GB, not the 5 GB it stands for. The bound is checked against what
+    build_sweep really holds at its peak: a sweep a little above it is refused, one a little below it built."""
+    import tracemalloc
+
+    from paci_watchdog import conservative
+    from paci_watchdog.model import load_robot
+    from paci_watchdog.watchdog import WatchdogSettings
+
+    robot = load_robot(urdf=ONE_CAPSULE_URDF)
+    assert len(robot.capsules) == 1
+    plan = make_plan(robot, ["swing"], [0.0, 5.0], [[0.0], [0.1]])
+    settings = WatchdogSettings(max_slabs=1_000_000, max_slab_duration=1e-4)  # 50 000 slabs
+    tracemalloc.start()
+    try:
+        conservative.build_sweep(robot, plan, settings)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    monkeypatch.setattr(conservative, "MAX_SLAB_CAPSULES", int(share * peak / conservative.SLAB_CAPSULE_BYTES))
+    if refused:
+        with pytest.raises(InputError, match="refusing rather than allocating it"):
+            conservative.build_sweep(robot, plan, settings)
+    else:
+        assert len(conservative.build_sweep(robot, plan, settings).slab_start) == 50_000
