@@ -239,8 +239,9 @@ def run_demo(out_dir: str = "out/demo", forever: bool = False, pictures: bool = 
         stage.node.destroy_node()
         rclpy.try_shutdown(context=context)
     if interrupted:  # what was not played was not seen as expected: never "every situation as expected"
+        drawing = not forever and 0 < played == len(situations)  # every one played: at the pictures
         print(f"\ndemo interrupted: {played} situation(s) played to the end ({played - failures} as expected, "
-              f"{failures} not), the rest not played")
+              f"{failures} not), {'not all pictures drawn' if drawing else 'the rest not played'}")
         return INTERRUPTED
     print(f"\ndemo finished: {played - failures if not forever else 'all'} situation(s) as expected, "
           f"{failures} not")

@@ -81,3 +81,27 @@ def test_an_interrupted_demo_does_not_report_every_situation_as_expected(monkeyp
     assert "4 situation(s) as expected" not in out, out
     assert out.splitlines()[-1] == ("demo interrupted: 1 situation(s) played to the end (1 as expected, 0 not), the "
                                     "rest not played"), out
+
+
+def test_a_demo_interrupted_while_drawing_says_every_situation_was_played(monkeypatch, capsys, tmp_path):
+    """A Ctrl-C while the pictures were drawn, every situation played, ended with "..., the rest not played":
+    there was no rest. It says the situations were all played and the pictures not all drawn (exit 130)."""
+    from paci_watchdog import demo, plot
+
+    from .ros_harness import DOMAIN_ID
+
+    def play(situation, *args, **kwargs):
+        return {"warned": situation.expect_collision, "segments": set(), "first_ttc": 1.0}
+
+    def draw(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(DOMAIN_ID + 3))
+    monkeypatch.setattr(demo, "_play", play)
+    monkeypatch.setattr(plot, "plot_judgement", draw)
+    assert demo.run_demo(str(tmp_path / "pictures"), pictures=True) == 130
+    out = capsys.readouterr().out
+    count = out.count("\n=== ") or out.count("  -> ")
+    assert count >= 2 and "the rest not played" not in out, out
+    assert out.splitlines()[-1] == (f"demo interrupted: {count} situation(s) played to the end ({count} as expected, "
+                                    "0 not), not all pictures drawn"), out
