@@ -175,9 +175,10 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
 def writable_folder(path: str) -> None:
     """The pictures' folder, made and written to before the live run: one that cannot be written is named at
     once, not after a minute of situations."""
+    folder = os.path.abspath(path)  # '' is the current folder, as the pictures' os.path.join(path, name) is
     try:
-        os.makedirs(path, exist_ok=True)
-        with tempfile.TemporaryFile(dir=path):
+        os.makedirs(folder, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
             pass
     except OSError as exc:
         raise cannot_write(path, exc) from None

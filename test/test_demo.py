@@ -105,3 +105,14 @@ def test_a_demo_interrupted_while_drawing_says_every_situation_was_played(monkey
     assert count >= 2 and "the rest not played" not in out, out
     assert out.splitlines()[-1] == (f"demo interrupted: {count} situation(s) played to the end ({count} as expected, "
                                     "0 not), not all pictures drawn"), out
+
+
+def test_the_pictures_folder_check_takes_the_folder_the_pictures_go_to(tmp_path, monkeypatch):
+    """--out '' puts the pictures in the current folder (plot_judgement writes to os.path.join('', name)): the
+    check before the live run refused it ("cannot write : No such file or directory"), and it leaves nothing."""
+    from paci_watchdog import demo
+
+    monkeypatch.chdir(tmp_path)
+    demo.writable_folder("")
+    demo.writable_folder(str(tmp_path / "new" / "pictures"))
+    assert sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*")) == ["new", "new/pictures"]
