@@ -322,6 +322,18 @@ def test_points_too_close_for_their_polynomial_are_refused(ur5):
         make_plan(ur5, names, [0.0, 1e-300, 1.0], q, velocities=np.zeros((3, 6)))
 
 
+def test_a_start_state_no_robot_reaches_is_refused_naming_its_joint(ur5):
+    """The measured start state the approach (segment -1) starts from is held to the plan's bound too: a joint
+    measured at -3e6 rad is named, not swept from (no test caught the check's loss)."""
+    names = list(ur5.joint_names[:6])
+    start = HOME.copy()
+    start[3] = -3e6
+    with pytest.raises(InputError, match=rf"initial position of joint '{names[3]}' is -3e\+06: beyond 1e\+06"):
+        make_plan(ur5, names, [1.0, 2.0], np.repeat(HOME[None, :], 2, axis=0), initial_positions=start)
+    assert make_plan(ur5, names, [1.0, 2.0], np.repeat(HOME[None, :], 2, axis=0),
+                     initial_positions=HOME).piece_segment[0] == -1
+
+
 def test_the_paper_method_refuses_a_sweep_beyond_its_grid_keys(ur5):
     """Grid keys hold plan time in 15 bits: a sweep that leaves that range would go unchecked (its cells can
     match no obstacle key), so it is refused (fail safe) instead."""
