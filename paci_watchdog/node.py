@@ -139,14 +139,15 @@ class ParameterEntry(NamedTuple):
     line: int
 
 
-def parameter_entries(path: str) -> list[ParameterEntry] | None:
+def parameter_entries(path: str) -> list[ParameterEntry]:
     """Every parameter value a parameters file gives, in order, repeats included (rcl merges a repeated
-    section and keeps a parameter's last value); None when the file cannot be read as YAML."""
+    section and keeps a parameter's last value); none when the file cannot be read as YAML here (rcl read it:
+    the node started, so there is nothing more to tell)."""
     try:
         with open(path, encoding="utf-8") as stream:
             _, keys = yaml_keys.load(stream.read())
     except (OSError, UnicodeDecodeError, yaml.YAMLError):
-        return None
+        return []
     entries = []
     for key in keys:
         if not key.leaf or "ros__parameters" not in key.path or any(p.startswith("[") for p in key.path):
@@ -178,7 +179,12 @@ def _misspelt(key_name: str, name: str) -> bool:
     return key_name != name and _typo_distance(key_name, name) <= (1 if len(name) <= 6 else 2)
 
 
-def unapplied_sections(node: Node, files: list[str]) -> list[str]:
+def read_parameter_files(files: list[str]) -> dict[str, list[ParameterEntry]]:
+    """Each parameters file's entries (parameter_entries), read once for every check made of them."""
+    return {path: parameter_entries(path) for path in files}
+
+
+def unapplied_sections(node: Node, files: dict[str, list[ParameterEntry]]) -> list[str]:
     """Sections of the node's parameters files meant for it that never reached it: a misspelt node name
     ("paci_watchdg:", which ROS ignores without a word, leaving every value at its default), or a section
     for this node's name in another namespace setting its parameters when not one parameter reached it (a
@@ -189,9 +195,9 @@ def unapplied_sections(node: Node, files: list[str]) -> list[str]:
     received = set(getattr(node, "_parameter_overrides", {}))  # rclpy keeps no public list of them
     name, fqn = node.get_name(), node.get_fully_qualified_name()
     found = []
-    for path in files:
+    for path, entries in files.items():
         sections: dict[str, set[str]] = {}
-        for entry in parameter_entries(path) or ():  # unreadable here: rcl read it (the node started), nothing to tell
+        for entry in entries:
             sections.setdefault(entry.section, set()).add(entry.name)
         for key, names in sections.items():
             ours = sorted(names & declared)
@@ -213,14 +219,14 @@ def section_reaches(section: str, fqn: str) -> bool:
     return re.fullmatch(pattern, fqn) is not None
 
 
-def repeated_parameters(files: list[str], fqn: str) -> list[str]:
+def repeated_parameters(files: dict[str, list[ParameterEntry]], fqn: str) -> list[str]:
     """Parameters of this node's schema that a file sets more than once in one section that reaches the node
     `fqn`: rcl uses the last value without a word, so the earlier one, perhaps the one meant, is ignored. Another
     node's section (a file shared by several nodes) is that node's to report."""
     found = []
-    for path in files:
+    for path, entries in files.items():
         lines: dict[tuple[str, str], list[int]] = {}
-        for entry in parameter_entries(path) or ():
+        for entry in entries:
             if entry.name in PARAMETERS and section_reaches(entry.section, fqn):
                 lines.setdefault((entry.section, entry.name), []).append(entry.line)
         for (section, name), at in lines.items():
@@ -317,8 +323,9 @@ def parameters_from_file(path: str, node_name: str = "/" + NODE_NAME, ignored: l
             if ignored is not None:
                 ignored.extend(name for name in undeclared_overrides(node)
                                if not name.startswith("qos_overrides."))  # the replay subscribes to nothing
-                ignored.extend(unapplied_sections(node, [path]))
-                ignored.extend(repeated_parameters([path], node.get_fully_qualified_name()))
+                entries = read_parameter_files([path])
+                ignored.extend(unapplied_sections(node, entries))
+                ignored.extend(repeated_parameters(entries, node.get_fully_qualified_name()))
             return values
         finally:
             node.destroy_node()
@@ -407,11 +414,12 @@ class PaciWatchdogNode(Node):
         undeclared = undeclared_overrides(self)
         if undeclared:
             self.get_logger().warn(f"ignored parameters (this node does not declare them): {', '.join(undeclared)}")
-        unapplied = unapplied_sections(self, params_files(self._cli_args))
+        files = read_parameter_files(params_files(self._cli_args))  # each read once for both checks
+        unapplied = unapplied_sections(self, files)
         for section in unapplied:
             self.get_logger().warn(f"parameters file section ignored: {section} (ROS gives it to no node of that "
                                    "name; this node keeps its defaults for those parameters)")
-        repeated = repeated_parameters(params_files(self._cli_args), self.get_fully_qualified_name())
+        repeated = repeated_parameters(files, self.get_fully_qualified_name())
         for repeat in repeated:
             self.get_logger().warn(f"parameters file sets a parameter more than once: {repeat}")
         if undeclared or unapplied or repeated:  # all in every /diagnostics message
