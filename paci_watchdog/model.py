@@ -21,12 +21,12 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InputError
+from .obstacles import MAX_LENGTH  # robot geometry beyond it is as malformed as an obstacle's
 
 _REVOLUTE = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned"}
 _CONTINUOUS = {"JointModelRUBX", "JointModelRUBY", "JointModelRUBZ", "JointModelRevoluteUnboundedUnaligned"}
 _PRISMATIC = {"JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned"}
 MIN_LINK_LENGTH = 1e-6
-MAX_LENGTH = 1e5  # m: robot geometry beyond this is malformed, as obstacle positions are (obstacles.MAX_LENGTH)
 MIMIC_TOLERANCE = 1e-6  # a plan value given for a mimic follower must match its leader's to this
 
 
