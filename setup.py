@@ -18,7 +18,7 @@ setup(
     extras_require={
         "pypi": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces", "pin", "example-robot-data-loaders",
                  "rosbags", "matplotlib"],
-        "test": ["pytest", "hypothesis", "ruff", "mypy", "types-PyYAML"],
+        "test": ["pytest", "pytest-xdist", "import-linter", "hypothesis", "ruff", "mypy", "types-PyYAML"],
     },
     zip_safe=True,
     maintainer="paci_watchdog developers",
@@ -28,8 +28,8 @@ setup(
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [
-            "paci-watchdog = paci_watchdog.cli:main",
-            "paci_watchdog = paci_watchdog.entry:main",
+            "paci-watchdog = paci_watchdog.tools.cli:main",
+            "paci_watchdog = paci_watchdog.ros.entry:main",
         ],
     },
 )

@@ -21,8 +21,8 @@ from types import SimpleNamespace
 from common import CORPUS, GENERATED, family, family_cell, load_corpus, score, score_by_family, write
 from reference import label_data, read, waypoint_times
 
-from paci_watchdog import kernels
-from paci_watchdog.watchdog import Watchdog, WatchdogSettings
+from paci_watchdog.check import kernels
+from paci_watchdog.check.watchdog import Watchdog, WatchdogSettings
 
 RESOLUTIONS = (5, 10, 15, 20, 30, 50, 100)
 

@@ -16,9 +16,9 @@ import numpy as np
 from common import write
 from timing import person, smooth_plan
 
-from paci_watchdog import kernels
-from paci_watchdog.scenario import cached_robot
-from paci_watchdog.watchdog import Watchdog
+from paci_watchdog.check import kernels
+from paci_watchdog.check.watchdog import Watchdog
+from paci_watchdog.tools.scenario import cached_robot
 
 THRASH = np.ones(16 * 2**20 // 8)  # larger than this machine's caches
 

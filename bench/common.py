@@ -59,7 +59,7 @@ def load_tree(tree: str, alias: str) -> ModuleType:
 def load_corpus(path: Path = CORPUS, skip_unloadable: bool = False):
     """(scenarios as the product loads them, labels); skip_unloadable: also return the names of the
     files the product's loader rejects (left out) instead of raising."""
-    from paci_watchdog.scenario import load_scenario
+    from paci_watchdog.tools.scenario import load_scenario
 
     labels = json.loads((path / "labels.json").read_text())
     scenarios, rejected = [], []
@@ -126,7 +126,7 @@ def family_cell(scores: dict | None, template: str) -> str:
 @contextmanager
 def check_path(mode: str):
     """Run the conservative method through the compiled kernel ("kernel") or its numpy original ("numpy")."""
-    from paci_watchdog import kernels
+    from paci_watchdog.check import kernels
 
     compiled = kernels.check
     if mode == "kernel" and not kernels.ready():

@@ -31,9 +31,9 @@ import numpy as np
 from common import REPO, write
 from rclpy.serialization import serialize_message
 
-from paci_watchdog import conversions as conv
-from paci_watchdog import kernels
-from paci_watchdog.obstacles import make_obstacle
+from paci_watchdog.check import kernels
+from paci_watchdog.core.obstacles import make_obstacle
+from paci_watchdog.ros import conversions as conv
 
 MARKERS_TYPE = "visualization_msgs/msg/MarkerArray"
 START_NS = 1_800_000_000 * 1_000_000_000

@@ -11,9 +11,9 @@ import numpy as np
 from common import write
 from timing import person, smooth_plan
 
-from paci_watchdog import paper
-from paci_watchdog.scenario import cached_robot
-from paci_watchdog.settings import WatchdogSettings
+from paci_watchdog.check import paper
+from paci_watchdog.core.settings import WatchdogSettings
+from paci_watchdog.tools.scenario import cached_robot
 
 
 def best_of(fn, repeat: int = 30) -> float:

@@ -10,7 +10,7 @@ verdict; the time until the changed verdict arrives is the latency. The snapshot
 their serialized bytes (what rclpy would send for the message objects: serializing 510 markers in
 this process took longer than the 10 ms period). Variants, run in turns (so that machine load
 spreads over all of them), each --runs times per number of people:
-  main            as node.main() runs it (paci_watchdog.executor.NodeExecutor), compiled kernel
+  main            as node.main() runs it (paci_watchdog.ros.executor.NodeExecutor), compiled kernel
   single, numpy   rclpy's SingleThreadedExecutor, numpy check (PACI_WATCHDOG_NUMBA=0): before
   single          SingleThreadedExecutor, compiled kernel
   events          rclpy.experimental.EventsExecutor, compiled kernel
@@ -52,9 +52,9 @@ from timing import person, smooth_plan
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from paci_watchdog import conversions as conv
-from paci_watchdog import node as wd
-from paci_watchdog.scenario import cached_robot
+from paci_watchdog.ros import conversions as conv
+from paci_watchdog.ros import node as wd
+from paci_watchdog.tools.scenario import cached_robot
 
 VARIANTS = {"main": ("main", {}), "single, numpy": ("single", {"PACI_WATCHDOG_NUMBA": "0"}), "single": ("single", {}),
             "events": ("events", {}), "main, cached check": ("main", {"PACI_BENCH_CACHED_CHECK": "1"}),

@@ -44,13 +44,13 @@ def node_main() -> None:
     kind = os.environ.get("TRACE_EXECUTOR", "main")
     if kind == "main":
         try:
-            import paci_watchdog.executor  # noqa: F401
+            import paci_watchdog.ros.executor  # noqa: F401
             kind = "node"
         except ImportError:
             kind = "single"
 
-    from paci_watchdog.node import run
-    from paci_watchdog.watchdog import Watchdog
+    from paci_watchdog.check.watchdog import Watchdog
+    from paci_watchdog.ros.node import run
 
     if os.environ.get("PACI_BENCH_CACHED_CHECK") == "1":
         node_variant.cache_checks()
@@ -73,7 +73,7 @@ def node_main() -> None:
     module.WaitSet = TimedWaitSet
     executors._rclpy = module
     if kind == "node":
-        import paci_watchdog.executor as ours
+        import paci_watchdog.ros.executor as ours
 
         ours._rclpy = module
 
@@ -91,7 +91,7 @@ def node_main() -> None:
 
     def spin(node) -> None:
         if kind == "node":
-            from paci_watchdog.executor import NodeExecutor
+            from paci_watchdog.ros.executor import NodeExecutor
 
             executor = NodeExecutor()
             attr = "_take"

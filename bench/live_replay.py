@@ -22,9 +22,9 @@ from pathlib import Path
 
 from common import REPO, write
 
-from paci_watchdog import bag
-from paci_watchdog.scenario import load_scenario
-from paci_watchdog.settings import SessionConfig
+from paci_watchdog.core.settings import SessionConfig
+from paci_watchdog.tools import bag
+from paci_watchdog.tools.scenario import load_scenario
 
 GRID = [(0.5, 0.1), (0.5, 0.05), (0.6, 0.1), (0.7, 0.1), (0.8, 0.1), (0.9, 0.1), (1.0, 0.0)]
 CLEAR = 0.10

@@ -46,11 +46,11 @@ from rclpy.serialization import serialize_message
 from timing import smooth_plan
 from visualization_msgs.msg import MarkerArray
 
-from paci_watchdog import conversions as conv
-from paci_watchdog import node as wd
-from paci_watchdog.executor import NodeExecutor
-from paci_watchdog.scenario import cached_robot
-from paci_watchdog.watchdog import Watchdog
+from paci_watchdog.check.watchdog import Watchdog
+from paci_watchdog.ros import conversions as conv
+from paci_watchdog.ros import node as wd
+from paci_watchdog.ros.executor import NodeExecutor
+from paci_watchdog.tools.scenario import cached_robot
 
 
 class Stages:

@@ -1,9 +1,9 @@
-"""The watchdog node as `paci_watchdog.node.main()` runs it, with the executor and the kernel warm-up chosen.
+"""The watchdog node as `paci_watchdog.ros.node.main()` runs it, with the executor and the kernel warm-up chosen.
 
 usage: python bench/node_variant.py {main,single,node,events} {background,after-node,first-check} --ros-args ...
 For bench/latency.py and bench/startup.py: alternatives measured against each other in the same run.
-`main` spins as this tree's `node.main()` does (paci_watchdog.node.spin where there is one, else rclpy.spin:
-older trees), `single` rclpy's SingleThreadedExecutor, `node` paci_watchdog.executor.NodeExecutor, `events`
+`main` spins as this tree's `node.main()` does (paci_watchdog.ros.node.spin where there is one, else rclpy.spin:
+older trees), `single` rclpy's SingleThreadedExecutor, `node` paci_watchdog.ros.executor.NodeExecutor, `events`
 rclpy.experimental.EventsExecutor.
 `background` warms the kernel up from the start, `after-node` once the node is created, and `first-check`
 not at all, so the first check loads (or compiles) the kernel itself.
@@ -18,14 +18,14 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 
-from paci_watchdog import kernels
-from paci_watchdog.node import PaciWatchdogNode, run
+from paci_watchdog.check import kernels
+from paci_watchdog.ros.node import PaciWatchdogNode, run
 
 
 def cache_checks() -> None:
     """PACI_BENCH_CACHED_CHECK=1: Watchdog.check answers a snapshot it has seen from a cache (bench/latency.py:
     the node's time without the check; right only while the verdicts cannot change, the plan far ahead)."""
-    from paci_watchdog.watchdog import Watchdog
+    from paci_watchdog.check.watchdog import Watchdog
 
     check, seen = Watchdog.check, {}
 
@@ -48,12 +48,12 @@ def main() -> None:
         if warm_up == "after-node":
             kernels.start_warm_up()
         if kind == "main":
-            from paci_watchdog import node as module
+            from paci_watchdog.ros import node as module
 
             getattr(module, "spin", rclpy.spin)(node)
             return
         if kind == "node":
-            from paci_watchdog.executor import NodeExecutor
+            from paci_watchdog.ros.executor import NodeExecutor
 
             executor = NodeExecutor()
         else:

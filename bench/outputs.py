@@ -22,7 +22,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from std_msgs.msg import Float64, Int32MultiArray
 
-from paci_watchdog import conversions as conv
+from paci_watchdog.ros import conversions as conv
 
 STAMP_NS = 1_800_000_000_123_456_789
 

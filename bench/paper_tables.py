@@ -13,9 +13,9 @@ import time
 import numpy as np
 from common import RESULTS, write
 
-from paci_watchdog.scenario import cached_robot
-from paci_watchdog.situations import paper_situations
-from paci_watchdog.watchdog import Watchdog, WatchdogSettings
+from paci_watchdog.check.watchdog import Watchdog, WatchdogSettings
+from paci_watchdog.tools.scenario import cached_robot
+from paci_watchdog.tools.situations import paper_situations
 
 RESOLUTIONS = (5, 10, 15, 20, 25, 30, 35, 40, 45, 50, 60, 70, 80, 90, 100)
 # The paper's Table I (16x16): run time (s) and detection per case; Table II (8x8): run time (s).

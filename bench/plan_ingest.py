@@ -23,9 +23,9 @@ from ingest import timed
 from rclpy.serialization import deserialize_message, serialize_message
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from paci_watchdog import conversions as conv
-from paci_watchdog.scenario import cached_robot
-from paci_watchdog.session import _same_plan
+from paci_watchdog.ros import conversions as conv
+from paci_watchdog.session.session import _same_plan
+from paci_watchdog.tools.scenario import cached_robot
 
 
 def message(robot, points: int) -> bytes:

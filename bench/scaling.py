@@ -17,10 +17,10 @@ from common import write
 from reference import label_data, waypoint_times
 from timing import MODES, compared, distribution
 
-from paci_watchdog.obstacles import make_obstacle
-from paci_watchdog.plan import make_plan
-from paci_watchdog.scenario import cached_robot
-from paci_watchdog.watchdog import Watchdog, WatchdogSettings
+from paci_watchdog.check.watchdog import Watchdog, WatchdogSettings
+from paci_watchdog.core.obstacles import make_obstacle
+from paci_watchdog.core.plan import make_plan
+from paci_watchdog.tools.scenario import cached_robot
 
 
 def plan_arrays(waypoints: int, dt: float = 0.05, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:

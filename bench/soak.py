@@ -35,9 +35,9 @@ from timing import person, smooth_plan
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from paci_watchdog import conversions as conv
-from paci_watchdog import node as wd
-from paci_watchdog.scenario import cached_robot
+from paci_watchdog.ros import conversions as conv
+from paci_watchdog.ros import node as wd
+from paci_watchdog.tools.scenario import cached_robot
 
 BACK_TO_BACK_S = 0.0002  # a send this soon after the one before is a catch-up burst, not the schedule
 STEADY_WAIT_S = 120.0  # for the kernel to load: a cold compilation took 11-32 s on this machine

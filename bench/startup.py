@@ -47,9 +47,9 @@ def first_verdict_s(command: list[str], env: dict, timeout: float = 60.0, detail
     from trajectory_msgs.msg import JointTrajectory
     from visualization_msgs.msg import MarkerArray
 
-    from paci_watchdog import conversions as conv
-    from paci_watchdog import node as wd
-    from paci_watchdog.scenario import cached_robot
+    from paci_watchdog.ros import conversions as conv
+    from paci_watchdog.ros import node as wd
+    from paci_watchdog.tools.scenario import cached_robot
 
     domain = random.randint(150, 200)
     context = rclpy.Context()

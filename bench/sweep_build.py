@@ -28,8 +28,8 @@ import numpy as np
 from common import REPO, load_tree, write
 from timing import smooth_plan
 
-from paci_watchdog.scenario import cached_robot, load_scenario
-from paci_watchdog.watchdog import Watchdog, WatchdogSettings
+from paci_watchdog.check.watchdog import Watchdog, WatchdogSettings
+from paci_watchdog.tools.scenario import cached_robot, load_scenario
 
 FIELDS = ("slab_start", "slab_end", "slab_segment", "a", "b", "radius", "sphere_centre", "sphere_radius",
           "motion_bound", "half_axis", "robot_centre", "robot_radius", "boundaries", "block_first", "block_count",

@@ -25,11 +25,11 @@ from pathlib import Path
 import numpy as np
 from common import CORPUS, GENERATED, REPO, check_path, load_corpus, write
 
-from paci_watchdog import kernels
-from paci_watchdog.obstacles import make_obstacle
-from paci_watchdog.plan import make_plan
-from paci_watchdog.scenario import cached_robot
-from paci_watchdog.watchdog import Watchdog, WatchdogSettings
+from paci_watchdog.check import kernels
+from paci_watchdog.check.watchdog import Watchdog, WatchdogSettings
+from paci_watchdog.core.obstacles import make_obstacle
+from paci_watchdog.core.plan import make_plan
+from paci_watchdog.tools.scenario import cached_robot
 
 MODES = ("numpy", "kernel")
 # the previous release (README of issue 12's first round: version-2 semantics, compiled narrow phase only)

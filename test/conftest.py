@@ -14,14 +14,14 @@ SCENARIOS = Path(os.environ.get("PACI_SCENARIOS", REPO / "test" / "scenarios"))
 
 @pytest.fixture(scope="session")
 def ur5():
-    from paci_watchdog.scenario import cached_robot
+    from paci_watchdog.tools.scenario import cached_robot
 
     return cached_robot("ur5", None, ())
 
 
 @pytest.fixture(scope="session")
 def panda():
-    from paci_watchdog.scenario import cached_robot
+    from paci_watchdog.tools.scenario import cached_robot
 
     return cached_robot("panda", None, ())
 

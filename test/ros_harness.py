@@ -15,8 +15,8 @@ from std_msgs.msg import Float64, Int32MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from paci_watchdog import node as wd
-from paci_watchdog.executor import NodeExecutor
+from paci_watchdog.ros import node as wd
+from paci_watchdog.ros.executor import NodeExecutor
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 DOMAIN_ID = int(os.environ.get("PACI_TEST_DOMAIN_ID", random.Random(os.getpid()).randint(20, 99)))
@@ -91,8 +91,8 @@ class Harness:
 
 def offline(path):
     """A scenario and the offline check's verdict on it (the default method)."""
-    from paci_watchdog.scenario import load_scenario
-    from paci_watchdog.watchdog import Watchdog
+    from paci_watchdog.check.watchdog import Watchdog
+    from paci_watchdog.tools.scenario import load_scenario
 
     scenario = load_scenario(str(path))
     dog = Watchdog(scenario.robot)
@@ -102,6 +102,6 @@ def offline(path):
 
 def scenario_inputs(scenario, start_ns: int):
     """The plan and obstacle messages of a scenario whose plan starts at start_ns."""
-    from paci_watchdog import conversions as conv
+    from paci_watchdog.ros import conversions as conv
 
     return conv.plan_to_msg(scenario.plan, start_ns), conv.obstacles_to_markers(scenario.obstacles, start_ns)

@@ -1,0 +1,146 @@
+"""Pictures like the paper's Figures 5-7: sweeps coloured by time, collisions in red, plus a
+timeline of the predicted separation. Headless (Agg backend)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+
+import numpy as np
+
+from paci_watchdog.check import conservative, paper
+from paci_watchdog.check.watchdog import Watchdog, WatchdogSettings
+from paci_watchdog.core.errors import InputError, cannot_write
+from paci_watchdog.core.model import RobotModel
+from paci_watchdog.core.obstacles import ObstaclePrediction
+from paci_watchdog.core.plan import Plan
+
+
+def _ellipse_rings(ob: ObstaclePrediction, count: int = 6) -> list[np.ndarray]:
+    """A few cross-section ellipses (Eq. 5-9) along the obstacle's path, for drawing."""
+    times = np.linspace(ob.times[0], ob.times[-1], count)
+    theta = np.linspace(0, 2 * np.pi, 40)
+    rings = []
+    for t in times:
+        frame = ob.frames[ob.segment_index(np.array([t]))[0]]
+        g = float(ob.growth(np.array([t]))[0])
+        centre = ob.centre(np.array([t]))[0]
+        w, h = 0.5 * ob.width + g, 0.5 * ob.height + g
+        rings.append(centre + np.outer(w * np.cos(theta), frame[:, 1]) + np.outer(h * np.sin(theta), frame[:, 2]))
+    return rings
+
+
+def _segment_span(plan: Plan, segment: int) -> tuple[float, float]:
+    """The plan times of a segment: from point s to s + 1, the approach (-1) from the start to point 0 (indexing
+    plan.times by -1 would span the whole plan)."""
+    pieces = np.flatnonzero(plan.piece_segment == segment)
+    if not len(pieces):
+        return plan.window
+    return float(plan.piece_start[pieces[0]]), float(plan.piece_end[pieces[-1]])
+
+
+def plot_judgement(robot: RobotModel, plan: Plan, obstacles: Sequence[ObstaclePrediction],
+                   settings: WatchdogSettings, out: str, title: str = "") -> str:
+    """Write one PNG: 3-D sweeps (robot and obstacles coloured by time, collisions red) and a timeline."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    dog = Watchdog(robot, settings)
+    dog.set_plan(plan)
+    verdict = dog.check(obstacles)
+    duration = float(plan.times[-1] - plan.times[0]) or 1.0
+    fig = plt.figure(figsize=(12, 5.5))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    cmap = plt.get_cmap("viridis")
+    sweep = dog.sweep
+    if isinstance(sweep, conservative.ConservativeSweep):
+        step = max(1, len(sweep.slab_start) // 60)
+        for k in range(0, len(sweep.slab_start), step):
+            colour = cmap((sweep.slab_start[k] - plan.times[0]) / duration)
+            for c in range(sweep.a.shape[1]):
+                seg = np.stack([sweep.a[k, c], sweep.b[k, c]])
+                ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], color=colour, linewidth=1.0, alpha=0.6)
+    else:
+        pts = sweep.points[:: max(1, len(sweep.points) // 6000)]
+        ax.scatter(pts[:, 0], pts[:, 1], pts[:, 2], c=(pts[:, 3] - plan.times[0]) / duration, cmap=cmap, s=1)
+    for ob in obstacles:
+        ax.scatter(ob.positions[:, 0], ob.positions[:, 1], ob.positions[:, 2], c=ob.times / duration, cmap=cmap,
+                   marker="^", s=12)
+        for ring in _ellipse_rings(ob):
+            ax.plot(ring[:, 0], ring[:, 1], ring[:, 2], color="tab:orange", linewidth=0.8, alpha=0.7)
+    for o in verdict.obstacles:
+        detail = o.detail
+        if isinstance(detail, conservative.ConservativeVerdict) and len(detail.colliding_slabs):
+            slab = np.clip(np.searchsorted(sweep.boundaries, detail.colliding_slabs.mean(axis=1), "right") - 1, 0,
+                           len(sweep.slab_start) - 1)
+            mid = 0.5 * (sweep.a[slab, detail.colliding_capsules] + sweep.b[slab, detail.colliding_capsules])
+            ax.scatter(mid[:, 0], mid[:, 1], mid[:, 2], color="red", s=25, label="predicted collision")
+        elif isinstance(detail, paper.PaperVerdict) and len(detail.colliding_points):
+            p = detail.colliding_points
+            ax.scatter(p[:, 0], p[:, 1], p[:, 2], color="red", s=6, label="predicted collision")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    ax.set_title("sweeps coloured by time; red: predicted collision")
+
+    tl = fig.add_subplot(1, 2, 2)
+    for o in verdict.obstacles:
+        detail = o.detail
+        if isinstance(detail, conservative.ConservativeVerdict) and len(detail.timeline):
+            mid = detail.timeline[:, :2].mean(axis=1)
+            tl.plot(mid, detail.timeline[:, 2], label=f"{o.id}")
+        for s in o.at_risk_segments:
+            tl.axvspan(*_segment_span(plan, s), color="red", alpha=0.12)
+    for t in plan.times:
+        tl.axvline(t, color="grey", linewidth=0.3)
+    tl.axhline(0.0, color="red", linewidth=1.0)
+    tl.set_xlabel("plan time (s); grey lines: plan points, red bands: at-risk segments")
+    tl.set_ylabel("predicted separation lower bound (m)")
+    tl.set_title(f"{settings.method}: " + ("COLLISION" if verdict.collision else "clear"))
+    if verdict.obstacles:
+        tl.legend(loc="best")
+    fig.suptitle(title)
+    fig.tight_layout()
+    try:
+        _save(fig, out)
+    finally:
+        plt.close(fig)
+    return out
+
+
+def picture_formats() -> set[str]:
+    """The file suffixes (no dot) matplotlib writes pictures in: png, svg, pdf, ..."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return set(FigureCanvasBase.get_supported_filetypes())
+
+
+def picture_format(out: str) -> str:
+    """The format a picture at `out` is written in: its suffix, none meaning PNG. The commands ask before
+    they judge, so a long replay never ends in "no such format"."""
+    kind = os.path.splitext(out)[1][1:].lower() or "png"
+    known = picture_formats()
+    if kind not in known:
+        raise InputError(f"cannot write {out}: no picture format '{kind}' (use one of {', '.join(sorted(known))})")
+    return kind
+
+
+def _save(fig, out: str) -> None:
+    """Write the figure exactly at `out` (matplotlib would append `.png` to a name without a suffix). A path
+    the OS refuses is bad input naming `out`: one line and exit 2, never a traceback whose exit code reads
+    "collision"."""
+    kind = picture_format(out)
+    parent = os.path.dirname(os.path.abspath(out))
+    try:
+        if not os.path.exists(parent):  # a file there: savefig says "Not a directory", not makedirs' "File exists"
+            os.makedirs(parent)
+        fig.savefig(out, dpi=90, format=kind)
+    except OSError as exc:
+        raise cannot_write(out, exc) from exc
+
+
+def plot_scenario(scenario, settings: WatchdogSettings, out: str) -> str:
+    """A scenario's picture (plot_judgement), titled with its name."""
+    return plot_judgement(scenario.robot, scenario.plan, scenario.obstacles, settings, out, scenario.name)
