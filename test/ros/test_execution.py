@@ -173,7 +173,12 @@ def test_a_late_robot_is_warned_of_in_time_only_when_following_joint_states(ur5)
     late = Cell(ur5, joints, times, q, [person], delay=0.8)
     late.start()
     judged = late.run(2.0)
-    assert all(j.level == OK for t, j in judged if t < 0.0) is False or True  # before the start: either
+    # before the start, measured at plan time 0, the robot may run as slowly as min_speed_scale (0.5) with the
+    # tolerance (0.1 s): the forearm's pose at 1.2 s can be reached as late as (1.2 + 0.1) / 0.5 = 2.6 s, when
+    # the person stands there (from 2.0 s), so a collision is possible already: warned, segment 2 (1.0-1.5 s) flagged
+    before = [j for t, j in judged if t < 0.0]
+    assert before and all(j.level == WARN and 2 in j.at_risk_segments for j in before), \
+        [(j.level, j.at_risk_segments) for j in before]
     warned = [t for t, j in judged if j.level == WARN]
     assert warned and min(warned) <= 2.0 - 0.3, warned  # warned at least 0.3 s before contact
     assert judged[-1][1].values["timing"] == "measured (joint_states)"
