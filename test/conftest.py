@@ -4,12 +4,29 @@ from __future__ import annotations
 
 import json
 import os
+import random
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = Path(os.environ.get("PACI_SCENARIOS", REPO / "test" / "scenarios"))
+
+
+def _domain_base() -> int:
+    """The first of the ten ROS domains this test process uses (ros_harness.DOMAIN_ID + 0..9), in 20-99.
+
+    PACI_TEST_DOMAIN_ID if set, else drawn from the pid (other engineers' concurrent runs on this machine draw
+    theirs). pytest-xdist workers inherit the controller's value; worker gwN takes the block 10 * N above it,
+    so two workers of a run never share a DDS domain (a node would hear the other worker's plans)."""
+    base = int(os.environ.get("PACI_TEST_DOMAIN_ID") or 20 + 10 * random.Random(os.getpid()).randrange(8))
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "")
+    if worker.startswith("gw") and worker[2:].isdigit():
+        base = 20 + (base - 20 + 10 * int(worker[2:])) % 80
+    return base
+
+
+os.environ["PACI_TEST_DOMAIN_ID"] = str(_domain_base())
 
 
 @pytest.fixture(scope="session")

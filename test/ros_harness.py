@@ -10,16 +10,18 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Int32MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from paci_watchdog.ros import node as wd
-from paci_watchdog.ros.executor import NodeExecutor
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-DOMAIN_ID = int(os.environ.get("PACI_TEST_DOMAIN_ID", random.Random(os.getpid()).randint(20, 99)))
+# the first of ten ROS domains this test process may use (DOMAIN_ID + 0..9): test/conftest.py gives each
+# pytest-xdist worker a block of its own; outside pytest a block drawn from the pid
+DOMAIN_ID = int(os.environ.get("PACI_TEST_DOMAIN_ID", 20 + 10 * random.Random(os.getpid()).randrange(8)))
 
 
 class Harness:
@@ -45,7 +47,7 @@ class Harness:
         self.peer.create_subscription(Float64, "paci_watchdog/time_to_collision", lambda m: self.ttc.append(m.data),
                                       wd.STREAM_QOS)
         self.peer.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, wd.STREAM_QOS)
-        self.executor = NodeExecutor(context=self.context)  # what node.main() spins
+        self.executor = SingleThreadedExecutor(context=self.context)  # what node.main() spins
         self.executor.add_node(self.node)
         self.executor.add_node(self.peer)
 
