@@ -8,41 +8,30 @@ plan cannot be judged, diagnostics say ERROR and every remaining segment is flag
 from __future__ import annotations
 
 import copy
-import difflib
 import math
-import os
 import re
 import sys
 import time
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 import rclpy
-import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Path
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType, JumpThreshold, ROSClock, TimeJump
 from rclpy.duration import Duration
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.exceptions import (
-    InvalidParameterTypeException,
-    InvalidParameterValueException,
-    ParameterUninitializedException,
-)
-from rclpy.executors import ExternalShutdownException
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
-    QoSCompatibility,
     QoSPolicyKind,
     QoSProfile,
     ReliabilityPolicy,
-    qos_check_compatible,
 )
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.subscription import Subscription
@@ -53,12 +42,12 @@ from visualization_msgs.msg import MarkerArray
 
 from paci_watchdog.check import kernels
 from paci_watchdog.check.watchdog import segments_text
-from paci_watchdog.core import yaml_keys
 from paci_watchdog.core.errors import InputError
 from paci_watchdog.core.model import RobotModel
-from paci_watchdog.core.settings import NODE_NAME, NONE, PARAMETERS, ParameterSpec
+from paci_watchdog.core.settings import NODE_NAME, PARAMETERS
 from paci_watchdog.ros import conversions as conv
-from paci_watchdog.ros.executor import NodeExecutor
+from paci_watchdog.ros import parameters as params
+from paci_watchdog.ros.graph import PUBLISHER_WATCH_PERIOD, latched, unheard_publishers
 from paci_watchdog.session.session import (
     CLOCK_JUMP_FORWARD_NS,
     ERROR,
@@ -87,255 +76,7 @@ LATCHED_VERDICT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
 STREAM_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
-RCLError = _rclpy.RCLError
-# how a latched unheard-publisher reason ends once that publisher has left (what it sent may still run)
-GONE = " (gone now, but what it sent may still be in use: until the watchdog hears this topic again)"
-PUBLISHER_WATCH_PERIOD = 1.0  # s of steady time between looks at the input topics' publishers
-
 __all__ = ["ERROR", "OK", "WARN", "PaciWatchdogNode", "main"]  # levels = DiagnosticStatus OK/WARN/ERROR
-
-
-def type_name(msg_type: Any) -> str:
-    """A message class's ROS type name as the graph reports it: 'trajectory_msgs/msg/JointTrajectory'."""
-    return f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
-
-
-def rcl_reason(exc: Exception) -> str:
-    """rcl's error without the source locations it appends (", at /project/src/parser.c:271")."""
-    return re.sub(r",? at [^,]*\.c:\d+", "", str(exc)).strip()
-
-
-def undeclared_overrides(node: Node) -> list[str]:
-    """Parameters given to the node (command line, parameters files) that it does not declare, each with the
-    declared name it most resembles: ROS ignores them silently, so "saftey_margin: 0.5" would leave the margin
-    at its default without a word. QoS overrides count (a misspelled policy is ignored the same way)."""
-    declared = set(node.list_parameters([], 0).names)
-    given = getattr(node, "_parameter_overrides", {})  # rclpy keeps no public list of them
-    ignored = []
-    for name in sorted(set(given) - declared):
-        close = difflib.get_close_matches(name, declared, n=1, cutoff=0.75)
-        ignored.append(f"{name} (did you mean {close[0]}?)" if close else name)
-    return ignored
-
-
-def params_files(args: list[str]) -> list[str]:
-    """The --params-file paths among the ROS arguments of a command line (after --ros-args, until --), in order."""
-    files, ros = [], False
-    for i, arg in enumerate(args):
-        if arg == "--ros-args":
-            ros = True
-        elif arg == "--":
-            ros = False
-        elif ros and arg == "--params-file" and i + 1 < len(args):
-            files.append(args[i + 1])
-    return files
-
-
-class ParameterEntry(NamedTuple):
-    """One parameter value in a parameters file: its section (the node key, as rcl joins it), its name
-    (nested keys joined with dots, as rcl joins them: a: {b: 1} is a.b) and the line of its key."""
-
-    section: str
-    name: str
-    line: int
-
-
-def parameter_entries(path: str) -> list[ParameterEntry]:
-    """Every parameter value a parameters file gives, in order, repeats included (rcl merges a repeated
-    section and keeps a parameter's last value); none when the file cannot be read as YAML here (rcl read it:
-    the node started, so there is nothing more to tell)."""
-    try:
-        with open(path, encoding="utf-8") as stream:
-            _, keys = yaml_keys.load(stream.read())
-    except (OSError, UnicodeDecodeError, yaml.YAMLError):
-        return []
-    entries = []
-    for key in keys:
-        if not key.leaf or "ros__parameters" not in key.path or any(p.startswith("[") for p in key.path):
-            continue
-        at = key.path.index("ros__parameters")
-        if at + 1 < len(key.path):
-            section = "/".join(p.strip("/") for p in key.path[:at] if p.strip("/"))
-            entries.append(ParameterEntry(section, ".".join(key.path[at + 1:]), key.line))
-    return entries
-
-
-def _typo_distance(a: str, b: str) -> int:
-    """Edits (insert, delete, substitute, swap two neighbours) from a to b: optimal string alignment."""
-    prev2, prev = None, list(range(len(b) + 1))
-    for i, ca in enumerate(a, 1):
-        row = [i]
-        for j, cb in enumerate(b, 1):
-            d = min(prev[j] + 1, row[j - 1] + 1, prev[j - 1] + (ca != cb))
-            if prev2 is not None and i > 1 and j > 1 and ca == b[j - 2] and a[i - 2] == cb:
-                d = min(d, prev2[j - 2] + 1)
-            row.append(d)
-        prev2, prev = prev, row
-    return prev[-1]
-
-
-def _misspelt(key_name: str, name: str) -> bool:
-    """A node key that is a typo of the node's name (at most 2 edits, 1 for names up to 6 characters): not
-    another node's name that merely resembles it (watchdog_left for watchdog_right, paci_watchdog_viz)."""
-    return key_name != name and _typo_distance(key_name, name) <= (1 if len(name) <= 6 else 2)
-
-
-def read_parameter_files(files: list[str]) -> dict[str, list[ParameterEntry]]:
-    """Each parameters file's entries (parameter_entries), read once for every check made of them."""
-    return {path: parameter_entries(path) for path in files}
-
-
-def unapplied_sections(node: Node, files: dict[str, list[ParameterEntry]]) -> list[str]:
-    """Sections of the node's parameters files meant for it that never reached it: a misspelt node name
-    ("paci_watchdg:", which ROS ignores without a word, leaving every value at its default), or a section
-    for this node's name in another namespace setting its parameters when not one parameter reached it (a
-    misspelt namespace). rcl decides what reached the node; a section with a wildcard (/**, *), another
-    node's (another name: a file shared by several nodes), or another namespace's node of this name while
-    this node has its own values (a file for several cells), is not counted."""
-    declared = set(node.list_parameters([], 0).names)
-    received = set(getattr(node, "_parameter_overrides", {}))  # rclpy keeps no public list of them
-    name, fqn = node.get_name(), node.get_fully_qualified_name()
-    found = []
-    for path, entries in files.items():
-        sections: dict[str, set[str]] = {}
-        for entry in entries:
-            sections.setdefault(entry.section, set()).add(entry.name)
-        for key, names in sections.items():
-            ours = sorted(names & declared)
-            if "*" in key or not ours or received.issuperset(ours):  # every one reached the node (this section,
-                continue  # or another): a section sharing one name with /** still lost the rest
-            key_name = key.rpartition("/")[2]
-            if _misspelt(key_name, name) or (key_name == name and not received):
-                lost = [n for n in ours if n not in received]  # what this section alone would have set
-                shown = ", ".join(lost[:3]) + (", ..." if len(lost) > 3 else "")
-                found.append(f"section '{key}' of {path} ({shown}) is not for node '{fqn}'")
-    return found
-
-
-def section_reaches(section: str, fqn: str) -> bool:
-    """Whether rcl gives a parameters-file section (its key as parameter_entries joins it) to the node of this
-    fully qualified name: '**' stands for any number of namespace tokens, '*' for one token."""
-    pattern = "".join("(/[^/]+)*" if token == "**" else "/[^/]+" if token == "*" else "/" + re.escape(token)
-                      for token in section.split("/") if token)
-    return re.fullmatch(pattern, fqn) is not None
-
-
-def repeated_parameters(files: dict[str, list[ParameterEntry]], fqn: str) -> list[str]:
-    """Parameters of this node's schema that a file sets more than once in one section that reaches the node
-    `fqn`: rcl uses the last value without a word, so the earlier one, perhaps the one meant, is ignored. Another
-    node's section (a file shared by several nodes) is that node's to report."""
-    found = []
-    for path, entries in files.items():
-        lines: dict[tuple[str, str], list[int]] = {}
-        for entry in entries:
-            if entry.name in PARAMETERS and section_reaches(entry.section, fqn):
-                lines.setdefault((entry.section, entry.name), []).append(entry.line)
-        for (section, name), at in lines.items():
-            if len(at) > 1:
-                where = ", ".join(map(str, at[:-1])) + f" and {at[-1]}"
-                found.append(f"'{name}' is set {len(at)} times in section '{section}' of {path} (lines {where}): "
-                             f"ROS uses the last")
-    return found
-
-
-def unheard_publishers(node: Node, subscriptions: list[Subscription]) -> dict[str, str]:
-    """Input topic -> why one or more of its publishers cannot reach the subscription: another message type,
-    or QoS that rmw says cannot match (a WARNING, policies it cannot tell, is not counted)."""
-    unheard: dict[str, str] = {}
-    for sub in subscriptions:
-        ours = type_name(sub.msg_type)
-        reasons = []
-        for pub in node.get_publishers_info_by_topic(sub.topic_name):
-            who = ("a publisher (its node not discovered yet)" if pub.node_name == "_NODE_NAME_UNKNOWN_" else
-                   f"publisher of node '{pub.node_namespace.rstrip('/')}/{pub.node_name}'")
-            if pub.topic_type != ours:
-                reasons.append(f"{who} sends {pub.topic_type}, the watchdog reads {ours}")
-                continue
-            compatibility, why = qos_check_compatible(pub.qos_profile, sub.qos_profile)
-            if compatibility == QoSCompatibility.ERROR:
-                why = "; ".join(part.strip() for part in why.split(";") if part.strip())
-                reasons.append(f"{who} has QoS the watchdog's subscription cannot match ({why}; "
-                               f"it offers {pub.qos_profile.reliability.name} {pub.qos_profile.durability.name}, "
-                               f"the watchdog requests {sub.qos_profile.reliability.name} "
-                               f"{sub.qos_profile.durability.name})")
-        if reasons:
-            unheard[sub.topic_name] = f"'{sub.topic_name}' has publishers the watchdog cannot hear: " + "; ".join(
-                reasons)
-    return unheard
-
-def _descriptor(spec: ParameterSpec) -> ParameterDescriptor:
-    """The ROS descriptor of a schema parameter: `ros2 param describe` shows its text, range and read-only."""
-    descriptor = ParameterDescriptor(description=spec.text, read_only=spec.read_only)
-    if spec.is_list or spec.choices:  # ROS ranges are for scalars: say it in words (validation enforces it)
-        descriptor.additional_constraints = spec.range_text
-    elif spec.min is not None and spec.max is not None and spec.kind is float:
-        descriptor.floating_point_range = [FloatingPointRange(from_value=float(spec.min), to_value=float(spec.max))]
-    elif spec.min is not None and spec.max is not None and spec.kind is int:
-        descriptor.integer_range = [IntegerRange(from_value=int(spec.min), to_value=int(spec.max), step=1)]
-    return descriptor
-
-
-def _ros_value(value: object) -> object:
-    """A schema value as rclpy declares it (lists, not tuples)."""
-    return list(value) if isinstance(value, tuple) else value
-
-
-def declare_schema_parameters(node: Node) -> dict[str, Any]:
-    """Declare every schema parameter on a node (its default and descriptor); their values by name.
-
-    A value from the command line or a parameters file that ROS refuses for the declared type or range,
-    or leaves without a type (an empty list), is an InputError naming the parameter: the node cannot
-    start with it, and says so in one line (run()), not with rclpy's traceback."""
-    for name, spec in PARAMETERS.items():
-        try:
-            node.declare_parameter(name, _ros_value(spec.default), _descriptor(spec))
-        except InvalidParameterTypeException as exc:
-            integer_for_double = spec.kind is float and "of type 'INTEGER'" in str(exc)
-            hint = " (a double needs its decimal point: 1.0, not 1)" if integer_for_double else ""
-            raise InputError(f"parameter '{name}': {exc}{hint}") from None
-        except InvalidParameterValueException as exc:
-            raise InputError(f"parameter '{name}': {exc}") from None
-    try:
-        return {name: node.get_parameter(name).value for name in PARAMETERS}
-    except ParameterUninitializedException as exc:
-        raise InputError(f"{exc}: an empty list has no type in ROS, write [{NONE}] for none") from None
-
-
-def parameters_from_file(path: str, node_name: str = "/" + NODE_NAME, ignored: list[str] | None = None
-                         ) -> dict[str, Any]:
-    """The values the node starting with `--ros-args --params-file path` under the fully qualified name
-    node_name gets: rcl's own parser and matching (namespaces, nested keys, /** and * wildcards, file order),
-    the node's own declarations (types, ranges); names it does not declare are ignored, as the node ignores
-    them (`ignored`, when given, gets them as undeclared_overrides names them, as the node logs them). For the
-    bag replay: a context of its own, nothing subscribed or published, shut down at once."""
-    if not os.path.isfile(path):
-        raise InputError(f"parameters file {path}: not found")
-    namespace, _, name = node_name.rpartition("/")
-    context = rclpy.Context()
-    try:
-        rclpy.init(args=[NODE_NAME, "--ros-args", "--params-file", path], context=context)
-    except Exception as exc:  # rcl's parser: malformed YAML, mixed-type lists, keys it cannot match
-        raise InputError(f"parameters file {path} is refused by ROS: {rcl_reason(exc)}") from None
-    try:
-        node = Node(name, namespace=namespace or "/", context=context, enable_rosout=False,
-                    start_parameter_services=False)
-        try:
-            values = declare_schema_parameters(node)
-            if ignored is not None:
-                ignored.extend(name for name in undeclared_overrides(node)
-                               if not name.startswith("qos_overrides."))  # the replay subscribes to nothing
-                entries = read_parameter_files([path])
-                ignored.extend(unapplied_sections(node, entries))
-                ignored.extend(repeated_parameters(entries, node.get_fully_qualified_name()))
-            return values
-        finally:
-            node.destroy_node()
-    except InputError as exc:
-        raise InputError(f"parameters file {path}: {exc}") from None
-    except Exception as exc:  # an invalid node name or namespace
-        raise InputError(f"parameters file {path} for node '{node_name}': {exc}") from None
-    finally:
-        rclpy.try_shutdown(context=context)
 
 
 class PaciWatchdogNode(Node):
@@ -349,7 +90,7 @@ class PaciWatchdogNode(Node):
         local = list(kwargs.get("cli_args") or [])
         self._cli_args = ([*command_line] if kwargs.get("use_global_arguments", True) and command_line else [])
         self._cli_args += ["--", *local]  # rcl reads ROS arguments after --ros-args in each list
-        values = declare_schema_parameters(self)
+        values = params.declare_schema_parameters(self)
         config = SessionConfig.from_values(values)
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._guarded("parameters", self._apply_parameters))
@@ -410,21 +151,20 @@ class PaciWatchdogNode(Node):
     def _report_parameters(self, values: dict[str, Any]) -> None:
         """Say at start-up which parameters differ from their defaults, and which given ones this node ignores
         (a misspelled name in a parameters file or on the command line: ROS drops it without a word)."""
-        changed = [f"{name}={value}" for name, value in values.items() if value != _ros_value(PARAMETERS[name].default)]
+        changed = [f"{name}={value}" for name, value in values.items()
+                   if value != params.ros_value(PARAMETERS[name].default)]
         self.get_logger().info("parameters not at their defaults: " + (", ".join(changed) or "none"))
-        undeclared = undeclared_overrides(self)
-        if undeclared:
-            self.get_logger().warn(f"ignored parameters (this node does not declare them): {', '.join(undeclared)}")
-        files = read_parameter_files(params_files(self._cli_args))  # each read once for both checks
-        unapplied = unapplied_sections(self, files)
-        for section in unapplied:
+        ignored = params.ignored_parameters(self, params.params_files(self._cli_args))
+        if ignored.undeclared:
+            self.get_logger().warn(f"ignored parameters (this node does not declare them): "
+                                   f"{', '.join(ignored.undeclared)}")
+        for section in ignored.unapplied:
             self.get_logger().warn(f"parameters file section ignored: {section} (ROS gives it to no node of that "
                                    "name; this node keeps its defaults for those parameters)")
-        repeated = repeated_parameters(files, self.get_fully_qualified_name())
-        for repeat in repeated:
+        for repeat in ignored.repeated:
             self.get_logger().warn(f"parameters file sets a parameter more than once: {repeat}")
-        if undeclared or unapplied or repeated:  # all in every /diagnostics message
-            self.session.ignored_parameters = ", ".join([*undeclared, *unapplied, *repeated])
+        if ignored.items():  # all in every /diagnostics message
+            self.session.ignored_parameters = ", ".join(ignored.items())
 
     def _warn_uncovered_links(self) -> None:
         if self.robot.links_without_collision:
@@ -540,7 +280,7 @@ class PaciWatchdogNode(Node):
                 self.resolve_topic_name(topic)
             except Exception as exc:
                 raise InputError(f"parameter 'path_topics': '{topic}' is not a valid topic name: "
-                                 f"{rcl_reason(exc)}") from None
+                                 f"{params.rcl_reason(exc)}") from None
             size = np.array(sizes[3 * i: 3 * i + 3], dtype=float)
             self._input(Path, topic, lambda msg, t=topic, s=size: self._on_path(t, s, msg), OBSTACLES_QOS,
                         name=f"path {topic}")
@@ -567,7 +307,7 @@ class PaciWatchdogNode(Node):
             subscription = self.create_subscription(msg_type, topic, self._guarded(name or topic, heard),
                                                     copy.copy(qos), event_callbacks=events, **options)
         except Exception as exc:  # rclpy and rcl refuse an override value in several ways (a depth of -1, 5.0)
-            overridden = any(n.startswith("qos_overrides.") for n in getattr(self, "_parameter_overrides", {}))
+            overridden = any(n.startswith("qos_overrides.") for n in params.overrides(self))
             if "qos_overriding_options" not in options or not overridden:
                 raise
             raise InputError(f"QoS override of '{topic}': {exc}") from None  # cannot start: one line, exit 2
@@ -587,18 +327,9 @@ class PaciWatchdogNode(Node):
         robot_description, which its publisher sends once, latched, so nothing would ever clear it. Checked on
         the ROS graph every PUBLISHER_WATCH_PERIOD and on the middleware's incompatible QoS or type events."""
         self._unheard_now = unheard_publishers(self, self._inputs)
-        latched = dict(self.session.unheard_publishers)
-        for topic, reason in self._unheard_now.items():
-            latched[topic] = reason
-        for topic, reason in list(latched.items()):
-            if topic in self._unheard_now or reason.endswith(GONE):
-                continue
-            if topic in self._latching:
-                latched[topic] = reason + GONE
-            else:  # robot_description: sent once, latched by its publisher; nothing is heard on it again
-                del latched[topic]
-        if latched != self.session.unheard_publishers:
-            self.session.unheard_publishers = latched
+        unheard = latched(self.session.unheard_publishers, self._unheard_now, self._latching)
+        if unheard != self.session.unheard_publishers:
+            self.session.unheard_publishers = unheard
             self._evaluate()  # the fail-safe verdict logs the reason
 
     def _heard(self, topic: str) -> None:
@@ -711,15 +442,8 @@ def main(args: list[str] | None = None) -> None:
 
 
 def spin(node: Node) -> None:
-    """Spin the node until shutdown with NodeExecutor (rclpy.spin's SingleThreadedExecutor, leaner per wake).
-
-    PACI_WATCHDOG_EXECUTOR=rclpy spins rclpy's own SingleThreadedExecutor instead (NodeExecutor builds on
-    rclpy 7.1's executor internals: the way back if another rclpy release changes them)."""
-    if os.environ.get("PACI_WATCHDOG_EXECUTOR", "").strip().lower() == "rclpy":
-        node.get_logger().info("PACI_WATCHDOG_EXECUTOR=rclpy: spinning rclpy's SingleThreadedExecutor")
-        rclpy.spin(node)
-        return
-    executor = NodeExecutor(context=node.context)
+    """Spin the node with rclpy's SingleThreadedExecutor until shutdown (what rclpy.spin does)."""
+    executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     try:
         executor.spin()
@@ -728,14 +452,15 @@ def spin(node: Node) -> None:
 
 
 def run(spin: Callable[[PaciWatchdogNode], None], args: list[str] | None = None, warm_up: bool = True) -> None:
-    """Start rclpy and the node, spin it, and exit cleanly however the spin ends (benchmarks pass other spins)."""
+    """Start rclpy and the node, spin it, and exit cleanly however the spin ends (benchmarks pass other spins):
+    as ros2/demos' nodes, plus one line and exit code 2 for what the node cannot start with."""
     try:
         rclpy.init(args=args)  # a bad command line raises here, as rclpy says it
     except KeyboardInterrupt:  # a Ctrl-C before rclpy's own handlers are in: nothing started yet
         rclpy.try_shutdown()
         return
-    except RCLError as exc:  # rcl refuses the arguments: a parameters file it cannot open or parse, say
-        rclpy.logging.get_logger(NODE_NAME).fatal(f"cannot start: {rcl_reason(exc)}")
+    except RuntimeError as exc:  # rcl refuses the arguments (RCLError): a parameters file it cannot open or parse
+        rclpy.logging.get_logger(NODE_NAME).fatal(f"cannot start: {params.rcl_reason(exc)}")
         raise SystemExit(2) from None
     node = None
     try:

@@ -239,7 +239,7 @@ def replay_config(args: argparse.Namespace) -> SessionConfig:
 
     values: dict = {}
     if args.params_file:
-        from paci_watchdog.ros.node import parameters_from_file
+        from paci_watchdog.ros.parameters import parameters_from_file
 
         ignored: list[str] = []
         values = parameters_from_file(args.params_file, args.node_name, ignored)

@@ -314,17 +314,15 @@ def _rss_kib(pid: int) -> int:
     return 0
 
 
-@pytest.mark.parametrize("executor", ["", "rclpy"], ids=["NodeExecutor", "PACI_WATCHDOG_EXECUTOR=rclpy"])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_stopping_while_snapshots_stream_in_is_a_quiet_clean_exit(sig, executor):
+def test_stopping_while_snapshots_stream_in_is_a_quiet_clean_exit(sig):
     """Judging a streamed plan and snapshots, then stopped mid-stream (a callback is likely judging or publishing
     as the context shuts down): exit 0, and the shutdown is not logged as an internal error (publishing into a
-    context that is gone). With the node's executor and with rclpy's (the PACI_WATCHDOG_EXECUTOR way back)."""
+    context that is gone)."""
     domain = DOMAIN_ID + 6
     scenario, _ = offline(COLLIDING)
     peer = Peer(domain)
-    proc = _start_node(domain, "qos_overrides./plan.subscription.durability:=transient_local",
-                       env={"PACI_WATCHDOG_EXECUTOR": executor})
+    proc = _start_node(domain, "qos_overrides./plan.subscription.durability:=transient_local")
     try:
         start = peer.node.get_clock().now().nanoseconds + int(60e9)
         plan_msg, markers = scenario_inputs(scenario, start)
@@ -351,7 +349,6 @@ def test_stopping_while_snapshots_stream_in_is_a_quiet_clean_exit(sig, executor)
         peer.close()
     assert code == 0, out
     assert "Traceback" not in out and "internal error" not in out and "context" not in out, out
-    assert ("spinning rclpy's SingleThreadedExecutor" in out) == (executor == "rclpy"), out
 
 
 @pytest.mark.parametrize("delay", [0.2, 0.6])

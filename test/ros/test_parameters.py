@@ -9,13 +9,14 @@ import time
 import pytest
 import rclpy
 import yaml
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
 from paci_watchdog.core import settings as schema
 from paci_watchdog.core.errors import InputError
 from paci_watchdog.core.settings import PARAMETERS, SessionConfig, WatchdogSettings
 from paci_watchdog.ros import node as wd
-from paci_watchdog.ros.executor import NodeExecutor
+from paci_watchdog.ros import parameters as params
 from paci_watchdog.session.session import WatchdogSession
 
 from ..conftest import REPO
@@ -157,7 +158,7 @@ class _Node:
         self.context = rclpy.Context()
         rclpy.init(args=args, context=self.context, domain_id=DOMAIN_ID)
         self.node = wd.PaciWatchdogNode(context=self.context, command_line=args)  # as node.main() makes it
-        self.executor = NodeExecutor(context=self.context)  # what node.main() spins
+        self.executor = SingleThreadedExecutor(context=self.context)  # what node.main() spins
         self.executor.add_node(self.node)
 
     def spin(self, seconds: float) -> None:
@@ -234,7 +235,7 @@ def test_ros_reads_the_yaml_file_with_the_declared_types(tmp_path):
 # ------------------------------------------------ the node's parameters file, read for the replay as the node reads it
 def test_the_shipped_parameters_file_reads_back_as_the_defaults():
     """config/paci_watchdog.yaml (what a cell passes with --params-file) gives every schema default."""
-    assert SessionConfig.from_values(wd.parameters_from_file(str(YAML_PATH))) == SessionConfig()
+    assert SessionConfig.from_values(params.parameters_from_file(str(YAML_PATH))) == SessionConfig()
 
 
 CELL_FILE = """\
@@ -261,7 +262,7 @@ def test_a_parameters_file_gives_each_node_name_its_own_entries(tmp_path, node_n
     too); another namespace's entry and another node's are not its; names it does not declare are ignored."""
     path = tmp_path / "cell.yaml"
     path.write_text(CELL_FILE)
-    values = wd.parameters_from_file(str(path), node_name)
+    values = params.parameters_from_file(str(path), node_name)
     assert (values["check_rate"], values["prediction_timeout"], values["safety_margin"]) == (
         check_rate, prediction_timeout, safety_margin)
 
@@ -282,7 +283,7 @@ def test_a_parameters_file_section_that_misses_the_node_is_named(tmp_path, text,
     path = tmp_path / "p.yaml"
     path.write_text(text)
     ignored: list[str] = []
-    values = wd.parameters_from_file(str(path), node_name, ignored)
+    values = params.parameters_from_file(str(path), node_name, ignored)
     sections = [i for i in ignored if i.startswith("section")]
     if unapplied is None:
         assert sections == []
@@ -303,7 +304,7 @@ def test_another_nodes_section_is_not_named(tmp_path, text, node_name):
     path = tmp_path / "p.yaml"
     path.write_text(text)
     ignored: list[str] = []
-    wd.parameters_from_file(str(path), node_name, ignored)
+    params.parameters_from_file(str(path), node_name, ignored)
     assert [i for i in ignored if i.startswith("section")] == []
 
 
@@ -360,7 +361,7 @@ def test_a_parameter_a_file_sets_twice_is_named(tmp_path, text, value, repeats):
     path = tmp_path / "p.yaml"
     path.write_text(text)
     ignored: list[str] = []
-    values = wd.parameters_from_file(str(path), "/paci_watchdog", ignored)
+    values = params.parameters_from_file(str(path), "/paci_watchdog", ignored)
     assert values["safety_margin"] == value
     assert [i for i in ignored if "is set" in i] == [r.format(path=path) for r in repeats]
 
@@ -383,7 +384,7 @@ def test_a_parameter_set_twice_for_another_node_is_not_named(tmp_path, node_name
                     "watchdog_right:\n  ros__parameters:\n    safety_margin: 0.2\n"
                     "/**:\n  ros__parameters:\n    check_rate: 5.0\n    check_rate: 10.0\n")
     ignored: list[str] = []
-    wd.parameters_from_file(str(path), node_name, ignored)
+    params.parameters_from_file(str(path), node_name, ignored)
     assert [i for i in ignored if "is set" in i] == [r.format(path=path) for r in repeats]
 
 
@@ -410,7 +411,7 @@ def test_a_parameters_file_the_node_cannot_start_with_is_refused_by_name(tmp_pat
     path = tmp_path / "p.yaml"
     path.write_text(text)
     with pytest.raises(InputError, match=re.escape(reason)) as info:
-        wd.parameters_from_file(str(path))
+        params.parameters_from_file(str(path))
     assert str(path) in str(info.value)
     with pytest.raises(InputError, match="not found"):
-        wd.parameters_from_file(str(tmp_path / "missing.yaml"))
+        params.parameters_from_file(str(tmp_path / "missing.yaml"))
