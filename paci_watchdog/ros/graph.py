@@ -62,3 +62,35 @@ def latched(before: dict[str, str], now: dict[str, str], latching: set[str]) -> 
         else:
             del result[topic]
     return result
+
+
+class PublisherWatch:
+    """The node's input subscriptions and what the graph last said of their publishers.
+
+    Looked at on the ROS graph every PUBLISHER_WATCH_PERIOD and on the middleware's incompatible QoS or type
+    events (`look`); a planner that sent one plan and left (`ros2 topic pub --once`) leaves that plan running,
+    so its reason stays (latched, GONE) until a message arrives on the topic from a publisher the node hears
+    (`heard`); not on robot_description, which its publisher sends once, latched, so nothing would clear it."""
+
+    def __init__(self) -> None:
+        self.inputs: list[Subscription] = []
+        self.now: dict[str, str] = {}  # the last look at the graph
+        self.latching: set[str] = set()  # topics whose unheard publishers stay an ERROR after they leave
+
+    def add(self, subscription: Subscription, latch: bool) -> None:
+        self.inputs.append(subscription)
+        if latch:
+            self.latching.add(subscription.topic_name)
+
+    def look(self, node: Node, before: dict[str, str]) -> dict[str, str]:
+        """The unheard publishers to fail safe for, after a look at the graph now (`before`: the last answer)."""
+        self.now = unheard_publishers(node, self.inputs)
+        return latched(before, self.now, self.latching)
+
+    def heard(self, node: Node, topic: str) -> bool:
+        """A message arrived on `topic` while it is latched: whether every publisher on it that the node cannot
+        hear has gone, looked up on the graph now, not at the last periodic look (a plan sent right after that
+        publisher left is the one the controller runs)."""
+        still = unheard_publishers(node, [s for s in self.inputs if s.topic_name == topic])
+        self.now = {**{t: r for t, r in self.now.items() if t != topic}, **still}
+        return topic not in still

@@ -1,6 +1,6 @@
 """The `paci_watchdog` ROS 2 node: watches every plan against every obstacle update.
 
-Thin on purpose: messages are converted in `conversions`, judged by the core `Watchdog`, and all
+Thin on purpose: messages are decoded into records at the edge (`decode`, outputs built in `build`), judged by the core `Watchdog`, and all
 outputs are published from one place (`_publish`) so they always agree. Fail safe: whenever the
 plan cannot be judged, diagnostics say ERROR and every remaining segment is flagged.
 """
@@ -19,7 +19,6 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Path
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType, JumpThreshold, ROSClock, TimeJump
 from rclpy.duration import Duration
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
@@ -34,7 +33,6 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 from rclpy.qos_overriding_options import QoSOverridingOptions
-from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Int32MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
@@ -45,9 +43,10 @@ from paci_watchdog.check.watchdog import segments_text
 from paci_watchdog.core.errors import InputError
 from paci_watchdog.core.model import RobotModel
 from paci_watchdog.core.settings import NODE_NAME, PARAMETERS
-from paci_watchdog.ros import conversions as conv
+from paci_watchdog.ros import build
+from paci_watchdog.ros.decode import Edge, ament_package_dirs
 from paci_watchdog.ros import parameters as params
-from paci_watchdog.ros.graph import PUBLISHER_WATCH_PERIOD, latched, unheard_publishers
+from paci_watchdog.ros.graph import PUBLISHER_WATCH_PERIOD, PublisherWatch
 from paci_watchdog.session.session import (
     CLOCK_JUMP_FORWARD_NS,
     ERROR,
@@ -92,9 +91,10 @@ class PaciWatchdogNode(Node):
         self._cli_args += ["--", *local]  # rcl reads ROS arguments after --ros-args in each list
         values = params.declare_schema_parameters(self)
         config = SessionConfig.from_values(values)
-        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_on_set_parameters_callback(lambda changes: params.validate_change(self._parameter_values(), changes))
         self.add_post_set_parameters_callback(self._guarded("parameters", self._apply_parameters))
-        self.session = WatchdogSession(initial_robot(config), config)
+        self.session = WatchdogSession(initial_robot(config, ament_package_dirs()), config)
+        self.edge = Edge(self.session)  # every input decoded once into a record, then fed to the session
         self.last_latency_ms = 0.0
         self.last_judgement: Judgement | None = None
         self._warned: dict[str, float] = {}
@@ -119,12 +119,10 @@ class PaciWatchdogNode(Node):
         # The executor takes the messages ready in one wake in the order of their subscriptions: joint_states,
         # then predictions, then plans, so that a plan arriving with them (at start-up, say) is judged with the
         # robot's state (its approach starts there) and the predictions, not flagged for want of them.
-        self._inputs: list[Subscription] = []  # watched for publishers they cannot hear (_watch_publishers)
-        self._unheard_now: dict[str, str] = {}  # the last look at the graph (session.unheard_publishers: latched)
-        self._latching: set[str] = set()  # input topics whose unheard publishers stay an ERROR after they leave
+        self._graph = PublisherWatch()  # the inputs, watched for publishers they cannot hear (_watch_publishers)
         self._input(JointState, "joint_states", self._on_joint_states, JOINT_STATES_QOS)
         # Obstacle snapshots arrive at high rates: take the raw CDR bytes and decode them straight into
-        # arrays (conversions.read_marker_array_cdr), never into per-marker Python objects (bench/ingest.py).
+        # arrays (decode.Edge: ros/marker_cdr.py, the layout cache), never into per-marker Python objects (bench/ingest.py).
         self._input(MarkerArray, "obstacles", self._on_obstacles, OBSTACLES_QOS, raw=True,
                     qos_overriding_options=overrides)
         self._input(JointTrajectory, "plan", self._on_plan, PLAN_QOS, raw=True,
@@ -146,25 +144,8 @@ class PaciWatchdogNode(Node):
         self.get_logger().info(f"watching plans for robot '{self.robot.name}' in frame '{self.planning_frame}' "
                                f"with method '{self.config.settings.method}'")
         self._warn_uncovered_links()
-        self._report_parameters(values)
-
-    def _report_parameters(self, values: dict[str, Any]) -> None:
-        """Say at start-up which parameters differ from their defaults, and which given ones this node ignores
-        (a misspelled name in a parameters file or on the command line: ROS drops it without a word)."""
-        changed = [f"{name}={value}" for name, value in values.items()
-                   if value != params.ros_value(PARAMETERS[name].default)]
-        self.get_logger().info("parameters not at their defaults: " + (", ".join(changed) or "none"))
-        ignored = params.ignored_parameters(self, params.params_files(self._cli_args))
-        if ignored.undeclared:
-            self.get_logger().warn(f"ignored parameters (this node does not declare them): "
-                                   f"{', '.join(ignored.undeclared)}")
-        for section in ignored.unapplied:
-            self.get_logger().warn(f"parameters file section ignored: {section} (ROS gives it to no node of that "
-                                   "name; this node keeps its defaults for those parameters)")
-        for repeat in ignored.repeated:
-            self.get_logger().warn(f"parameters file sets a parameter more than once: {repeat}")
-        if ignored.items():  # all in every /diagnostics message
-            self.session.ignored_parameters = ", ".join(ignored.items())
+        # what ROS drops without a word (a misspelt name or node key, a value set twice): in every /diagnostics
+        self.session.ignored_parameters = params.report(self, values, params.params_files(self._cli_args))
 
     def _warn_uncovered_links(self) -> None:
         if self.robot.links_without_collision:
@@ -181,19 +162,6 @@ class PaciWatchdogNode(Node):
 
     def _parameter_values(self) -> dict:
         return {name: self.get_parameter(name).value for name in PARAMETERS}
-
-    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        """Refuse a change (with the schema's reason) unless the whole resulting set is valid; use_sim_time is
-        read at start-up only (a switch of clocks mid-plan would move every stamp's meaning)."""
-        if any(p.name == "use_sim_time" for p in parameters):
-            return SetParametersResult(successful=False, reason="use_sim_time is read at start-up only")
-        values = self._parameter_values()
-        values.update({p.name: p.value for p in parameters if p.name in PARAMETERS})
-        try:
-            SessionConfig.from_values(values)
-        except (InputError, ValueError, TypeError) as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        return SetParametersResult(successful=True)
 
     def _apply_parameters(self, parameters: list[Parameter]) -> None:
         parameters = [p for p in parameters if p.name in PARAMETERS]  # QoS overrides are read at start-up only
@@ -241,9 +209,9 @@ class PaciWatchdogNode(Node):
         return run
 
     def _on_robot_description(self, msg: String) -> None:
-        error = self.session.on_robot_description(msg.data, conv.ament_package_dirs())
-        if error:
-            self.get_logger().error(error)
+        self.edge.on_robot_description(msg.data, self._now_ns())
+        if self.session.robot_error:
+            self.get_logger().error(self.session.robot_error)
         else:
             self.get_logger().info(f"robot model replaced from robot_description: '{self.robot.name}', "
                                    f"{len(self.robot.joint_names)} joints, frame '{self.planning_frame}'")
@@ -253,24 +221,23 @@ class PaciWatchdogNode(Node):
     def _on_joint_states(self, msg: JointState) -> None:
         """Stored: judging runs on the timer and on new predictions, not at the joint_states rate; but at once
         when they bring the start state a plan's approach waited for (it stays flagged until judged)."""
-        now = self._now_ns()
-        self.session.on_joint_states(msg, now)
-        if self.session.start_state_arrived(now):
+        if self.edge.on_joint_states(msg, self._now_ns()):
             self._evaluate()
 
     def _on_plan(self, msg: bytes | JointTrajectory) -> None:
         """A plan's CDR bytes (decoded without a loop over its points) or a JointTrajectory object."""
-        self.session.on_plan(msg, self._now_ns())
-        self._evaluate()
+        if self.edge.on_plan(msg, self._now_ns()):
+            self._evaluate()
 
     def _on_obstacles(self, msg: bytes | MarkerArray) -> None:
         """A MarkerArray's CDR bytes (or a MarkerArray object: same handling); bad bytes fail safe."""
-        self.session.on_obstacles(msg, self._now_ns())
+        judge = self.edge.on_obstacles(msg, self._now_ns())
         if self.session.ignored_marker_types:
             self._warn_throttled("marker_types", f"ignored obstacle markers of types "
                                  f"{sorted(self.session.ignored_marker_types)} (only SPHERE, CUBE and CYLINDER "
                                  "describe obstacles)")
-        self._evaluate()
+        if judge:
+            self._evaluate()
 
     def _create_path_subscriptions(self) -> None:
         topics = self.config.path_topic_names
@@ -311,41 +278,25 @@ class PaciWatchdogNode(Node):
             if "qos_overriding_options" not in options or not overridden:
                 raise
             raise InputError(f"QoS override of '{topic}': {exc}") from None  # cannot start: one line, exit 2
-        self._inputs.append(subscription)
-        if latch:
-            self._latching.add(subscription.topic_name)
+        self._graph.add(subscription, latch)
 
     def _watch_publishers(self) -> None:
-        """Fail safe while any publisher on an input topic cannot reach the watchdog, and after it is gone until
-        the watchdog hears that topic again.
-
-        A planner whose plan publisher is BEST_EFFORT (the watchdog's plan subscription is RELIABLE), or that
-        publishes another message type on the topic, is matched by nothing: its plans never arrive, and the
-        watchdog would say "waiting for a plan" while the robot runs them. A planner that sent one plan and left
-        (`ros2 topic pub --once`, one publisher per request) leaves that plan running: the ERROR stays until a
-        message on the topic arrives from a publisher it hears (a plan that replaces the unseen one); not on
-        robot_description, which its publisher sends once, latched, so nothing would ever clear it. Checked on
-        the ROS graph every PUBLISHER_WATCH_PERIOD and on the middleware's incompatible QoS or type events."""
-        self._unheard_now = unheard_publishers(self, self._inputs)
-        unheard = latched(self.session.unheard_publishers, self._unheard_now, self._latching)
+        """Fail safe while any publisher on an input topic cannot reach the watchdog (a BEST_EFFORT planner, another
+        message type: its plans never arrive while the robot runs them), and after it is gone until the watchdog
+        hears that topic again (graph.PublisherWatch)."""
+        unheard = self._graph.look(self, self.session.unheard_publishers)
         if unheard != self.session.unheard_publishers:
             self.session.unheard_publishers = unheard
             self._evaluate()  # the fail-safe verdict logs the reason
 
     def _heard(self, topic: str) -> None:
-        """A message arrived on an input topic: an unheard publisher that has gone from it is superseded. Its
-        departure is looked up on the graph now (only while that topic is latched), not at the last periodic
-        look: a plan sent right after that publisher left is the one the controller runs."""
-        if topic not in self.session.unheard_publishers:
-            return
-        still = unheard_publishers(self, [s for s in self._inputs if s.topic_name == topic])
-        self._unheard_now = {**{t: r for t, r in self._unheard_now.items() if t != topic}, **still}
-        if topic not in still:
+        """A message arrived on an input topic: an unheard publisher that has gone from it is superseded."""
+        if topic in self.session.unheard_publishers and self._graph.heard(self, topic):
             self.session.unheard_publishers.pop(topic, None)  # the callback judges next
 
     def _on_path(self, topic: str, size: np.ndarray, msg: Path) -> None:
-        self.session.on_path(topic, size, msg, self._now_ns())
-        self._evaluate()
+        if self.edge.on_path(topic, size, msg, self._now_ns()):
+            self._evaluate()
 
     # --------------------------------------------------------------- judging
     def _on_timer(self) -> None:
@@ -415,12 +366,15 @@ class PaciWatchdogNode(Node):
 
     # ------------------------------------------------------------- publishing
     def _publish(self, judgement: Judgement, now_ns: int) -> None:
-        """The judgement's outputs that are due (WatchdogSession.output_builders), at-risk segments first:
-        each message is built just before it is published, so the verdict leaves before the rest is built."""
+        """The judgement's outputs that are due (WatchdogSession.due_outputs), at-risk segments first: each
+        message is built (build.output_bytes, as the bag replay builds it) just before it is published, so the
+        verdict leaves before the rest is built."""
         changed = self.last_judgement is None or self.last_judgement.at_risk_segments != judgement.at_risk_segments
         publishers = self.publishers_by_output
-        for name, build in self.session.output_builders(judgement, now_ns, self._hardware_id):
-            publishers[name].publish(build())
+        for name in self.session.due_outputs(judgement, now_ns):
+            data = build.output_bytes(name, judgement, self.session, now_ns, self._hardware_id)
+            self.session.output_sent(name, now_ns)  # counted as sent once built
+            publishers[name].publish(data)
         if changed and judgement.level == WARN:
             self.get_logger().warn(judgement.message)
         self.last_judgement = judgement

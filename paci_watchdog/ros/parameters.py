@@ -16,20 +16,21 @@ from typing import Any, NamedTuple
 
 import rclpy
 import yaml
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
     ParameterUninitializedException,
 )
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from paci_watchdog.core import yaml_keys
 from paci_watchdog.core.errors import InputError
-from paci_watchdog.core.settings import NODE_NAME, NONE, PARAMETERS, ParameterSpec
+from paci_watchdog.core.settings import NODE_NAME, NONE, PARAMETERS, ParameterSpec, SessionConfig
 
 __all__ = ["declare_schema_parameters", "ignored_parameters", "parameters_from_file", "params_files",
-           "rcl_reason", "ros_value", "undeclared_overrides"]
+           "rcl_reason", "report", "ros_value", "undeclared_overrides", "validate_change"]
 
 
 def rcl_reason(exc: Exception) -> str:
@@ -73,6 +74,20 @@ def declare_schema_parameters(node: Node) -> dict[str, Any]:
         return {name: node.get_parameter(name).value for name in PARAMETERS}
     except ParameterUninitializedException as exc:
         raise InputError(f"{exc}: an empty list has no type in ROS, write [{NONE}] for none") from None
+
+
+def validate_change(values: dict[str, Any], parameters: list[Parameter]) -> SetParametersResult:
+    """Refuse a change of the node's current `values` (with the schema's reason) unless the whole resulting set
+    is valid; use_sim_time is read at start-up only (a switch of clocks mid-plan would move every stamp's
+    meaning)."""
+    if any(p.name == "use_sim_time" for p in parameters):
+        return SetParametersResult(successful=False, reason="use_sim_time is read at start-up only")
+    values = {**values, **{p.name: p.value for p in parameters if p.name in PARAMETERS}}
+    try:
+        SessionConfig.from_values(values)
+    except (InputError, ValueError, TypeError) as exc:
+        return SetParametersResult(successful=False, reason=str(exc))
+    return SetParametersResult(successful=True)
 
 
 def overrides(node: Node) -> set[str]:
@@ -238,6 +253,23 @@ def ignored_parameters(node: Node, files: list[str]) -> Ignored:
     missed it and parameters set twice (each file read once for both)."""
     sections = [section for path in files for section in file_sections(path)]
     return Ignored(undeclared_overrides(node), unapplied_sections(node, sections), repeated_parameters(node, sections))
+
+
+def report(node: Node, values: dict[str, Any], files: list[str]) -> str | None:
+    """Log at start-up which parameters differ from their defaults, and WARN of each given one the node ignores
+    (ignored_parameters); all of them in one line for /diagnostics ("ignored parameters"), None if none."""
+    logger = node.get_logger()
+    changed = [f"{name}={value}" for name, value in values.items() if value != ros_value(PARAMETERS[name].default)]
+    logger.info("parameters not at their defaults: " + (", ".join(changed) or "none"))
+    ignored = ignored_parameters(node, files)
+    if ignored.undeclared:
+        logger.warn(f"ignored parameters (this node does not declare them): {', '.join(ignored.undeclared)}")
+    for section in ignored.unapplied:
+        logger.warn(f"parameters file section ignored: {section} (ROS gives it to no node of that name; this node "
+                    "keeps its defaults for those parameters)")
+    for repeat in ignored.repeated:
+        logger.warn(f"parameters file sets a parameter more than once: {repeat}")
+    return ", ".join(ignored.items()) or None
 
 
 def parameters_from_file(path: str, node_name: str = "/" + NODE_NAME, ignored: list[str] | None = None
