@@ -2,10 +2,9 @@
 timestamped on the one monotonic clock both share (time.perf_counter).
 
 usage: .venv/bin/python bench/latency_trace.py [--seconds 6] [--people 1] [--cached-check] [--tree DIR]
-                                               [--executor main|single|node] [--probe rclpy|lean]
+                                               [--probe rclpy|lean]
 The probe runs bench/latency.py's loop (100 Hz, verdict changing every message; --probe as there); the node
-runs with the executor --executor names (main: as node.main() spins, NodeExecutor where the tree has it,
-else rclpy's SingleThreadedExecutor; single: rclpy's; node: NodeExecutor), with wrappers that record:
+runs as node.main() spins it (rclpy's SingleThreadedExecutor), with wrappers that record:
 the executor's wait returning (rclpy's WaitSet is wrapped: bench only), the take, the callback,
 WatchdogSession.on_obstacles / judge / _timing / _obstacles_on_plan_clock, Watchdog.check, and the
 at-risk segments' publish. Per message, p50/p90/p99 of:
@@ -36,18 +35,10 @@ import numpy as np
 
 
 def node_main() -> None:
-    """The node side (run with TRACE_OUT=path): node_variant.py single, timed."""
+    """The node side (run with TRACE_OUT=path): the node as node.main() spins it, timed."""
     import node_variant
     import rclpy.executors as executors
     from rclpy.executors import SingleThreadedExecutor
-
-    kind = os.environ.get("TRACE_EXECUTOR", "main")
-    if kind == "main":
-        try:
-            import paci_watchdog.ros.executor  # noqa: F401
-            kind = "node"
-        except ImportError:
-            kind = "single"
 
     from paci_watchdog.check.watchdog import Watchdog
     from paci_watchdog.ros.node import run
@@ -72,10 +63,6 @@ def node_main() -> None:
                                       if not k.startswith("__")})
     module.WaitSet = TimedWaitSet
     executors._rclpy = module
-    if kind == "node":
-        import paci_watchdog.ros.executor as ours
-
-        ours._rclpy = module
 
     def timed(owner, attr: str, name: str) -> None:
         inner = getattr(owner, attr)
@@ -90,14 +77,8 @@ def node_main() -> None:
         setattr(owner, attr, wrapper)
 
     def spin(node) -> None:
-        if kind == "node":
-            from paci_watchdog.ros.executor import NodeExecutor
-
-            executor = NodeExecutor()
-            attr = "_take"
-        else:
-            executor = SingleThreadedExecutor()
-            attr = "_take_subscription"
+        executor = SingleThreadedExecutor()
+        attr = "_take_subscription"
         executor.add_node(node)
         take = getattr(executor, attr)
 
@@ -132,11 +113,10 @@ def main() -> None:
     ap.add_argument("--people", type=int, default=1)
     ap.add_argument("--cached-check", action="store_true")
     ap.add_argument("--tree", type=Path)
-    ap.add_argument("--executor", choices=["main", "single", "node"], default="main")
     ap.add_argument("--probe", choices=["rclpy", "lean"], default="rclpy")
     args = ap.parse_args()
     out = Path(tempfile.mkdtemp()) / "node.json"
-    env = {"TRACE_OUT": str(out), "TRACE_EXECUTOR": args.executor,
+    env = {"TRACE_OUT": str(out),
            **({"PACI_BENCH_CACHED_CHECK": "1"} if args.cached_check else {}),
            **({"PYTHONPATH": f"{args.tree.resolve()}{os.pathsep}{REPO / 'bench'}"} if args.tree
               else {"PYTHONPATH": str(REPO / "bench")})}
@@ -201,8 +181,8 @@ def main() -> None:
                            ("sent->got", receipt - s)):
             spans.setdefault(key, []).append(value * 1e3)
     print(f"end to end: p50 {result['p50_ms']:.2f} ms, p99 {result['p99_ms']:.2f} ms ({result['messages']} messages, "
-          f"{len(spans['sent->got'])} of them traced: the node woke after the probe's publish started; executor "
-          f"{args.executor}, probe {args.probe})")
+          f"{len(spans['sent->got'])} of them traced: the node woke after the probe's publish started; "
+          f"probe {args.probe})")
     for name in ("on_obstacles", "judge", "check", "_obstacles_on_plan_clock", "_timing"):
         spans[name] = [(e - s) * 1e3 for n, s, e in node if n == name and s >= measured[0][0]]
     for name, values in spans.items():

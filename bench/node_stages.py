@@ -1,7 +1,7 @@
 """Where the node's time goes per obstacle message: the node in-process, its stages timed one by one.
 
 usage: .venv/bin/python bench/node_stages.py [--seconds 5] [--people 1 10] [--markers] [--profile N]
-                                             [--executor node single] [--out node_stages]
+                                             [--out node_stages]
                                              (writes bench/results/<out>.json)
 The node runs in this process with its own rclpy Context, as in the latency benchmark: a UR5
 100-waypoint plan, obstacle snapshots (serialized MarkerArrays, as the raw subscription takes them)
@@ -11,9 +11,8 @@ verdict. Two loops, per number of people:
   direct  the obstacle subscription's callback called with the CDR bytes: the node's Python work
           alone, split into stages by timing wrappers around the functions of each stage
   spin    a peer node in the same Context publishes the bytes over DDS (loopback) and the node's
-          executor runs (spin_once) until the callback ran: adds the executor's wait set, the take
-          and the time the message takes to arrive. --executor: node (NodeExecutor, what node.main()
-          spins) and/or single (rclpy's SingleThreadedExecutor); several: a spin loop each, in turns
+          executor (rclpy's SingleThreadedExecutor, what node.main() spins) runs (spin_once) until the
+          callback ran: adds the executor's wait set, the take and the time the message takes to arrive
 
 Stages (exclusive times; `callback, rest` is what no named stage covers):
   take           executor: the raw message taken from the middleware (spin loop only)
@@ -49,7 +48,6 @@ from visualization_msgs.msg import MarkerArray
 from paci_watchdog.check.watchdog import Watchdog
 from paci_watchdog.ros import conversions as conv
 from paci_watchdog.ros import node as wd
-from paci_watchdog.ros.executor import NodeExecutor
 from paci_watchdog.tools.scenario import cached_robot
 
 
@@ -135,7 +133,7 @@ def instrument(node: wd.PaciWatchdogNode, stages: Stages, executor: Executor | N
     for name, pub in node.publishers_by_output.items():
         stages.wrap(pub, "publish", f"publish {name}")
     if executor is not None:
-        stages.wrap(executor, "_take" if isinstance(executor, NodeExecutor) else "_take_subscription", "take")
+        stages.wrap(executor, "_take_subscription", "take")
 
 
 def start(people_count: int, markers: bool):
@@ -179,12 +177,12 @@ def direct(args, count: int) -> tuple[dict, Stages]:
         rclpy.try_shutdown(context=context)
 
 
-def spin(args, count: int, kind: str = "node") -> tuple[dict, Stages]:
+def spin(args, count: int) -> tuple[dict, Stages]:
     context, node, messages = start(count, args.markers)
     peer = rclpy.create_node("paci_stages_peer", context=context)
     try:
         pub = peer.create_publisher(MarkerArray, "obstacles", wd.OBSTACLES_QOS)
-        executor = NodeExecutor(context=context) if kind == "node" else SingleThreadedExecutor(context=context)
+        executor = SingleThreadedExecutor(context=context)  # what node.main() spins
         executor.add_node(node)
         deadline = time.monotonic() + 10
         while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
@@ -253,13 +251,11 @@ def main() -> None:
     ap.add_argument("--markers", action="store_true", help="publish_markers:=true (the benchmarks turn it off)")
     ap.add_argument("--profile", type=int, default=0, help="cProfile this many direct callbacks")
     ap.add_argument("--label", default="", help="stored with the results")
-    ap.add_argument("--executor", nargs="+", default=["node"], choices=["node", "single"],
-                    help="the spin loop's executor(s): NodeExecutor (node.main's), rclpy's SingleThreadedExecutor")
     ap.add_argument("--turns", type=int, default=1, help="the loops this many times, in turns")
     ap.add_argument("--out", default="node_stages", help="results file name in bench/results (without .json)")
     args = ap.parse_args()
     rows = []
-    loops = [("direct", direct), *((f"spin {kind}", lambda a, c, k=kind: spin(a, c, k)) for kind in args.executor)]
+    loops = [("direct", direct), ("spin", spin)]
     for _ in range(args.turns):
         for count in args.people:
             for name, loop in loops:

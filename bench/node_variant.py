@@ -1,10 +1,9 @@
 """The watchdog node as `paci_watchdog.ros.node.main()` runs it, with the executor and the kernel warm-up chosen.
 
-usage: python bench/node_variant.py {main,single,node,events} {background,after-node,first-check} --ros-args ...
+usage: python bench/node_variant.py {main,events} {background,after-node,first-check} --ros-args ...
 For bench/latency.py and bench/startup.py: alternatives measured against each other in the same run.
-`main` spins as this tree's `node.main()` does (paci_watchdog.ros.node.spin where there is one, else rclpy.spin:
-older trees), `single` rclpy's SingleThreadedExecutor, `node` paci_watchdog.ros.executor.NodeExecutor, `events`
-rclpy.experimental.EventsExecutor.
+`main` spins as the tree's `node.main()` does (paci_watchdog.ros.node.spin where there is one, else rclpy.spin:
+older trees; rclpy's SingleThreadedExecutor in this one), `events` rclpy.experimental.EventsExecutor.
 `background` warms the kernel up from the start, `after-node` once the node is created, and `first-check`
 not at all, so the first check loads (or compiles) the kernel itself.
 """
@@ -15,7 +14,6 @@ import os
 import sys
 
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 
 from paci_watchdog.check import kernels
@@ -52,21 +50,15 @@ def main() -> None:
 
             getattr(module, "spin", rclpy.spin)(node)
             return
-        if kind == "node":
-            from paci_watchdog.ros.executor import NodeExecutor
-
-            executor = NodeExecutor()
-        else:
-            executor = EventsExecutor() if kind == "events" else SingleThreadedExecutor()
+        if kind != "events":
+            raise SystemExit(f"node_variant.py: unknown executor {kind!r} (main or events)")
+        executor = EventsExecutor()
         executor.add_node(node)
         try:
-            if kind == "events":
-                # EventsExecutor.spin() of this rclpy (7.1.6 wheel) never runs a callback: it spins at
-                # full CPU and ignores SIGTERM. spin_once works, so drive it as rclpy.spin drives the other.
-                while rclpy.ok():
-                    executor.spin_once(timeout_sec=0.1)
-            else:
-                executor.spin()
+            # EventsExecutor.spin() of this rclpy (7.1.6 wheel) never runs a callback: it spins at
+            # full CPU and ignores SIGTERM. spin_once works, so drive it as rclpy.spin drives the other.
+            while rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
         finally:
             executor.shutdown()
 
