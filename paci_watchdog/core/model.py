@@ -5,8 +5,9 @@ Pure core: imports neither rclpy nor any message package. Everything works on nu
 Coordinates: every supported joint is a 1-dof joint with exactly ONE coordinate (an angle in rad for
 revolute and continuous joints, metres for prismatic joints), at index ``idx_q[name]`` (the joint's
 pinocchio ``idx_v``) of a vector of ``ncoord`` coordinates. Pinocchio's own configuration stores a
-continuous joint as (cos, sin) (nq=2, nv=1); ``to_pinocchio_q`` converts. Plans interpolate linearly
-in these coordinates, so a continuous joint may turn past +-pi without a jump.
+continuous joint as (cos, sin) (nq=2, nv=1); ``to_pinocchio_q`` converts. Plans follow the controller's
+polynomials in these coordinates, so a continuous joint may turn past +-pi without a jump; only the
+approach's start of a continuous joint is wrapped, as the controller does (``continuous``, plan.py).
 """
 
 from __future__ import annotations
@@ -83,6 +84,7 @@ class RobotModel:
         self.parents = np.array([model.parents[i] for i in range(model.njoints)], dtype=int)
         self._read_joints()
         urdf = _urdf_root(self.urdf_xml)
+        self._check_continuous(_urdf_joint_types(urdf))
         self.mimic: dict[str, Mimic] = _resolve_mimic(_parse_mimic(urdf), self.idx_q)
         self.links_without_collision = _links_without_collision(urdf)
         if self.collisions_from_urdf:
@@ -152,6 +154,26 @@ class RobotModel:
         iq = np.array([model.joints[i].idx_q for i in range(1, model.njoints)], dtype=int)
         self._pin_single = (iq[~self.joint_is_continuous], self.joint_q_index[~self.joint_is_continuous])
         self._pin_circle = (iq[self.joint_is_continuous], self.joint_q_index[self.joint_is_continuous])
+
+    def _check_continuous(self, urdf_types: Mapping[str, str]) -> None:
+        """The joint type the controller reads (URDF `continuous`: its approach start wraps) is the type the model
+        has: pinocchio turns a URDF continuous joint into an unbounded one (RUBX.., nq=2), a revolute one into RX..
+        A URDF that says otherwise than the loaded model (a loader's own edit) is refused, naming the joint."""
+        for name, continuous in zip(self.joint_names, self.joint_is_continuous, strict=True):
+            urdf_type = urdf_types.get(name)
+            if urdf_type is not None and (urdf_type == "continuous") != bool(continuous):
+                raise InputError(f"joint '{name}' is {urdf_type} in the URDF but "
+                                 f"{'continuous' if continuous else 'bounded'} in the loaded model: the controller "
+                                 "wraps the approach start of continuous joints only, so the two must agree")
+
+    def continuous(self, joint_names: Sequence[str]) -> np.ndarray:
+        """Per joint name (bool array): a URDF `continuous` joint, whose approach start the controller moves by
+        whole turns to lie within pi of the plan's first point (joint_trajectory_controller wraparound_joint)."""
+        kinds = dict(zip(self.joint_names, self.joint_is_continuous, strict=True))
+        unknown = [n for n in joint_names if n not in kinds]
+        if unknown:
+            raise InputError(f"unknown joint names {unknown}; model '{self.name}' has {self.joint_names}")
+        return np.array([bool(kinds[n]) for n in joint_names], dtype=bool)
 
     def to_pinocchio_q(self, coords: np.ndarray) -> np.ndarray:
         """Pinocchio configurations (P, model.nq) for coordinates (P, ncoord): cos/sin for continuous joints."""
@@ -496,6 +518,15 @@ def _urdf_root(urdf_xml: str | None) -> ET.Element | None:
         return ET.fromstring(urdf_xml)
     except ET.ParseError as exc:
         raise InputError(f"cannot parse the URDF's XML for mimic joints: {exc}") from exc
+
+
+def _urdf_joint_types(root: ET.Element | None) -> dict[str, str]:
+    """Joint name -> URDF type (revolute, continuous, prismatic, fixed, ...), as the controller reads them: the
+    robot's own <joint> elements (a <transmission> names joints too, without a type)."""
+    if root is None:
+        return {}
+    return {str(j.get("name")): str(j.get("type")) for j in root.findall("joint")
+            if j.get("name") is not None and j.get("type") is not None}
 
 
 def _links_without_collision(root: ET.Element | None) -> list[str]:

@@ -1,11 +1,16 @@
 """Validated joint trajectories, executed as the ROS 2 Jazzy joint_trajectory_controller samples them.
 
 Per segment [t_i, t_i+1] the controller follows a polynomial chosen by what both ends carry:
-linear when either end has no velocities, cubic Hermite (positions, velocities) when both have
-velocities and either lacks accelerations, quintic when both have accelerations. It follows the
-polynomial exactly, overshoot included. When the start state is known and points[0] has
-time_from_start > 0, an approach segment (index -1) runs from that state, at rest at t = 0, to
-point 0. Outside the window the robot holds its first or last pose.
+linear when either end has no velocities (and not both accelerations), cubic Hermite (positions,
+velocities) when both have velocities and either lacks accelerations, quintic when both have both. It follows the
+polynomial exactly, overshoot included. A segment whose ends both carry accelerations but one lacks
+velocities is refused: no branch of the controller's interpolation runs there and it commands
+position 0 for every joint. When the start state is known and points[0] has time_from_start > 0,
+an approach segment (index -1) runs from that state at t = 0 to point 0: from its velocities and
+accelerations where the state has them (a moving start), zeros where points[0] carries a field the
+state lacks, and, for a URDF continuous joint, from the start moved by whole turns to lie within pi
+of points[0] (the controller's wraparound_joint). At a point's time the segment that starts there
+holds, as the controller reports it. Outside the window the robot holds its first or last pose.
 
 Everything here is in the model's coordinates (one per joint, `RobotModel.idx_q`), mapped by name.
 """
@@ -15,7 +20,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from math import comb
-from typing import cast
+from typing import NamedTuple, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -25,6 +30,7 @@ from paci_watchdog.core.model import RobotModel
 
 MAX_PLAN_VALUE = 1e6  # a plan position, velocity or acceleration beyond this is malformed (rad or m, per s, per s²)
 APPROACH = -1  # segment index of the approach from the measured start state to point 0
+KNOT_TOLERANCE = 1e-12  # s: a time this close to a plan point's is at that point (the segment starting there)
 DEGREE = 5  # every piece is stored as a quintic (lower degrees have zero high coefficients)
 
 # Bernstein conversion of a degree-5 polynomial on [0, 1]: b_i = sum_k BERNSTEIN[i, k] * e_k
@@ -33,6 +39,24 @@ BERNSTEIN = np.array([[comb(i, k) / comb(DEGREE, k) if k <= i else 0.0 for k in 
 # Taylor shift of a polynomial to s0: d_k = sum_j C(j, k) s0^(j-k) c_j, as one gather of powers of s0
 SHIFT_BINOMIAL = np.array([[comb(j, k) if j >= k else 0.0 for j in range(DEGREE + 1)] for k in range(DEGREE + 1)])
 SHIFT_POWER = np.array([[max(j - k, 0) for j in range(DEGREE + 1)] for k in range(DEGREE + 1)])
+
+
+class CommandedState(NamedTuple):
+    """What the controller commands at one plan time (its sample()): per plan joint, in plan joint order."""
+
+    joint_names: tuple[str, ...]
+    positions: np.ndarray  # (J,)
+    velocities: np.ndarray  # (J,)
+    accelerations: np.ndarray  # (J,)
+
+    def for_joints(self, joint_names: Sequence[str]) -> CommandedState:
+        """The same state for another plan's joint order (a replacing plan); InputError for a joint it lacks."""
+        where = {n: i for i, n in enumerate(self.joint_names)}
+        missing = [n for n in joint_names if n not in where]
+        if missing:
+            raise InputError(f"the commanded state has no value for joints {missing} (it has {list(self.joint_names)})")
+        idx = [where[n] for n in joint_names]
+        return CommandedState(tuple(joint_names), self.positions[idx], self.velocities[idx], self.accelerations[idx])
 
 
 @dataclass(frozen=True)
@@ -54,6 +78,9 @@ class Plan:
     velocities: np.ndarray | None = None  # (N, J) as given, NaN rows where a point carries none
     accelerations: np.ndarray | None = None  # (N, J) likewise
     initial_positions: np.ndarray | None = field(default=None)  # (J,) the start state, plan joint order
+    initial_velocities: np.ndarray | None = None  # (J,) the start state's velocities, None: not known (at rest)
+    initial_accelerations: np.ndarray | None = None  # (J,) likewise
+    joint_coeffs: np.ndarray | None = None  # (M, DEGREE + 1, J): the pieces in plan joint order (commanded_state)
 
     @property
     def segment_count(self) -> int:
@@ -75,8 +102,10 @@ class Plan:
         return [int(s) for s in self.piece_segment]
 
     def piece_at(self, t: np.ndarray) -> np.ndarray:
-        """Index of the piece holding each time (clamped to the window)."""
-        return np.clip(np.searchsorted(self.piece_start, t, side="right") - 1, 0, len(self.piece_start) - 1)
+        """Index of the piece holding each time (clamped to the window). At a point's time (to KNOT_TOLERANCE: a
+        message's times are whole nanoseconds, a float sum may miss one by a rounding) the piece starting there."""
+        return np.clip(np.searchsorted(self.piece_start, np.asarray(t, dtype=float) + KNOT_TOLERANCE, side="right") - 1,
+                       0, len(self.piece_start) - 1)
 
     def positions_at(self, t: np.ndarray) -> np.ndarray:
         """q(t) (len(t), ncoord) as the controller samples it; the first/last pose outside the window."""
@@ -120,6 +149,34 @@ class Plan:
         scale = h[None, :] ** np.arange(DEGREE + 1)[:, None]  # (6, M)
         return np.multiply(self.coeffs.transpose(1, 2, 0), scale[:, None, :], out=np.empty(
             (DEGREE + 1, self.coeffs.shape[2], len(h))))
+
+    def commanded_state(self, t: float) -> CommandedState:
+        """Positions, velocities and accelerations the controller commands at plan time t (plan joint order),
+        as its sample() gives them: the piece's polynomial and its derivatives, the piece starting at t at a
+        point's time; from the plan's end on, the last point with zeros for the fields it lacks (the
+        controller holds it); before the window, the window's start. The start state of a plan that replaces
+        this one in an open-loop controller (its last command), or of a measured robot's moving start."""
+        if self.joint_coeffs is None:
+            raise InputError("this plan was built without its joint coefficients: no commanded state")
+        t = float(t)
+        if not np.isfinite(t):
+            raise InputError(f"plan time {t} is not finite")
+        names = self.joint_names
+        if t >= self.piece_end[-1]:
+            def last(rows: np.ndarray | None) -> np.ndarray:
+                row = None if rows is None else rows[-1]
+                return np.zeros(len(names)) if row is None or np.isnan(row).any() else row.copy()
+
+            return CommandedState(names, self.positions[-1].copy(), last(self.velocities), last(self.accelerations))
+        t = max(t, float(self.piece_start[0]))
+        piece = int(self.piece_at(np.array([t]))[0])
+        s = t - float(self.piece_start[piece])
+        c = self.joint_coeffs[piece]  # (6, J)
+        k = np.arange(DEGREE + 1, dtype=float)
+        powers = np.array([s**j for j in range(DEGREE + 1)])
+        shifted = np.concatenate([[0.0], powers[:-1]])  # s^(k-1)
+        twice = np.concatenate([[0.0, 0.0], powers[:-2]])  # s^(k-2)
+        return CommandedState(names, powers @ c, (k * shifted) @ c, (k * (k - 1) * twice) @ c)
 
     def remaining_segments(self, t: float) -> list[int]:
         """Segments not yet fully executed at plan time t (at least the last one)."""
@@ -236,16 +293,74 @@ def segment_coefficients(p0: np.ndarray, v0: np.ndarray, a0: np.ndarray, p1: np.
     return c
 
 
+def wrapped_start(start: np.ndarray, target: np.ndarray, continuous: np.ndarray) -> np.ndarray:
+    """The controller's wraparound_joint: each continuous joint's start moved by whole turns to lie within pi
+    of the first point; at exactly pi (to 1e-9) on the side the first point lies. Others as given."""
+    start, target = np.asarray(start, dtype=float), np.asarray(target, dtype=float)
+    distance = np.mod(target - start + np.pi, 2 * np.pi) - np.pi  # shortest angular distance start -> target
+    at_pi = np.abs(np.abs(distance) - np.pi) < 1e-9
+    distance = np.where(at_pi, np.where(target > start, np.abs(distance), -np.abs(distance)), distance)
+    return np.where(continuous, target - distance, start)
+
+
+def _start_vector(values: ArrayLike | None, width: int, what: str, unit: str, joint_names: Sequence[str]
+                  ) -> np.ndarray | None:
+    """One field of the start state (plan joint order) checked like a plan point's: length, finite, bounded."""
+    if values is None:
+        return None
+    try:
+        out = np.asarray(values, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"initial {what} values are not numeric: {exc}") from exc
+    plural = {"position": "positions", "velocity": "velocities", "acceleration": "accelerations"}[what]
+    if len(out) != width:
+        raise InputError(f"initial {plural} have {len(out)} values for {width} joint names")
+    if not np.all(np.isfinite(out)):
+        raise InputError(f"initial {plural} have a NaN or infinite value")
+    if np.abs(out).max(initial=0.0) > MAX_PLAN_VALUE:
+        j = int(np.argmax(np.abs(out)))
+        raise InputError(f"initial {what} of joint '{joint_names[j]}' is {out[j]:.3g}: beyond "
+                         f"{MAX_PLAN_VALUE:.0e} ({unit})")
+    return out
+
+
+def _refuse_uninterpolated(vel: np.ndarray, acc: np.ndarray, approach: bool = False) -> None:
+    """InputError for the first segment whose ends both carry accelerations while one lacks velocities (NaN rows:
+    not carried): the controller's interpolate_between_points has no branch for it and commands position 0 for
+    every joint, which its validate_trajectory_msg does not prevent. Judging it as any motion would be a guess."""
+    has_v, has_a = ~np.isnan(vel).any(axis=1), ~np.isnan(acc).any(axis=1)
+    bad = has_a[:-1] & has_a[1:] & ~(has_v[:-1] & has_v[1:])
+    if not bad.any():
+        return
+    i = int(np.argmax(bad))
+    if approach:
+        where, ends = "the approach (segment -1, the start state to point 0)", ("the start state", "point 0")
+    else:
+        where, ends = f"plan segment {i} (points {i} to {i + 1})", (f"point {i}", f"point {i + 1}")
+    lacking = [e for e, v in zip(ends, has_v[i:i + 2], strict=True) if not v]
+    verb = "have" if len(lacking) > 1 else "has"
+    raise InputError(f"{where} cannot be executed: both ends carry accelerations but {' and '.join(lacking)} {verb} "
+                     "no velocities, so the joint_trajectory_controller interpolates nothing there and commands "
+                     "position 0 for every joint; give velocities at both ends or no accelerations")
+
+
 def make_plan(robot: RobotModel, joint_names: Sequence[str], times: ArrayLike, positions: ArrayLike,
               fixed_joints: Mapping[str, float] | None = None,
               velocities: Sequence[Sequence[float] | None] | np.ndarray | None = None,
               accelerations: Sequence[Sequence[float] | None] | np.ndarray | None = None,
-              initial_positions: ArrayLike | None = None) -> Plan:
+              initial_positions: ArrayLike | None = None, *,
+              initial_velocities: ArrayLike | None = None, initial_accelerations: ArrayLike | None = None,
+              wrap_continuous: bool = False) -> Plan:
     """Check a plan and map it onto the model by joint name. Raises InputError naming the problem.
 
     velocities / accelerations: per point a row for every joint, or None / empty where the point
-    carries none. initial_positions: the measured start state (plan joint order), which adds the
-    approach segment when points[0] has time_from_start > 0.
+    carries none. initial_positions: the start state the controller takes (plan joint order), which
+    adds the approach segment when points[0] has time_from_start > 0; initial_velocities /
+    initial_accelerations: that state's velocities and accelerations where it has them (None: not
+    known, zeros wherever points[0] carries the field: at rest). wrap_continuous: move the start of
+    the robot's URDF continuous joints by whole turns to within pi of points[0], as the controller
+    does (False keeps the start as given). A segment the controller does not interpolate (accelerations
+    at both ends, velocities missing at one) is refused, naming it.
     """
     joint_names = list(joint_names)
     if not joint_names:
@@ -282,31 +397,30 @@ def make_plan(robot: RobotModel, joint_names: Sequence[str], times: ArrayLike, p
     acc = _optional_rows(accelerations, count, width, "accelerations")
     for what, table in (("position", pos), ("velocity", vel), ("acceleration", acc)):
         _check_magnitude(table, what, joint_names)
-    init = None
-    if initial_positions is not None:
-        init = np.asarray(initial_positions, dtype=float).reshape(-1)
-        if len(init) != width:
-            raise InputError(f"initial positions have {len(init)} values for {width} joint names")
-        if not np.all(np.isfinite(init)):
-            raise InputError("initial positions have a NaN or infinite value")
-        if np.abs(init).max(initial=0.0) > MAX_PLAN_VALUE:
-            j = int(np.argmax(np.abs(init)))
-            raise InputError(f"initial position of joint '{joint_names[j]}' is {init[j]:.3g}: beyond "
-                             f"{MAX_PLAN_VALUE:.0e} (rad or m)")
+    init = _start_vector(initial_positions, width, "position", "rad or m", joint_names)
+    init_v = _start_vector(initial_velocities, width, "velocity", "per s", joint_names)
+    init_a = _start_vector(initial_accelerations, width, "acceleration", "per s²", joint_names)
+    if init is None and (init_v is not None or init_a is not None):
+        raise InputError("initial velocities or accelerations are given without initial positions: a start state "
+                         "needs its positions")
+    _refuse_uninterpolated(vel, acc)
     approach = init is not None and bool(times_arr[0] > 0)
     if count < 2 and not approach:
         raise InputError(f"plan has {count} point(s); at least 2 are needed (or 1 with time_from_start > 0 "
                          "and a known start state)")
-    # segment ends in plan joint order: the approach (at rest wherever point 0 carries v / a) first
+    # segment ends in plan joint order: the approach (from the start state: zeros where point 0 carries v / a
+    # and the state does not) first
     p0, p1 = pos[:-1], pos[1:]
     v0, v1, a0, a1 = vel[:-1], vel[1:], acc[:-1], acc[1:]
     start, end, segment = times_arr[:-1], times_arr[1:], np.arange(count - 1)
     if init is not None and approach:
-        rest_v = np.where(np.isnan(vel[:1]), np.nan, 0.0)
-        rest_a = np.where(np.isnan(acc[:1]), np.nan, 0.0)
-        p0, p1 = np.vstack([init[None, :], p0]), np.vstack([pos[:1], p1])
-        v0, v1 = np.vstack([rest_v, v0]), np.vstack([vel[:1], v1])
-        a0, a1 = np.vstack([rest_a, a0]), np.vstack([acc[:1], a1])
+        start_v = init_v[None, :] if init_v is not None else np.where(np.isnan(vel[:1]), np.nan, 0.0)
+        start_a = init_a[None, :] if init_a is not None else np.where(np.isnan(acc[:1]), np.nan, 0.0)
+        _refuse_uninterpolated(np.vstack([start_v, vel[:1]]), np.vstack([start_a, acc[:1]]), approach=True)
+        start_p = wrapped_start(init, pos[0], robot.continuous(joint_names)) if wrap_continuous else init
+        p0, p1 = np.vstack([start_p[None, :], p0]), np.vstack([pos[:1], p1])
+        v0, v1 = np.vstack([start_v, v0]), np.vstack([vel[:1], v1])
+        a0, a1 = np.vstack([start_a, a0]), np.vstack([acc[:1], a1])
         start, end = np.concatenate([[0.0], start]), np.concatenate([times_arr[:1], end])
         segment = np.concatenate([[APPROACH], segment])
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # checked below
@@ -326,4 +440,6 @@ def make_plan(robot: RobotModel, joint_names: Sequence[str], times: ArrayLike, p
     return Plan(times=times_arr, q=q, joint_names=tuple(joint_names), positions=pos, piece_start=start,
                 piece_end=end, piece_segment=segment.astype(int), coeffs=coeffs,
                 velocities=None if np.isnan(vel).all() else vel,
-                accelerations=None if np.isnan(acc).all() else acc, initial_positions=init)
+                accelerations=None if np.isnan(acc).all() else acc, initial_positions=init,
+                initial_velocities=init_v if approach else None, initial_accelerations=init_a if approach else None,
+                joint_coeffs=plan_coeffs)

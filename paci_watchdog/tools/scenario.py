@@ -1,4 +1,4 @@
-"""Scenario files (format version 2, test/scenarios/README.md): robot, plan, obstacles, execution."""
+"""Scenario files (format version 3, test/scenarios/README.md): robot, plan, obstacles, execution."""
 
 from __future__ import annotations
 
@@ -35,7 +35,7 @@ def cached_robot(model: str | None, urdf: str | None, package_dirs: tuple[str, .
     return load_robot(model, urdf, package_dirs)
 
 
-# The keys format version 2 (test/scenarios/README.md) defines at each place of a scenario file, plus this
+# The keys format version 3 (test/scenarios/README.md) defines at each place of a scenario file, plus this
 # project's robot.urdf and robot.package_dirs (README "Scenario files"); `name` is informational. A place is
 # a path with list items as `[]`; a key whose place is listed here is checked there too. Any other key is
 # refused, naming its path: a misspelt optional key (`velocites:`) would otherwise be read as absent, its
@@ -44,7 +44,8 @@ def cached_robot(model: str | None, urdf: str | None, package_dirs: tuple[str, .
 _SIZE_KEYS = ("width", "height", "depth")
 SCENARIO_KEYS: dict[str, tuple[str, ...]] = {
     "": ("name", "robot", "plan", "obstacles", "execution"),
-    "robot": ("model", "fixed_joints", "initial_positions", "urdf", "package_dirs"),
+    "robot": ("model", "fixed_joints", "initial_positions", "initial_velocities", "initial_accelerations", "urdf",
+              "package_dirs"),
     "plan": ("joint_names", "points"),
     "plan.points[]": ("t", "positions", "velocities", "accelerations"),
     "obstacles[]": ("id", "size", "growth_rate", "roll", "samples"),
@@ -153,11 +154,18 @@ def parse_scenario(data: Any, name_hint: str = "scenario", base_dir: str = ".") 
         for key, rows in (("velocities", velocities), ("accelerations", accelerations)):
             value = point.get(key)
             rows.append(None if value is None else _vector(value, f"{where}.{key}", len(joint_names)))
-    initial = robot_spec.get("initial_positions")
-    if initial is not None:
-        initial = _vector(initial, "robot.initial_positions", len(joint_names))
+    # the start state the controller takes (version 3: moving, its velocities and accelerations where it has them)
+    start = {}
+    for key in ("initial_positions", "initial_velocities", "initial_accelerations"):
+        value = robot_spec.get(key)
+        start[key] = None if value is None else _vector(value, f"robot.{key}", len(joint_names))
+    if start["initial_positions"] is None and any(start[k] is not None for k in start):
+        raise InputError("field 'robot.initial_velocities' or 'robot.initial_accelerations' needs "
+                         "'robot.initial_positions' (the start state's positions)")
     _refuse_ambiguous_followers(robot, joint_names, fixed)
-    plan = make_plan(robot, joint_names, times, positions, fixed, velocities, accelerations, initial)
+    plan = make_plan(robot, joint_names, times, positions, fixed, velocities, accelerations,
+                     start["initial_positions"], initial_velocities=start["initial_velocities"],
+                     initial_accelerations=start["initial_accelerations"], wrap_continuous=True)
 
     # required (an empty list when there are none): a file cut before it must not read as "no obstacles"
     obstacles_spec = _require(data, "obstacles", "scenario")
