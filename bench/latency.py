@@ -10,11 +10,10 @@ verdict; the time until the changed verdict arrives is the latency. The snapshot
 their serialized bytes (what rclpy would send for the message objects: serializing 510 markers in
 this process took longer than the 10 ms period). Variants, run in turns (so that machine load
 spreads over all of them), each --runs times per number of people:
-  main            as node.main() runs it (paci_watchdog.ros.executor.NodeExecutor), compiled kernel
-  single, numpy   rclpy's SingleThreadedExecutor, numpy check (PACI_WATCHDOG_NUMBA=0): before
-  single          SingleThreadedExecutor, compiled kernel
+  main            as node.main() runs it (rclpy's SingleThreadedExecutor), compiled kernel
+  main, numpy     the same, numpy check (PACI_WATCHDOG_NUMBA=0)
   events          rclpy.experimental.EventsExecutor, compiled kernel
-  main, cached check / single, cached check   Watchdog.check answered from a cache after its first
+  main, cached check   Watchdog.check answered from a cache after its first
                   call per snapshot content (the plan starts far ahead, so its verdicts stand): the
                   node's time without the check
 --baseline DIR adds "baseline" and "baseline, cached check": the node as that tree's node.main() runs it,
@@ -56,9 +55,8 @@ from paci_watchdog.ros import conversions as conv
 from paci_watchdog.ros import node as wd
 from paci_watchdog.tools.scenario import cached_robot
 
-VARIANTS = {"main": ("main", {}), "single, numpy": ("single", {"PACI_WATCHDOG_NUMBA": "0"}), "single": ("single", {}),
-            "events": ("events", {}), "main, cached check": ("main", {"PACI_BENCH_CACHED_CHECK": "1"}),
-            "single, cached check": ("single", {"PACI_BENCH_CACHED_CHECK": "1"})}
+VARIANTS = {"main": ("main", {}), "main, numpy": ("main", {"PACI_WATCHDOG_NUMBA": "0"}), "events": ("events", {}),
+            "main, cached check": ("main", {"PACI_BENCH_CACHED_CHECK": "1"})}
 PROBES = ("rclpy", "lean")
 
 
@@ -74,7 +72,7 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=100.0)
     ap.add_argument("--runs", type=int, default=3)
     ap.add_argument("--people", type=int, nargs="+", default=[1, 10])
-    ap.add_argument("--variants", nargs="+", default=["main", "single"], choices=list(VARIANTS))
+    ap.add_argument("--variants", nargs="+", default=["main"], choices=list(VARIANTS))
     ap.add_argument("--baseline", type=Path, help="a source tree to run as the baseline variants, in turns")
     ap.add_argument("--tree", action="append", default=[], metavar="NAME=DIR",
                     help="another source tree to run in turns, as variants NAME and NAME, cached check")
