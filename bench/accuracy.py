@@ -2,7 +2,7 @@
 method, and the baseline users would pick instead: exact geometry at the plan's waypoints only
 ("multiple interference detection", what a plan re-check at the waypoints does).
 
-usage: .venv/bin/python bench/accuracy.py [CORPUS_DIR ...]   (default: test/scenarios and, when
+usage: .venv/bin/python -m bench.accuracy [CORPUS_DIR ...]   (default: test/scenarios and, when
 generated, out/generated; writes bench/results/accuracy.json)
 Every corpus is scored as a whole and per family (the scenario name's last word: normal, time_shift,
 standing, static_robot, spline, overshoot, approach, short_horizon, sizes). Scenarios the product's
@@ -18,9 +18,8 @@ import time
 from pathlib import Path
 from types import SimpleNamespace
 
-from common import CORPUS, GENERATED, family, family_cell, load_corpus, score, score_by_family, write
-from reference import label_data, read, waypoint_times
-
+from bench.common import CORPUS, GENERATED, family, family_cell, load_corpus, score, score_by_family, write
+from bench.reference import label_data, read, waypoint_times
 from paci_watchdog.check import kernels
 from paci_watchdog.check.watchdog import Watchdog, WatchdogSettings
 

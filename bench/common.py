@@ -15,11 +15,10 @@ from contextlib import contextmanager
 from pathlib import Path
 from types import ModuleType
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
 REPO = Path(__file__).resolve().parents[1]
 CORPUS = Path(os.environ.get("PACI_SCENARIOS", REPO / "test" / "scenarios"))
-RESULTS = REPO / "bench" / "results"
+RESULTS = REPO / "bench" / "results"  # the maintained benchmarks' latest results, one JSON each (summary.py)
+DIAGNOSIS = REPO / "out" / "diagnose"  # bench/diagnose's A/B and per-revision results: out of the tree
 CLEAR_MARGIN = 0.05
 LATE_TOLERANCE = 0.1
 
@@ -102,7 +101,7 @@ def score(verdicts: dict, labels: dict) -> dict:
 
 def family(name: str) -> str:
     """A scenario's family (test/scenarios/README.md): the end of its name, e.g. `short_horizon`."""
-    from reference import family as of
+    from bench.reference import family as of
 
     return of(name)
 
@@ -139,11 +138,17 @@ def check_path(mode: str):
         kernels.check = compiled
 
 
-def write(name: str, payload: dict) -> Path:
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    path = RESULTS / f"{name}.json"
+def write(name: str, payload: dict, folder: Path = RESULTS) -> Path:
+    """folder/name.json: the payload with the machine it ran on."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{name}.json"
     path.write_text(json.dumps({"machine": machine(), **payload}, indent=1))
     return path
+
+
+def write_diagnosis(name: str, payload: dict) -> Path:
+    """write() for bench/diagnose: out/diagnose/name.json (a question of one revision, not a maintained result)."""
+    return write(name, payload, DIAGNOSIS)
 
 
 @contextmanager

@@ -1,7 +1,7 @@
 """A seeded scenario generator (format version 2), labelled by the exact reference.
 
-usage: .venv/bin/python bench/generate.py [OUT_DIR] [--count 200] [--seed 1] [--jobs 2]
-       .venv/bin/python bench/generate.py --live [OUT_DIR] [--count 36]      (default out/generated_live)
+usage: .venv/bin/python -m bench.generate [OUT_DIR] [--count 200] [--seed 1] [--jobs 2]
+       .venv/bin/python -m bench.generate --live [OUT_DIR] [--count 36]      (default out/generated_live)
 Families, in turn (the name's last word, as in test/scenarios):
 - version 1: `normal` (people, arms and objects walking straight or curved or reaching through a point the
   robot passes, at that time or aimed beside it), `time_shift` (the same, 1-3 s early or late),
@@ -23,16 +23,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from reference import family, label_data, load_robot, motion_of
+from bench.reference import family, label_data, load_robot, motion_of
 
 REPO = Path(__file__).resolve().parents[1]
 OUT = REPO / "out" / "generated"

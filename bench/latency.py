@@ -1,6 +1,6 @@
 """End-to-end latency of the running node: obstacle message published -> at_risk_segments received.
 
-usage: .venv/bin/python bench/latency.py [--seconds 10] [--rate 100] [--runs 3] [--people 1 10]
+usage: .venv/bin/python -m bench.latency [--seconds 10] [--rate 100] [--runs 3] [--people 1 10]
                                          [--variants ...] [--baseline DIR] [--tree NAME=DIR] [--param NAME:=VALUE]
                                          [--probe rclpy lean] [--out latency]
                                          (writes bench/results/<out>.json)
@@ -19,9 +19,9 @@ spreads over all of them), each --runs times per number of people:
 --baseline DIR adds "baseline" and "baseline, cached check": the node as that tree's node.main() runs it,
 from another source tree (e.g. `git archive <rev> | tar -x -C DIR`, with PYTHONPATH=DIR), in turns with
 the others; --tree NAME=DIR (repeatable) adds NAME and "NAME, cached check" likewise.
-bench/node_variant.py (this tree's, for every tree) picks the executor.
+bench/diagnose/node_variant.py (this tree's, for every tree) picks the executor.
 The latency is counted from the probe's publish() returning (the figure as before). On this 2-core
-machine the node often wakes, and even answers, before that publish returns (bench/latency_trace.py:
+machine the node often wakes, and even answers, before that publish returns (bench/diagnose/latency_trace.py:
 the node preempts the probe), so each run also gives it counted from the publish's start
 (from_publish_start_*; the snapshot is already serialized, so that adds only the probe's DDS write).
 Each run also gives the node process's CPU time (all threads) per message over the measurement: less
@@ -43,14 +43,14 @@ import time
 from pathlib import Path
 
 import numpy as np
-from common import REPO, running_node, write
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Int32MultiArray
-from timing import person, smooth_plan
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
+from bench.common import REPO, running_node, write
+from bench.timing import person, smooth_plan
 from paci_watchdog.ros import conversions as conv
 from paci_watchdog.ros import node as wd
 from paci_watchdog.tools.scenario import cached_robot
@@ -97,7 +97,7 @@ def main() -> None:
         for count in args.people:
             for variant, probe in cells:
                 executor, env, tree = variants[variant]
-                command = [sys.executable, str(REPO / "bench" / "node_variant.py"), executor, "background"]
+                command = [sys.executable, str(REPO / "bench" / "diagnose" / "node_variant.py"), executor, "background"]
                 with running_node("paci_latency_probe", "check_rate:=1.0", *args.param, command=command,
                                   env={**env, **tree}) as (proc, peer):
                     result = _run(args, peer, count, probe, proc.pid)

@@ -8,7 +8,7 @@ miss is an executed collision whose latest verdict `--warn` s before contact is 
 is a scenario whose executed truth is clear by more than 0.10 m and that is ever flagged. No wall
 clock, no DDS: the same answer on every run, unlike the real-time cell.
 
-usage: .venv/bin/python bench/live_replay.py [LIVE_DIR ...] [--warn 0.3] [--out live_replay]
+usage: .venv/bin/python -m bench.live_replay [LIVE_DIR ...] [--warn 0.3] [--out live_replay]
        (default test/scenarios/live and, when generated, out/generated_live*; writes bench/results/OUT.json)
 """
 
@@ -20,8 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from common import REPO, write
-
+from bench.common import REPO, write
 from paci_watchdog.core.settings import SessionConfig
 from paci_watchdog.tools import bag
 from paci_watchdog.tools.scenario import load_scenario

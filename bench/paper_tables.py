@@ -1,6 +1,6 @@
 """The paper's Table I (16x16 mesh) and Table II (8x8) and Figure 10, reproduced on cases like A, B, C.
 
-usage: .venv/bin/python bench/paper_tables.py   (writes bench/results/paper_tables.json and
+usage: .venv/bin/python -m bench.paper_tables   (writes bench/results/paper_tables.json and
 bench/results/figure10.png)
 Run time per resolution = robot sweep + obstacle sweep + overlay, mean of ten runs as in the paper,
 with the detection result; printed beside the paper's own numbers (Intel i7-7500).
@@ -11,8 +11,8 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from common import RESULTS, write
 
+from bench.common import RESULTS, write
 from paci_watchdog.check.watchdog import Watchdog, WatchdogSettings
 from paci_watchdog.tools.scenario import cached_robot
 from paci_watchdog.tools.situations import paper_situations

@@ -16,8 +16,8 @@ Implements scenario format version 2 (test/scenarios/README.md) from the raw YAM
 A key the format does not define where it stands is refused (ValueError), not read as an absent one.
 It imports nothing from paci_watchdog, so it can judge it.
 
-usage: .venv/bin/python bench/reference.py FILE.yaml ...       print the labels as JSON
-       .venv/bin/python bench/reference.py --check [DIR ...]   compare with DIR/labels.json (default:
+usage: .venv/bin/python -m bench.reference FILE.yaml ...       print the labels as JSON
+       .venv/bin/python -m bench.reference --check [DIR ...]   compare with DIR/labels.json (default:
                                                                test/scenarios and test/scenarios/live)
 """
 

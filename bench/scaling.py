@@ -1,6 +1,6 @@
 """Speed and scaling, as distributions, with the alternatives measured in the same run.
 
-usage: .venv/bin/python bench/scaling.py   (writes bench/results/scaling.json)
+usage: .venv/bin/python -m bench.scaling   (writes bench/results/scaling.json)
 - plan ingest (sweep build) and re-check vs plan length (10 -> 10 000 waypoints, 0.05 s apart);
 - re-check vs number of obstacles (1 -> 50), the numpy check vs the compiled kernel in the same run,
   and vs prediction horizon (1 -> 10 s);
@@ -13,10 +13,10 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from common import write
-from reference import label_data, waypoint_times
-from timing import MODES, compared, distribution
 
+from bench.common import write
+from bench.reference import label_data, waypoint_times
+from bench.timing import MODES, compared, distribution
 from paci_watchdog.check.watchdog import Watchdog, WatchdogSettings
 from paci_watchdog.core.obstacles import make_obstacle
 from paci_watchdog.core.plan import make_plan

@@ -1,6 +1,6 @@
 """Soak the running node: obstacle snapshots at --rate (1 kHz) and plans at --plan-rate (10 Hz) for a fixed time.
 
-usage: .venv/bin/python bench/soak.py [--seconds 60] [--rate 1000] [--plan-rate 10] [--baseline DIR]
+usage: .venv/bin/python -m bench.soak [--seconds 60] [--rate 1000] [--plan-rate 10] [--baseline DIR]
                                       [--out soak]   (writes bench/results/soak.json)
 The soak starts once the node's diagnostics say its check is compiled (steady state: while the kernel
 loads, the node judges with numpy, and a run that started then lost twice the snapshots), or that its
@@ -27,14 +27,14 @@ import time
 from pathlib import Path
 
 import numpy as np
-from common import REPO, running_node, write
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Int32MultiArray
-from timing import person, smooth_plan
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
+from bench.common import REPO, running_node, write
+from bench.timing import person, smooth_plan
 from paci_watchdog.ros import conversions as conv
 from paci_watchdog.ros import node as wd
 from paci_watchdog.tools.scenario import cached_robot
@@ -77,7 +77,7 @@ def main() -> None:
     for _ in range(args.runs):
         for name, (_root, env) in variants.items():
             # as node.main() spins (this tree's node_variant.py; the tree's own paci_watchdog by PYTHONPATH)
-            command = [sys.executable, str(REPO / "bench" / "node_variant.py"), "main", "background"]
+            command = [sys.executable, str(REPO / "bench" / "diagnose" / "node_variant.py"), "main", "background"]
             print(f"== {name}", flush=True)
             with running_node("paci_soak", command=command, env=env) as (proc, peer):
                 results[name].append(_run(args, proc, peer))

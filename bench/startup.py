@@ -1,6 +1,6 @@
 """Start-up: node executable started -> first verdict on a latched plan (issue target <= 3 s, JIT included).
 
-usage: .venv/bin/python bench/startup.py [--runs 5]   (writes bench/results/startup.json)
+usage: .venv/bin/python -m bench.startup [--runs 5]   (writes bench/results/startup.json)
 A probe publishes a UR5 100-waypoint plan latched (TRANSIENT_LOCAL; the node subscribes with the
 durability override) and a person in the arm's way at 20 Hz, then starts the node and times the
 first judged collision: a finite, positive ~/time_to_collision (the person is met about 40 s ahead).
@@ -26,11 +26,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-from common import REPO, write
-from timing import person, smooth_plan
+
+from bench.common import REPO, write
+from bench.timing import person, smooth_plan
 
 EXECUTABLE = str(Path(sys.executable).with_name("paci_watchdog"))
-VARIANT = [sys.executable, str(REPO / "bench" / "node_variant.py"), "main", "first-check"]
+VARIANT = [sys.executable, str(REPO / "bench" / "diagnose" / "node_variant.py"), "main", "first-check"]
 
 
 def first_verdict_s(command: list[str], env: dict, timeout: float = 60.0, detail: dict | None = None) -> float | None:

@@ -1,13 +1,19 @@
-"""bench/results/*.json -> bench/results/SUMMARY.md (the README links it).
+"""The maintained benchmarks' latest results (bench/results/NAME.json, one each) -> bench/results/SUMMARY.md.
 
-usage: .venv/bin/python bench/summary.py
+usage: .venv/bin/python -m bench.summary      (the README links SUMMARY.md)
+Each section names its script and JSON; a benchmark without a JSON is listed as not run. A/B and per-revision
+tools (bench/diagnose) write to out/diagnose and are not summarised.
 """
 
 from __future__ import annotations
 
 import json
 
-from common import RESULTS, family_cell
+from bench.common import RESULTS, family_cell
+
+# the maintained benchmarks, in the order SUMMARY.md shows them (each writes bench/results/NAME.json)
+MAINTAINED = ("accuracy", "live_replay", "paper_tables", "timing", "sweep_build", "scaling", "latency", "soak",
+              "startup")
 
 
 def _load(name: str) -> dict | None:
@@ -17,7 +23,11 @@ def _load(name: str) -> dict | None:
 
 def main() -> None:
     out = ["# Benchmark results", "",
-           "Produced by `bash bench/run_all.sh`; each section names its script and JSON.", ""]
+           "Produced by `bash bench/run_all.sh`: each maintained benchmark's latest `bench/results/NAME.json`; each "
+           "section names its script.", ""]
+    missing = [name for name in MAINTAINED if not (RESULTS / f"{name}.json").exists()]
+    if missing:
+        out += ["Not run yet: " + ", ".join(f"`python -m bench.{name}`" for name in missing) + ".", ""]
     acc = _load("accuracy")
     if acc:
         m = acc["machine"]
@@ -45,6 +55,15 @@ def main() -> None:
                     count = picked[0]["families"].get(fam, {}).get("scenarios", 0)
                     out.append(f"| {fam} | {count} | {unloaded.get(fam, 0)} | " + " | ".join(cells) + " |")
                 out.append("")
+    replay = _load("live_replay")
+    if replay:
+        out += [f"## The live cell replayed through bags (`bench/live_replay.py`): warned {replay['warn_s']} s before "
+                f"contact, {len(replay['scenarios'])} scenarios", "",
+                "| min_speed_scale | timing_tolerance | misses | false alarms | mean warning lead s |",
+                "|---|---|---|---|---|"]
+        out += [f"| {g['min_speed_scale']} | {g['timing_tolerance']} | {g['misses']}/{g['collisions']} | "
+                f"{g['false_alarms']}/{g['clear']} | {g['mean_warning_lead_s']:.2f} |" for g in replay["grid"]]
+        out.append("")
     tables = _load("paper_tables")
     if tables:
         out += ["## The paper's Tables I and II (`bench/paper_tables.py`, figure `figure10.png`)", "",
@@ -94,6 +113,14 @@ def main() -> None:
                     f"{exact['ours_ms_per_obstacle_p50']:.3f} ms: x{exact['speedup_of_totals']:.0f} in total, per "
                     f"scenario x{ratio['p50']:.0f} p50 (x{ratio['min']:.0f} - x{ratio['max']:.0f})"
                     + (f"; whole scenarios in one call x{whole:.0f}." if whole is not None else "."), ""]
+    build = _load("sweep_build")
+    if build:
+        out += [f"## Sweep build (`bench/sweep_build.py`): this tree against `{build['old_rev']}`, in turns", "",
+                "| plan | slabs | old p50 ms | new p50 ms | new / old | largest field difference |",
+                "|---|---|---|---|---|---|"]
+        out += [f"| {r['plan']} | {r['slabs']} | {r['old']['p50_ms']:.3f} | {r['new']['p50_ms']:.3f} | "
+                f"{r['new']['p50_ms'] / r['old']['p50_ms']:.2f} | {r['max_difference']:.3g} |" for r in build["rows"]]
+        out.append("")
     scaling = _load("scaling")
     if scaling:
         out += ["## Scaling (`bench/scaling.py`)", "", "| waypoints | slabs | build p50/p99 ms | check p50/p99 ms | "
@@ -137,28 +164,25 @@ def main() -> None:
                        f"{r['p50_ms_range'][0]:.2f}-{r['p50_ms_range'][1]:.2f} | "
                        f"{r['p99_ms_range'][0]:.2f}-{r['p99_ms_range'][1]:.2f} | {start} | {cpu} |")
         out += ["", latency.get("note", ""), ""]
+    soak = _load("soak")
+    if soak:
+        rss = [kib for _, kib in soak.get("rss_kib", [])]
+        out += [f"## Soak (`bench/soak.py`): {soak['seconds']:.0f} s, `{soak.get('command', '')}`", "",
+                f"- plans judged / sent: {soak['plans_judged']}/{soak['plans_sent']} (dropped {soak['dropped_plans']})",
+                f"- obstacle snapshots processed / sent: {soak['obstacle_messages_processed']}/"
+                f"{soak['obstacle_messages_sent']} ({soak['sent_back_to_back']} sent back to back)",
+                f"- verdict latency over {soak['toggles_measured']} changes: p50 {soak['latency_p50_ms']:.2f} ms, "
+                f"p99 {soak['latency_p99_ms']:.2f} ms, max {soak['latency_max_ms']:.2f} ms"]
+        if rss:
+            out.append(f"- node RSS: {rss[0] / 1024:.0f} MiB at the start, {max(rss) / 1024:.0f} MiB at most, "
+                       f"{rss[-1] / 1024:.0f} MiB at the end")
+        out.append("")
     startup = _load("startup")
     if startup:
         out += ["## Start-up (`bench/startup.py`): node started -> first verdict on a latched plan", "",
                 "| variant | runs | p50 s | min-max s |", "|---|---|---|---|"]
         for name, r in startup["rows"].items():
             out.append(f"| {name} | {r['runs']} | {r['p50_s']:.2f} | {r['min_s']:.2f}-{r['max_s']:.2f} |")
-        out.append("")
-    outputs = _load("outputs")
-    if outputs:
-        out += ["## The node's outputs: message objects against CDR bytes built directly (`bench/outputs.py`)", "",
-                "Build + publish per message, microseconds (best of 5 blocks), a publisher without subscribers.", "",
-                "| message | object: build + publish | CDR bytes: build + publish | object / bytes |",
-                "|---|---|---|---|"]
-        for name, r in outputs["messages"].items():
-            obj, cdr = r["object"], r["cdr"]
-            out.append(f"| {name} | {obj['build_us']:.1f} + {obj['publish_us']:.1f} | {cdr['build_us']:.1f} + "
-                       f"{cdr['publish_us']:.1f} | x{obj['total_us'] / cdr['total_us']:.2f} |")
-        out.append("")
-    keys = _load("key_lookup")
-    if keys:
-        out += ["## Grid-key lookup of the paper method (`bench/key_lookup.py`)", ""]
-        out += [f"- {name}: {ms:.3f} ms" for name, ms in keys["median_ms"].items()]
         out.append("")
     (RESULTS / "SUMMARY.md").write_text("\n".join(out))
     print(f"written {RESULTS / 'SUMMARY.md'}")

@@ -1,6 +1,6 @@
 """Sweep build (Watchdog.set_plan, conservative method) of today's package against an older revision's.
 
-usage: .venv/bin/python bench/sweep_build.py [--old-rev REV] [--repeat N] [--waypoints 100 1000 10000]
+usage: .venv/bin/python -m bench.sweep_build [--old-rev REV] [--repeat N] [--waypoints 100 1000 10000]
        (writes bench/results/sweep_build.json)
 
 Both packages are loaded into one process (the old one from `git archive REV paci_watchdog`, imported
@@ -25,9 +25,9 @@ from io import BytesIO
 from pathlib import Path
 
 import numpy as np
-from common import REPO, load_tree, write
-from timing import smooth_plan
 
+from bench.common import REPO, load_tree, write
+from bench.timing import smooth_plan
 from paci_watchdog.check.watchdog import Watchdog, WatchdogSettings
 from paci_watchdog.tools.scenario import cached_robot, load_scenario
 

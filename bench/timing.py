@@ -1,6 +1,6 @@
 """Speed of the cached re-check (issue targets), with the previous release's figures beside.
 
-usage: .venv/bin/python bench/timing.py [--reference-scenarios N]     (writes bench/results/timing.json)
+usage: .venv/bin/python -m bench.timing [--reference-scenarios N]     (writes bench/results/timing.json)
 - UR5, 100-waypoint plan over 5 s, one person near / passing, ten people: sweep build and re-check
   distributions, the conservative method through the compiled kernel and through its numpy original
   (alternating blocks in the same run, so machine load spreads over both), and the paper method;
@@ -23,8 +23,8 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-from common import CORPUS, GENERATED, REPO, check_path, load_corpus, write
 
+from bench.common import CORPUS, GENERATED, REPO, check_path, load_corpus, write
 from paci_watchdog.check import kernels
 from paci_watchdog.check.watchdog import Watchdog, WatchdogSettings
 from paci_watchdog.core.obstacles import make_obstacle
@@ -108,8 +108,8 @@ def back_to_back(fns, repeat: int) -> dict:
 
 def ensure_generated(path: Path = GENERATED) -> Path:
     if not (path / "labels.json").exists():
-        subprocess.run([sys.executable, str(REPO / "bench" / "generate.py"), str(path), "--count", "200", "--seed",
-                        "1"], check=True)
+        subprocess.run([sys.executable, "-m", "bench.generate", str(path), "--count", "200", "--seed", "1"], cwd=REPO,
+                       check=True)
     return path
 
 

@@ -1,6 +1,6 @@
 """The compiled check with warm and with cold caches: how much of a re-check in the node is memory.
 
-usage: .venv/bin/python bench/cache_cold.py [--repeat 400] [--turns 3]   (writes bench/results/cache_cold.json)
+usage: .venv/bin/python -m bench.diagnose.cache_cold [--repeat 400] [--turns 3]   (writes out/diagnose/cache_cold.json)
 In the node a snapshot arrives every 10 ms, and between two the probe, DDS and the other core's work evict
 the caches, so the check reads the sweep from memory; in a tight loop (bench/timing.py) it finds it in cache.
 Here the cases of bench/timing.py (one person near the arm, one passing, ten people), UR5 100-waypoint plan
@@ -13,9 +13,9 @@ import argparse
 import time
 
 import numpy as np
-from common import write
-from timing import person, smooth_plan
 
+from bench.common import write_diagnosis as write
+from bench.timing import person, smooth_plan
 from paci_watchdog.check import kernels
 from paci_watchdog.check.watchdog import Watchdog
 from paci_watchdog.tools.scenario import cached_robot

@@ -1,11 +1,11 @@
 """Two source trees' obstacle callbacks, alternated message by message in one process: the node's Python work
 per snapshot (decode, judge, outputs), measured as a ratio that a machine drifting by tens of percent cannot blur.
 
-usage: .venv/bin/python bench/callback_ab.py TREE_A TREE_B [--people 1 10] [--messages 3000] [--runs 2]
-                                             [--pause 0.002] [--name callback_ab]   (writes bench/results/NAME.json)
+usage: .venv/bin/python -m bench.diagnose.callback_ab TREE_A TREE_B [--people 1 10] [--messages 3000] [--runs 2]
+                                             [--pause 0.002] [--name callback_ab]   (writes out/diagnose/NAME.json)
 Each tree's package is imported under an alias (bench/common.load_tree) with a numba cache of its own, and
 each runs its own PaciWatchdogNode in an rclpy Context of its own (its own domain, nothing listening), as
-bench/node_stages.py's direct loop does but without its timing wrappers: a UR5 100-waypoint plan 20 min ahead
+bench/diagnose/node_stages.py's direct loop does but without its timing wrappers: a UR5 100-waypoint plan 20 min ahead
 (a run ends before it starts: both trees judge the same motion), snapshots alternating between people in the
 arm's way and people passing by, so every message changes the verdict (and /diagnostics is built each time).
 Message i goes to A then B (B then A on odd rounds), --pause apart (2 ms: a few hundred Hz); per tree p50/p99,
@@ -21,20 +21,18 @@ import hashlib
 import importlib
 import math
 import os
-import sys
 import tempfile
 import time
-from pathlib import Path
 
 import numpy as np
 import rclpy
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import load_tree, write
-from latency import people
-from timing import smooth_plan
+from bench.common import load_tree
+from bench.common import write_diagnosis as write
+from bench.latency import people
+from bench.timing import smooth_plan
 
 PLAN_LEAD_S = 1200.0  # s from a run's start to its plan's: a run on a slow machine takes minutes, not 20
 

@@ -1,6 +1,6 @@
 """Obstacle ingest: a MarkerArray's CDR bytes -> ObstacleSnapshot, the old decoder against the new.
 
-usage: .venv/bin/python bench/ingest.py [--old-rev REV] [--seconds S]   (writes bench/results/ingest.json)
+usage: .venv/bin/python -m bench.diagnose.ingest [--old-rev REV] [--seconds S]   (writes out/diagnose/ingest.json)
 
   old     rosbags' CDR deserializer into message objects, then the per-marker Python loop
           (paci_watchdog/conversions.py as it was at --old-rev, loaded from git)
@@ -28,9 +28,10 @@ import time
 import types
 
 import numpy as np
-from common import REPO, write
 from rclpy.serialization import serialize_message
 
+from bench.common import REPO
+from bench.common import write_diagnosis as write
 from paci_watchdog.check import kernels
 from paci_watchdog.core.obstacles import make_obstacle
 from paci_watchdog.ros import conversions as conv
@@ -122,7 +123,7 @@ def main() -> None:
               f"(x{row['speedup_new_vs_old']}), reader {row['reader']['median_ms']:.3f} ms "
               f"(x{row['speedup_reader_vs_old']}; numpy re-read {row['reader, numpy']['median_ms']:.3f} ms, "
               f"x{row['speedup_compiled_reread']})")
-    path = write("ingest", {"old_rev": args.old_rev, "command": "bench/ingest.py " + " ".join(sys.argv[1:]),
+    path = write("ingest", {"old_rev": args.old_rev, "command": "bench/diagnose/ingest.py " + " ".join(sys.argv[1:]),
                             "what": "MarkerArray CDR bytes -> ObstacleSnapshot (decode, validate, group), median "
                                     "of repeated runs, one process", "results": rows})
     print(f"written {path}")

@@ -1,8 +1,8 @@
 """Two source trees' compiled checks over the generated corpus, alternated obstacle by obstacle in one
 process: robust to a machine whose speed drifts by tens of percent between minutes.
 
-usage: .venv/bin/python bench/kernel_ab.py TREE_A TREE_B [--calls 9] [--runs 3] [--name kernel_ab]
-(prints a table per run; writes bench/results/NAME.json)
+usage: .venv/bin/python -m bench.diagnose.kernel_ab TREE_A TREE_B [--calls 9] [--runs 3] [--name kernel_ab]
+(prints a table per run; writes out/diagnose/NAME.json)
 Each tree's package is imported under an alias of its own (its own numba cache beside its sources). Per
 obstacle: A's fastest of `calls` checks, then B's, alternating call by call; per robot the sums over
 obstacles one at a time ("ur5", "panda") and each scenario's obstacles in one call ("ur5_all",
@@ -18,15 +18,14 @@ import argparse
 import hashlib
 import importlib
 import os
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import GENERATED, load_tree, write
+from bench.common import GENERATED, load_tree
+from bench.common import write_diagnosis as write
 
 
 class Tree:
@@ -84,7 +83,7 @@ def main() -> None:
     parser.add_argument("tree_b")
     parser.add_argument("--calls", type=int, default=9)
     parser.add_argument("--runs", type=int, default=3, help="passes over the corpus (each prints its table)")
-    parser.add_argument("--name", default="kernel_ab", help="results file: bench/results/NAME.json")
+    parser.add_argument("--name", default="kernel_ab", help="results file: out/diagnose/NAME.json")
     args = parser.parse_args()
     trees = Tree(args.tree_a, "tree_a"), Tree(args.tree_b, "tree_b")
     files = sorted(GENERATED.glob("*.yaml"))

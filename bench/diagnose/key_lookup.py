@@ -1,6 +1,6 @@
 """Which lookup of obstacle grid keys in the cached robot keys is fastest (paper method, section 2.4)?
 
-usage: .venv/bin/python bench/key_lookup.py
+usage: .venv/bin/python -m bench.diagnose.key_lookup
 """
 
 from __future__ import annotations
@@ -8,9 +8,9 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from common import write
-from timing import person, smooth_plan
 
+from bench.common import write_diagnosis as write
+from bench.timing import person, smooth_plan
 from paci_watchdog.check import paper
 from paci_watchdog.core.settings import WatchdogSettings
 from paci_watchdog.tools.scenario import cached_robot

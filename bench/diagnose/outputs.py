@@ -1,7 +1,7 @@
 """The node's outputs: each message built as an object and published (rclpy converts it, then serializes), against
 the CDR bytes built directly (conversions.at_risk_cdr, float64_cdr, diagnostics_cdr) and published as they are.
 
-usage: .venv/bin/python bench/outputs.py [--repeat 2000]   (writes bench/results/outputs.json)
+usage: .venv/bin/python -m bench.diagnose.outputs [--repeat 2000]   (writes out/diagnose/outputs.json)
 
 Per message: build, publish and their sum (microseconds, the best of 5 blocks of --repeat calls), a publisher
 in this process with no subscriber (the node's cost, not the transport's). The diagnostics carry the values a
@@ -17,11 +17,11 @@ from types import SimpleNamespace
 
 import rclpy
 from builtin_interfaces.msg import Time
-from common import write
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 from std_msgs.msg import Float64, Int32MultiArray
 
+from bench.common import write_diagnosis as write
 from paci_watchdog.ros import conversions as conv
 
 STAMP_NS = 1_800_000_000_123_456_789

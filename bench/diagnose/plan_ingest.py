@@ -1,6 +1,6 @@
 """Plan ingest: a JointTrajectory's CDR bytes -> core Plan, as the node took it before and as it takes it now.
 
-usage: .venv/bin/python bench/plan_ingest.py [--seconds S]   (writes bench/results/plan_ingest.json)
+usage: .venv/bin/python -m bench.diagnose.plan_ingest [--seconds S]   (writes out/diagnose/plan_ingest.json)
 
   objects  rclpy deserializes the bytes into message objects (what a typed subscription hands the
            callback), then conversions.plan_from_msg reads them point by point
@@ -18,11 +18,11 @@ import sys
 
 import numpy as np
 from builtin_interfaces.msg import Duration
-from common import write
-from ingest import timed
 from rclpy.serialization import deserialize_message, serialize_message
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from bench.common import write_diagnosis as write
+from bench.diagnose.ingest import timed
 from paci_watchdog.ros import conversions as conv
 from paci_watchdog.session.session import _same_plan
 from paci_watchdog.tools.scenario import cached_robot
@@ -59,7 +59,7 @@ def main() -> None:
         rows.append(row)
         a, b = row["objects"]["median_ms"], row["bytes_decoded"]["median_ms"]
         print(f"{points:>7} {a:>15.3f} {b:>13.3f} {a / b:>8.1f}x")
-    path = write("plan_ingest", {"command": "bench/plan_ingest.py " + " ".join(sys.argv[1:]), "rows": rows})
+    path = write("plan_ingest", {"command": "bench/diagnose/plan_ingest.py " + " ".join(sys.argv[1:]), "rows": rows})
     print(f"written {path}")
 
 

@@ -14,6 +14,7 @@ Pure core: no rclpy, no messages (node.py turns a ParameterSpec into a Parameter
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import numbers
@@ -268,6 +269,10 @@ class SessionConfig:
     publish_markers: bool = param(True, "publish RViz markers on ~/markers", group="outputs")
     markers_period: float = param(0.5, "minimum time between marker messages", unit="s", min=0.0, max=3600.0,
                                   group="outputs")
+    speed_scale_ladder: tuple[float, ...] = param((1.0, 0.75, 0.5, 0.25, 0.0), "speed advice: the speed scales the "
+                                                  "plan is judged at, strictly decreasing (1: as planned, 0: stop); "
+                                                  "the advice is the largest whose run is clear, -1 when none is",
+                                                  min=0.0, max=1.0, group="outputs")
 
     def __post_init__(self) -> None:
         problems = [] if isinstance(self.settings, WatchdogSettings) else ["settings must be a WatchdogSettings"]
@@ -281,6 +286,9 @@ class SessionConfig:
             # a path obstacle without its size could not be judged: refused here, never left unwatched
             problems.append(f"path_sizes needs a positive width, height and depth for each of the {len(topics)} "
                             f"path_topics ({3 * len(topics)} numbers); got {list(self.path_sizes)}")
+        ladder = ladder_problem(self.speed_scale_ladder)
+        if ladder:
+            problems.append(ladder)
         if problems:
             raise InputError("; ".join(problems))
 
@@ -327,6 +335,19 @@ class SessionConfig:
     def growth_rate(self) -> float:
         """uncertainty_growth_rate by the name the judging code reads."""
         return self.uncertainty_growth_rate
+
+
+def ladder_problem(ladder: tuple[float, ...]) -> str | None:
+    """Why a speed scale ladder cannot be judged (None: it can): the advice is "the largest clear value", read
+    fastest first, so a ladder must be non-empty, within [0, 1] and strictly decreasing."""
+    values = [float(v) for v in ladder]
+    if not values:
+        return "speed_scale_ladder needs at least one speed scale"
+    if not all(0.0 <= v <= 1.0 for v in values):
+        return f"speed_scale_ladder values must be in [0, 1], got {values}"
+    if any(b >= a for a, b in itertools.pairwise(values)):
+        return f"speed_scale_ladder must be strictly decreasing (fastest first), got {values}"
+    return None
 
 
 _SETTINGS_NAMES = frozenset(s.name for s in specs(WatchdogSettings) if not s.internal)

@@ -17,9 +17,10 @@ from typing import TYPE_CHECKING
 
 from paci_watchdog.check.watchdog import Watchdog, segments_text
 from paci_watchdog.core.errors import InputError
-from paci_watchdog.core.settings import NODE_NAME, PARAMETERS, ParameterSpec, WatchdogSettings, specs
+from paci_watchdog.core.settings import NODE_NAME, PARAMETERS, ParameterSpec, WatchdogSettings, ladder_problem, specs
 
 if TYPE_CHECKING:
+    from paci_watchdog.check.advice import Advice
     from paci_watchdog.session.session import SessionConfig
 
 EXIT_CLEAR, EXIT_COLLISION, EXIT_BAD_INPUT = 0, 1, 2
@@ -116,10 +117,24 @@ def load_kernel(settings: WatchdogSettings) -> None:
         kernels.ready()
 
 
+def advice_text(advice: Advice | None) -> str:
+    """The speed advice in one column: the safe scale, then each scale's run (x: collides, first contact)."""
+    if advice is None:
+        return "n/a (paper method)"
+    runs = " ".join(f"{v.scale:g}:" + ("-" if v.clear is None else "ok" if v.clear else
+                                       f"x@{v.first_collision_time:.2f}s") for v in advice.scales)
+    return f"{advice.safe_speed_scale:g}  ({runs})"
+
+
 def cmd_check(args: argparse.Namespace) -> int:
+    from paci_watchdog.check.advice import advise
     from paci_watchdog.tools.scenario import load_scenario
 
     settings = settings_from_args(args)
+    ladder = tuple(args.speed_scale_ladder)
+    problem = ladder_problem(ladder)
+    if problem:
+        raise InputError(problem)
     pictures = picture_paths(args.plot, args.files) if args.plot else [None] * len(args.files)
     load_kernel(settings)
     any_collision = False
@@ -130,6 +145,7 @@ def cmd_check(args: argparse.Namespace) -> int:
             dog = Watchdog(scenario.robot, settings)
             dog.set_plan(scenario.plan)
             verdict = dog.check(scenario.obstacles)
+            advice = advise(dog, scenario.obstacles, ladder) if settings.method == "conservative" else None
         except InputError as exc:
             reason = str(exc)
             print(error_line(reason if reason.startswith(str(path)) else f"{path}: {reason}"), file=sys.stderr)
@@ -146,12 +162,14 @@ def cmd_check(args: argparse.Namespace) -> int:
             print(json.dumps({"scenario": scenario.name, "collision": verdict.collision,
                               "method": verdict.method, "resolution": verdict.resolution,
                               "obstacles": [o.to_json() for o in verdict.obstacles],
+                              **(advice.to_json() if advice else {"safe_speed_scale": None, "speed_scales": None}),
                               "timing_ms": {"sweep": round(dog.sweep_ms, 3), "check": round(verdict.check_ms, 3)}}),
                   flush=True)
         else:
             print(f"{scenario.name}  robot={scenario.robot.name}  method={verdict.method}  "
                   f"resolution={verdict.resolution}  segments={scenario.plan.segment_count}  "
                   f"sweep={dog.sweep_ms:.1f} ms  check={verdict.check_ms:.2f} ms")
+            print(f"  {'safe speed scale':<16} {advice_text(advice)}")
             print(f"  {'obstacle':<16} {'verdict':<10} {'first (s)':>9} {'min sep (m)':>11}  at-risk segments")
             for o in verdict.obstacles:
                 print(f"  {o.id:<16} {'COLLISION' if o.collision else 'clear':<10} "
@@ -161,7 +179,7 @@ def cmd_check(args: argparse.Namespace) -> int:
             from paci_watchdog.tools.plot import plot_scenario
 
             try:
-                plot_scenario(scenario, settings, picture)
+                plot_scenario(scenario, settings, picture, ladder)
             except InputError as exc:
                 print(error_line(exc), file=sys.stderr)
                 bad = True
@@ -324,7 +342,11 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from paci_watchdog.tools.scenario import load_scenario
 
     picture_format(args.output)
-    print(plot_scenario(load_scenario(args.scenario), settings_from_args(args), args.output))
+    ladder = tuple(args.speed_scale_ladder)
+    problem = ladder_problem(ladder)
+    if problem:
+        raise InputError(problem)
+    print(plot_scenario(load_scenario(args.scenario), settings_from_args(args), args.output, ladder))
     return EXIT_CLEAR
 
 
@@ -334,6 +356,7 @@ def build_parser() -> argparse.ArgumentParser:
     check = sub.add_parser("check", help="judge scenario files offline")
     check.add_argument("files", nargs="+", help="scenario YAML files")
     add_method_options(check)
+    add_parameter_options(check, [PARAMETERS["speed_scale_ladder"]])
     check.add_argument("--json", action="store_true", help="one JSON line per scenario")
     check.add_argument("--plot", metavar="PATH", default=None,
                        help="write a picture per scenario: with one file at PATH as given (the format from its "
@@ -389,6 +412,7 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("-o", "--output", required=True, metavar="FIG.png",
                       help="picture file (the format from its suffix: .png, .svg, .pdf, ...)")
     add_method_options(plot)
+    add_parameter_options(plot, [PARAMETERS["speed_scale_ladder"]])
     plot.set_defaults(func=cmd_plot)
     from paci_watchdog.tools import demo
 

@@ -9,6 +9,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from paci_watchdog.check import conservative, paper
+from paci_watchdog.check.advice import Advice, advise
 from paci_watchdog.check.watchdog import Watchdog, WatchdogSettings
 from paci_watchdog.core.errors import InputError, cannot_write
 from paci_watchdog.core.model import RobotModel
@@ -40,8 +41,9 @@ def _segment_span(plan: Plan, segment: int) -> tuple[float, float]:
 
 
 def plot_judgement(robot: RobotModel, plan: Plan, obstacles: Sequence[ObstaclePrediction],
-                   settings: WatchdogSettings, out: str, title: str = "") -> str:
-    """Write one PNG: 3-D sweeps (robot and obstacles coloured by time, collisions red) and a timeline."""
+                   settings: WatchdogSettings, out: str, title: str = "", ladder: Sequence[float] = ()) -> str:
+    """Write one PNG: 3-D sweeps (robot and obstacles coloured by time, collisions red) and a timeline; with a
+    ladder (conservative method), a third panel: the separation of the plan run at each speed scale."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -51,8 +53,9 @@ def plot_judgement(robot: RobotModel, plan: Plan, obstacles: Sequence[ObstaclePr
     dog.set_plan(plan)
     verdict = dog.check(obstacles)
     duration = float(plan.times[-1] - plan.times[0]) or 1.0
-    fig = plt.figure(figsize=(12, 5.5))
-    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    panels = 3 if ladder and settings.method == "conservative" else 2
+    fig = plt.figure(figsize=(6 * panels, 5.5))
+    ax = fig.add_subplot(1, panels, 1, projection="3d")
     cmap = plt.get_cmap("viridis")
     sweep = dog.sweep
     if isinstance(sweep, conservative.ConservativeSweep):
@@ -85,7 +88,7 @@ def plot_judgement(robot: RobotModel, plan: Plan, obstacles: Sequence[ObstaclePr
     ax.set_zlabel("z (m)")
     ax.set_title("sweeps coloured by time; red: predicted collision")
 
-    tl = fig.add_subplot(1, 2, 2)
+    tl = fig.add_subplot(1, panels, 2)
     for o in verdict.obstacles:
         detail = o.detail
         if isinstance(detail, conservative.ConservativeVerdict) and len(detail.timeline):
@@ -101,6 +104,8 @@ def plot_judgement(robot: RobotModel, plan: Plan, obstacles: Sequence[ObstaclePr
     tl.set_title(f"{settings.method}: " + ("COLLISION" if verdict.collision else "clear"))
     if verdict.obstacles:
         tl.legend(loc="best")
+    if panels == 3:
+        _plot_advice(fig.add_subplot(1, 3, 3), advise(dog, obstacles, ladder))
     fig.suptitle(title)
     fig.tight_layout()
     try:
@@ -108,6 +113,21 @@ def plot_judgement(robot: RobotModel, plan: Plan, obstacles: Sequence[ObstaclePr
     finally:
         plt.close(fig)
     return out
+
+
+def _plot_advice(ax, advice: Advice) -> None:
+    """Per speed scale, the separation lower bound over wall time of the plan run at that scale."""
+    for v in advice.scales:
+        rows = v.timeline()
+        if len(rows):
+            mid = rows[:, :2].mean(axis=1)
+            ax.plot(mid, np.maximum(rows[:, 2], -1.0), label=f"{v.scale:g}: " + ("clear" if v.clear else "contact"))
+    ax.axhline(0.0, color="red", linewidth=1.0)
+    ax.set_ylim(top=min(ax.get_ylim()[1], 1.0))  # what matters is near contact
+    ax.set_xlabel("wall time (s, plan clock)")
+    ax.set_ylabel("separation lower bound (m)")
+    ax.set_title(f"speed scales: safe speed scale {advice.safe_speed_scale:g}")
+    ax.legend(loc="best", fontsize="small")
 
 
 def picture_formats() -> set[str]:
@@ -141,6 +161,6 @@ def _save(fig, out: str) -> None:
         raise cannot_write(out, exc) from exc
 
 
-def plot_scenario(scenario, settings: WatchdogSettings, out: str) -> str:
-    """A scenario's picture (plot_judgement), titled with its name."""
-    return plot_judgement(scenario.robot, scenario.plan, scenario.obstacles, settings, out, scenario.name)
+def plot_scenario(scenario, settings: WatchdogSettings, out: str, ladder: Sequence[float] = ()) -> str:
+    """A scenario's picture (plot_judgement), titled with its name; with the speed advice over `ladder`."""
+    return plot_judgement(scenario.robot, scenario.plan, scenario.obstacles, settings, out, scenario.name, ladder)

@@ -413,8 +413,7 @@ def test_first_check_does_not_wait_for_a_cold_compilation(tmp_path):
     (numpy path) while the kernel compiles in the background, and use the kernel once it is ready."""
     probe = textwrap.dedent("""
         import sys, time
-        sys.path.insert(0, "bench")
-        from timing import person, smooth_plan
+        from bench.timing import person, smooth_plan
         from paci_watchdog.check import kernels
         from paci_watchdog.tools.scenario import cached_robot
         from paci_watchdog.check.watchdog import Watchdog
@@ -519,8 +518,7 @@ def test_whole_check_never_exceeds_the_true_distance_on_degenerate_sweeps(seed):
     """The compiled check's every row: its separation bound is at most the true (coal) distance between
     the row's capsules and the obstacle as the reference reads it, at instants across the row's wall
     interval; rows of true contact are flagged; and the numpy original gives the same rows."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
-    import reference  # the benchmarks' independent reading of the scenario semantics
+    from bench import reference  # the benchmarks' independent reading of the scenario semantics
 
     rng = np.random.default_rng(seed)
     sweep = _synthetic_sweep(rng, WatchdogSettings(safety_margin=0.0))

@@ -3,16 +3,13 @@
 from __future__ import annotations
 
 import json
-import sys
 
 import numpy as np
 import pytest
 
-from ..conftest import REPO, SCENARIOS
+from bench import reference
 
-sys.path.insert(0, str(REPO / "bench"))
-
-import reference
+from ..conftest import SCENARIOS
 
 LIVE = SCENARIOS / "live"
 
@@ -102,7 +99,7 @@ def test_obstacles_are_held_and_keep_growing():
 
 
 def test_generator_is_seeded_and_labels_with_the_reference(tmp_path):
-    from generate import generate
+    from bench.generate import generate
 
     first = generate(tmp_path / "a", 3, seed=7)
     second = generate(tmp_path / "b", 3, seed=7)
@@ -113,7 +110,7 @@ def test_generator_is_seeded_and_labels_with_the_reference(tmp_path):
 
 
 def test_live_generator_writes_execution_blocks_labelled_in_wall_time(tmp_path):
-    from generate import generate
+    from bench.generate import generate
 
     labels = generate(tmp_path, 2, seed=3, live=True)
     for name, found in labels.items():

@@ -295,10 +295,8 @@ def _live_cell(names: list[str], warn: float = 0.3) -> list[str]:
     from std_msgs.msg import Int32MultiArray
     from visualization_msgs.msg import Marker, MarkerArray
 
+    from bench import reference  # the benchmarks' independent implementation of the semantics
     from paci_watchdog.ros import node as wd
-
-    sys.path.insert(0, str(REPO / "bench"))
-    import reference  # the benchmarks' independent implementation of the semantics
 
     labels = json.loads((LIVE / "labels.json").read_text())
     domain = DOMAIN_ID + 3

@@ -5,22 +5,18 @@ of s107_0029_panda_overshoot, a labelled collision, into linear segments judged 
 from __future__ import annotations
 
 import re
-import sys
 from pathlib import Path
 
 import pytest
 import yaml
 
+from bench import reference  # the exact reference, independent of the product
 from paci_watchdog.core import yaml_keys
 from paci_watchdog.core.errors import InputError
 from paci_watchdog.tools import cli
 from paci_watchdog.tools.scenario import load_scenario
 
-from ..conftest import REPO, SCENARIOS
-
-sys.path.insert(0, str(REPO / "bench"))
-
-import reference  # bench/: the exact reference, independent of the product
+from ..conftest import SCENARIOS
 
 OVERSHOOT = SCENARIOS / "s107_0029_panda_overshoot.yaml"  # velocities on every point, a labelled collision
 SIZES = SCENARIOS / "s104_0004_ur5_sizes.yaml"  # accelerations on every point, a size on every sample

@@ -1,7 +1,7 @@
 """Where one obstacle message's end-to-end latency goes: the latency benchmark's probe and the node process,
 timestamped on the one monotonic clock both share (time.perf_counter).
 
-usage: .venv/bin/python bench/latency_trace.py [--seconds 6] [--people 1] [--cached-check] [--tree DIR]
+usage: .venv/bin/python -m bench.diagnose.latency_trace [--seconds 6] [--people 1] [--cached-check] [--tree DIR]
                                                [--probe rclpy|lean]
 The probe runs bench/latency.py's loop (100 Hz, verdict changing every message; --probe as there); the node
 runs as node.main() spins it (rclpy's SingleThreadedExecutor), with wrappers that record:
@@ -36,7 +36,7 @@ import numpy as np
 
 def node_main() -> None:
     """The node side (run with TRACE_OUT=path): the node as node.main() spins it, timed."""
-    import node_variant
+    import node_variant  # run as a script (sys.path[0] is bench/diagnose), under the tree's own paci_watchdog
     import rclpy.executors as executors
     from rclpy.executors import SingleThreadedExecutor
 
@@ -105,8 +105,8 @@ def node_main() -> None:
 
 
 def main() -> None:
-    from common import REPO, running_node
-    from latency import _run
+    from bench.common import REPO, running_node
+    from bench.latency import _run
 
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=6.0)
@@ -118,8 +118,8 @@ def main() -> None:
     out = Path(tempfile.mkdtemp()) / "node.json"
     env = {"TRACE_OUT": str(out),
            **({"PACI_BENCH_CACHED_CHECK": "1"} if args.cached_check else {}),
-           **({"PYTHONPATH": f"{args.tree.resolve()}{os.pathsep}{REPO / 'bench'}"} if args.tree
-              else {"PYTHONPATH": str(REPO / "bench")})}
+           **({"PYTHONPATH": f"{args.tree.resolve()}{os.pathsep}{REPO / 'bench' / 'diagnose'}"} if args.tree
+              else {"PYTHONPATH": str(REPO / "bench" / "diagnose")})}
     probe: list[tuple[str, float]] = []
     command = [sys.executable, str(Path(__file__).resolve()), "node"]
     with running_node("paci_latency_probe", "check_rate:=1.0", command=command, env=env) as (_proc, peer):
@@ -195,5 +195,4 @@ if __name__ == "__main__":
     if len(sys.argv) > 1 and sys.argv[1] == "node":
         node_main()
     else:
-        sys.path.insert(0, str(Path(__file__).resolve().parent))
         main()

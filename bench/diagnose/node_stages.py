@@ -1,8 +1,8 @@
 """Where the node's time goes per obstacle message: the node in-process, its stages timed one by one.
 
-usage: .venv/bin/python bench/node_stages.py [--seconds 5] [--people 1 10] [--markers] [--profile N]
+usage: .venv/bin/python -m bench.diagnose.node_stages [--seconds 5] [--people 1 10] [--markers] [--profile N]
                                              [--out node_stages]
-                                             (writes bench/results/<out>.json)
+                                             (writes out/diagnose/<out>.json)
 The node runs in this process with its own rclpy Context, as in the latency benchmark: a UR5
 100-waypoint plan, obstacle snapshots (serialized MarkerArrays, as the raw subscription takes them)
 alternating between people in the arm's way and people passing by, so every message changes the
@@ -37,14 +37,14 @@ from collections import defaultdict
 
 import numpy as np
 import rclpy
-from common import write
-from latency import people
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
-from timing import smooth_plan
 from visualization_msgs.msg import MarkerArray
 
+from bench.common import write_diagnosis as write
+from bench.latency import people
+from bench.timing import smooth_plan
 from paci_watchdog.check.watchdog import Watchdog
 from paci_watchdog.ros import conversions as conv
 from paci_watchdog.ros import node as wd
@@ -252,7 +252,7 @@ def main() -> None:
     ap.add_argument("--profile", type=int, default=0, help="cProfile this many direct callbacks")
     ap.add_argument("--label", default="", help="stored with the results")
     ap.add_argument("--turns", type=int, default=1, help="the loops this many times, in turns")
-    ap.add_argument("--out", default="node_stages", help="results file name in bench/results (without .json)")
+    ap.add_argument("--out", default="node_stages", help="results file name in out/diagnose (without .json)")
     args = ap.parse_args()
     rows = []
     loops = [("direct", direct), ("spin", spin)]

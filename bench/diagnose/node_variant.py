@@ -1,6 +1,6 @@
 """The watchdog node as `paci_watchdog.ros.node.main()` runs it, with the executor and the kernel warm-up chosen.
 
-usage: python bench/node_variant.py {main,events} {background,after-node,first-check} --ros-args ...
+usage: python bench/diagnose/node_variant.py {main,events} {background,after-node,first-check} --ros-args ...
 For bench/latency.py and bench/startup.py: alternatives measured against each other in the same run.
 `main` spins as the tree's `node.main()` does (paci_watchdog.ros.node.spin where there is one, else rclpy.spin:
 older trees; rclpy's SingleThreadedExecutor in this one), `events` rclpy.experimental.EventsExecutor.

@@ -1,0 +1,292 @@
+"""Speed advice: the fastest scale of a ladder at which the plan stays clear of every obstacle.
+
+Semantics (scenario format version 3, "Speed advice"): the plan run at speed scale s means trajectory
+time tau = c + s (t - c) from the advice's start c (offline: the window's start w0), judged until the plan
+ends at that scale; s = 0 means stop: the robot holds its pose over the rest of the window. The safe speed
+scale is the largest ladder value whose run is clear, or -1 when none is (not even stopping).
+
+Why it is cheap: nothing is rebuilt. Re-timing the robot by s is the same as re-timing the obstacles by 1/s
+on a virtual clock u = c + s (t - c), on which the robot runs the plan as planned: an obstacle sample at
+wall time t moves to u, its growth per second is divided by s. So every scale is judged against the plan's
+one sweep by the ordinary conservative check (scales with the same virtual timing in one call); the stop
+is judged against the slabs the robot can stand in, held over the horizon (a stationary sweep).
+
+Why it stays conservative: the virtual timing carries the check's own timing model (measured progress,
+`timing_tolerance`, `min_speed_scale` read as a fraction of the advised scale) plus `speed_change_time`, during
+which the robot may still run at any rate up to the plan's before it runs at the new scale (see
+`virtual_timing`). Offline (nominal timing, no change time) each run is exactly the semantics above.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from paci_watchdog.check import conservative
+from paci_watchdog.check.watchdog import Watchdog
+from paci_watchdog.core.errors import InputError
+from paci_watchdog.core.limits import MOVING_STEP
+from paci_watchdog.core.obstacles import ObstaclePrediction
+from paci_watchdog.core.settings import ladder_problem
+from paci_watchdog.core.timing import Timing
+
+NO_SAFE_SCALE = -1.0  # the safe speed scale when no ladder value is clear, not even stopping
+
+
+@dataclass(frozen=True)
+class ScaleVerdict:
+    """The plan run at one speed scale against every obstacle; times on the plan's clock (wall time, s)."""
+
+    scale: float
+    clear: bool | None  # None: not judged (the advice stopped at a faster clear scale)
+    first_collision_time: float | None
+    min_separation: float | None  # a lower bound (m); inf: nothing within reach
+    at_risk_segments: list[int]
+    judged_until: float | None  # the run's horizon: the plan's end at this scale (the window's end for a stop)
+    # per obstacle, the check's verdicts on the clock u = clock[0] + clock[1] (t - clock[0]) (for drawing)
+    detail: tuple[conservative.ConservativeVerdict, ...] = field(default=(), repr=False, compare=False)
+    clock: tuple[float, float] = (0.0, 1.0)
+
+    def timeline(self) -> np.ndarray:
+        """(S, 3) wall-time start, end and separation lower bound of everything the run checked, by start."""
+        parts = [v.timeline for v in self.detail if len(v.timeline)]
+        if not parts:
+            return np.empty((0, 3))
+        rows = np.vstack(parts)
+        c, s = self.clock
+        rows[:, :2] = c + (rows[:, :2] - c) / s
+        return rows[np.argsort(rows[:, 0], kind="stable")]
+
+    def to_json(self) -> dict:
+        sep = self.min_separation
+        return {"scale": self.scale, "clear": self.clear, "first_collision_time": self.first_collision_time,
+                "min_separation": None if sep is None or not np.isfinite(sep) else sep}
+
+
+@dataclass(frozen=True)
+class Advice:
+    """The safe speed scale and what each ladder value's run found."""
+
+    scales: list[ScaleVerdict]
+    check_ms: float
+
+    @property
+    def safe_speed_scale(self) -> float:
+        """The largest clear ladder value, -1 when none is (the ladder is strictly decreasing)."""
+        return next((v.scale for v in self.scales if v.clear), NO_SAFE_SCALE)
+
+    @property
+    def reason(self) -> str:
+        """Why the advice is what it is, in one line (for diagnostics; most useful when it is -1)."""
+        safe = self.safe_speed_scale
+        if safe != NO_SAFE_SCALE:
+            return f"clear at speed scale {safe:g}" + ("" if safe == self.scales[0].scale else
+                                                       "; faster scales collide")
+        hits = ", ".join(f"{v.scale:g} at {v.first_collision_time:.2f} s" for v in self.scales
+                         if v.first_collision_time is not None)
+        return f"no speed scale of the ladder is clear, not even stopping (first contact: {hits})"
+
+    def to_json(self) -> dict:
+        return {"safe_speed_scale": self.safe_speed_scale, "speed_scales": [v.to_json() for v in self.scales]}
+
+
+def advise(dog: Watchdog, obstacles: Sequence[ObstaclePrediction], ladder: Sequence[float],
+           timing: Timing | None = None, speed_change_time: float = 0.0, complete: bool = True) -> Advice:
+    """Judge the cached plan run at every ladder scale (fastest first).
+
+    timing: the check's timing model (default: the whole window on the nominal schedule, as offline); the
+    advice is for the robot from then on. speed_change_time: how long (s) the robot may keep running at up
+    to the plan's speed before it runs at the advised scale. complete=False stops at the first clear scale
+    (what a switching logic needs; the slower scales are reported as not judged).
+    Raises InputError for a ladder it cannot read, a method without a timing bound, or a check that cannot
+    be done: the caller fails safe, never "clear"."""
+    problem = ladder_problem(tuple(ladder))
+    if problem:
+        raise InputError(problem)
+    if not np.isfinite(speed_change_time) or speed_change_time < 0:
+        raise InputError(f"speed_change_time must be finite and >= 0, got {speed_change_time}")
+    if dog.plan is None or dog.sweep is None:
+        raise InputError("no plan to advise on")
+    if not isinstance(dog.sweep, conservative.ConservativeSweep):
+        raise InputError(f"speed advice needs the conservative method (the {dog.settings.method} method states "
+                         "no bound under re-timing)")
+    start = time.perf_counter()
+    sweep, window = dog.sweep, dog.plan.window
+    timing = timing or Timing.whole_window(window)
+    obstacles = list(obstacles)
+    scales = [float(s) for s in ladder]
+    found: dict[float, ScaleVerdict] = {}
+    if complete:  # every positive scale, those sharing a virtual timing in one call
+        groups: dict[Timing, list[float]] = {}
+        for s in scales:
+            if s > 0:
+                groups.setdefault(virtual_timing(timing, s, window[0], speed_change_time), []).append(s)
+        for virtual, group in groups.items():
+            found.update(_moving(sweep, obstacles, timing, virtual, group, window))
+        if 0.0 in scales:
+            found[0.0] = _stopped(sweep, obstacles, timing, window, speed_change_time)
+    else:
+        for s in scales:
+            if s > 0:
+                found.update(_moving(sweep, obstacles, timing, virtual_timing(timing, s, window[0], speed_change_time),
+                                     [s], window))
+            else:
+                found[s] = _stopped(sweep, obstacles, timing, window, speed_change_time)
+            if found[s].clear:
+                break
+    verdicts = [found.get(s) or ScaleVerdict(s, None, None, None, [], None) for s in scales]
+    return Advice(verdicts, (time.perf_counter() - start) * 1e3)
+
+
+def anchor(timing: Timing, window_start: float) -> float:
+    """The wall time the advised scale is counted from: the measurement (or, nominal, the check's time),
+    not before the window's start (offline: the window's start w0)."""
+    return max(timing.measured_at if timing.measured_at is not None else timing.now, float(window_start))
+
+
+def virtual_timing(timing: Timing, scale: float, window_start: float, speed_change_time: float = 0.0) -> Timing:
+    """The timing model of the plan run at `scale` > 0, on the virtual clock u = c + scale (t - c) (c: `anchor`).
+
+    On that clock a rate of 1 is the advised scale. The robot is measured at progress [lo, hi] at m; it may
+    keep running at up to the plan's rate for speed_change_time T, then runs between scale * min_speed_scale
+    and scale, within timing_tolerance: tau <= hi + (c - m) + (1 - scale) T + (u - c) + tolerance and
+    tau >= lo - scale * min_speed_scale * T + min_speed_scale (u - c) - tolerance, which is `Timing`'s model
+    measured at c. Nominal (no measurement, no change time): exactly tau = u."""
+    c = anchor(timing, window_start)
+    measured = timing.measured_at
+    carried = 0.0 if measured is None else c - measured  # a measurement before the window: carried to its start
+    lo = timing.progress_lo - scale * timing.min_speed_scale * speed_change_time
+    hi = timing.progress_hi + carried + (1.0 - scale) * speed_change_time
+    now = c + scale * (timing.now - c)
+    return Timing(now, lo, hi, timing.min_speed_scale, timing.tolerance, None if measured is None else c)
+
+
+def retimed(obstacle: ObstaclePrediction, c: float, scale: float) -> ObstaclePrediction:
+    """The obstacle on the virtual clock u = c + scale (t - c): samples moved, growth per second divided by the
+    scale (its growth counts from its first sample, which moves with it). Position and size are affine in time
+    between samples and held outside them, so the virtual obstacle at u is the real one at t."""
+    moved = ObstaclePrediction(obstacle.id, obstacle.width, obstacle.height, obstacle.depth,
+                               c + scale * (obstacle.times - c), obstacle.positions, obstacle.growth_rate / scale,
+                               obstacle.roll, obstacle.extents)
+    for cached in ("frames", "sample_table"):  # same positions and sizes: reuse what was computed
+        if cached in obstacle.__dict__:
+            moved.__dict__[cached] = obstacle.__dict__[cached]
+    return moved
+
+
+def _moving(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePrediction], timing: Timing,
+            virtual: Timing, scales: list[float], window: tuple[float, float]) -> dict[float, ScaleVerdict]:
+    """The runs at `scales` (all with the virtual timing `virtual`), judged in one check when the check can
+    take them together."""
+    c = anchor(timing, window[0])
+    batch = [retimed(o, c, s) for s in scales for o in obstacles]
+    try:
+        found = conservative.check_obstacles(sweep, batch, virtual) if batch else []
+    except InputError:
+        if len(scales) == 1:
+            raise
+        found = [v for s in scales for v in conservative.check_obstacles(sweep, [retimed(o, c, s) for o in obstacles],
+                                                                         virtual)]
+    end = _virtual_end(sweep, virtual)
+    out = {}
+    for i, s in enumerate(scales):
+        mine = found[i * len(obstacles):(i + 1) * len(obstacles)]
+        first = min((v.first_collision_time for v in mine if v.first_collision_time is not None), default=None)
+        out[s] = ScaleVerdict(s, not any(v.collision for v in mine),
+                              None if first is None else c + (first - c) / s,
+                              min((v.min_separation for v in mine), default=float("inf")),
+                              sorted({g for v in mine for g in v.at_risk_segments}), c + (end - c) / s,
+                              tuple(mine), (c, s))
+    return out
+
+
+def _virtual_end(sweep: conservative.ConservativeSweep, virtual: Timing) -> float:
+    """The latest virtual time at which the robot can still be in the plan (its last slab's occupancy)."""
+    _, hi, _ = virtual.occupancy(sweep.slab_end[-1:], sweep.slab_end[-1:], sweep.window_start)
+    return float(hi[0])
+
+
+def stop_range(timing: Timing, window: tuple[float, float], speed_change_time: float = 0.0) -> tuple[float, float]:
+    """Plan times the robot can stand at when told to stop: its measured progress within the tolerance, and
+    as far as it can run at the plan's rate during speed_change_time (offline: its start pose, w0)."""
+    lo = timing.progress_lo - timing.tolerance
+    hi = timing.progress_hi + timing.tolerance + speed_change_time
+    if timing.measured_at is not None:
+        hi += max(0.0, timing.now - timing.measured_at)  # it may have moved since it was measured
+    return max(lo, window[0]), min(max(hi, window[0]), window[1])
+
+
+def stop_horizon(timing: Timing, window: tuple[float, float]) -> tuple[float, float]:
+    """Wall times a stopped robot is judged over: from the check (not before the window) until the plan
+    would have ended at full speed from the slowest progress (offline: [w0, w1])."""
+    floor = timing.now if timing.measured_at is not None else max(timing.now, window[0])
+    c = anchor(timing, window[0])
+    return floor, max(window[1], c + (window[1] - timing.progress_lo + timing.tolerance), floor)
+
+
+def stationary_sweep(sweep: conservative.ConservativeSweep, tau: tuple[float, float],
+                     wall: tuple[float, float]) -> conservative.ConservativeSweep:
+    """The slabs holding plan times tau = [lo, hi], each occupied over the whole of `wall`: a robot that
+    stands somewhere in tau. A slab's capsules contain the robot at every plan time of the slab."""
+    first = int(np.clip(np.searchsorted(sweep.slab_end, tau[0], side="left"), 0, len(sweep.slab_end) - 1))
+    last = int(np.clip(np.searchsorted(sweep.slab_start, tau[1], side="right") - 1, first, len(sweep.slab_end) - 1))
+    keep = slice(first, last + 1)
+    count = last + 1 - first
+    held = dataclasses.replace(
+        sweep, slab_start=np.full(count, wall[0]), slab_end=np.full(count, wall[1]),
+        slab_segment=sweep.slab_segment[keep], a=sweep.a[keep], b=sweep.b[keep], radius=sweep.radius[keep],
+        sphere_centre=sweep.sphere_centre[keep], sphere_radius=sweep.sphere_radius[keep],
+        motion_bound=sweep.motion_bound[keep], half_axis=sweep.half_axis[keep],
+        robot_centre=sweep.robot_centre[keep], robot_radius=sweep.robot_radius[keep],
+        boundaries=np.concatenate([[wall[0]], np.full(count, wall[1])]),
+        capsule_table=None if sweep.capsule_table is None else sweep.capsule_table[keep], kernel_inputs=None)
+    conservative._add_blocks(held)  # the block spheres of the first cut, as build_sweep makes them
+    return held
+
+
+MAX_STOP_SAMPLES = 20_000  # samples an obstacle is subdivided into at most for the stop (beyond: coarser steps)
+
+
+def subdivided(obstacle: ObstaclePrediction, t0: float, t1: float, step: float) -> ObstaclePrediction:
+    """The same obstacle with samples added so that no sample interval within [t0, t1] is longer than about
+    `step`: the check bounds an obstacle's motion within an interval as an added distance, which a standing
+    robot judged over the whole window would otherwise pay in full. Exact: position and size are linear
+    between samples (the added ones lie on them) and every added piece keeps its segment's direction (a
+    piece never becomes shorter than MOVING_STEP, the length below which a step counts as standing)."""
+    times = obstacle.times
+    if len(times) < 2 or not np.isfinite(t1) or t1 <= t0:
+        return obstacle
+    step = max(step, (t1 - t0) / MAX_STOP_SAMPLES)
+    lo, hi = np.maximum(times[:-1], t0), np.minimum(times[1:], t1)
+    moves = np.diff(obstacle.sample_table, axis=0)  # (S-1, 6) centre and extents per interval
+    length = np.linalg.norm(moves[:, :3], axis=1)
+    pieces = np.where(hi > lo, np.ceil((hi - lo) / step), 1.0)
+    pieces = np.where(length > MOVING_STEP, np.minimum(pieces, np.floor(length / (2 * MOVING_STEP))), pieces)
+    pieces = np.maximum(pieces, 1).astype(int)
+    if int(pieces.max()) == 1:
+        return obstacle
+    owner = np.repeat(np.arange(len(pieces)), pieces)
+    fraction = (np.arange(len(owner)) - np.repeat(np.cumsum(pieces) - pieces, pieces)) / pieces[owner]
+    table = np.vstack([obstacle.sample_table[owner] + fraction[:, None] * moves[owner], obstacle.sample_table[-1:]])
+    new_times = np.append(times[owner] + fraction * np.diff(times)[owner], times[-1])  # fraction 0: as given
+    return ObstaclePrediction(obstacle.id, obstacle.width, obstacle.height, obstacle.depth, new_times,
+                              np.ascontiguousarray(table[:, :3]), obstacle.growth_rate, obstacle.roll,
+                              np.ascontiguousarray(table[:, 3:]))
+
+
+def _stopped(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePrediction], timing: Timing,
+             window: tuple[float, float], speed_change_time: float) -> ScaleVerdict:
+    """Scale 0: the robot stands in `stop_range` for the whole `stop_horizon`."""
+    wall = stop_horizon(timing, window)
+    held = stationary_sweep(sweep, stop_range(timing, window, speed_change_time), wall)
+    step = sweep.settings.max_slab_duration
+    fine = [subdivided(o, wall[0], wall[1], step) for o in obstacles]
+    found = conservative.check_obstacles(held, fine, Timing.nominal(wall[0], wall)) if obstacles else []
+    first = min((v.first_collision_time for v in found if v.first_collision_time is not None), default=None)
+    return ScaleVerdict(0.0, not any(v.collision for v in found), first,
+                        min((v.min_separation for v in found), default=float("inf")),
+                        sorted({g for v in found for g in v.at_risk_segments}), wall[1], tuple(found))
