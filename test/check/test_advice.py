@@ -1,0 +1,196 @@
+"""Speed advice against the exact reference's per-scale labels (test/scenarios/advice/advice.json: a person
+or a hand crossing the arm's path; labels computed by bench/reference.py's semantics, not by this code)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from paci_watchdog.check import advice
+from paci_watchdog.check.watchdog import Watchdog
+from paci_watchdog.core.errors import InputError
+from paci_watchdog.core.obstacles import make_obstacle
+from paci_watchdog.core.settings import SessionConfig, WatchdogSettings
+from paci_watchdog.core.timing import Timing
+from paci_watchdog.tools.scenario import load_scenario
+
+FOLDER = Path(__file__).resolve().parents[1] / "scenarios" / "advice"
+LABELS = json.loads((FOLDER / "advice.json").read_text())
+LADDER = tuple(LABELS["ladder"])
+NAMES = sorted(LABELS["scenarios"])
+
+
+def _label(name: str, scale: float) -> dict:
+    return LABELS["scenarios"][name]["per_scale"][repr(float(scale))]
+
+
+@pytest.fixture(scope="module")
+def judged() -> dict[str, tuple]:
+    """Every labelled scenario's advice over the labelled ladder (one sweep per plan)."""
+    out = {}
+    for name in NAMES:
+        scenario = load_scenario(str(FOLDER / f"{name}.yaml"))
+        dog = Watchdog(scenario.robot)
+        dog.set_plan(scenario.plan)
+        out[name] = (scenario, dog, advice.advise(dog, scenario.obstacles, LADDER))
+    return out
+
+
+def test_the_corpus_is_the_shared_one_and_covers_every_kind_of_answer():
+    assert len(NAMES) == 24 and LADDER == (1.0, 0.75, 0.5, 0.25, 0.0)
+    answers = {LABELS["scenarios"][n]["safe_speed_scale"] for n in NAMES}
+    assert {1.0, 0.0, -1.0} <= answers and answers & {0.75, 0.5, 0.25}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_no_scale_labelled_colliding_is_ever_judged_clear(judged, name):
+    """Per scale, not only the advised one: a run the reference finds in contact is never "clear", and its
+    separation bound never exceeds the true distance."""
+    _, _, found = judged[name]
+    for v in found.scales:
+        label = _label(name, v.scale)
+        if not label["clear"]:
+            assert v.clear is False and v.first_collision_time is not None, (v.scale, label)
+        assert v.min_separation <= label["min_distance"] + 1e-9, (v.scale, v.min_separation, label)
+
+
+def test_the_advice_is_never_unsafe_and_mostly_the_labelled_one(judged):
+    advised = {n: judged[n][2].safe_speed_scale for n in NAMES}
+    unsafe = [n for n, s in advised.items() if s >= 0 and not _label(n, s)["clear"]]
+    assert not unsafe
+    equal = sum(advised[n] == LABELS["scenarios"][n]["safe_speed_scale"] for n in NAMES)
+    assert equal >= 0.9 * len(NAMES), equal
+    slower = [n for n in NAMES if 0 < LABELS["scenarios"][n]["safe_speed_scale"] < 1]
+    assert sum(advised[n] > 0 for n in slower) >= 2 / 3 * len(slower)
+
+
+def test_minus_one_when_nothing_is_clear_not_even_stopping(judged):
+    name = "a712_0005_panda_advice"  # every scale in contact by the labels
+    assert LABELS["scenarios"][name]["safe_speed_scale"] == -1.0
+    found = judged[name][2]
+    assert found.safe_speed_scale == advice.NO_SAFE_SCALE
+    assert all(v.clear is False for v in found.scales)
+    assert "not even stopping" in found.reason
+
+
+def test_stopping_is_advised_when_only_the_stop_is_clear(judged):
+    name = "a712_0011_panda_advice"  # the stop clear by 0.26 m, every moving scale in contact
+    assert LABELS["scenarios"][name]["safe_speed_scale"] == 0.0
+    assert judged[name][2].safe_speed_scale == 0.0
+
+
+def test_the_stop_holds_the_start_pose_over_the_window(judged):
+    """s = 0: the robot stands at its start pose from w0 to w1; a standing obstacle on its final pose (which
+    every moving run reaches) leaves the stop clear, one on its start pose leaves nothing clear."""
+    scenario, dog, _ = judged["a712_0003_panda_advice"]
+    w0, w1 = scenario.plan.window
+    assert advice.stop_range(Timing.whole_window((w0, w1)), (w0, w1)) == (w0, w0)
+    assert advice.stop_horizon(Timing.whole_window((w0, w1)), (w0, w1)) == (w0, w1)
+    sweep = dog.sweep
+    end_pose = 0.5 * (sweep.a[-1] + sweep.b[-1]).mean(axis=0)  # among the robot's last capsules
+    start_pose = 0.5 * (sweep.a[0] + sweep.b[0]).mean(axis=0)
+    far = np.linalg.norm(end_pose - start_pose)
+    assert far > 0.3  # the plan moves the arm well away from where it starts
+    size = 0.2 * far
+    at_end = make_obstacle("at_end", size, size, size, [w0], [end_pose])
+    found = advice.advise(dog, [at_end], LADDER)
+    assert [v.clear for v in found.scales] == [False, False, False, False, True]
+    assert found.safe_speed_scale == 0.0
+    at_start = make_obstacle("at_start", size, size, size, [w0], [start_pose])
+    found = advice.advise(dog, [at_start], LADDER)
+    assert found.safe_speed_scale == advice.NO_SAFE_SCALE and found.scales[-1].first_collision_time == w0
+
+
+def test_a_retimed_obstacle_at_virtual_time_is_the_real_one_at_wall_time():
+    """The re-timing identity the advice rests on, against the obstacle's own semantics."""
+    o = make_obstacle("p", 0.3, 0.4, 0.2, [0.5, 1.0, 2.5], [[0, 0, 0], [1, 0, 0], [1, 2, 0]], growth_rate=0.1,
+                      extents=[[0.2, 0.3, 0.4], [0.3, 0.3, 0.4], [0.1, 0.5, 0.4]])
+    c, s = 0.2, 0.25
+    moved = advice.retimed(o, c, s)
+    t = np.linspace(-1.0, 12.0, 301)
+    u = c + s * (t - c)
+    for a, b in zip(o.centre_and_extents(t), moved.centre_and_extents(u), strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-12)
+    np.testing.assert_allclose(o.growth(t), moved.growth(u), atol=1e-12)
+    np.testing.assert_allclose(o.frames, moved.frames)
+
+
+def test_subdividing_an_obstacle_changes_nothing_it_predicts():
+    o = make_obstacle("p", 0.3, 0.4, 0.2, [0.0, 0.1, 0.3, 0.4], [[0, 0, 0], [0.2, 0, 0], [0.2, 0, 0], [0, 0.1, 0.3]],
+                      growth_rate=0.05, extents=[[0.2, 0.3, 0.4], [0.3, 0.3, 0.4], [0.1, 0.5, 0.4], [0.1, 0.2, 0.3]])
+    fine = advice.subdivided(o, 0.0, 0.4, 0.01)
+    assert len(fine.times) > 30 and set(o.times) <= set(fine.times)
+    t = np.linspace(-0.5, 1.0, 401)
+    for a, b in zip(o.centre_and_extents(t), fine.centre_and_extents(t), strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-12)
+    # each sample step's direction of motion is its segment's (the standing one takes the previous moving one)
+    owner = o.segment_index(0.5 * (fine.times[:-1] + fine.times[1:]))
+    np.testing.assert_allclose(fine.frames, o.frames[owner], atol=1e-12)
+
+
+def test_measured_timing_and_a_change_time_only_widen_what_can_collide(judged):
+    """With tolerances and a time to change speed every run is judged over more (never a clear it would
+    not be nominally), and the advice is never faster than the nominal one."""
+    for name in NAMES[:8]:
+        scenario, dog, nominal = judged[name]
+        w0 = scenario.plan.window[0]
+        measured = Timing(w0, w0, w0, 0.8, 0.05, w0)
+        wide = advice.advise(dog, scenario.obstacles, LADDER, measured, speed_change_time=0.2)
+        for a, b in zip(nominal.scales, wide.scales, strict=True):
+            assert b.min_separation <= a.min_separation + 1e-9, (name, a.scale)
+            assert not (b.clear and not a.clear), (name, a.scale)
+            if a.first_collision_time is not None:
+                assert b.first_collision_time <= a.first_collision_time + 1e-9
+        assert wide.safe_speed_scale <= nominal.safe_speed_scale or wide.safe_speed_scale == 0.0
+
+
+def test_the_virtual_timing_of_a_nominal_check_is_the_plan_itself():
+    nominal = Timing.whole_window((0.5, 3.0))
+    for s in (1.0, 0.5, 0.1):
+        assert advice.virtual_timing(nominal, s, 0.5) == Timing(0.5, 0.5, 0.5)
+    # a change time: up to (1 - s) T ahead, s * min_speed_scale * T behind
+    measured = Timing(1.0, 1.2, 1.3, 0.5, 0.1, 0.9)
+    v = advice.virtual_timing(measured, 0.5, 0.0, speed_change_time=0.4)
+    expected = (0.9 + 0.5 * 0.1, 1.2 - 0.5 * 0.5 * 0.4, 1.3 + 0.5 * 0.4, 0.5, 0.1, 0.9)
+    assert (v.now, v.progress_lo, v.progress_hi, v.min_speed_scale, v.tolerance, v.measured_at) == pytest.approx(
+        expected)
+
+
+def test_stopping_at_the_first_clear_scale_leaves_the_slower_ones_unjudged(judged):
+    scenario, dog, full = judged["a712_0018_ur5_advice"]  # 1.0 collides, 0.75 is clear
+    quick = advice.advise(dog, scenario.obstacles, LADDER, complete=False)
+    assert quick.safe_speed_scale == full.safe_speed_scale == 0.75
+    assert [v.clear for v in quick.scales] == [False, True, None, None, None]
+    assert quick.scales[1].min_separation == pytest.approx(full.scales[1].min_separation)
+
+
+@pytest.mark.parametrize("ladder", [(), (0.5, 1.0), (1.0, 1.0, 0.0), (1.5, 0.5), (1.0, -0.5)])
+def test_a_ladder_that_cannot_be_read_is_refused(judged, ladder):
+    scenario, dog, _ = judged["a712_0018_ur5_advice"]
+    with pytest.raises(InputError, match="speed_scale_ladder"):
+        advice.advise(dog, scenario.obstacles, ladder)
+    with pytest.raises(InputError, match="speed_scale_ladder"):
+        SessionConfig(speed_scale_ladder=ladder)
+
+
+def test_the_paper_method_gives_no_advice(judged):
+    scenario = judged["a712_0018_ur5_advice"][0]
+    dog = Watchdog(scenario.robot, WatchdogSettings(method="paper"))
+    dog.set_plan(scenario.plan)
+    with pytest.raises(InputError, match="conservative"):
+        advice.advise(dog, scenario.obstacles, LADDER)
+
+
+def test_check_json_carries_the_advice(capsys):
+    from paci_watchdog.tools import cli
+
+    name = "a712_0018_ur5_advice"
+    assert cli.main(["check", str(FOLDER / f"{name}.yaml"), "--json"]) == cli.EXIT_COLLISION
+    line = json.loads(capsys.readouterr().out)
+    assert line["safe_speed_scale"] == 0.75
+    assert [v["scale"] for v in line["speed_scales"]] == list(LADDER)
+    assert [v["clear"] for v in line["speed_scales"]][:2] == [False, True]
+    assert cli.main(["check", str(FOLDER / f"{name}.yaml"), "--speed-scale-ladder", "0.5", "1"]) == cli.EXIT_BAD_INPUT
