@@ -96,11 +96,6 @@ def grid_keys(xyz: np.ndarray, t: np.ndarray, grid: float, time_step: float) -> 
     return keys, ok
 
 
-def key_time(keys: np.ndarray, time_step: float) -> np.ndarray:
-    """The standard time value (bin centre) of grid keys."""
-    return ((keys & ((1 << _TIME_BITS) - 1)) - _TIME_OFFSET) * time_step
-
-
 MAX_SWEEP_POINTS = 50_000_000  # points of a robot sweep or of one obstacle's cloud: beyond it refused, never allocated
 
 

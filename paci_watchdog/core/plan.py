@@ -36,9 +36,6 @@ DEGREE = 5  # every piece is stored as a quintic (lower degrees have zero high c
 # Bernstein conversion of a degree-5 polynomial on [0, 1]: b_i = sum_k BERNSTEIN[i, k] * e_k
 BERNSTEIN = np.array([[comb(i, k) / comb(DEGREE, k) if k <= i else 0.0 for k in range(DEGREE + 1)]
                       for i in range(DEGREE + 1)])
-# Taylor shift of a polynomial to s0: d_k = sum_j C(j, k) s0^(j-k) c_j, as one gather of powers of s0
-SHIFT_BINOMIAL = np.array([[comb(j, k) if j >= k else 0.0 for j in range(DEGREE + 1)] for k in range(DEGREE + 1)])
-SHIFT_POWER = np.array([[max(j - k, 0) for j in range(DEGREE + 1)] for k in range(DEGREE + 1)])
 
 
 class CommandedState(NamedTuple):
@@ -123,24 +120,6 @@ class Plan:
     def segment_at(self, t: np.ndarray) -> np.ndarray:
         """Plan segment index (APPROACH included) at each time."""
         return self.piece_segment[self.piece_at(np.asarray(t, dtype=float))]
-
-    def coordinate_range(self, piece: np.ndarray, t0: np.ndarray, t1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds (K, ncoord) lo, hi of every coordinate over [t0, t1] within the given pieces.
-
-        The Bernstein coefficients of the piece's polynomial re-parametrised on [t0, t1] contain its
-        values (convex hull property), so [min, max] of them contains the range, overshoot included;
-        the end values are exact and the bound tightens quadratically as the interval shrinks.
-        """
-        piece = np.asarray(piece, dtype=int)
-        s0 = np.asarray(t0, dtype=float) - self.piece_start[piece]
-        h = np.asarray(t1, dtype=float) - np.asarray(t0, dtype=float)
-        c = self.coeffs[piece]  # (K, 6, n)
-        # Taylor shift to s0 (d_k = sum_j C(j, k) c_j s0^(j-k)), then scale to u in [0, 1] (e_k = d_k h^k)
-        powers = s0[:, None] ** np.arange(DEGREE + 1)[None, :]  # (K, 6)
-        shift = SHIFT_BINOMIAL[None] * powers[:, SHIFT_POWER]  # (K, 6, 6): C(j, k) s0^(j-k) for j >= k
-        e = np.einsum("kij,kjn->kin", shift, c) * (h[:, None] ** np.arange(DEGREE + 1)[None, :])[:, :, None]
-        b = np.einsum("ik,nkc->nic", BERNSTEIN, e)  # (K, 6, n) Bernstein control values
-        return b.min(axis=1), b.max(axis=1)
 
     def unit_coefficients(self) -> np.ndarray:
         """(DEGREE + 1, ncoord, M) power coefficients of every piece in u = (t - piece_start) / duration,

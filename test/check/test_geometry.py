@@ -130,7 +130,9 @@ def test_grid_keys_round_to_the_nearest_cell_and_time_step():
     assert keys[0] == keys[1]  # same cell, same time bin
     assert keys[0] != keys[2]  # next cell
     assert keys[0] != keys[3]  # next time bin
-    np.testing.assert_allclose(paper.key_time(keys, 0.05), [0, 0, 0, 0.05])
+    # the key's low _TIME_BITS hold the time bin, offset by half their range
+    bins = (keys & ((1 << paper._TIME_BITS) - 1)) - (1 << (paper._TIME_BITS - 1))
+    np.testing.assert_allclose(bins * 0.05, [0, 0, 0, 0.05])
     _, far = paper.grid_keys(np.array([[1e4, 0, 0]]), np.array([0.0]), 0.02, 0.05)
     assert not far[0]  # unrepresentable cells are masked, never wrapped onto others
 

@@ -1,7 +1,7 @@
 """The conservative sweep's build (conservative.build_sweep) against independent computations.
 
 (a) every field equals the build as it was before it was vectorised (kept here as `_reference_sweep`:
-    Bernstein ranges by `Plan.coordinate_range`, FK by `RobotModel.joint_placements`, the subdivision
+    Bernstein ranges by `_coordinate_range`, FK by `RobotModel.joint_placements`, the subdivision
     from `Plan.positions_at`), to rounding, for linear, cubic and quintic pieces, approach segments,
     resting pieces, every robot fixture and the labelled corpus: the same subdivision, the same bounds;
 (b) the capsule ends are pinocchio's own forward kinematics at each slab's mid configuration;
@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+from math import comb
 from pathlib import Path
 
 import numpy as np
@@ -31,9 +32,32 @@ FIELDS = ("slab_start", "slab_end", "slab_segment", "a", "b", "radius", "sphere_
 TOLERANCE = 1e-12
 
 
+# Taylor shift of a polynomial to s0: d_k = sum_j C(j, k) s0^(j-k) c_j, as one gather of powers of s0
+SHIFT_BINOMIAL = np.array([[comb(j, k) if j >= k else 0.0 for j in range(DEGREE + 1)] for k in range(DEGREE + 1)])
+SHIFT_POWER = np.array([[max(j - k, 0) for j in range(DEGREE + 1)] for k in range(DEGREE + 1)])
+
+
+def _coordinate_range(plan: Plan, piece: np.ndarray, t0: np.ndarray, t1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds (K, ncoord) lo, hi of every coordinate over [t0, t1] within the given pieces (the build's former
+    Plan.coordinate_range, kept here as the reference's).
+
+    The Bernstein coefficients of the piece's polynomial re-parametrised on [t0, t1] contain its
+    values (convex hull property), so [min, max] of them contains the range, overshoot included.
+    """
+    piece = np.asarray(piece, dtype=int)
+    s0 = np.asarray(t0, dtype=float) - plan.piece_start[piece]
+    h = np.asarray(t1, dtype=float) - np.asarray(t0, dtype=float)
+    c = plan.coeffs[piece]  # (K, 6, n)
+    powers = s0[:, None] ** np.arange(DEGREE + 1)[None, :]  # (K, 6)
+    shift = SHIFT_BINOMIAL[None] * powers[:, SHIFT_POWER]  # (K, 6, 6): C(j, k) s0^(j-k) for j >= k
+    e = np.einsum("kij,kjn->kin", shift, c) * (h[:, None] ** np.arange(DEGREE + 1)[None, :])[:, :, None]
+    b = np.einsum("ik,nkc->nic", BERNSTEIN, e)  # (K, 6, n) Bernstein control values
+    return b.min(axis=1), b.max(axis=1)
+
+
 def _reference_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) -> dict[str, np.ndarray]:
     """The sweep as build_sweep computed it before (per-slab einsum Bernstein ranges, (K, J, 3, 3) FK)."""
-    lo, hi = plan.coordinate_range(np.arange(len(plan.piece_start)), plan.piece_start, plan.piece_end)
+    lo, hi = _coordinate_range(plan, np.arange(len(plan.piece_start)), plan.piece_start, plan.piece_end)
     widen = np.zeros(robot.ncoord)
     widen[robot.joint_q_index[robot.joint_is_prismatic]] = settings.prismatic_uncertainty
     reach = robot.capsule_reach_for(lo.min(axis=0) - widen, hi.max(axis=0) + widen)[1:]
@@ -52,7 +76,7 @@ def _reference_sweep(robot: RobotModel, plan: Plan, settings: WatchdogSettings) 
     start = plan.piece_start[piece] + durations[piece] * local / pieces[piece]
     end = plan.piece_start[piece] + durations[piece] * (local + 1) / pieces[piece]
     end[np.cumsum(pieces) - 1] = plan.piece_end
-    lo, hi = plan.coordinate_range(piece, start, end)
+    lo, hi = _coordinate_range(plan, piece, start, end)
     rot, pos = robot.joint_placements(0.5 * (lo + hi))
     joints = robot.capsule_joint
     a = pos[:, joints] + np.einsum("pcij,cj->pci", rot[:, joints], robot.capsule_a)
@@ -163,7 +187,7 @@ def test_capsule_ends_are_pinocchios_fk_at_the_slab_middles(robot_name):
     sweep = conservative.build_sweep(robot, plan, WatchdogSettings())
     # the slab's middle configuration: the middle of its Bernstein box, computed independently
     piece = plan.piece_at(0.5 * (sweep.slab_start + sweep.slab_end))
-    lo, hi = plan.coordinate_range(piece, sweep.slab_start, sweep.slab_end)
+    lo, hi = _coordinate_range(plan, piece, sweep.slab_start, sweep.slab_end)
     q = robot.to_pinocchio_q(0.5 * (lo + hi))
     data = robot.model.createData()
     for k in range(0, len(q), max(1, len(q) // 60)):
