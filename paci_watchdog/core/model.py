@@ -675,11 +675,12 @@ def _cylinder_hull(radius: float, half_length: float) -> np.ndarray:
     return np.vstack([top, bottom])
 
 
-def fit_capsule(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+def fit_capsule(points: np.ndarray, rounding: float = 0.0) -> tuple[np.ndarray, np.ndarray, float]:
     """A capsule (a, b, radius) containing every point: principal axis, tightest radius, shrunk ends.
 
     radius = largest distance to the principal axis; each end is pulled in as far as every point
-    stays inside its end sphere, so the capsule is much tighter than the axis-aligned box.
+    stays inside its end sphere, so the capsule is much tighter than the axis-aligned box. rounding: how far
+    the true points may lie from the given ones, added to the radius.
     """
     centre = points.mean(axis=0)
     rel = points - centre
@@ -697,7 +698,7 @@ def fit_capsule(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         mid = 0.5 * (lo + hi)
         lo = hi = mid
         radius = float(np.linalg.norm(rel - mid * axis, axis=1).max()) * (1 + 1e-9) + 1e-9
-    return centre + lo * axis, centre + hi * axis, radius
+    return centre + lo * axis, centre + hi * axis, radius + rounding  # the ends fitted to the points as given
 
 
 def capsule_for(geometry_object: pin.GeometryObject) -> Capsule:
@@ -717,7 +718,12 @@ def capsule_for(geometry_object: pin.GeometryObject) -> Capsule:
     if isinstance(geom, (coal.Capsule, coal.Cylinder)):  # a cylinder lies inside the capsule of its axis
         axis = rot @ np.array([0.0, 0.0, float(geom.halfLength)])
         return Capsule(joint, pos - axis, pos + axis, float(geom.radius), name)
-    a, b, radius = fit_capsule(geometry_vertices(geometry_object))
+    vertices = geometry_vertices(geometry_object)
+    # a mesh's vertices come through assimp in single precision: the file's own (to the nanometre, e.g. Kinova's
+    # and Baxter's COLLADA meshes) may lie up to 2^-24 of their size (in the mesh frame) from them
+    size = float(np.abs(vertices).max(initial=0.0)) + float(np.linalg.norm(pos))
+    rounding = np.sqrt(3.0) * 2.0**-23 * size if hasattr(geom, "vertices") else 0.0
+    a, b, radius = fit_capsule(vertices, rounding)
     return Capsule(joint, a, b, radius, name)
 
 
