@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -251,7 +252,8 @@ def stationary_sweep(sweep: conservative.ConservativeSweep, tau: tuple[float, fl
 MAX_STOP_SAMPLES = 20_000  # samples an obstacle is subdivided into at most for the stop (beyond: coarser steps)
 
 
-def subdivided(obstacle: ObstaclePrediction, t0: float, t1: float, step: float) -> ObstaclePrediction:
+def subdivided(obstacle: ObstaclePrediction, t0: float, t1: float, step: float,
+               near: np.ndarray | None = None) -> ObstaclePrediction:
     """The same obstacle with samples added so that no sample interval within [t0, t1] is longer than about
     `step`: the check bounds an obstacle's motion within an interval as an added distance, which a standing
     robot judged over the whole window would otherwise pay in full. Exact: position and size are linear
@@ -265,6 +267,9 @@ def subdivided(obstacle: ObstaclePrediction, t0: float, t1: float, step: float) 
     moves = np.diff(obstacle.sample_table, axis=0)  # (S-1, 6) centre and extents per interval
     length = np.linalg.norm(moves[:, :3], axis=1)
     pieces = np.where(hi > lo, np.ceil((hi - lo) / step), 1.0)
+    if near is not None:  # only the intervals overlapping these (start, end) spans: where it came close
+        touching = ((near[None, :, 0] <= times[1:, None]) & (near[None, :, 1] >= times[:-1, None])).any(axis=1)
+        pieces = np.where(touching, pieces, 1.0)
     pieces = np.where(length > MOVING_STEP, np.minimum(pieces, np.floor(length / (2 * MOVING_STEP))), pieces)
     pieces = np.maximum(pieces, 1).astype(int)
     if int(pieces.max()) == 1:
@@ -280,13 +285,43 @@ def subdivided(obstacle: ObstaclePrediction, t0: float, t1: float, step: float) 
 
 def _stopped(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePrediction], timing: Timing,
              window: tuple[float, float], speed_change_time: float) -> ScaleVerdict:
-    """Scale 0: the robot stands in `stop_range` for the whole `stop_horizon`."""
+    """Scale 0: the robot stands in `stop_range` for the whole `stop_horizon`. Judged against the obstacles as
+    given first; those found in contact again with their samples subdivided (a tighter, still exact bound)."""
     wall = stop_horizon(timing, window)
-    held = stationary_sweep(sweep, stop_range(timing, window, speed_change_time), wall)
-    step = sweep.settings.max_slab_duration
-    fine = [subdivided(o, wall[0], wall[1], step) for o in obstacles]
-    found = conservative.check_obstacles(held, fine, Timing.nominal(wall[0], wall)) if obstacles else []
+    held = _held(sweep, stop_range(timing, window, speed_change_time), wall)
+    still = Timing.nominal(wall[0], wall)
+    found = conservative.check_obstacles(held, obstacles, still) if obstacles else []
+    again = [i for i, v in enumerate(found) if v.collision]
+    if again:
+        step = sweep.settings.max_slab_duration
+        fine = conservative.check_obstacles(held, [subdivided(obstacles[i], wall[0], wall[1], step,
+                                                              _close(found[i])) for i in again], still)
+        for i, v in zip(again, fine, strict=True):
+            found[i] = v
     first = min((v.first_collision_time for v in found if v.first_collision_time is not None), default=None)
     return ScaleVerdict(0.0, not any(v.collision for v in found), first,
                         min((v.min_separation for v in found), default=float("inf")),
                         sorted({g for v in found for g in v.at_risk_segments}), wall[1], tuple(found))
+
+
+STOP_REFINE_BAND = 0.1  # m: the stop's obstacle intervals whose bound is within this of contact are subdivided
+
+
+def _close(verdict: conservative.ConservativeVerdict) -> np.ndarray:
+    """(N, 2) wall-time spans where a verdict's bound came within STOP_REFINE_BAND of contact."""
+    rows = verdict.timeline
+    return rows[rows[:, 2] <= STOP_REFINE_BAND, :2]
+
+
+_last_held: list = []  # [sweep reference, (tau, wall), stationary sweep]: the stop's sweep of the last call
+
+
+def _held(sweep: conservative.ConservativeSweep, tau: tuple[float, float],
+          wall: tuple[float, float]) -> conservative.ConservativeSweep:
+    """stationary_sweep, kept from the last call while the sweep and the times are the same (offline and
+    between obstacle updates at one progress they are): its blocks and compiled inputs are made once."""
+    if _last_held and _last_held[0]() is sweep and _last_held[1] == (tau, wall):
+        return _last_held[2]
+    held = stationary_sweep(sweep, tau, wall)
+    _last_held[:] = [weakref.ref(sweep), (tau, wall), held]
+    return held
