@@ -23,6 +23,8 @@ echo "==> installing paci_watchdog and its dependencies into .venv (first time: 
 .venv/bin/python -m pip install --disable-pip-version-check --progress-bar on ".[pypi,test]"
 echo "==> compiling the check kernel once for this install (numba caches it beside the package)"
 # -P: the installed package, not this source tree; without numba the node still runs, on numpy
-.venv/bin/python -P -c "from paci_watchdog.check import kernels; raise SystemExit(not kernels.ready())" \
+# (the MarkerArray re-read kernel, in ros/, is compiled with it once imported: it imports no ROS)
+.venv/bin/python -P -c "from paci_watchdog.check import kernels; from paci_watchdog.ros import reread_kernel; \
+raise SystemExit(not kernels.ready())" \
   || echo "warning: the compiled check is unavailable; paci_watchdog will run its numpy check" >&2
 echo "==> ready: .venv/bin/paci-watchdog, .venv/bin/paci_watchdog"

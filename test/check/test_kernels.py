@@ -1,4 +1,4 @@
-"""The compiled narrow phase (paci_watchdog/kernels.py) against the truth and against the numpy original.
+"""The compiled check (check/kernel_check.py, kernel_geometry.py) against the truth and the numpy original.
 
 (a) its segment-ellipsoid bound never exceeds the true distance (coal's GJK, and an independent
     dense computation: golden-section search along the segment over exact point-ellipsoid distances);
@@ -6,7 +6,12 @@
     contact exactly when the true distance is <= 0;
 (c) the conservative method gives the same decisions with it as with numpy on the labelled corpus
     and on random plans, and misses nothing the numpy path caught;
-plus the start-up machinery: the kernel loads from its cache even when the package is read-only.
+plus the start-up machinery: the kernel loads from its cache even when the package is read-only, and a
+cached kernel is compiled again when a module it calls into changes.
+
+Without a compiled kernel these tests fail (in CI always, and wherever numba is meant to run): the node ships
+with the kernel, a green run without it says nothing. They skip only when numba is turned off on purpose
+(PACI_WATCHDOG_NUMBA=0) outside CI.
 """
 
 from __future__ import annotations
@@ -25,7 +30,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from paci_watchdog.check import conservative, kernels
+from paci_watchdog.check import conservative, jit, kernels, narrow_numpy
 from paci_watchdog.core.errors import InputError
 from paci_watchdog.core.obstacles import make_obstacle
 from paci_watchdog.core.plan import make_plan
@@ -34,7 +39,43 @@ from paci_watchdog.core.timing import Timing
 from paci_watchdog.tools.scenario import load_scenario
 
 coal = pytest.importorskip("coal")
-pytestmark = pytest.mark.skipif(not kernels.ready(), reason=f"numba kernel unavailable: {kernels.compile_error}")
+
+
+def _in_ci() -> bool:
+    """CI=true (any value but an empty or false one), as CI services set it."""
+    return os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no", "off")
+
+
+def kernel_unavailable(ready: bool, enabled: bool, ci: bool) -> tuple[str, str] | None:
+    """What the kernel tests do without a compiled kernel: None (it is there: run), ("skip", why) only when the
+    user turned numba off outside CI, else ("fail", why): numba missing, or importable but not compiling."""
+    if ready:
+        return None
+    if not enabled and not ci:
+        return "skip", "numba turned off (PACI_WATCHDOG_NUMBA=0)"
+    why = "numba turned off (PACI_WATCHDOG_NUMBA=0) in CI" if not enabled else kernels.compile_error
+    return "fail", f"the compiled kernel is unavailable: {why}"
+
+
+_UNAVAILABLE = kernel_unavailable(kernels.ready(), jit.ENABLED, _in_ci())
+
+
+@pytest.fixture(autouse=True)
+def _compiled_kernel() -> None:
+    """Every test here runs with the compiled kernel, fails without it, or skips if numba is off on purpose."""
+    if _UNAVAILABLE is not None:
+        (pytest.skip if _UNAVAILABLE[0] == "skip" else pytest.fail)(_UNAVAILABLE[1])
+
+
+@pytest.mark.parametrize("ready, enabled, ci, expected", [
+    (True, True, True, None), (True, True, False, None),
+    (False, False, False, "skip"),  # the user's choice, outside CI
+    (False, False, True, "fail"),  # CI must test the kernel the node ships with
+    (False, True, False, "fail"), (False, True, True, "fail"),  # numba meant to run, and it did not
+])
+def test_missing_kernel_fails_unless_turned_off_outside_ci(ready, enabled, ci, expected):
+    got = kernel_unavailable(ready, enabled, ci)
+    assert (got and got[0]) == expected
 
 TRUTH_TOL = 1e-7  # the truths agree to about 1e-9 (m); their tolerance, not the bound's
 
@@ -111,7 +152,7 @@ def test_kernel_bound_never_exceeds_the_true_distance(cases, iterations, need):
     p0, p1, semi = (np.array([c[i] for c in cases]) for i in range(3))
     needs = np.full(len(cases), need)
     kernel = kernels.segment_ellipsoid_lower_bound(p0, p1, semi, iterations, needs)
-    numpy_bound = kernels.segment_ellipsoid_lower_bound_numpy(p0, p1, semi, iterations, needs)
+    numpy_bound = narrow_numpy.segment_ellipsoid_lower_bound_numpy(p0, p1, semi, iterations, needs)
     dense = dense_distance(p0, p1, semi)
     truth = np.array([coal_distance(*c) for c in cases])
     scale = 1.0 + np.abs(np.concatenate([p0, p1], axis=1)).max(axis=1)
@@ -132,7 +173,7 @@ def test_kernel_decides_contact_like_the_truth_where_numpy_is_exact():
                     rng.uniform(0.02, 1.0, (count, 3)))
     need = np.full(count, np.inf)
     kernel = kernels.segment_ellipsoid_lower_bound(p0, p1, semi, 2, need)
-    reference = kernels.segment_ellipsoid_lower_bound_numpy(p0, p1, semi, 2, need)
+    reference = narrow_numpy.segment_ellipsoid_lower_bound_numpy(p0, p1, semi, 2, need)
     truth = dense_distance(p0, p1, semi)
     assert np.all(kernel <= truth + TRUTH_TOL)
     np.testing.assert_array_equal(kernel, reference)  # so never a different contact decision from numpy's
@@ -216,7 +257,7 @@ def test_best_first_gives_the_minimum_of_refining_every_pair(corpus_files, monke
         pruned = _verdicts(sweep, scenario.obstacles, timing, compiled=True)
         numpy_pruned = _verdicts(sweep, scenario.obstacles, timing, compiled=False)
         with monkeypatch.context() as patch:
-            patch.setattr(kernels, "_refine_best_first", _refine_every_pair)
+            patch.setattr(narrow_numpy, "_refine_best_first", _refine_every_pair)
             every = _verdicts(sweep, scenario.obstacles, timing, compiled=False)
         for got, ref, exhaustive in zip(pruned, numpy_pruned, every, strict=True):
             assert got.collision == exhaustive.collision, scenario.name
@@ -383,9 +424,9 @@ def test_read_only_package_still_caches_the_kernel(tmp_path, home_writable):
     locked = [package] + ([] if home_writable else [home])
     probe = textwrap.dedent("""
         import numba
-        from paci_watchdog.check import kernels
+        from paci_watchdog.check import kernel_check, kernels
         assert kernels.ready(), kernels.compile_error
-        stats = kernels._check_kernel.stats
+        stats = kernel_check._check_kernel.stats
         print(stats.cache_path, sum(stats.cache_hits.values()))
     """)
     env = {"PATH": os.environ.get("PATH", ""), "HOME": str(home), "TMPDIR": str(temporary),
@@ -442,12 +483,57 @@ def test_first_check_does_not_wait_for_a_cold_compilation(tmp_path):
 def test_temporary_cache_directory_is_private(tmp_path, monkeypatch):
     """A loaded cache is code: the fallback directory in /tmp is used only when it is ours and private."""
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
-    path = kernels._private_cache_dir()
-    assert path == str(tmp_path / f"paci_watchdog-numba-{os.getuid()}") and kernels._private_cache_dir() == path
+    path = jit._private_cache_dir()
+    assert path == str(tmp_path / f"paci_watchdog-numba-{os.getuid()}") and jit._private_cache_dir() == path
     assert stat.S_IMODE(os.stat(path).st_mode) & 0o077 == 0
     os.chmod(path, 0o777)  # as if prepared by someone else for everyone
-    other = kernels._private_cache_dir()
+    other = jit._private_cache_dir()
     assert other != path and stat.S_IMODE(os.stat(other).st_mode) & 0o077 == 0
+
+
+def test_a_cached_kernel_is_compiled_again_when_a_module_it_calls_changes(tmp_path):
+    """The compiled check (kernel_check) calls kernel_geometry's helpers; numba stamps a cached function with
+    its own file only, and would load the old helpers compiled in after kernel_geometry.py alone changed.
+    Two small kernel modules the same way, each process a fresh registry: the caller's result follows the
+    callee's edit (truth: 1 + 2 + 2), and its cache is loaded when nothing changed."""
+    (tmp_path / "callee_mod.py").write_text(textwrap.dedent("""
+        from paci_watchdog.check.jit import jit
+
+        @jit
+        def step(x):
+            return x + 1.0
+    """))
+    (tmp_path / "caller_mod.py").write_text(textwrap.dedent("""
+        from paci_watchdog.check.jit import entry
+        from callee_mod import step
+
+        @entry(lambda numba: numba.types.float64(numba.types.float64))
+        def twice(x):
+            return step(step(x))
+    """))
+    probe = textwrap.dedent("""
+        import numba
+        import caller_mod
+        from paci_watchdog.check import jit
+        jit.compile_pending(numba)
+        print(caller_mod.twice(1.0), sum(caller_mod.twice.stats.cache_hits.values()))
+    """)
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}  # numba's default: beside the modules
+    env["PYTHONPATH"] = os.pathsep.join([str(tmp_path), str(Path(kernels.__file__).parents[2])])
+
+    def run() -> tuple[float, int]:
+        done = subprocess.run([sys.executable, "-P", "-c", probe], env=env, cwd=tmp_path, capture_output=True,
+                              text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        value, hits = done.stdout.split()
+        return float(value), int(hits)
+
+    assert run() == (3.0, 0)  # compiled
+    assert run() == (3.0, 1)  # loaded from the cache
+    callee = tmp_path / "callee_mod.py"
+    callee.write_text(callee.read_text().replace("x + 1.0", "x + 2.0"))
+    assert run() == (5.0, 0)  # the caller's file unchanged, its cached code stale: compiled again
+    assert run() == (5.0, 1)
 
 
 # ------------------------------------------------------- the whole check against the truth, degenerate sweeps

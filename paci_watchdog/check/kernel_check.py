@@ -1,0 +1,455 @@
+"""The compiled conservative check (numba, `jit`): the whole check of every obstacle in one pass.
+
+Why: the numpy check spends its time in ~100 calls of fixed cost (a few microseconds each: occupancy
+under the timing model, obstacle intervals x slab blocks, the block cut, the rows, the robot's
+sphere, the narrow phase, the verdict), not in the work (a few thousand capsule-ellipsoid pairs).
+`_check_rows` does all of it in one pass over the rows, so the cost follows the work; `_check_kernel`,
+the one compiled entry, takes its arrays packed into few (each array argument costs a dispatch) and
+carves them into views for it. `kernels` packs the arrays, calls it and reads its outputs.
+
+Both paths produce the same rows in the same order with the same valid lower bound on the separation
+of every (slab, obstacle interval) row from the robot (to rounding: the same arithmetic in the same
+order), with the same "refine only where it can matter" rounds (`conservative.check_obstacles_numpy`
+and `narrow_numpy` are the numpy original).
+"""
+
+from __future__ import annotations
+
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+
+from paci_watchdog.check.jit import entry, jit
+from paci_watchdog.check.kernel_geometry import (
+    _after,
+    _interval_bounds,
+    _refined_bound,
+    _segment_frames_into,
+    _surely_touching,
+)
+
+# --------------------------------------------------------------------------------------------------
+# the narrow phase of one obstacle's near rows
+
+
+@jit
+def _sift_down(heap: np.ndarray, size: int, at: int, key: np.ndarray) -> None:
+    """Restore the min-heap of row numbers heap[:size] (keyed by key[row]) below position at."""
+    q = heap[at]
+    value = key[q]
+    while True:
+        child = 2 * at + 1
+        if child >= size:
+            break
+        if child + 1 < size and key[heap[child + 1]] < key[heap[child]]:
+            child += 1
+        if not key[heap[child]] < value:
+            break
+        heap[at] = heap[child]
+        at = child
+    heap[at] = q
+
+
+@jit
+def _smallest_unrefined(sep: np.ndarray, refined: np.ndarray, i: int, caps: int) -> int:
+    """The capsule of the smallest bound not refined yet in row i (first of equals), -1 when none is left."""
+    pick = -1
+    for c in range(caps):
+        if refined[i, c] == 0 and (pick < 0 or sep[i, c] < sep[i, pick]):
+            pick = c
+    return pick
+
+
+@jit
+def _touch(i: int, refined: np.ndarray, touched: np.ndarray) -> None:
+    """Row i is about to have a bound refined: its refined flags start at 0 (set lazily, rows no refinement
+    touches never pay for them)."""
+    if not touched[i]:
+        refined[i, :] = 0
+        touched[i] = 1
+
+
+@jit
+def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray,
+                  frames: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray, capsule_table: np.ndarray,
+                  horizon: float, iterations: int, band: float, sep: np.ndarray, refined: np.ndarray,
+                  touched: np.ndarray, heap: np.ndarray, key: np.ndarray, rows: np.ndarray,
+                  closest: np.ndarray) -> None:
+    """One obstacle's rows near[:count] (robot slab, obstacle bounds): the smallest separation lower bound
+    over capsules into rows[row, 2], and that capsule into closest[row].
+
+    Broad phase for every pair: the larger of two lower bounds, bounding spheres and the ellipsoid's box
+    as separating axes (capsule_table: `ConservativeSweep.capsule_table`); per row its smallest bound. Then,
+    with a possible contact, each row with possible contacts (broad bound <= 0) is settled: it stands if
+    one of them is surely within reach of the ellipsoid; else they are refined from the smallest bound up
+    (ties: capsule order) until one stays <= 0. Without a contact that stands, best first: the unrefined
+    pairs within the horizon are refined in increasing order of their bound while it is at most the
+    smallest bound found (a heap of rows keyed by their smallest unrefined bound), so that exactly the
+    pairs whose bound is at most the obstacle's final minimum are refined (whatever the order of equal
+    bounds): the minimum is the one refining every pair would give, at the fewest refinements.
+    Scratch: sep and refined (count, C), touched, heap and key (count,); a row's refined flags are set to 0
+    when it is first touched (refined), so that untouched rows cost nothing after the broad pass.
+    geometry[row]: centre (3), semi-axes (3), added distance; frame_of[row]: its frame in frames.
+    No array views (a row of sep, say) and no array returned: each would cost an atomic reference count
+    increment and decrement per row.
+    """
+    caps = a.shape[1]
+    smallest = np.inf
+    for i in range(count):
+        r = near[i]
+        kk, f = slab[r], frame_of[r]
+        ox, oy, oz = geometry[r, 0], geometry[r, 1], geometry[r, 2]
+        ex, ey, ez, extra = geometry[r, 3], geometry[r, 4], geometry[r, 5], geometry[r, 6]
+        emax = max(ex, max(ey, ez))
+        f00, f01, f02 = frames[f, 0, 0], frames[f, 0, 1], frames[f, 0, 2]
+        f10, f11, f12 = frames[f, 1, 0], frames[f, 1, 1], frames[f, 1, 2]
+        f20, f21, f22 = frames[f, 2, 0], frames[f, 2, 1], frames[f, 2, 2]
+        for c in range(caps):  # no branch, contiguous rows: LLVM runs this loop in SIMD
+            dx, dy = capsule_table[kk, 0, c] - ox, capsule_table[kk, 1, c] - oy
+            dz = capsule_table[kk, 2, c] - oz
+            by_sphere = np.sqrt(dx * dx + dy * dy + dz * dz) - emax - capsule_table[kk, 3, c]
+            lx = dx * f00 + dy * f10 + dz * f20
+            ly = dx * f01 + dy * f11 + dz * f21
+            lz = dx * f02 + dy * f12 + dz * f22
+            hx, hy, hz = capsule_table[kk, 4, c], capsule_table[kk, 5, c], capsule_table[kk, 6, c]
+            px = abs(hx * f00 + hy * f10 + hz * f20)
+            py = abs(hx * f01 + hy * f11 + hz * f21)
+            pz = abs(hx * f02 + hy * f12 + hz * f22)
+            by_box = max(max(abs(lx) - px - ex, abs(ly) - py - ey), abs(lz) - pz - ez) - capsule_table[kk, 7, c]
+            sep[i, c] = max(by_sphere, by_box) - extra
+        best, index = sep[i, 0], 0
+        for c in range(1, caps):
+            if sep[i, c] < best:
+                best, index = sep[i, c], c
+        key[i], touched[i] = best, 0
+        rows[r, 2], closest[r] = best, index
+        smallest = min(smallest, best)
+    found = np.inf  # the smallest refined bound
+    stands = False
+    if smallest <= 0.0:
+        for i in range(count):
+            if not key[i] <= 0.0:
+                continue
+            row_stands = False
+            for c in range(caps):
+                if sep[i, c] <= 0.0 and _surely_touching(near[i], c, slab, geometry, frame_of, frames, a, b, radius):
+                    row_stands = True
+                    break
+            if not row_stands:
+                _touch(i, refined, touched)
+            while not row_stands:
+                pick = _smallest_unrefined(sep, refined, i, caps)  # no unrefined one <= 0 when the smallest is not
+                if pick < 0 or sep[i, pick] > 0.0:
+                    break
+                refined[i, pick] = 1
+                sep[i, pick] = max(sep[i, pick], _refined_bound(near[i], pick, slab, geometry, frame_of, frames, a, b,
+                                                                radius, iterations, band))
+                found = min(found, sep[i, pick])
+                row_stands = sep[i, pick] <= 0.0
+            stands = stands or row_stands
+    if not stands:
+        size = 0
+        for i in range(count):
+            if touched[i]:  # its possible contacts were refined: its smallest left
+                c = _smallest_unrefined(sep, refined, i, caps)
+                key[i] = sep[i, c] if c >= 0 else np.inf
+            if key[i] <= horizon:  # untouched: the broad pass's smallest
+                heap[size] = i
+                size += 1
+        for at in range(size // 2 - 1, -1, -1):
+            _sift_down(heap, size, at, key)
+        while size > 0:
+            i = heap[0]
+            if key[i] > found:
+                break  # every bound left is above the smallest found: refining them cannot lower it
+            _touch(i, refined, touched)
+            c = _smallest_unrefined(sep, refined, i, caps)
+            refined[i, c] = 1
+            sep[i, c] = max(sep[i, c], _refined_bound(near[i], c, slab, geometry, frame_of, frames, a, b, radius,
+                                                      iterations, band))
+            found = min(found, sep[i, c])
+            c = _smallest_unrefined(sep, refined, i, caps)
+            if c >= 0 and sep[i, c] <= horizon:
+                key[i] = sep[i, c]
+            else:
+                size -= 1
+                heap[0] = heap[size]
+            _sift_down(heap, size, 0, key)
+    for i in range(count):  # the rows whose bounds were refined: their smallest again
+        if touched[i]:
+            best, index = sep[i, 0], 0
+            for c in range(1, caps):
+                if sep[i, c] < best:
+                    best, index = sep[i, c], c
+            rows[near[i], 2], closest[near[i]] = best, index
+
+
+@jit
+def _occupancy_s(start: float, end: float, timing: np.ndarray) -> tuple[float, float, bool]:
+    """`Timing.occupancy` of one plan-time slab [start, end]: wall interval [lo, hi] and whether it is live.
+
+    timing: `Timing.occupancy_terms` (m, lead, tolerance, w0, progress_lo, progress_hi, speed, floor)."""
+    m, lead, tol, w0 = timing[0], timing[1], timing[2], timing[3]
+    progress_lo, progress_hi, speed, floor = timing[4], timing[5], timing[6], timing[7]
+    cap = start - lead - tol
+    lo = max(m, m + start - tol - progress_hi)
+    if cap > w0:
+        lo = max(lo, cap)
+    hi = max(m, w0) + (end - progress_lo + tol) / speed
+    lo = max(lo, floor)
+    return lo, max(hi, lo), (end >= progress_lo - tol) and (lo <= hi)
+
+
+# --------------------------------------------------------------------------------------------------
+# the whole check, and its one entry
+
+
+@jit
+def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.ndarray, robot_centre: np.ndarray,
+                robot_radius: np.ndarray, block_first: np.ndarray, block_count: np.ndarray,
+                block_centre: np.ndarray, block_radius: np.ndarray, block_start: np.ndarray, block_end: np.ndarray,
+                a: np.ndarray, b: np.ndarray, radius: np.ndarray, capsule_table: np.ndarray, timing: np.ndarray,
+                firsts: np.ndarray, times: np.ndarray, table: np.ndarray, params: np.ndarray, frames: np.ndarray,
+                horizon: float, iterations: int, band: float, max_rows: int, segment_offset: int, rows: np.ndarray,
+                row_slab: np.ndarray, row_capsule: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray,
+                near: np.ndarray, sep: np.ndarray, refined: np.ndarray, touched: np.ndarray, heap: np.ndarray,
+                key: np.ndarray, box: np.ndarray, far: np.ndarray, inside: np.ndarray, hits: np.ndarray,
+                flags: np.ndarray, segments: np.ndarray, ends: np.ndarray, summary: np.ndarray,
+                needed: np.ndarray) -> int:
+    """The whole conservative check of every obstacle in one compiled pass (`conservative.check_obstacles_numpy`
+    step by step, in the same order, so the same rows and the same bounds come out).
+
+    Per obstacle o (samples firsts[0, o]:firsts[0, o+1] of times/table; its intrinsic frames, rolled by the
+    angle of cosine and sine params[o, :2], written into frames from firsts[1, o]; growth rate params[o, 2]):
+    (slab block, obstacle interval) pairs under the timing model, settled at block level when far (-> far)
+    or inside the obstacle throughout (-> inside), else expanded to (slab, interval) rows (-> rows: start,
+    end, separation; row_slab, row_capsule); then the robot's sphere per row, the narrow phase of the near
+    rows, the contacts (-> hits: start, end, capsule, slab), the segments at risk (-> segments, in increasing
+    order, marked in the scratch flags: column = segment + segment_offset), and summary[o] = (smallest
+    separation, first contact time). ends[o] = end offsets in rows, far, inside, hits, segments.
+
+    Returns 0, or 1 when a buffer is too small (needed = the sizes of rows, far, inside; nothing judged),
+    2 when obstacle needed[0] alone needs needed[1] > max_rows close pairs, 3 when all obstacles together
+    need needed[0] > max_rows rows. Scratch: geometry, frame_of, near, sep, refined, touched, heap, key, box,
+    flags.
+    """
+    obstacles = params.shape[0]
+    blocks = block_first.shape[0]
+    n_rows, n_far, n_inside = 0, 0, 0
+    # phase A: rows, far and inside pairs of every obstacle
+    for o in range(obstacles):
+        first, count = firsts[0, o], firsts[0, o + 1] - firsts[0, o]
+        frame0, frame_count = firsts[1, o], firsts[1, o + 1] - firsts[1, o]
+        rate = params[o, 2]
+        _segment_frames_into(table, first, count, params[o, 0], params[o, 1], frames, frame0)
+        close = 0  # slabs of the close block pairs: past max_rows the obstacle is refused (counted, not expanded)
+        j_first = 0
+        for blk in range(blocks):
+            block_lo, block_hi, live = _occupancy_s(block_start[blk], block_end[blk], timing)
+            if not live:
+                continue
+            j_first = _after(times, first, count, block_lo, j_first)  # blocks come in time order: a good guess
+            j_last = max(_after(times, first, count, block_hi, j_first), j_first)
+            if j_last > j_first and times[first + j_last - 1] == block_hi:
+                j_last -= 1  # side="left" for the interval holding block_hi
+            j_last = max(j_last, j_first)
+            for j in range(j_first, j_last + 1):
+                edge_lo = -np.inf if j == 0 else times[first + j - 1]
+                edge_hi = np.inf if j == count else times[first + j]
+                t0, t1 = max(block_lo, edge_lo), min(block_hi, edge_hi)
+                inner = _interval_bounds(times, table, first, count, rate, t0, t1, j, box, 0)
+                gx, gy = block_centre[blk, 0] - box[0, 0], block_centre[blk, 1] - box[0, 1]
+                gz = block_centre[blk, 2] - box[0, 2]
+                gap = np.sqrt(gx * gx + gy * gy + gz * gz)
+                coarse = gap - block_radius[blk] - max(box[0, 3], max(box[0, 4], box[0, 5])) - box[0, 6]
+                if not coarse <= horizon:
+                    if n_far < far.shape[0]:
+                        far[n_far, 0], far[n_far, 1], far[n_far, 2] = t0, t1, coarse
+                    n_far += 1
+                    continue
+                if gap + block_radius[blk] <= inner:  # a block inside the obstacle throughout: contact
+                    if n_inside < inside.shape[0]:
+                        inside[n_inside, 0], inside[n_inside, 1] = t0, t1
+                        inside[n_inside, 2], inside[n_inside, 3] = blk, coarse
+                    n_inside += 1
+                    continue
+                close += block_count[blk]
+                if close > max_rows:
+                    continue
+                for kk in range(block_first[blk], block_first[blk] + block_count[blk]):
+                    slab_lo, slab_hi, slab_live = _occupancy_s(slab_start[kk], slab_end[kk], timing)
+                    r0, r1 = max(slab_lo, edge_lo), min(slab_hi, edge_hi)
+                    if not (slab_live and r0 <= r1):
+                        continue
+                    if n_rows < rows.shape[0]:
+                        rows[n_rows, 0], rows[n_rows, 1] = r0, r1
+                        row_slab[n_rows] = kk
+                        frame_of[n_rows] = frame0 + min(max(j - 1, 0), frame_count - 1)
+                        _interval_bounds(times, table, first, count, rate, r0, r1, j, geometry, n_rows)
+                    n_rows += 1
+        if close > max_rows:
+            needed[0], needed[1] = o, close
+            return 2
+        ends[o, 0], ends[o, 1], ends[o, 2] = n_rows, n_far, n_inside
+    if n_rows > max_rows:
+        needed[0] = n_rows
+        return 3
+    if n_rows > rows.shape[0] or n_far > far.shape[0] or n_inside > inside.shape[0]:
+        needed[0], needed[1], needed[2] = n_rows, n_far, n_inside
+        return 1
+    # phase B: per obstacle, the robot's sphere per row, the narrow phase where it can matter, the verdict
+    n_hits, n_segments = 0, 0
+    for o in range(obstacles):
+        flags[:] = 0
+        row_lo = 0 if o == 0 else ends[o - 1, 0]
+        far_lo = 0 if o == 0 else ends[o - 1, 1]
+        inside_lo = 0 if o == 0 else ends[o - 1, 2]
+        count = 0
+        for r in range(row_lo, ends[o, 0]):
+            kk = row_slab[r]
+            dx, dy = robot_centre[kk, 0] - geometry[r, 0], robot_centre[kk, 1] - geometry[r, 1]
+            dz = robot_centre[kk, 2] - geometry[r, 2]
+            cut = (np.sqrt(dx * dx + dy * dy + dz * dz) - robot_radius[kk]
+                   - max(geometry[r, 3], max(geometry[r, 4], geometry[r, 5])) - geometry[r, 6])
+            rows[r, 2], row_capsule[r] = cut, 0
+            if cut <= horizon:
+                near[count] = r
+                count += 1
+        if count:
+            _narrow_group(near, count, row_slab, geometry, frame_of, frames, a, b, radius, capsule_table,
+                          horizon, iterations, band, sep, refined, touched, heap, key, rows, row_capsule)
+        smallest, first_hit = np.inf, np.inf
+        for r in range(row_lo, ends[o, 0]):
+            smallest = min(smallest, rows[r, 2])
+            if rows[r, 2] <= 0.0:
+                hits[n_hits, 0], hits[n_hits, 1], hits[n_hits, 2], hits[n_hits, 3] = (
+                    rows[r, 0], rows[r, 1], row_capsule[r], row_slab[r])
+                n_hits += 1
+                first_hit = min(first_hit, rows[r, 0])
+                flags[slab_segment[row_slab[r]] + segment_offset] = 1
+        for g in range(far_lo, ends[o, 1]):
+            smallest = min(smallest, far[g, 2])
+        for g in range(inside_lo, ends[o, 2]):
+            smallest = min(smallest, inside[g, 3])
+            blk = int(inside[g, 2])
+            slab0 = block_first[blk]
+            hits[n_hits, 0], hits[n_hits, 1], hits[n_hits, 2], hits[n_hits, 3] = inside[g, 0], inside[g, 1], 0, slab0
+            n_hits += 1
+            first_hit = min(first_hit, inside[g, 0])
+            # a contained block flags every segment from the smallest to the largest of its (consecutive)
+            # slabs' (build_sweep numbers them in time order: its first slab's to its last's)
+            lowest, highest = slab_segment[slab0], slab_segment[slab0]
+            for kk in range(slab0 + 1, slab0 + block_count[blk]):
+                lowest, highest = min(lowest, slab_segment[kk]), max(highest, slab_segment[kk])
+            for s in range(lowest, highest + 1):
+                flags[s + segment_offset] = 1
+        if n_hits > (0 if o == 0 else ends[o - 1, 3]):
+            for s in range(flags.shape[0]):
+                if flags[s]:
+                    segments[n_segments] = s - segment_offset
+                    n_segments += 1
+        summary[o, 0], summary[o, 1] = smallest, first_hit
+        ends[o, 3], ends[o, 4] = n_hits, n_segments
+    return 0
+
+
+def _check_signature(numba: ModuleType) -> Any:
+    """The one signature compiled: C-contiguous arrays (the sweep packed once per plan, the carved views
+    contiguous too), which lets LLVM vectorise the broad phase over the capsule table; inputs read-only (a
+    writable array converts to read-only, not the other way round); scratch and outputs writable."""
+    t = numba.types
+
+    def array(dtype, ndim: int, readonly: bool = True):
+        return t.Array(dtype, ndim, "C", readonly=readonly)
+
+    def out(dtype, ndim: int):
+        return array(dtype, ndim, False)
+
+    f8, i8, u8 = t.float64, t.int64, t.uint8
+    return i8(array(f8, 1), array(i8, 1),  # the sweep
+              array(f8, 1), array(f8, 1), array(f8, 2), out(f8, 3),  # the timing and the obstacles
+              f8, i8, f8, i8, i8, array(i8, 1),
+              out(f8, 1), out(i8, 1), out(u8, 1), out(f8, 1), out(i8, 1))  # scratch, outputs
+
+
+@entry(_check_signature)
+def _check_kernel(sweep_f8: np.ndarray, sweep_i8: np.ndarray, header: np.ndarray, times: np.ndarray,
+                  table: np.ndarray, frames: np.ndarray, horizon: float, iterations: int, band: float,
+                  max_rows: int, segment_offset: int, capacity: np.ndarray,
+                  scratch_f8: np.ndarray, scratch_i8: np.ndarray, scratch_u8: np.ndarray, out_f8: np.ndarray,
+                  out_i8: np.ndarray) -> int:
+    """`_check_rows` with its 47 arrays packed into 12: dispatching a call costs about 0.2 microseconds per
+    array argument (on a slow machine), and making a small array from Python a microsecond or more.
+
+    sweep_f8, sweep_i8: the sweep packed once per plan (`_sweep_inputs`; sweep_i8 starts with the slab,
+    capsule, block and segment counts); header: the timing terms (8, `Timing.occupancy_terms`), then per obstacle
+    (O of them) where its samples start (O + 1: the last one where they end), where its frames start (O + 1),
+    and its roll's cosine and sine and its growth rate (O x 3), all as floats (the offsets are small
+    integers, exact in a float); capacity: rows, far, inside that the scratch and outputs hold; the scratch
+    (scratch_f8: geometry, sep, key, box; scratch_i8: frame_of, near, heap; scratch_u8: refined, touched,
+    flags) and the outputs (out_f8: rows, far, inside, hits, summary; out_i8: row_slab, row_capsule, ends,
+    needed, segments) are carved here, in the order `_Workspace` and `Checked` use."""
+    slabs, caps, blocks, n_segments = sweep_i8[0], sweep_i8[1], sweep_i8[2], sweep_i8[3]
+    obstacles = (header.shape[0] - 10) // 5
+    timing = header[:8]
+    firsts = np.empty((2, obstacles + 1), dtype=np.int64)
+    for o in range(obstacles + 1):
+        firsts[0, o], firsts[1, o] = int(header[8 + o]), int(header[9 + obstacles + o])
+    params = header[10 + 2 * obstacles:].reshape((obstacles, 3))
+    n_rows, n_far, n_inside = capacity[0], capacity[1], capacity[2]
+    at = 0
+    slab_start = sweep_f8[at:at + slabs]
+    at += slabs
+    slab_end = sweep_f8[at:at + slabs]
+    at += slabs
+    robot_centre = sweep_f8[at:at + 3 * slabs].reshape((slabs, 3))
+    at += 3 * slabs
+    robot_radius = sweep_f8[at:at + slabs]
+    at += slabs
+    block_centre = sweep_f8[at:at + 3 * blocks].reshape((blocks, 3))
+    at += 3 * blocks
+    block_radius = sweep_f8[at:at + blocks]
+    at += blocks
+    block_start = sweep_f8[at:at + blocks]
+    at += blocks
+    block_end = sweep_f8[at:at + blocks]
+    at += blocks
+    a = sweep_f8[at:at + 3 * slabs * caps].reshape((slabs, caps, 3))
+    at += 3 * slabs * caps
+    b = sweep_f8[at:at + 3 * slabs * caps].reshape((slabs, caps, 3))
+    at += 3 * slabs * caps
+    radius = sweep_f8[at:at + slabs * caps].reshape((slabs, caps))
+    at += slabs * caps
+    capsule_table = sweep_f8[at:at + 8 * slabs * caps].reshape((slabs, 8, caps))
+    slab_segment = sweep_i8[4:4 + slabs]
+    block_first = sweep_i8[4 + slabs:4 + slabs + blocks]
+    block_count = sweep_i8[4 + slabs + blocks:4 + slabs + 2 * blocks]
+    geometry = scratch_f8[:7 * n_rows].reshape((n_rows, 7))
+    sep = scratch_f8[7 * n_rows:(7 + caps) * n_rows].reshape((n_rows, caps))
+    key = scratch_f8[(7 + caps) * n_rows:(8 + caps) * n_rows]
+    box = scratch_f8[(8 + caps) * n_rows:(8 + caps) * n_rows + 7].reshape((1, 7))
+    frame_of, near, heap = scratch_i8[:n_rows], scratch_i8[n_rows:2 * n_rows], scratch_i8[2 * n_rows:3 * n_rows]
+    refined = scratch_u8[:caps * n_rows].reshape((n_rows, caps))
+    touched = scratch_u8[caps * n_rows:(caps + 1) * n_rows]
+    flags = scratch_u8[(caps + 1) * n_rows:(caps + 1) * n_rows + n_segments]
+    rows = out_f8[:3 * n_rows].reshape((n_rows, 3))
+    at = 3 * n_rows
+    far = out_f8[at:at + 3 * n_far].reshape((n_far, 3))
+    at += 3 * n_far
+    inside = out_f8[at:at + 4 * n_inside].reshape((n_inside, 4))
+    at += 4 * n_inside
+    hits = out_f8[at:at + 4 * (n_rows + n_inside)].reshape((n_rows + n_inside, 4))
+    at += 4 * (n_rows + n_inside)
+    summary = out_f8[at:at + 2 * obstacles].reshape((obstacles, 2))
+    row_slab, row_capsule = out_i8[:n_rows], out_i8[n_rows:2 * n_rows]
+    at = 2 * n_rows
+    ends = out_i8[at:at + 5 * obstacles].reshape((obstacles, 5))
+    at += 5 * obstacles
+    needed = out_i8[at:at + 3]
+    segments = out_i8[at + 3:at + 3 + obstacles * n_segments]
+    return _check_rows(slab_start, slab_end, slab_segment, robot_centre, robot_radius, block_first, block_count,
+                       block_centre, block_radius, block_start, block_end, a, b, radius, capsule_table, timing, firsts,
+                       times, table, params, frames, horizon, iterations, band, max_rows, segment_offset, rows,
+                       row_slab, row_capsule, geometry, frame_of, near, sep, refined, touched, heap, key, box, far,
+                       inside, hits, flags, segments, ends, summary, needed)
