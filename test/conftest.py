@@ -7,6 +7,7 @@ import os
 import random
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -27,6 +28,13 @@ def _domain_base() -> int:
 
 
 os.environ["PACI_TEST_DOMAIN_ID"] = str(_domain_base())
+
+
+def capsule_segments(robot, q):
+    """World endpoints A, B (P, C, 3) of every bounding capsule at coordinates (P, ncoord): the sweep's
+    capsule_ends, point-major, for tests that compare capsules pose by pose."""
+    a, b = robot.capsule_ends(np.atleast_2d(np.asarray(q, dtype=float)).T)
+    return a.transpose(2, 1, 0), b.transpose(2, 1, 0)
 
 
 @pytest.fixture(scope="session")

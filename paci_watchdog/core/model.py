@@ -279,11 +279,6 @@ class RobotModel:
         tools = pos[:, self._tool_joint] + np.einsum("pkij,kj->pki", rot[:, self._tool_joint], self._tool_offset)
         return np.concatenate([pos, tools], axis=1)
 
-    def capsule_segments(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """World endpoints A, B (P, C, 3) of every bounding capsule at coordinates (P, ncoord)."""
-        a, b = self.capsule_ends(self._coords(q).T)
-        return np.ascontiguousarray(a.transpose(2, 1, 0)), np.ascontiguousarray(b.transpose(2, 1, 0))
-
     def capsule_ends(self, coords: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World endpoints A, B (3, C, P) of every capsule for coordinates given as (ncoord, P).
 

@@ -21,6 +21,7 @@ from paci_watchdog.core.errors import InputError
 from paci_watchdog.core.model import RobotModel, load_robot
 from paci_watchdog.core.plan import make_plan
 
+from ..conftest import capsule_segments
 from .test_model import read_stl
 
 # example-robot-data name -> the arm's joints (None: all of the model's); baxter's left arm, tiago's arm
@@ -68,7 +69,7 @@ def test_batched_fk_matches_pinocchio_on_the_arm(arm):
     free = [n for n in arm.joint_names if n not in arm.mimic]
     idx = [arm.idx_q[n] for n in free]
     coords = arm.configurations(free, rng.uniform(lo[idx], hi[idx], size=(10, len(free))))
-    a, b = arm.capsule_segments(coords)
+    a, b = capsule_segments(arm, coords)
     data = arm.model.createData()
     for k, q in enumerate(arm.to_pinocchio_q(coords)):
         pin.forwardKinematics(arm.model, data, q)
@@ -145,7 +146,7 @@ def test_every_collision_geometry_point_lies_inside_its_capsule(arm):
     idx = [arm.idx_q[n] for n in free]
     for coords in arm.configurations(free, rng.uniform(lo[idx], hi[idx], size=(3, len(free)))):
         pin.updateGeometryPlacements(arm.model, data, geom, gdata, arm.to_pinocchio_q(coords[None])[0])
-        a, b = arm.capsule_segments(coords[None])
+        a, b = capsule_segments(arm, coords[None])
         for c, (obj, local) in enumerate(zip(geom.geometryObjects, points, strict=True)):
             world = local @ np.asarray(gdata.oMg[c].rotation).T + np.asarray(gdata.oMg[c].translation)
             d = b[0, c] - a[0, c]

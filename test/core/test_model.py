@@ -18,6 +18,8 @@ from paci_watchdog.core.errors import InputError
 from paci_watchdog.core.model import RobotModel, load_robot
 from paci_watchdog.core.plan import make_plan
 
+from ..conftest import capsule_segments
+
 URDF = Path(__file__).resolve().parents[1] / "urdf"
 FIXTURES = ["prismatic_chain", "unaligned", "mimic", "continuous"]
 
@@ -96,7 +98,7 @@ def test_batched_fk_matches_pinocchio_on_random_coordinates(any_robot):
     q = robot.to_pinocchio_q(coords)
     assert q.shape == (25, robot.model.nq)
     rot, pos = robot.joint_placements(coords)
-    a, b = robot.capsule_segments(coords)
+    a, b = capsule_segments(robot, coords)
     data = robot.model.createData()
     for k in range(len(q)):
         pin.forwardKinematics(robot.model, data, q[k])
@@ -365,7 +367,7 @@ def test_every_mesh_file_vertex_lies_inside_its_capsule(robot_name, request):
     rng = np.random.default_rng(19)
     for coords in _random_coords(robot, rng, 5, beyond=0.0):
         pin.updateGeometryPlacements(robot.model, data, geom, gdata, robot.to_pinocchio_q(coords[None])[0])
-        a, b = robot.capsule_segments(coords[None])
+        a, b = capsule_segments(robot, coords[None])
         for c, (obj, local) in enumerate(zip(geom.geometryObjects, points, strict=True)):
             world = local @ np.asarray(gdata.oMg[c].rotation).T + np.asarray(gdata.oMg[c].translation)
             d = b[0, c] - a[0, c]
