@@ -124,9 +124,6 @@ def test_a_hand_where_the_early_arm_is_is_flagged_at_every_check_from_the_stamp(
     _assert_every_judgement_warns([(t, j) for t, j in cell.run(truth["first_collision_time"]) if t >= 0.0], truth)
 
 
-@pytest.mark.xfail(strict=True, reason="known gap: measured before the stamp, the lead is taken as progress - w0, "
-                   "but a controller started on receipt keeps gaining on the schedule until the stamp (0.2 s here: "
-                   "clear from -0.48 to -0.30 s for a contact at 1.11 s); each check after the stamp is right")
 def test_before_the_stamp_a_robot_gaining_its_lead_is_flagged(ur5):
     """The same hand, the controller 0.5 s early from receipt: the checks before the stamp, while the robot is
     still gaining its lead on a schedule that stands at w0, must warn too (README, outside the claim: with joint_states
