@@ -51,8 +51,8 @@ from visualization_msgs.msg import MarkerArray
 
 from bench.common import REPO, running_node, write
 from bench.timing import person, smooth_plan
-from paci_watchdog.ros import conversions as conv
 from paci_watchdog.ros import node as wd
+from paci_watchdog.ros.build import obstacles_to_markers, plan_to_msg
 from paci_watchdog.tools.scenario import cached_robot
 
 VARIANTS = {"main": ("main", {}), "main, numpy": ("main", {"PACI_WATCHDOG_NUMBA": "0"}), "events": ("events", {}),
@@ -162,9 +162,9 @@ def _run(args, peer, count: int, probe: str = "rclpy", pid: int | None = None) -
     robot = cached_robot("ur5", None, ())
     plan = smooth_plan(robot)
     start = peer.get_clock().now().nanoseconds + int(40e9)  # ahead: nothing executes meanwhile
-    plan_pub.publish(conv.plan_to_msg(plan, start))
-    near = serialize_message(conv.obstacles_to_markers(people(count, True), start))
-    far = serialize_message(conv.obstacles_to_markers(people(count, False), start))
+    plan_pub.publish(plan_to_msg(plan, start))
+    near = serialize_message(obstacles_to_markers(people(count, True), start))
+    far = serialize_message(obstacles_to_markers(people(count, False), start))
     settle = time.monotonic() + 2.0  # the kernel is loaded in the background meanwhile (warm cache)
     while time.monotonic() < settle:
         obstacles_pub.publish(far)

@@ -35,8 +35,8 @@ from visualization_msgs.msg import MarkerArray
 
 from bench.common import REPO, running_node, write
 from bench.timing import person, smooth_plan
-from paci_watchdog.ros import conversions as conv
 from paci_watchdog.ros import node as wd
+from paci_watchdog.ros.build import obstacles_to_markers, plan_to_msg, to_stamp
 from paci_watchdog.tools.scenario import cached_robot
 
 BACK_TO_BACK_S = 0.0002  # a send this soon after the one before is a catch-up burst, not the schedule
@@ -120,9 +120,9 @@ def _run(args, proc, peer) -> dict:
     robot = cached_robot("ur5", None, ())
     plan = smooth_plan(robot)
     start = peer.get_clock().now().nanoseconds + int(50e9)
-    plan_msg = conv.plan_to_msg(plan, start)
-    near = serialize_message(conv.obstacles_to_markers([person(0.3)], start))
-    far = serialize_message(conv.obstacles_to_markers([person(3.0)], start))
+    plan_msg = plan_to_msg(plan, start)
+    near = serialize_message(obstacles_to_markers([person(0.3)], start))
+    far = serialize_message(obstacles_to_markers([person(3.0)], start))
     plans_sent = obstacles_sent = back_to_back = 0
     last_send = -1.0
     latencies, rss = [], [(0.0, rss_kib(proc.pid))]
@@ -137,7 +137,7 @@ def _run(args, proc, peer) -> dict:
             continue
         next_send += period
         if now >= next_plan:
-            plan_msg.header.stamp = conv.to_stamp(start)  # the same plan start: re-sent plans stay judged
+            plan_msg.header.stamp = to_stamp(start)  # the same plan start: re-sent plans stay judged
             plan_pub.publish(plan_msg)
             plans_sent += 1
             next_plan += 1.0 / args.plan_rate

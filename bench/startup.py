@@ -48,8 +48,8 @@ def first_verdict_s(command: list[str], env: dict, timeout: float = 60.0, detail
     from trajectory_msgs.msg import JointTrajectory
     from visualization_msgs.msg import MarkerArray
 
-    from paci_watchdog.ros import conversions as conv
     from paci_watchdog.ros import node as wd
+    from paci_watchdog.ros.build import obstacles_to_markers, plan_to_msg
     from paci_watchdog.tools.scenario import cached_robot
 
     domain = random.randint(150, 200)
@@ -73,8 +73,8 @@ def first_verdict_s(command: list[str], env: dict, timeout: float = 60.0, detail
     executor.add_node(probe)
     robot = cached_robot("ur5", None, ())
     start_ns = probe.get_clock().now().nanoseconds + int(40e9)
-    plan_pub.publish(conv.plan_to_msg(smooth_plan(robot), start_ns))
-    near = conv.obstacles_to_markers([person(0.3)], start_ns)
+    plan_pub.publish(plan_to_msg(smooth_plan(robot), start_ns))
+    near = obstacles_to_markers([person(0.3)], start_ns)
     args = [*command, "--ros-args", "--log-level", "error", "-p", "publish_markers:=false",
             "-p", "prediction_timeout:=30.0", "-p", "max_prediction_lead:=60.0",
             "-p", "qos_overrides./plan.subscription.durability:=transient_local"]

@@ -104,6 +104,6 @@ def offline(path):
 
 def scenario_inputs(scenario, start_ns: int):
     """The plan and obstacle messages of a scenario whose plan starts at start_ns."""
-    from paci_watchdog.ros import conversions as conv
+    from paci_watchdog.ros.build import obstacles_to_markers, plan_to_msg
 
-    return conv.plan_to_msg(scenario.plan, start_ns), conv.obstacles_to_markers(scenario.obstacles, start_ns)
+    return plan_to_msg(scenario.plan, start_ns), obstacles_to_markers(scenario.obstacles, start_ns)

@@ -19,20 +19,15 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from paci_watchdog.check.watchdog import SweepDrawing, thin
 from paci_watchdog.core.obstacles import ObstaclePrediction
-from paci_watchdog.ros.conversions import CDR_LE, cdr_stamp, cdr_string
+from paci_watchdog.ros import cdr
 
 
 def _color(r: float, g: float, b: float, a: float = 0.8) -> ColorRGBA:
     return ColorRGBA(r=float(r), g=float(g), b=float(b), a=float(a))
 
 
-def time_colors(fractions: np.ndarray) -> list[ColorRGBA]:
-    """Blue (now) to yellow (end of plan), as the paper's figures colour time."""
-    return [ColorRGBA(r=r, g=g, b=b, a=a) for r, g, b, a in _time_rgba(fractions).tolist()]
-
-
 def _time_rgba(fractions: np.ndarray) -> np.ndarray:
-    """(n, 4) r, g, b, a of time_colors."""
+    """(n, 4) r, g, b, a: blue (now) to yellow (end of plan), as the paper's figures colour time."""
     f = np.clip(np.asarray(fractions, dtype=float), 0.0, 1.0)
     return np.column_stack([f, 0.3 + 0.6 * f, 1.0 - f, np.full(len(f), 0.8)])
 
@@ -101,60 +96,51 @@ def markers_msg(drawing: SweepDrawing | None, obstacles: list[ObstaclePrediction
     return MarkerArray(markers=markers)
 
 
-class _Cdr:
-    """Little-endian CDR (encapsulation CDR_LE), aligned relative to the payload as DDS serializes it."""
+_POSE_AND_SCALE = struct.Struct("<10d")
+_COLOR_LIFETIME_LOCKED = struct.Struct("<4fiI?")
+_IDS = struct.Struct("<iii")
+_STAMP = struct.Struct("<II")
+_EMPTY_TEXTURE = struct.Struct("<iI")
 
-    def __init__(self) -> None:
-        self.buf = bytearray(CDR_LE)
 
-    def align(self, n: int) -> None:
-        self.buf += bytes(-(len(self.buf) - 4) % n)
-
-    def pack(self, alignment: int, fmt: str, *values) -> None:
-        self.align(alignment)
-        self.buf += struct.pack(fmt, *values)
-
-    def string(self, text: str) -> None:
-        self.align(4)
-        self.buf += cdr_string(text)
-
-    def marker(self, stamp: tuple[int, int], frame: str, ns: str, mid: int, kind: int, action: int, size: float,
-               color: tuple[float, float, float, float], xyz: np.ndarray, rgba: np.ndarray | None) -> None:
-        self.pack(4, "<II", *stamp)  # header (conversions.cdr_stamp)
-        self.string(frame)
-        self.string(ns)
-        self.pack(4, "<iii", mid, kind, action)
-        self.pack(8, "<10d", 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, size, size, size)  # pose (identity), scale
-        self.pack(4, "<4fiI?", *color, 0, 0, False)  # color, lifetime, frame_locked
-        self.pack(4, "<I", len(xyz))  # points
-        if len(xyz):
-            self.align(8)
-            self.buf += np.ascontiguousarray(xyz, dtype="<f8").tobytes()
-        count = 0 if rgba is None else len(rgba)
-        self.pack(4, "<I", count)  # colors
-        if count:
-            self.buf += np.ascontiguousarray(rgba, dtype="<f4").tobytes()
-        self.string("")  # texture_resource
-        self.pack(4, "<iI", 0, 0)  # texture: header.stamp, header.frame_id, format, data
-        self.string("")
-        self.string("")
-        self.pack(4, "<I", 0)
-        self.pack(4, "<I", 0)  # uv_coordinates
-        self.string("")  # text
-        self.string("")  # mesh_resource
-        self.string("")  # mesh_file: filename, data
-        self.pack(4, "<I", 0)
-        self.buf += b"\x00"  # mesh_use_embedded_materials
+def _marker_cdr(out: cdr.Writer, stamp: tuple[int, int], frame: str, ns: str, mid: int, kind: int, action: int,
+                size: float, color: tuple[float, float, float, float], xyz: np.ndarray,
+                rgba: np.ndarray | None) -> None:
+    """One visualization_msgs/Marker of identity pose and cubic scale, field after field."""
+    out.pack(4, _STAMP, *stamp)  # header (cdr.stamp_words)
+    out.string(frame)
+    out.string(ns)
+    out.pack(4, _IDS, mid, kind, action)
+    out.pack(8, _POSE_AND_SCALE, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, size, size, size)  # pose (identity), scale
+    out.pack(4, _COLOR_LIFETIME_LOCKED, *color, 0, 0, False)  # color, lifetime, frame_locked
+    out.u32(len(xyz))  # points
+    if len(xyz):
+        out.raw(np.ascontiguousarray(xyz, dtype="<f8").tobytes(), 8)
+    count = 0 if rgba is None else len(rgba)
+    out.u32(count)  # colors
+    if count:
+        out.raw(np.ascontiguousarray(rgba, dtype="<f4").tobytes())
+    out.string("")  # texture_resource
+    out.pack(4, _EMPTY_TEXTURE, 0, 0)  # texture: header.stamp, header.frame_id, format, data
+    out.string("")
+    out.string("")
+    out.u32(0)
+    out.u32(0)  # uv_coordinates
+    out.string("")  # text
+    out.string("")  # mesh_resource
+    out.string("")  # mesh_file: filename, data
+    out.u32(0)
+    out.raw(b"\x00")  # mesh_use_embedded_materials
 
 
 def markers_cdr(drawing: SweepDrawing | None, obstacles: list[ObstaclePrediction], frame: str, stamp_ns: int,
                 window: tuple[float, float]) -> bytes:
     """markers_msg's MarkerArray, serialized (CDR, as rclpy publishes and rosbag2 records it)."""
     specs = _specs(drawing, obstacles, window)
-    stamp = cdr_stamp(stamp_ns)
-    out = _Cdr()
-    out.pack(4, "<I", len(specs) + 1)
-    out.marker((0, 0), "", "", 0, Marker.ARROW, Marker.DELETEALL, 0.0, _NONE, np.empty((0, 3)), None)
+    stamp = cdr.stamp_words(stamp_ns)
+    out = cdr.Writer()
+    out.u32(len(specs) + 1)
+    _marker_cdr(out, (0, 0), "", "", 0, Marker.ARROW, Marker.DELETEALL, 0.0, _NONE, np.empty((0, 3)), None)
     for s in specs:
-        out.marker(stamp, frame, s.ns, s.id, s.type, Marker.ADD, s.size, s.color, s.points, s.colors)
-    return bytes(out.buf)
+        _marker_cdr(out, stamp, frame, s.ns, s.id, s.type, Marker.ADD, s.size, s.color, s.points, s.colors)
+    return out.bytes()

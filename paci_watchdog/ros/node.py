@@ -1,7 +1,7 @@
 """The `paci_watchdog` ROS 2 node: watches every plan against every obstacle update.
 
-Thin on purpose: messages are decoded into records at the edge (`decode`, outputs built in `build`), judged by the core `Watchdog`, and all
-outputs are published from one place (`_publish`) so they always agree. Fail safe: whenever the
+Thin on purpose: messages are decoded into records at the edge (`decode`), judged by the session, and all
+outputs are built (`build`) and published from one place (`_publish`) so they always agree. Fail safe: whenever the
 plan cannot be judged, diagnostics say ERROR and every remaining segment is flagged.
 """
 
@@ -44,8 +44,8 @@ from paci_watchdog.core.errors import InputError
 from paci_watchdog.core.model import RobotModel
 from paci_watchdog.core.settings import NODE_NAME, PARAMETERS
 from paci_watchdog.ros import build
-from paci_watchdog.ros.decode import Edge, ament_package_dirs
 from paci_watchdog.ros import parameters as params
+from paci_watchdog.ros.decode import Edge, ament_package_dirs
 from paci_watchdog.ros.graph import PUBLISHER_WATCH_PERIOD, PublisherWatch
 from paci_watchdog.session.session import (
     CLOCK_JUMP_FORWARD_NS,
@@ -122,7 +122,7 @@ class PaciWatchdogNode(Node):
         self._graph = PublisherWatch()  # the inputs, watched for publishers they cannot hear (_watch_publishers)
         self._input(JointState, "joint_states", self._on_joint_states, JOINT_STATES_QOS)
         # Obstacle snapshots arrive at high rates: take the raw CDR bytes and decode them straight into
-        # arrays (decode.Edge: ros/marker_cdr.py, the layout cache), never into per-marker Python objects (bench/ingest.py).
+        # arrays (decode.Edge, through the layout cache), never into per-marker Python objects (bench/ingest.py).
         self._input(MarkerArray, "obstacles", self._on_obstacles, OBSTACLES_QOS, raw=True,
                     qos_overriding_options=overrides)
         self._input(JointTrajectory, "plan", self._on_plan, PLAN_QOS, raw=True,
@@ -209,14 +209,15 @@ class PaciWatchdogNode(Node):
         return run
 
     def _on_robot_description(self, msg: String) -> None:
-        self.edge.on_robot_description(msg.data, self._now_ns())
+        judge = self.edge.on_robot_description(msg.data, self._now_ns())
         if self.session.robot_error:
             self.get_logger().error(self.session.robot_error)
         else:
             self.get_logger().info(f"robot model replaced from robot_description: '{self.robot.name}', "
                                    f"{len(self.robot.joint_names)} joints, frame '{self.planning_frame}'")
             self._warn_uncovered_links()
-        self._evaluate()
+        if judge:
+            self._evaluate()
 
     def _on_joint_states(self, msg: JointState) -> None:
         """Stored: judging runs on the timer and on new predictions, not at the joint_states rate; but at once

@@ -28,7 +28,10 @@ import numpy as np
 from paci_watchdog.core.errors import InputError, cannot_write
 from paci_watchdog.core.model import RobotModel
 from paci_watchdog.core.obstacles import ObstaclePrediction
-from paci_watchdog.ros import conversions as conv
+from paci_watchdog.ros import build
+from paci_watchdog.ros.cdr import jazzy_typestore
+from paci_watchdog.ros.decode import Edge, ament_package_dirs
+from paci_watchdog.session.records import Undecodable
 from paci_watchdog.session.session import SessionConfig, WatchdogSession, initial_robot
 from paci_watchdog.tools.scenario import Execution
 
@@ -101,7 +104,7 @@ def to_rosbags(msg, store=None):
     """
     import numpy as np
 
-    store = store or conv.jazzy_typestore()
+    store = store or jazzy_typestore()
     package = type(msg).__module__.split(".")[0]
     cls = store.types[f"{package}/msg/{type(msg).__name__}"]
     values: dict[str, object] = {}
@@ -127,7 +130,7 @@ def to_rosbags(msg, store=None):
 
 def _serialize(msg) -> bytes:
     """CDR bytes of an rclpy message, through rosbags (see to_rosbags)."""
-    store = conv.jazzy_typestore()
+    store = jazzy_typestore()
     package = type(msg).__module__.split(".")[0]
     return bytes(store.serialize_cdr(to_rosbags(msg, store), f"{package}/msg/{type(msg).__name__}"))
 
@@ -171,7 +174,7 @@ def _joint_state(names: list[str], positions: np.ndarray, stamp: int):
     from sensor_msgs.msg import JointState
 
     msg = JointState(name=names, position=[float(v) for v in positions])
-    msg.header.stamp = conv.to_stamp(stamp)
+    msg.header.stamp = build.to_stamp(stamp)
     return msg
 
 
@@ -229,7 +232,7 @@ def _write_scenario_bag(scenario, writer, lead: float, snapshot_period: float, w
     """scenario_to_bag's messages, into a bag just opened (the caller closes it)."""
     from std_msgs.msg import String
 
-    store = conv.jazzy_typestore()
+    store = jazzy_typestore()
     plan = scenario.plan
     start = BAG_EPOCH_NS + int(round(lead * 1e9))
     end = start + int(round(executed_end(scenario) * 1e9))
@@ -247,7 +250,7 @@ def _write_scenario_bag(scenario, writer, lead: float, snapshot_period: float, w
         messages.append((BAG_EPOCH_NS + DESCRIPTION_AT_NS, conn, _serialize(String(data=scenario.robot.urdf_xml))))
     conn = writer.add_connection("/plan", PLAN_TYPE, typestore=store,
                                  offered_qos_profiles=[_offered_qos(reliable=True)])
-    messages.append((BAG_EPOCH_NS + PLAN_AT_NS, conn, _serialize(conv.plan_to_msg(plan, start))))
+    messages.append((BAG_EPOCH_NS + PLAN_AT_NS, conn, _serialize(build.plan_to_msg(plan, start))))
     if joint_states:
         conn = writer.add_connection(joint_states_topic, JOINT_STATES_TYPE, typestore=store,
                                  offered_qos_profiles=[_offered_qos(reliable=True)])
@@ -260,7 +263,7 @@ def _write_scenario_bag(scenario, writer, lead: float, snapshot_period: float, w
     t_end = executed_end(scenario)
     for stamp in stamps(OBSTACLES_AT_NS, snapshot_period):
         snapshot = predicted_from(scenario.obstacles, float(plan_time(stamp)), t_end)
-        messages.append((int(stamp), conn, _serialize(conv.obstacles_to_markers(snapshot, start))))
+        messages.append((int(stamp), conn, _serialize(build.obstacles_to_markers(snapshot, start))))
     messages.sort(key=lambda m: m[0])
     for stamp, conn, data in messages:
         writer.write(conn, stamp, data)
@@ -391,7 +394,7 @@ def replay(path: str, robot: RobotModel | None, config: SessionConfig, plan_topi
                          if c.msgtype == JOINT_STATES_TYPE and played_topic(c.topic) != joint_states_topic})
         if unused:
             on_unused_joint_states(unused)
-        session = WatchdogSession(robot or initial_robot(config), config)
+        session = WatchdogSession(robot or initial_robot(config, ament_package_dirs()), config)
         names = _Topics(plan_topic, obstacles_topic, description_topic, joint_states_topic, path_sizes, path_names)
         writer = _OutputWriter(out, storage) if out else None
         yield from _judged_messages(reader, connections, path, session, names, writer, timer)
@@ -412,8 +415,11 @@ class _Topics:
 def _judged_messages(reader, connections, path: str, session: WatchdogSession, topics: _Topics,
                      writer: _OutputWriter | None, timer: bool) -> Iterator[ReplayVerdict]:
     """The replay's loop: each message fed to the session as the node feeds it, judged where the node judges."""
-    store = conv.jazzy_typestore()
+    store = jazzy_typestore()
+    edge = Edge(session)  # the node's edge: the same decoders, the same MarkerArray layout cache
     plan_index = -1
+    triggers = {topics.obstacles: "obstacles", topics.plan: "plan", topics.joint_states: "joint_states",
+                topics.description: "robot_description"}
     undecodable: list[str] = []  # plans and obstacle messages the CDR reader refused: the bag is malformed
     period_ns = max(int(round(1e9 / session.config.check_rate)), 1)
     next_tick: int | None = None
@@ -442,41 +448,30 @@ def _judged_messages(reader, connections, path: str, session: WatchdogSession, t
             if writer is not None:
                 writer.copy(conn, stamp, data)
             topic = played_topic(conn.topic)
-            if topic == topics.obstacles:
-                try:  # decoded as the node decodes it; a corrupt one fails safe there, and is reported
-                    snapshot: Any = conv.read_marker_array_cdr(data)
-                except InputError as exc:
-                    undecodable.append(f"on {topic} at {stamp}: {exc}")
-                    snapshot = data
-                session.on_obstacles(snapshot, stamp)
-                yield judged("obstacles", stamp)
-                continue
-            msg: Any
-            if topic == topics.plan:
-                try:  # decoded as the node decodes it (its CDR bytes, without a loop over points)
-                    msg = conv.plan_message(data)
-                except InputError as exc:  # as in the node: it replaces the plan, which cannot be judged (fail safe)
-                    undecodable.append(f"on {topic} at {stamp}: {exc}")
-                    msg = data
+            record: Any
+            if topic == topics.obstacles:  # decoded as the node decodes it, through the same layout cache
+                record = edge.obstacles(data)
+            elif topic == topics.plan:  # its CDR bytes, without a loop over points
+                record = edge.plan(data)
             else:
                 try:
                     msg = store.deserialize_cdr(data, conn.msgtype)
                 except Exception as exc:
                     raise InputError(f"bag {path}: message on {topic} at {stamp} cannot be decoded: {exc}") from exc
-            if topic == topics.joint_states:
-                session.on_joint_states(msg, stamp)
-                if session.start_state_arrived(stamp):
-                    yield judged("joint_states", stamp)
-            elif topic == topics.description:
-                session.on_robot_description(msg.data, conv.ament_package_dirs())
-                yield judged("robot_description", stamp)
-            elif topic == topics.plan:
-                session.on_plan(msg, stamp)
+                if topic == topics.joint_states:
+                    record = edge.joint_states(msg)
+                elif topic == topics.description:
+                    record = edge.robot_description(msg.data)
+                else:
+                    record = edge.path(topics.path_names[topic], topics.paths[topic], msg)
+            if isinstance(record, Undecodable) and record.malformed:
+                # as in the node: it fails safe; a bag holding one is malformed, and is reported
+                undecodable.append(f"on {topic} at {stamp}: {record.reason}")
+            judge = session.feed(record, stamp)  # the node's rule: judged on arrival, joint_states when due
+            if topic == topics.plan:
                 plan_index += 1
-                yield judged("plan", stamp)
-            else:
-                session.on_path(topics.path_names[topic], topics.paths[topic], msg, stamp)
-                yield judged(f"path {topic}", stamp)
+            if judge:
+                yield judged(triggers.get(topic) or f"path {topic}", stamp)
         read_through = True
         if undecodable:  # the output bag is whole: it shows the watchdog failing safe on them
             raise InputError(f"bag {path}: {len(undecodable)} plan or obstacle message(s) cannot be decoded (the "
@@ -524,7 +519,7 @@ class _OutputWriter:
     def __init__(self, out: str, storage: str) -> None:
         self.path = Path(out)
         self.writer = _new_bag(self.path, storage)
-        self.store = store = conv.jazzy_typestore()
+        self.store = store = jazzy_typestore()
         self.inputs: dict[int, Any] = {}
         self.out = {name: self.writer.add_connection(topic, kind, typestore=store)
                     for name, (topic, kind) in OUTPUTS.items()}
@@ -535,8 +530,9 @@ class _OutputWriter:
         self._write(self.inputs[conn.id], stamp, data)
 
     def outputs(self, judgement, stamp: int, session: WatchdogSession) -> None:
-        for name, msg in session.outputs(judgement, stamp, "/paci_watchdog").items():
-            self._write(self.out[name], stamp, msg if isinstance(msg, bytes) else _serialize(msg))
+        """The outputs due, built as the node builds them (build.outputs)."""
+        for name, data in build.outputs(judgement, session, stamp, "/paci_watchdog").items():
+            self._write(self.out[name], stamp, data)
 
     def _write(self, conn, stamp: int, data: bytes) -> None:
         """One message; the OS refusing it (a full disk) is bad input naming this bag, not the one replayed."""

@@ -29,8 +29,9 @@ from paci_watchdog.check import kernels
 from paci_watchdog.check.watchdog import Watchdog, WatchdogSettings, segments_text
 from paci_watchdog.core.errors import InputError, cannot_write
 from paci_watchdog.core.model import RobotModel
-from paci_watchdog.ros import conversions as conv
+from paci_watchdog.ros import build
 from paci_watchdog.ros import node as wd
+from paci_watchdog.session.records import stamp_text
 from paci_watchdog.tools.bag import predicted_from
 from paci_watchdog.tools.situations import Situation, paper_situations
 
@@ -93,7 +94,7 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
         q = plan.positions_at(situation.execution.plan_time(np.array([(clock_ns - start) * 1e-9]), plan.window))[
             0, columns]
         state = JointState(name=joints, position=[float(v) for v in q])
-        state.header.stamp = conv.to_stamp(clock_ns)
+        state.header.stamp = build.to_stamp(clock_ns)
         stage.joint_states_pub.publish(state)
         stage.last_state = state
 
@@ -102,7 +103,7 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
     t_end = plan.window[1] + late + 1.0
 
     def predictions(clock_ns: int) -> MarkerArray:  # the person's predictor: from the present on, held to t_end
-        return conv.obstacles_to_markers(predicted_from(situation.obstacles, (clock_ns - start) * 1e-9, t_end), start)
+        return build.obstacles_to_markers(predicted_from(situation.obstacles, (clock_ns - start) * 1e-9, t_end), start)
 
     timing = _timing_parameters(watchdog, situation)
     # This situation's predictions go out before its plan (the last situation's person would otherwise still
@@ -116,7 +117,7 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
         states = session.joint_states_received + (stage.last_state is not None)
         snapshots = session.snapshots_received + 1
         if stage.last_state is not None:
-            stage.last_state.header.stamp = conv.to_stamp(node.get_clock().now().nanoseconds)
+            stage.last_state.header.stamp = build.to_stamp(node.get_clock().now().nanoseconds)
             stage.joint_states_pub.publish(stage.last_state)
         stage.obstacles_pub.publish(predictions(node.get_clock().now().nanoseconds))
         deadline = time.monotonic() + 1.0
@@ -124,11 +125,11 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
                 time.monotonic() < deadline):
             executor.spin_once(timeout_sec=0.01)
     publish_state(node.get_clock().now().nanoseconds)
-    stage.plan_pub.publish(conv.plan_to_msg(plan, start))
+    stage.plan_pub.publish(build.plan_to_msg(plan, start))
     deadline = time.monotonic() + 1.0  # taken before the next snapshot goes out (one queued between them would
     while (session.plan_state is None or session.plan_state.start_ns != start) and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.01)  # be judged first, against the finished plan)
-    stamp = conv.stamp_text(start)
+    stamp = stamp_text(start)
     end = time.monotonic() + lead + float(plan.times[-1]) + 0.3
     next_prediction = 0.0
     last_line, last_print = None, -math.inf

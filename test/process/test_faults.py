@@ -20,8 +20,10 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from paci_watchdog.check.watchdog import Watchdog
-from paci_watchdog.ros import conversions as conv
 from paci_watchdog.ros import node as wd
+from paci_watchdog.ros.build import obstacles_to_markers, to_stamp
+from paci_watchdog.ros.marker_decode import obstacles_from_markers
+from paci_watchdog.session.records import stamp_text
 from paci_watchdog.session.session import ERROR, WARN
 from paci_watchdog.tools.scenario import load_scenario
 
@@ -99,7 +101,7 @@ def test_restarted_node_picks_up_the_latched_plan_and_judges_it():
     try:
         start = peer.node.get_clock().now().nanoseconds + int(60e9)
         plan_msg, markers = scenario_inputs(scenario, start)
-        stamp = conv.stamp_text(start)
+        stamp = stamp_text(start)
         peer.plan_pub.publish(plan_msg)  # once: latched from now on
 
         def judged():
@@ -128,7 +130,7 @@ def test_clock_jumping_back_under_sim_time_fails_safe_then_recovers():
         scenario, expected = offline(COLLIDING)
 
         def tick(ns):
-            clock_pub.publish(Clock(clock=conv.to_stamp(ns)))
+            clock_pub.publish(Clock(clock=to_stamp(ns)))
             h.spin_until(lambda: h.now_ns() == ns, 5.0)
 
         base = 1_000 * 10**9
@@ -156,7 +158,7 @@ def _sim_clock(h: Harness):
     clock_pub = h.peer.create_publisher(Clock, "/clock", 10)
 
     def tick(ns: int) -> None:
-        clock_pub.publish(Clock(clock=conv.to_stamp(ns)))
+        clock_pub.publish(Clock(clock=to_stamp(ns)))
         assert h.spin_until(lambda: h.now_ns() == ns, 5.0)
 
     return tick
@@ -245,15 +247,15 @@ def test_plans_racing_each_other_never_mix_in_one_verdict():
         first, second = load_scenario(str(COLLIDING)), load_scenario(str(OTHER))
         second.obstacles = [dataclasses.replace(o, id=f"other_{o.id}") for o in second.obstacles]
         start = h.now_ns() + int(30e9)
-        obstacles = conv.obstacles_to_markers(first.obstacles + second.obstacles, start)
+        obstacles = obstacles_to_markers(first.obstacles + second.obstacles, start)
         expected = {}
         for scenario, offset in ((first, 0), (second, 1_000_000)):
             # each plan judged on its own against the one snapshot holding everybody's obstacles
             dog = Watchdog(scenario.robot)
             dog.set_plan(scenario.plan)
-            snapshot = conv.obstacles_from_markers(obstacles, "world")
+            snapshot = obstacles_from_markers(obstacles, "world")
             segments = dog.check(snapshot.anchored(start + offset, 0.05)).at_risk_segments
-            expected[conv.stamp_text(start + offset)] = ",".join(map(str, segments)) or "none"
+            expected[stamp_text(start + offset)] = ",".join(map(str, segments)) or "none"
         assert len(set(expected.values())) == 2  # the two plans really have different verdicts
         h.obstacles_pub.publish(obstacles)
         for _ in range(5):  # plans back to back, each arriving while the other's sweep may be building
@@ -327,7 +329,7 @@ def test_stopping_while_snapshots_stream_in_is_a_quiet_clean_exit(sig):
         start = peer.node.get_clock().now().nanoseconds + int(60e9)
         plan_msg, markers = scenario_inputs(scenario, start)
         peer.plan_pub.publish(plan_msg)
-        assert peer.spin_until(lambda: any(s.get("plan stamp") == conv.stamp_text(start) for s in peer.status), 60.0,
+        assert peer.spin_until(lambda: any(s.get("plan stamp") == stamp_text(start) for s in peer.status), 60.0,
                                every=lambda: peer.obstacles_pub.publish(markers))
         for _ in range(3):  # flood, stop in the middle of it, keep flooding while the node shuts down
             end = time.monotonic() + 0.3

@@ -19,8 +19,9 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from paci_watchdog.check.watchdog import Watchdog
-from paci_watchdog.ros import conversions as conv
 from paci_watchdog.ros import node as wd
+from paci_watchdog.ros.build import obstacles_to_markers, plan_to_msg
+from paci_watchdog.session.records import stamp_text
 from paci_watchdog.tools.scenario import load_scenario
 
 from ..conftest import SCENARIOS
@@ -73,10 +74,10 @@ def test_installed_node_over_dds_gives_the_offline_check_verdict(name):
         assert spin_until(lambda: plan_pub.get_subscription_count() > 0 and received, 60.0), "node not discovered"
         start = peer.get_clock().now().nanoseconds + int(20e9)
         plan = scenario.plan
-        plan_pub.publish(conv.plan_to_msg(plan, start))
-        markers = conv.obstacles_to_markers(scenario.obstacles, start)
+        plan_pub.publish(plan_to_msg(plan, start))
+        markers = obstacles_to_markers(scenario.obstacles, start)
 
-        stamp = conv.stamp_text(start)
+        stamp = stamp_text(start)
 
         def settled():
             obstacles_pub.publish(markers)  # best effort: repeat until the verdict arrives

@@ -26,8 +26,9 @@ from paci_watchdog.core import progress
 from paci_watchdog.core.obstacles import make_obstacle
 from paci_watchdog.core.plan import APPROACH, make_plan
 from paci_watchdog.core.progress import ProgressTracker
-from paci_watchdog.ros import conversions as conv
+from paci_watchdog.ros.build import obstacles_to_markers, plan_to_msg, to_stamp
 from paci_watchdog.session.session import ERROR, OK, WARN, SessionConfig, WatchdogSession
+from test.feeding import edge
 
 from ..conftest import SCENARIOS
 from ..ros_harness import DOMAIN_ID
@@ -106,7 +107,7 @@ def test_a_state_off_the_plan_is_not_tracking(ur5):
 
 # ------------------------------------------------------------------ session (message objects, no graph)
 def _stamp(ns: int) -> Time:
-    return conv.to_stamp(ns)
+    return to_stamp(ns)
 
 
 def _joint_state(names, positions, ns) -> JointState:
@@ -134,10 +135,10 @@ class Cell:
 
     def start(self, with_joint_states: bool = True) -> None:
         if with_joint_states:
-            self.session.on_joint_states(_joint_state(self.joints, self.state_at(-0.5), T0 - 500_000_000),
+            edge(self.session).on_joint_states(_joint_state(self.joints, self.state_at(-0.5), T0 - 500_000_000),
                                          T0 - 500_000_000)
-        self.session.on_obstacles(conv.obstacles_to_markers(self.obstacles, T0), T0 - 500_000_000)
-        self.session.on_plan(conv.plan_to_msg(self.plan, T0), T0 - 400_000_000)
+        edge(self.session).on_obstacles(obstacles_to_markers(self.obstacles, T0), T0 - 500_000_000)
+        edge(self.session).on_plan(plan_to_msg(self.plan, T0), T0 - 400_000_000)
 
     def run(self, until: float, step: float = 0.05, joint_states: bool = True):
         """Judgements at every step from -0.3 s to until (plan clock)."""
@@ -145,8 +146,8 @@ class Cell:
         for t in np.arange(-0.3, until, step):
             ns = T0 + int(t * 1e9)
             if joint_states:
-                self.session.on_joint_states(_joint_state(self.joints, self.state_at(t), ns), ns)
-            self.session.on_obstacles(conv.obstacles_to_markers(self.obstacles, T0), ns)
+                edge(self.session).on_joint_states(_joint_state(self.joints, self.state_at(t), ns), ns)
+            edge(self.session).on_obstacles(obstacles_to_markers(self.obstacles, T0), ns)
             out.append((t, self.session.judge(ns)))
         return out
 
@@ -211,7 +212,7 @@ def test_a_robot_that_leaves_the_plan_is_an_error_and_every_remaining_segment_is
     assert cell.run(1.0)[-1][1].level == OK
     ns = T0 + 1_050_000_000
     off = cell.state_at(1.05) + np.array([0.0, 0.0, 0.5, 0.0, 0.0, 0.0])  # the elbow is somewhere else
-    cell.session.on_joint_states(_joint_state(joints, off, ns), ns)
+    edge(cell.session).on_joint_states(_joint_state(joints, off, ns), ns)
     j = cell.session.judge(ns)
     assert j.level == ERROR and "not following the plan" in j.message and "elbow_joint" in j.message
     # last seen on the plan at 1.0 s: every segment not surely executed by 1.0 - timing_tolerance
@@ -222,7 +223,7 @@ def test_a_robot_that_leaves_the_plan_is_an_error_and_every_remaining_segment_is
 def back_on_the_plan_is_judged_again(cell, joints) -> bool:
     """Back on the plan, the node judges again (the failure is not latched)."""
     ns = T0 + 1_100_000_000
-    cell.session.on_joint_states(_joint_state(joints, cell.state_at(1.1), ns), ns)
+    edge(cell.session).on_joint_states(_joint_state(joints, cell.state_at(1.1), ns), ns)
     return cell.session.judge(ns).level == OK
 
 
@@ -231,7 +232,7 @@ def test_joint_states_that_stop_are_an_error(ur5):
     cell.start()
     assert cell.run(1.0)[-1][1].level == OK
     ns = T0 + 1_400_000_000  # 0.45 s after the last joint_states
-    cell.session.on_obstacles(conv.obstacles_to_markers(cell.obstacles, T0), ns)
+    edge(cell.session).on_obstacles(obstacles_to_markers(cell.obstacles, T0), ns)
     j = cell.session.judge(ns)
     assert j.level == ERROR and "joint_states stopped" in j.message and j.at_risk_segments
 
@@ -274,7 +275,7 @@ def test_joint_states_that_bring_a_missing_start_state_ask_for_a_judgement_once(
     asked = []
     for _ in range(3):
         ns += 10_000_000
-        session.on_joint_states(_joint_state(joints, q[0], ns), ns)
+        edge(session).on_joint_states(_joint_state(joints, q[0], ns), ns)
         asked.append(session.start_state_arrived(ns))
     assert asked == [True, False, False]
     j = session.judge(ns)
@@ -344,7 +345,7 @@ def _live_cell(names: list[str], warn: float = 0.3) -> list[str]:
             scenario_start = time.time() + 1.0
             start_ns = int(scenario_start * 1e9)
             log.clear()
-            plan_pub.publish(conv.plan_to_msg(plan, start_ns, "world"))
+            plan_pub.publish(plan_to_msg(plan, start_ns, "world"))
             next_js = next_obs = time.time()
             while (now := time.time()) - scenario_start < motion.wall_end + 0.3:
                 t = now - scenario_start
@@ -400,7 +401,7 @@ def _snapshot(obstacles, t_now, t_end, scenario_start, marker_cls, array_cls):
         _, centres, semi = ob.at(steps)
         for k, (t, c, s) in enumerate(zip(steps, centres, semi, strict=True)):
             m = marker_cls(ns=ob.id, id=k, type=marker_cls.SPHERE, action=marker_cls.ADD, text="growth_rate=0.0")
-            m.header.stamp, m.header.frame_id = conv.to_stamp(int((scenario_start + t) * 1e9)), "world"
+            m.header.stamp, m.header.frame_id = to_stamp(int((scenario_start + t) * 1e9)), "world"
             m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in c)
             m.pose.orientation.w = 1.0
             m.scale.x, m.scale.y, m.scale.z = (float(2 * v) for v in s)
@@ -419,9 +420,9 @@ def test_the_last_plans_final_state_does_not_pin_progress_to_the_new_plans_end(u
     """A new plan ends where the last one ended: the stale state must not be taken as 'finished'."""
     cell, joints = _quiet_cell(ur5)
     end_pose = cell.state_at(10.0)  # the previous plan left the robot here: the new plan's last pose
-    cell.session.on_joint_states(_joint_state(joints, end_pose, T0 - 450_000_000), T0 - 450_000_000)
-    cell.session.on_obstacles(conv.obstacles_to_markers(cell.obstacles, T0), T0 - 450_000_000)
-    cell.session.on_plan(conv.plan_to_msg(cell.plan, T0), T0 - 400_000_000)
+    edge(cell.session).on_joint_states(_joint_state(joints, end_pose, T0 - 450_000_000), T0 - 450_000_000)
+    edge(cell.session).on_obstacles(obstacles_to_markers(cell.obstacles, T0), T0 - 450_000_000)
+    edge(cell.session).on_plan(plan_to_msg(cell.plan, T0), T0 - 400_000_000)
     assert cell.session.judge(T0 - 400_000_000).level == ERROR  # the robot is not where the plan starts
     judged = cell.run(1.0)
     assert all(j.level == OK for _, j in judged), [j.message for _, j in judged if j.level != OK][:1]
@@ -439,8 +440,8 @@ def test_a_live_planning_frame_change_revalidates_the_plan_and_drops_old_predict
     j = cell.session.judge(ns)
     assert j.level == ERROR and "planning frame changed" in j.message and j.at_risk_segments
     # a plan stamped in the old frame is refused once the frame changed
-    world_plan = conv.plan_to_msg(cell.plan, T0, "world")
-    cell.session.on_plan(world_plan, ns)
+    world_plan = plan_to_msg(cell.plan, T0, "world")
+    edge(cell.session).on_plan(world_plan, ns)
     j = cell.session.judge(ns)
     assert j.level == ERROR and "frame 'world', expected 'table'" in j.message
 
@@ -457,8 +458,8 @@ def test_joint_states_first_seen_after_the_start_do_not_invent_an_approach(ur5):
     idx = [ur5.idx_q[n] for n in joints]
     for t in np.arange(2.9, 3.2, 0.05):
         ns = T0 + int(t * 1e9)
-        cell.session.on_joint_states(_joint_state(joints, truth.positions_at(np.array([t]))[0, idx], ns), ns)
-        cell.session.on_obstacles(conv.obstacles_to_markers([person], T0), ns)
+        edge(cell.session).on_joint_states(_joint_state(joints, truth.positions_at(np.array([t]))[0, idx], ns), ns)
+        edge(cell.session).on_obstacles(obstacles_to_markers([person], T0), ns)
         j = cell.session.judge(ns)
         assert APPROACH not in j.at_risk_segments or j.level == ERROR
         if j.level != ERROR:
@@ -473,6 +474,6 @@ def test_joint_states_stamped_long_before_they_arrive_are_an_error(ur5):
     cell.start()
     assert cell.run(1.0)[-1][1].level == OK
     ns = T0 + 1_000_000_000
-    cell.session.on_joint_states(_joint_state(joints, cell.state_at(1.0), ns - 800_000_000), ns)
+    edge(cell.session).on_joint_states(_joint_state(joints, cell.state_at(1.0), ns - 800_000_000), ns)
     j = cell.session.judge(ns)
     assert j.level == ERROR and "joint_states are stale" in j.message and j.at_risk_segments

@@ -21,8 +21,16 @@ from visualization_msgs.msg import Marker, MarkerArray, UVCoordinate
 
 from paci_watchdog.check import kernels
 from paci_watchdog.core.errors import InputError
-from paci_watchdog.ros import conversions as conv
+from paci_watchdog.core.limits import MAX_LENGTH
+from paci_watchdog.ros import marker_decode
+from paci_watchdog.ros.build import obstacles_to_markers, plan_msg_from_arrays, to_stamp
+from paci_watchdog.ros.cdr import jazzy_typestore
+from paci_watchdog.ros.decode import plan_message
+from paci_watchdog.ros.marker_cdr import _read_cdr, marker_columns, read_marker_array_cdr
+from paci_watchdog.ros.marker_decode import MarkerArrayReader, obstacles_from_markers
 from paci_watchdog.session.session import ERROR, OK, SessionConfig, WatchdogSession
+from paci_watchdog.session.snapshot import MarkerObstacle, ObstacleSnapshot
+from test.feeding import edge
 
 T0 = 1_800_000_000 * 1_000_000_000
 STEP_NS = 100_000_000
@@ -31,7 +39,7 @@ STEP_NS = 100_000_000
 def _marker(ns: str, step: int, position, scale, quat=(0.0, 0.0, 0.0, 1.0), kind: int = Marker.SPHERE,
             text: str = "", frame: str = "world", stamp: int | None = None) -> Marker:
     m = Marker(ns=ns, id=step, type=kind, action=Marker.ADD, text=text)
-    m.header.stamp = conv.to_stamp(T0 + step * STEP_NS if stamp is None else stamp)
+    m.header.stamp = to_stamp(T0 + step * STEP_NS if stamp is None else stamp)
     m.header.frame_id = frame
     m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(v) for v in position)
     m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w = (float(v) for v in quat)
@@ -65,7 +73,7 @@ def _contains(ob, t: float, centre, axes: np.ndarray, semi) -> bool:
 
 
 def _predictions(markers: list[Marker], **options) -> list:
-    snapshot = conv.obstacles_from_markers(MarkerArray(markers=markers), "world", **options)
+    snapshot = obstacles_from_markers(MarkerArray(markers=markers), "world", **options)
     return snapshot.anchored(T0, 0.0)
 
 
@@ -100,7 +108,7 @@ def test_per_step_extents_round_trip_through_markers():
     sizes = np.array([[0.3, 0.45, 1.7], [0.4, 0.55, 1.8], [0.5, 0.65, 1.9]])
     sent = make_obstacle("p", 0.65, 1.9, 0.5, [0.0, 0.1, 0.2], [[0, 0, 1], [0.1, 0, 1], [0.2, 0, 1]], 0.05,
                          extents=sizes)
-    (back,) = conv.obstacles_from_markers(conv.obstacles_to_markers([sent], T0), "world").anchored(T0, 0.0)
+    (back,) = obstacles_from_markers(obstacles_to_markers([sent], T0), "world").anchored(T0, 0.0)
     np.testing.assert_allclose(back.extents, sizes)
     assert back.growth_rate == 0.05
 
@@ -131,7 +139,7 @@ def test_anchored_predictions_are_what_make_obstacle_makes(orientation):
                                    text="growth_rate=0.2" if i % 2 else ""))
     for raw in (False, True):
         msg = MarkerArray(markers=markers)
-        snapshot = conv.obstacles_from_markers(conv.read_marker_array_cdr(serialize_message(msg)) if raw else msg,
+        snapshot = obstacles_from_markers(read_marker_array_cdr(serialize_message(msg)) if raw else msg,
                                                "world", orientation)
         for start in (T0, T0 + 123_456_789, T0 - 10**12):
             got, want = snapshot.anchored(start, 0.05), _made(snapshot, start, 0.05)
@@ -148,15 +156,15 @@ def test_anchoring_refuses_what_make_obstacle_refuses():
     # the markers refuse a box whose containing ellipsoid (x sqrt 3) is beyond MAX_LENGTH; a snapshot made
     # otherwise is refused when anchored, as make_obstacle refuses it
     with pytest.raises(InputError, match="huge scale"):
-        conv.obstacles_from_markers(MarkerArray(markers=[_marker("box", 0, (0, 0, 1), (9e4, 0.3, 0.3),
+        obstacles_from_markers(MarkerArray(markers=[_marker("box", 0, (0, 0, 1), (9e4, 0.3, 0.3),
                                                                  kind=Marker.CUBE)]), "world")
-    huge = conv.ObstacleSnapshot([conv.MarkerObstacle("box", np.array([T0]), np.array([[0.0, 0.0, 1.0]]),
+    huge = ObstacleSnapshot([MarkerObstacle("box", np.array([T0]), np.array([[0.0, 0.0, 1.0]]),
                                                       np.array([[9e4 * 3 ** 0.5, 0.3, 0.3]]), 0.0, None)])
     with pytest.raises(InputError, match="depth must be a positive length"):
         _made(huge, T0, 0.0)
     with pytest.raises(InputError, match="depth must be a positive length"):
         huge.anchored(T0, 0.0)
-    close = conv.obstacles_from_markers(MarkerArray(markers=[_marker("p", k, (k, 0, 1), (0.3, 0.3, 0.3),
+    close = obstacles_from_markers(MarkerArray(markers=[_marker("p", k, (k, 0, 1), (0.3, 0.3, 0.3),
                                                                      stamp=T0 + k) for k in range(2)]), "world")
     far = -10**18  # seen from a plan starting this far away, stamps 1 ns apart are one float
     with pytest.raises(InputError, match="sample times must increase strictly"):
@@ -177,7 +185,7 @@ def test_stamps_within_2_50_ns_of_the_plan_start_keep_their_order_in_seconds():
     far = 2**54 + rng.integers(0, 2**40, 10_000)
     assert not (((far + 1) * 1e-9) > (far * 1e-9)).all()  # beyond the bound the order is lost
     for start in (T0 - (2**50 - 100), T0 + 2**50 - 100):
-        close = conv.obstacles_from_markers(MarkerArray(markers=[_marker("p", k, (k, 0, 1), (0.3, 0.3, 0.3),
+        close = obstacles_from_markers(MarkerArray(markers=[_marker("p", k, (k, 0, 1), (0.3, 0.3, 0.3),
                                                                          stamp=T0 + k) for k in range(50)]), "world")
         (got,), (want,) = close.anchored(start, 0.0), _made(close, start, 0.0)
         np.testing.assert_array_equal(got.times, want.times)
@@ -222,10 +230,10 @@ def test_identity_orientation_keeps_the_long_axis_along_world_x_while_moving_alo
 def test_the_session_judges_the_containing_shape_with_use_marker_orientation(ur5):
     scale = np.array([1.2, 0.2, 0.3])
     session = WatchdogSession(ur5, SessionConfig(use_marker_orientation=True, prediction_timeout=30.0))
-    session.on_plan(conv.plan_msg_from_arrays(list(ur5.joint_names), np.array([0.0, 1.0]), np.zeros((2, 6)), T0),
+    edge(session).on_plan(plan_msg_from_arrays(list(ur5.joint_names), np.array([0.0, 1.0]), np.zeros((2, 6)), T0),
                     T0)
     markers = MarkerArray(markers=[_marker("p", k, (3.0, 0.2 * k, 1.0), scale) for k in range(4)])
-    session.on_obstacles(serialize_message(markers), T0)  # the node's raw path
+    edge(session).on_obstacles(serialize_message(markers), T0)  # the node's raw path
     judgement = session.judge(T0)
     assert judgement.level == OK
     (ob,) = judgement.obstacles
@@ -284,7 +292,7 @@ def _busy_markers() -> MarkerArray:
 
 def test_cdr_bytes_decode_to_the_message_fields():
     msg = _busy_markers()
-    columns = conv.read_marker_array_cdr(serialize_message(msg))
+    columns = read_marker_array_cdr(serialize_message(msg))
     m = msg.markers
     assert columns.stamps.tolist() == [x.header.stamp.sec * 10**9 + x.header.stamp.nanosec for x in m]
     assert columns.frames.tolist() == [x.header.frame_id for x in m]
@@ -295,7 +303,7 @@ def test_cdr_bytes_decode_to_the_message_fields():
                                                    x.pose.orientation.x, x.pose.orientation.y, x.pose.orientation.z,
                                                    x.pose.orientation.w] for x in m])
     np.testing.assert_array_equal(columns.scales, [[x.scale.x, x.scale.y, x.scale.z] for x in m])
-    _columns_equal(columns, conv.marker_columns(msg))
+    _columns_equal(columns, marker_columns(msg))
 
 
 def _columns_equal(got, want) -> None:
@@ -323,10 +331,10 @@ def test_markers_repeating_one_layout_decode_as_each_one_does(data):
             markers.append(busy[data.draw(st.integers(0, len(busy) - 1))])
     msg = MarkerArray(markers=markers)
     raw = serialize_message(msg)
-    _columns_equal(conv.read_marker_array_cdr(raw), conv.marker_columns(msg))
+    _columns_equal(read_marker_array_cdr(raw), marker_columns(msg))
     cut = data.draw(st.integers(0, len(raw) - 1))
     with pytest.raises(InputError):
-        conv.read_marker_array_cdr(raw[:cut])
+        read_marker_array_cdr(raw[:cut])
 
 
 def _snapshot_or_reason(decode):
@@ -340,25 +348,25 @@ def _snapshot_or_reason(decode):
     return obstacles, anchored, snapshot.ignored_types, snapshot.delete_all
 
 
-def _reader(compiled: bool) -> conv.MarkerArrayReader:
+def _reader(compiled: bool) -> MarkerArrayReader:
     """A reader whose re-read of a known layout is the compiled one (the kernels loaded first: the node's
     usual path) or the numpy one (the node's until they load, and with use_marker_orientation)."""
     if compiled:
         assert kernels.ready(), kernels.compile_error
-    return conv.MarkerArrayReader(compiled=compiled)
+    return MarkerArrayReader(compiled=compiled)
 
 
 NUMBER_CHANGES = {
     "moved": lambda m, rng: setattr(m.pose.position, "x", float(rng.normal())),
     "resized": lambda m, rng: setattr(m.scale, "y", float(rng.uniform(0.1, 2.0))),
     "turned": lambda m, rng: setattr(m.pose.orientation, "x", float(rng.normal())),
-    "restamped": lambda m, rng: setattr(m.header, "stamp", conv.to_stamp(T0 + int(rng.integers(-5, 5)) * STEP_NS)),
+    "restamped": lambda m, rng: setattr(m.header, "stamp", to_stamp(T0 + int(rng.integers(-5, 5)) * STEP_NS)),
     "later": lambda m, rng: setattr(m.header.stamp, "sec", m.header.stamp.sec + 1),
     "nan": lambda m, rng: setattr(m.pose.position, "z", math.nan),
     "flat": lambda m, rng: setattr(m.scale, "z", 0.0),
     "huge quaternion": lambda m, rng: setattr(m.pose.orientation, "w", 1e200),
     "no quaternion": lambda m, rng: [setattr(m.pose.orientation, a, 0.0) for a in "xyzw"],
-    "unstamped": lambda m, rng: setattr(m.header, "stamp", conv.to_stamp(0)),
+    "unstamped": lambda m, rng: setattr(m.header, "stamp", to_stamp(0)),
     "renamed": lambda m, rng: setattr(m, "ns", m.ns + "x"),
     "retyped": lambda m, rng: setattr(m, "type", Marker.CUBE if m.type != Marker.CUBE else Marker.ARROW),
     "cleared": lambda m, rng: setattr(m, "action", Marker.DELETEALL),
@@ -402,14 +410,14 @@ def test_a_stream_of_snapshots_decodes_as_each_message_alone(compiled, data):
         raw = serialize_message(MarkerArray(markers=sent))
         if data.draw(st.integers(0, 9)) == 0:
             raw = raw[:data.draw(st.integers(0, len(raw) - 1))]
-        alone = _snapshot_or_reason(lambda raw=raw: conv.obstacles_from_markers(conv.read_marker_array_cdr(raw),
+        alone = _snapshot_or_reason(lambda raw=raw: obstacles_from_markers(read_marker_array_cdr(raw),
                                                                                  "world", orientation))
         assert _snapshot_or_reason(lambda raw=raw: reader.read(raw, "world", orientation)) == alone
 
 
 _JUST_BELOW_1E150 = math.nextafter(1e150, 0.0)
-_LIMIT = {"sphere": conv.MAX_LENGTH, "cube": conv.MAX_LENGTH / math.sqrt(3.0),  # the containing ellipsoid's
-          "cylinder": conv.MAX_LENGTH / math.sqrt(2.0)}                        # semi-axes within MAX_LENGTH
+_LIMIT = {"sphere": MAX_LENGTH, "cube": MAX_LENGTH / math.sqrt(3.0),  # the containing ellipsoid's
+          "cylinder": MAX_LENGTH / math.sqrt(2.0)}                        # semi-axes within MAX_LENGTH
 # the obstacle's steps (mixed shapes and sizes) among markers the re-read does not check: index in the message
 _STEP_AT = {"sphere": 0, "cube": 2, "cylinder": 4, "last": 6}
 
@@ -426,10 +434,10 @@ def _mixed_markers() -> list[Marker]:
 
 @pytest.mark.filterwarnings("ignore:overflow encountered")  # quaternions near 1e150
 @pytest.mark.parametrize("step, field, value", [
-    ("cube", "pose.position.x", conv.MAX_LENGTH),
-    ("cube", "pose.position.x", math.nextafter(conv.MAX_LENGTH, math.inf)),
-    ("cylinder", "pose.position.y", -conv.MAX_LENGTH),
-    ("cylinder", "pose.position.y", math.nextafter(-conv.MAX_LENGTH, -math.inf)),
+    ("cube", "pose.position.x", MAX_LENGTH),
+    ("cube", "pose.position.x", math.nextafter(MAX_LENGTH, math.inf)),
+    ("cylinder", "pose.position.y", -MAX_LENGTH),
+    ("cylinder", "pose.position.y", math.nextafter(-MAX_LENGTH, -math.inf)),
     ("last", "pose.position.z", math.nan), ("sphere", "pose.position.z", math.inf),
     ("cube", "pose.orientation.w", _JUST_BELOW_1E150), ("cube", "pose.orientation.w", 1e150),
     ("last", "pose.orientation.x", -1e150), ("sphere", "pose.orientation.w", 1e200),
@@ -450,7 +458,7 @@ def test_a_reread_never_accepts_a_number_that_decoding_alone_refuses(monkeypatch
     owner, name = field.rsplit(".", 1)
     setattr(operator.attrgetter(owner)(markers[_STEP_AT[step]]), name, value)
     raw = serialize_message(MarkerArray(markers=markers))
-    alone = _snapshot_or_reason(lambda: conv.obstacles_from_markers(conv.read_marker_array_cdr(raw), "world"))
+    alone = _snapshot_or_reason(lambda: obstacles_from_markers(read_marker_array_cdr(raw), "world"))
     walks = _count_walks(monkeypatch)
     assert _snapshot_or_reason(lambda: reader.read(raw, "world")) == alone
     # a valid number is re-read, never walked again; but for quaternions from 1e150 on (which decoding alone
@@ -461,8 +469,8 @@ def test_a_reread_never_accepts_a_number_that_decoding_alone_refuses(monkeypatch
 def _count_walks(monkeypatch) -> list:
     """One item per message decoded in full (walked) from now on."""
     walks: list = []
-    read_cdr = conv._read_cdr
-    monkeypatch.setattr(conv, "_read_cdr", lambda *args: walks.append(1) or read_cdr(*args))
+    read_cdr = _read_cdr
+    monkeypatch.setattr(marker_decode, "_read_cdr", lambda *args: walks.append(1) or read_cdr(*args))
     return walks
 
 
@@ -477,7 +485,7 @@ def test_every_byte_changed_alone_reads_as_decoding_the_message_alone(compiled):
     markers[0].text = "growth_rate=0.2"
     good = serialize_message(MarkerArray(markers=markers))
     reader = _reader(compiled)
-    unchanged = _snapshot_or_reason(lambda: conv.obstacles_from_markers(conv.read_marker_array_cdr(good), "world"))
+    unchanged = _snapshot_or_reason(lambda: obstacles_from_markers(read_marker_array_cdr(good), "world"))
     differ = 0
     for at in range(len(good)):
         for bit in (0x01, 0x80):
@@ -485,7 +493,7 @@ def test_every_byte_changed_alone_reads_as_decoding_the_message_alone(compiled):
             changed[at] ^= bit
             raw = bytes(changed)
             reader.read(good, "world")  # the layout to re-read
-            alone = _snapshot_or_reason(lambda raw=raw: conv.obstacles_from_markers(conv.read_marker_array_cdr(raw),
+            alone = _snapshot_or_reason(lambda raw=raw: obstacles_from_markers(read_marker_array_cdr(raw),
                                                                                      "world"))
             assert _snapshot_or_reason(lambda raw=raw: reader.read(raw, "world")) == alone, (at, bit)
             differ += alone != unchanged
@@ -510,7 +518,7 @@ def test_a_reread_orders_and_refuses_stamps_as_decoding_alone(monkeypatch, compi
         mine = [m for m in sent if m.ns == "p"][step]
         mine.header.stamp.sec, mine.header.stamp.nanosec = case
         raw = serialize_message(MarkerArray(markers=sent))
-        alone = _snapshot_or_reason(lambda raw=raw: conv.obstacles_from_markers(conv.read_marker_array_cdr(raw),
+        alone = _snapshot_or_reason(lambda raw=raw: obstacles_from_markers(read_marker_array_cdr(raw),
                                                                                  "world"))
         reader.read(serialize_message(MarkerArray(markers=markers)), "world")
         walks = _count_walks(monkeypatch)
@@ -526,11 +534,11 @@ def test_a_message_laid_out_as_the_last_is_not_walked_again(monkeypatch, compile
     markers = [_marker(f"p{i}", k, (k, i, 1.0), (0.3, 0.4, 0.5), text="growth_rate=0.1") for i in range(3)
                for k in range(20)]
     walks = []
-    read_cdr = conv._read_cdr
-    monkeypatch.setattr(conv, "_read_cdr", lambda *args: walks.append(1) or read_cdr(*args))
+    read_cdr = _read_cdr
+    monkeypatch.setattr(marker_decode, "_read_cdr", lambda *args: walks.append(1) or read_cdr(*args))
     rereads = []
-    numbers = kernels.reread_numbers
-    monkeypatch.setattr(kernels, "reread_numbers", lambda *args: rereads.append(1) or numbers(*args))
+    numbers = marker_decode.reread_numbers
+    monkeypatch.setattr(marker_decode, "reread_numbers", lambda *args: rereads.append(1) or numbers(*args))
     reader = _reader(compiled)
     first = reader.read(serialize_message(MarkerArray(markers=markers)), "world")
     for m in markers:  # everybody moved and was predicted again: other numbers, the same layout
@@ -549,10 +557,10 @@ def test_a_message_laid_out_as_the_last_is_not_walked_again(monkeypatch, compile
 def test_big_endian_cdr_is_decoded_too():
     from paci_watchdog.tools.bag import to_rosbags
 
-    store = conv.jazzy_typestore()
+    store = jazzy_typestore()
     msg = MarkerArray(markers=[_marker("p", k, (k, 0, 1), (0.3, 0.4, 0.5)) for k in range(3)])
     data = store.serialize_cdr(to_rosbags(msg, store), "visualization_msgs/msg/MarkerArray", little_endian=False)
-    columns = conv.read_marker_array_cdr(bytes(data))
+    columns = read_marker_array_cdr(bytes(data))
     np.testing.assert_array_equal(columns.poses[:, 0], [0, 1, 2])
 
 
@@ -560,10 +568,10 @@ def test_every_truncation_is_rejected_and_the_marker_limit_is_checked_before_dec
     data = serialize_message(_busy_markers())
     for cut in range(len(data)):
         with pytest.raises(InputError):
-            conv.read_marker_array_cdr(data[:cut])
+            read_marker_array_cdr(data[:cut])
     huge = data[:4] + (2**31).to_bytes(4, "little") + data[8:]
     with pytest.raises(InputError, match="limit is 100000"):
-        conv.read_marker_array_cdr(huge)
+        read_marker_array_cdr(huge)
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -573,8 +581,8 @@ def test_corrupted_cdr_raises_input_error_only(data):
     for _ in range(data.draw(st.integers(1, 8))):
         raw[data.draw(st.integers(0, len(raw) - 1))] = data.draw(st.integers(0, 255))
     try:
-        columns = conv.read_marker_array_cdr(bytes(raw))
-        conv.obstacles_from_markers(columns, "world")
+        columns = read_marker_array_cdr(bytes(raw))
+        obstacles_from_markers(columns, "world")
     except InputError as exc:
         assert str(exc)
 
@@ -583,11 +591,11 @@ def test_snapshot_records_are_named_and_grouped_in_order_of_appearance():
     markers = [_marker("b", 1, (1, 0, 0), (0.1, 0.2, 0.3), text="growth_rate=0.2"),
                _marker("a", 0, (0, 0, 0), (0.1, 0.2, 0.3)), _marker("b", 0, (0, 0, 0), (0.1, 0.2, 0.3)),
                _marker("", 0, (5, 5, 5), (0.1, 0.2, 0.3))]
-    snapshot = conv.obstacles_from_markers(conv.read_marker_array_cdr(serialize_message(MarkerArray(markers=markers))),
+    snapshot = obstacles_from_markers(read_marker_array_cdr(serialize_message(MarkerArray(markers=markers))),
                                            "world")
     assert [o.id for o in snapshot.obstacles] == ["b", "a", "obstacle"]  # no ns: named for people
     b = snapshot.obstacles[0]
-    assert isinstance(b, conv.MarkerObstacle)
+    assert isinstance(b, MarkerObstacle)
     assert b.stamps_ns.tolist() == [T0, T0 + STEP_NS] and b.positions[:, 0].tolist() == [0, 1]
     assert b.growth_rate == 0.2 and snapshot.obstacles[1].growth_rate is None
 
@@ -599,7 +607,7 @@ BAD = {
     "scale": (lambda ms: setattr(ms[0].scale, "x", 0.0), "obstacle marker 0 (ns 'p', id 0) has a non-positive"),
     "duplicate": (lambda ms: setattr(ms[1].header, "stamp", ms[0].header.stamp),
                   "obstacle 'p' has two predicted steps with the same stamp"),
-    "zero": (lambda ms: setattr(ms[0].header, "stamp", conv.to_stamp(0)), "obstacle 'p' has a zero or negative stamp"),
+    "zero": (lambda ms: setattr(ms[0].header, "stamp", to_stamp(0)), "obstacle 'p' has a zero or negative stamp"),
     "growth": (lambda ms: setattr(ms[1], "text", "growth_rate=-1"), "obstacle marker 1 (ns 'p', id 1): growth_rate"),
     # finite but far off: squared in the bounds they would overflow to inf and read as clear
     "far": (lambda ms: setattr(ms[2].pose.position, "x", 1e155),
@@ -624,14 +632,14 @@ def test_bad_markers_keep_their_reasons_on_both_decode_paths(ur5, case, raw):
     change(markers)
     msg = MarkerArray(markers=markers)
     session = WatchdogSession(ur5, SessionConfig())
-    session.on_plan(conv.plan_msg_from_arrays(list(ur5.joint_names), np.array([0.0, 1.0, 2.0]), np.zeros((3, 6)),
+    edge(session).on_plan(plan_msg_from_arrays(list(ur5.joint_names), np.array([0.0, 1.0, 2.0]), np.zeros((3, 6)),
                                               T0 + 10**9), T0)
-    session.on_obstacles(serialize_message(msg) if raw else msg, T0)
+    edge(session).on_obstacles(serialize_message(msg) if raw else msg, T0)
     judgement = session.judge(T0)
     assert judgement.level == ERROR and reason in judgement.message, judgement.message
     assert judgement.at_risk_segments == [0, 1]
     with pytest.raises(InputError, match="limit is 2"):
-        conv.obstacles_from_markers(conv.read_marker_array_cdr(serialize_message(msg)) if raw else msg, "world",
+        obstacles_from_markers(read_marker_array_cdr(serialize_message(msg)) if raw else msg, "world",
                                     max_markers=2)
 
 
@@ -639,12 +647,12 @@ def test_markers_without_ns_are_never_merged_with_an_obstacle_named_obstacle():
     """Grouped by the ns as sent: a person with no ns and another whose ns is "obstacle" stay two."""
     markers = [_marker("", k, (0.0, 0.0, 0.0), (0.4, 0.4, 1.7)) for k in range(2)] + [
         _marker("obstacle", k, (50.0, 0.0, 0.0), (0.4, 0.4, 1.7)) for k in range(2)]
-    snapshot = conv.obstacles_from_markers(conv.read_marker_array_cdr(serialize_message(MarkerArray(markers=markers))),
+    snapshot = obstacles_from_markers(read_marker_array_cdr(serialize_message(MarkerArray(markers=markers))),
                                            "world")
     assert [(o.id, o.positions[:, 0].tolist()) for o in snapshot.obstacles] == [("(no ns)", [0.0, 0.0]),
                                                                                 ("obstacle", [50.0, 50.0])]
     markers.append(_marker("(no ns)", 0, (9.0, 0.0, 0.0), (0.4, 0.4, 1.7)))  # and every name stays one obstacle's
-    snapshot = conv.obstacles_from_markers(MarkerArray(markers=markers), "world")
+    snapshot = obstacles_from_markers(MarkerArray(markers=markers), "world")
     assert [o.id for o in snapshot.obstacles] == ["(no ns 2)", "obstacle", "(no ns)"]
 
 
@@ -655,8 +663,8 @@ def test_deleteall_clears_its_namespace_or_everything(scope, kept):
     clear = Marker(ns=scope, action=Marker.DELETEALL)
     markers = [_marker("p", 0, (1, 0, 0), (0.3, 0.3, 0.3)), _marker("q", 0, (2, 0, 0), (0.3, 0.3, 0.3)), clear,
                _marker("s", 0, (3, 0, 0), (0.3, 0.3, 0.3))]
-    for decode in (lambda msg: msg, lambda msg: conv.read_marker_array_cdr(serialize_message(msg))):
-        snapshot = conv.obstacles_from_markers(decode(MarkerArray(markers=markers)), "world")
+    for decode in (lambda msg: msg, lambda msg: read_marker_array_cdr(serialize_message(msg))):
+        snapshot = obstacles_from_markers(decode(MarkerArray(markers=markers)), "world")
         assert [o.id for o in snapshot.obstacles] == [*kept, "s"]
 
 
@@ -676,7 +684,7 @@ def test_a_string_without_its_nul_is_read_as_rclpy_reads_it(ur5, count, compiled
     good = serialize_message(MarkerArray(markers=markers))
     bad = good.replace(b"world\x00", b"worldX")
     assert [m.header.frame_id for m in _rclpy_reads(bad, MarkerArray).markers] == ["worldX"] * count
-    assert conv.read_marker_array_cdr(bad).frames.tolist() == ["worldX"] * count
+    assert read_marker_array_cdr(bad).frames.tolist() == ["worldX"] * count
     reader = _reader(compiled)
     reader.read(good, "world")
     with pytest.raises(InputError, match="in frame 'worldX'"):
@@ -685,21 +693,21 @@ def test_a_string_without_its_nul_is_read_as_rclpy_reads_it(ur5, count, compiled
     # which rclpy leaves uninitialized, are never rewritten)
     named = good.replace(b"\x02\x00\x00\x00p\x00", b"\x02\x00\x00\x00p\x02")
     assert named != good
-    assert conv.read_marker_array_cdr(named).ns.tolist() == [m.ns for m in _rclpy_reads(named, MarkerArray).markers]
+    assert read_marker_array_cdr(named).ns.tolist() == [m.ns for m in _rclpy_reads(named, MarkerArray).markers]
     early = good.replace(b"world\x00", b"wo\x00ld\x00")  # a NUL inside: rclpy stops there
-    assert conv.read_marker_array_cdr(early).frames.tolist() == ["wo"] * count
+    assert read_marker_array_cdr(early).frames.tolist() == ["wo"] * count
 
 
 def test_a_plan_string_without_its_nul_is_read_as_rclpy_reads_it(ur5):
     from trajectory_msgs.msg import JointTrajectory
 
-    msg = conv.plan_msg_from_arrays(list(ur5.joint_names), np.array([0.0, 1.0]), np.zeros((2, 6)), T0)
+    msg = plan_msg_from_arrays(list(ur5.joint_names), np.array([0.0, 1.0]), np.zeros((2, 6)), T0)
     msg.header.frame_id = "world"
     good = serialize_message(msg)
     for old, new, field_value in [(b"world\x00", b"worldX", "worldX"), (b"wrist_3_joint\x00", b"wrist_3_jointX",
                                                                            "wrist_3_jointX")]:
         bad = good.replace(old, new)
         want = _rclpy_reads(bad, JointTrajectory)
-        got = conv.plan_message(bad)
+        got = plan_message(bad)
         assert (got.frame_id, got.joint_names) == (want.header.frame_id, tuple(want.joint_names))
         assert field_value in (got.frame_id, *got.joint_names)

@@ -15,8 +15,17 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from paci_watchdog.check.watchdog import Watchdog, WatchdogSettings
-from paci_watchdog.ros import conversions as conv
+from paci_watchdog.ros.build import (
+    DIAGNOSTIC_NAME,
+    obstacles_to_markers,
+    path_to_msg,
+    plan_msg_from_arrays,
+    plan_to_msg,
+    to_stamp,
+)
+from paci_watchdog.ros.decode import stamp_ns
 from paci_watchdog.ros.node import ERROR, OK, WARN
+from paci_watchdog.session.records import stamp_text
 from paci_watchdog.tools.scenario import load_scenario
 
 from ..conftest import SCENARIOS
@@ -37,10 +46,10 @@ def harness():
 
 def _send(h: Harness, scenario, start_ns: int, obstacles: bool = True) -> None:
     plan = scenario.plan
-    h.plan_pub.publish(conv.plan_to_msg(plan, start_ns))
+    h.plan_pub.publish(plan_to_msg(plan, start_ns))
     h.spin_until(lambda: h.node.session.plan_state is not None and h.node.session.plan_state.start_ns == start_ns, 5.0)
     if obstacles:
-        h.obstacles_pub.publish(conv.obstacles_to_markers(scenario.obstacles, start_ns))
+        h.obstacles_pub.publish(obstacles_to_markers(scenario.obstacles, start_ns))
 
 
 def test_plan_and_obstacles_give_the_offline_verdict_on_every_output(harness):
@@ -56,7 +65,7 @@ def test_plan_and_obstacles_give_the_offline_verdict_on_every_output(harness):
     assert harness.spin_until(lambda: harness.last_status() is not None
                               and harness.last_status().level == DiagnosticStatus.WARN)
     status = harness.last_status()
-    assert status.name == conv.DIAGNOSTIC_NAME
+    assert status.name == DIAGNOSTIC_NAME
     keys = {kv.key: kv.value for kv in status.values}
     for key in ("plan stamp", "at-risk segments", "time to first collision (s)", "min separation (m)",
                 "closest obstacle", "method", "resolution", "last check latency (ms)"):
@@ -79,7 +88,7 @@ def test_a_new_plan_replaces_the_old_and_deleteall_clears(harness):
     harness.settle(lambda j: j.level == WARN)
     start2 = harness.now_ns() + int(LEAD_S * 1e9)
     _send(harness, clear, start2)
-    j = harness.settle(lambda j: j.level == OK and j.values["plan stamp"] == conv.stamp_text(start2))
+    j = harness.settle(lambda j: j.level == OK and j.values["plan stamp"] == stamp_text(start2))
     assert j.at_risk_segments == [] and math.isinf(j.time_to_collision)
     # back to the colliding plan, then DELETEALL: the predictions are gone, so the plan is clear
     _send(harness, colliding, start)
@@ -101,14 +110,14 @@ def test_stale_predictions_fail_safe_then_recover():
         j = h.settle(lambda j: j.level == ERROR, timeout=3.0)  # the predictor went quiet
         assert "stale" in j.message
         assert j.at_risk_segments == list(range(scenario.plan.segment_count))
-        h.obstacles_pub.publish(conv.obstacles_to_markers(scenario.obstacles, start))
+        h.obstacles_pub.publish(obstacles_to_markers(scenario.obstacles, start))
         h.settle(lambda j: j.level == OK)
     finally:
         h.close()
 
 
 def _plan_msg(names, times, rows, start):
-    return conv.plan_msg_from_arrays(names, np.array(times, dtype=float), np.array(rows, dtype=float), start)
+    return plan_msg_from_arrays(names, np.array(times, dtype=float), np.array(rows, dtype=float), start)
 
 
 BAD_PLANS = {
@@ -139,7 +148,7 @@ def test_bad_plans_fail_safe_with_every_segment_flagged_then_recover(harness, ca
 
 
 def _markers(scenario, start, **changes):
-    msg = conv.obstacles_to_markers(scenario.obstacles, start)
+    msg = obstacles_to_markers(scenario.obstacles, start)
     for key, value in changes.items():
         if key == "frame":
             msg.markers[0].header.frame_id = value
@@ -151,7 +160,7 @@ def _markers(scenario, start, **changes):
             msg.markers[1].header.stamp = msg.markers[0].header.stamp
         elif key == "future":
             for m in msg.markers:
-                m.header.stamp = conv.to_stamp(conv.stamp_ns(m.header.stamp) + int(1e12))
+                m.header.stamp = to_stamp(stamp_ns(m.header.stamp) + int(1e12))
     return msg
 
 
@@ -177,7 +186,7 @@ def test_no_predictions_yet_fails_safe_until_a_snapshot_arrives(harness):
     scenario, _ = offline(CLEAR)
     start = harness.now_ns() + int(LEAD_S * 1e9)
     _send(harness, scenario, start, obstacles=False)
-    j = harness.settle(lambda j: j.values["plan stamp"] == conv.stamp_text(start))
+    j = harness.settle(lambda j: j.values["plan stamp"] == stamp_text(start))
     assert j.level == ERROR and j.message == "cannot judge: no predictions yet"
     assert j.at_risk_segments == list(range(scenario.plan.segment_count))
     assert harness.spin_until(lambda: harness.at_risk and harness.at_risk[-1] == j.at_risk_segments)
@@ -247,15 +256,15 @@ def _string(text):
 
 
 def _resend_plan(harness, scenario, start) -> None:
-    harness.plan_pub.publish(conv.plan_to_msg(scenario.plan, start))
+    harness.plan_pub.publish(plan_to_msg(scenario.plan, start))
 
 
 def _resend_obstacles(harness, scenario, start) -> None:
-    harness.obstacles_pub.publish(conv.obstacles_to_markers(scenario.obstacles, start))
+    harness.obstacles_pub.publish(obstacles_to_markers(scenario.obstacles, start))
 
 
 @pytest.mark.parametrize("broken_name, resend", [
-    ("plan_from_msg", _resend_plan),  # a callback fails: the plan's
+    ("plan_from_record", _resend_plan),  # a callback fails: the plan's
     ("diagnostics_cdr", _resend_obstacles),  # an output fails after the callback (the executor never sees it)
 ])
 def test_a_bug_fails_safe_and_the_node_recovers(harness, monkeypatch, broken_name, resend):
@@ -266,12 +275,13 @@ def test_a_bug_fails_safe_and_the_node_recovers(harness, monkeypatch, broken_nam
     start = harness.now_ns() + int(LEAD_S * 1e9)
     _send(harness, scenario, start)
     harness.settle(lambda j: j.level == WARN)
-    from paci_watchdog.session import session as session_module
+    from paci_watchdog.ros import build
+    from paci_watchdog.session import plans
 
     def broken(*args, **kwargs):
         raise RuntimeError("simulated bug")
 
-    monkeypatch.setattr(session_module.conv, broken_name, broken)
+    monkeypatch.setattr(plans if broken_name == "plan_from_record" else build, broken_name, broken)
     every_segment = list(range(scenario.plan.segment_count))
     harness.at_risk.clear()
     resend(harness, scenario, start)
@@ -321,12 +331,12 @@ def test_path_topics_are_obstacles_too():
         h.wait_connected()
         scenario, expected = offline(COLLIDING)
         start = h.now_ns() + int(LEAD_S * 1e9)
-        h.plan_pub.publish(conv.plan_to_msg(scenario.plan, start))
+        h.plan_pub.publish(plan_to_msg(scenario.plan, start))
         path_pub = h.peer.create_publisher(Path, "person_path", 10)
         assert h.spin_until(lambda: path_pub.get_subscription_count() > 0, 10.0)
         ob = scenario.obstacles[0]
         assert (ob.width, ob.height, ob.depth, ob.growth_rate, ob.roll) == (0.6, 0.8, 0.8, 0.02, 0.0)
-        path_pub.publish(conv.path_to_msg(ob.times, ob.positions, start))
+        path_pub.publish(path_to_msg(ob.times, ob.positions, start))
         j = h.settle(lambda j: j.level == WARN)
         assert j.at_risk_segments == expected.at_risk_segments
         assert j.values["closest obstacle"] == "person_path"
@@ -351,9 +361,9 @@ def test_a_plan_that_arrives_before_joint_states_is_judged_when_they_come():
         names = list(plan.joint_names)
         ahead = make_plan(scenario.robot, names, plan.times + 1.0, plan.positions)  # an approach of 1 s
         start = h.now_ns() + int(LEAD_S * 1e9)
-        h.plan_pub.publish(conv.plan_to_msg(ahead, start))
-        h.obstacles_pub.publish(conv.obstacles_to_markers(scenario.obstacles, start))
-        j = h.settle(lambda j: j.values["plan stamp"] == conv.stamp_text(start) and "approach" in j.message)
+        h.plan_pub.publish(plan_to_msg(ahead, start))
+        h.obstacles_pub.publish(obstacles_to_markers(scenario.obstacles, start))
+        j = h.settle(lambda j: j.values["plan stamp"] == stamp_text(start) and "approach" in j.message)
         assert j.level == WARN and j.at_risk_segments == [APPROACH]
         assert h.spin_until(lambda: h.at_risk and h.at_risk[-1] == [APPROACH])
         states = h.peer.create_publisher(JointState, "joint_states", 10)
@@ -409,7 +419,7 @@ def test_a_plan_publisher_the_watchdog_cannot_hear_fails_safe_until_it_is_gone(h
     j = harness.settle(lambda j: j.level == ERROR and "gone now" in j.message, timeout=5.0)
     harness.spin(1.5)
     assert harness.judgement().level == ERROR and harness.judgement().at_risk_segments == j.at_risk_segments
-    harness.plan_pub.publish(conv.plan_to_msg(scenario.plan, start))
+    harness.plan_pub.publish(plan_to_msg(scenario.plan, start))
     harness.settle(lambda j: j.level == OK and "no obstacle" not in j.message, timeout=5.0)
 
 
@@ -473,7 +483,7 @@ def test_a_plan_sent_right_after_an_unheard_planner_left_clears_the_error(harnes
     harness.settle(lambda j: j.level == ERROR, timeout=5.0)
     harness.peer.destroy_publisher(unheard)
     harness.spin(0.05)  # well inside the period of the graph look
-    harness.plan_pub.publish(conv.plan_to_msg(scenario.plan, start + 1))  # the replacement, heard
+    harness.plan_pub.publish(plan_to_msg(scenario.plan, start + 1))  # the replacement, heard
     assert harness.spin_until(lambda: harness.node.session.plan_state.start_ns == start + 1, 3.0)
     harness.spin(2.5)  # past two looks at the graph
     assert harness.judgement().level == OK, harness.judgement().message

@@ -14,7 +14,10 @@ from rclpy.serialization import serialize_message
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from paci_watchdog.core.errors import InputError
-from paci_watchdog.ros import conversions as conv
+from paci_watchdog.ros import decode
+from paci_watchdog.ros.cdr import jazzy_typestore
+from paci_watchdog.ros.decode import plan_from_msg, plan_message
+from paci_watchdog.session.records import PlanMessage
 
 TYPE = "trajectory_msgs/msg/JointTrajectory"
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
@@ -49,7 +52,7 @@ def trajectories(draw, regular: bool | None = None) -> JointTrajectory:
 
 def _expected(msg: JointTrajectory) -> dict:
     """What rosbags' own deserializer reads from rosbags' own serialization of the message."""
-    store = conv.jazzy_typestore()
+    store = jazzy_typestore()
     data = bytes(store.serialize_cdr(store.deserialize_cdr(_rosbags_bytes(msg), TYPE), TYPE))
     ref = store.deserialize_cdr(data, TYPE)
     return {"stamp_ns": ref.header.stamp.sec * 1_000_000_000 + ref.header.stamp.nanosec,
@@ -62,7 +65,7 @@ def _expected(msg: JointTrajectory) -> dict:
 def _rosbags_bytes(msg: JointTrajectory) -> bytes:
     """The message's CDR without the trailing bytes rclpy's serializer leaves (rosbags refuses them)."""
     data = serialize_message(msg)
-    store = conv.jazzy_typestore()
+    store = jazzy_typestore()
     for end in range(len(data), 0, -1):
         try:
             store.deserialize_cdr(data[:end], TYPE)
@@ -72,7 +75,7 @@ def _rosbags_bytes(msg: JointTrajectory) -> bytes:
     raise AssertionError("rosbags cannot read the message")
 
 
-def _assert_decodes_as(record: conv.PlanMessage, expected: dict) -> None:
+def _assert_decodes_as(record: PlanMessage, expected: dict) -> None:
     assert (record.stamp_ns, record.frame_id, record.joint_names) == (
         expected["stamp_ns"], expected["frame_id"], expected["joint_names"])
     assert record.times.tolist() == expected["times"]
@@ -85,20 +88,20 @@ def _assert_decodes_as(record: conv.PlanMessage, expected: dict) -> None:
 def test_cdr_bytes_decode_as_rosbags_reads_them(msg):
     expected = _expected(msg)
     for data in (serialize_message(msg), _rosbags_bytes(msg)):
-        _assert_decodes_as(conv.plan_message(data), expected)
-    _assert_decodes_as(conv.plan_message(msg), expected)  # the message object: the same record
+        _assert_decodes_as(plan_message(data), expected)
+    _assert_decodes_as(plan_message(msg), expected)  # the message object: the same record
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(trajectories(regular=True))
 def test_alike_points_are_read_as_arrays_without_walking_them(msg):
     walked = []
-    original = conv._walked_points
-    conv._walked_points = lambda *args: walked.append(args) or original(*args)
+    original = decode._walked_points
+    decode._walked_points = lambda *args: walked.append(args) or original(*args)
     try:
-        record = conv.plan_message(serialize_message(msg))
+        record = plan_message(serialize_message(msg))
     finally:
-        conv._walked_points = original
+        decode._walked_points = original
     assert not walked or not msg.points
     if msg.points:
         assert isinstance(record.positions, np.ndarray) and record.positions.shape == (
@@ -109,7 +112,7 @@ def test_alike_points_are_read_as_arrays_without_walking_them(msg):
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(trajectories(regular=False).filter(lambda m: len(m.points) > 1))
 def test_differing_points_are_walked_and_still_exact(msg):
-    _assert_decodes_as(conv.plan_message(serialize_message(msg)), _expected(msg))
+    _assert_decodes_as(plan_message(serialize_message(msg)), _expected(msg))
 
 
 def test_a_point_with_other_lengths_is_named_by_make_plan(ur5):
@@ -117,7 +120,7 @@ def test_a_point_with_other_lengths_is_named_by_make_plan(ur5):
     points[3] = JointTrajectoryPoint(positions=[0.0] * 5, time_from_start=Duration(sec=3))
     msg = JointTrajectory(joint_names=list(ur5.joint_names), points=points)
     with pytest.raises(InputError, match="plan point 3 has 5 positions for 6 joint names"):
-        conv.plan_from_msg(serialize_message(msg), ur5)
+        plan_from_msg(serialize_message(msg), ur5)
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -127,7 +130,7 @@ def test_truncated_bytes_are_refused_never_misread(msg):
     expected = _expected(msg)
     for end in range(len(data)):
         try:
-            record = conv.plan_message(data[:end])
+            record = plan_message(data[:end])
         except InputError as exc:
             assert "plan message" in str(exc)
             continue
@@ -137,7 +140,7 @@ def test_truncated_bytes_are_refused_never_misread(msg):
 def test_big_endian_cdr_is_read_by_the_general_deserializer():
     msg = JointTrajectory(joint_names=["a", "b"], points=[
         JointTrajectoryPoint(positions=[1.0, 2.0], velocities=[0.5, 0.25], time_from_start=Duration(sec=1, nanosec=5))])
-    store = conv.jazzy_typestore()
+    store = jazzy_typestore()
     big = bytes(store.serialize_cdr(store.deserialize_cdr(_rosbags_bytes(msg), TYPE), TYPE, little_endian=False))
     assert big[:2] == b"\x00\x00"
-    _assert_decodes_as(conv.plan_message(big), _expected(msg))
+    _assert_decodes_as(plan_message(big), _expected(msg))

@@ -24,8 +24,9 @@ from visualization_msgs.msg import MarkerArray
 from paci_watchdog.core.errors import InputError
 from paci_watchdog.core.obstacles import make_obstacle
 from paci_watchdog.core.plan import make_plan
-from paci_watchdog.ros import conversions as conv
+from paci_watchdog.ros.build import obstacles_to_markers, plan_msg_from_arrays, plan_to_msg, to_stamp
 from paci_watchdog.session.session import ERROR, OK, WARN, Judgement, SessionConfig, WatchdogSession
+from test.feeding import described, edge
 
 from ..conftest import SCENARIOS
 from ..ros_harness import offline
@@ -50,10 +51,10 @@ def _assert_fails_safe(j: Judgement) -> None:
 
 def _refused_plans(joints: list[str], stamp_ns: int) -> dict[str, object]:
     empty = JointTrajectory(joint_names=joints)
-    empty.header.stamp = conv.to_stamp(stamp_ns)
+    empty.header.stamp = to_stamp(stamp_ns)
     q = np.zeros((2, len(joints)))
-    unknown = conv.plan_msg_from_arrays([*joints[:-1], "no_such_joint"], np.array([0.0, 1.0]), q, stamp_ns)
-    backwards = conv.plan_msg_from_arrays(joints, np.array([1.0, 0.5]), q, stamp_ns)
+    unknown = plan_msg_from_arrays([*joints[:-1], "no_such_joint"], np.array([0.0, 1.0]), q, stamp_ns)
+    backwards = plan_msg_from_arrays(joints, np.array([1.0, 0.5]), q, stamp_ns)
     return {"empty": empty, "empty, bytes": serialize_message(empty), "unknown joint": serialize_message(unknown),
             "times backwards": serialize_message(backwards), "cut short": serialize_message(backwards)[:40]}
 
@@ -66,16 +67,16 @@ def test_a_plan_the_controller_refuses_leaves_the_running_plan_flagged(ur5, coll
     scenario, expected = colliding
     start = NOW + 2 * S
     session = WatchdogSession(ur5, SessionConfig(uncertainty_growth_rate=scenario.obstacles[0].growth_rate))
-    session.on_plan(conv.plan_to_msg(scenario.plan, start), NOW)
-    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, start), NOW)
+    edge(session).on_plan(plan_to_msg(scenario.plan, start), NOW)
+    edge(session).on_obstacles(obstacles_to_markers(scenario.obstacles, start), NOW)
     assert session.judge(NOW).at_risk_segments == expected.at_risk_segments
-    session.on_plan(_refused_plans(list(scenario.plan.joint_names), start)[case], NOW)
+    edge(session).on_plan(_refused_plans(list(scenario.plan.joint_names), start)[case], NOW)
     j = session.judge(NOW)
     _assert_fails_safe(j)
     assert set(expected.at_risk_segments) <= set(j.at_risk_segments), j.at_risk_segments
-    session.on_plan(_refused_plans(list(scenario.plan.joint_names), start)["empty"], NOW)  # refused again
+    edge(session).on_plan(_refused_plans(list(scenario.plan.joint_names), start)["empty"], NOW)  # refused again
     assert set(expected.at_risk_segments) <= set(session.judge(NOW).at_risk_segments)
-    session.on_plan(conv.plan_to_msg(scenario.plan, start), NOW)
+    edge(session).on_plan(plan_to_msg(scenario.plan, start), NOW)
     j = session.judge(NOW)
     assert j.level == WARN and j.at_risk_segments == expected.at_risk_segments
 
@@ -99,12 +100,12 @@ def _swing(ur5, first: float = 0.0):
 
 def _joint_states(ur5, positions: np.ndarray, stamp_ns: int) -> JointState:
     msg = JointState(name=list(ur5.joint_names[:6]), position=[float(v) for v in positions])
-    msg.header.stamp = conv.to_stamp(stamp_ns)
+    msg.header.stamp = to_stamp(stamp_ns)
     return msg
 
 
 def _far_person() -> MarkerArray:
-    return conv.obstacles_to_markers([make_obstacle("p", 0.1, 0.1, 0.1, [0.0], [[3.0, 3.0, 3.0]])], NOW)
+    return obstacles_to_markers([make_obstacle("p", 0.1, 0.1, 0.1, [0.0], [[3.0, 3.0, 3.0]])], NOW)
 
 
 @pytest.mark.parametrize("cause", ["sweep rebuilt", "joint_states refused"])
@@ -115,15 +116,15 @@ def test_a_late_robot_stays_flagged_when_its_progress_on_the_plan_is_not_known(u
     robot truly is (from the delay) stays flagged, never dropped by the nominal clock."""
     plan, delay = _swing(ur5), 1.5
     session = WatchdogSession(ur5, SessionConfig(joint_states_timeout=0.2, prediction_timeout=100.0))
-    session.on_plan(conv.plan_to_msg(plan, NOW), NOW - S // 2)
+    edge(session).on_plan(plan_to_msg(plan, NOW), NOW - S // 2)
     for t in np.arange(-0.3, 2.5, 0.05):
         ns = NOW + int(t * S)
         positions = plan.positions_at(np.array([max(t - delay, 0.0)]))[0, :6]
         if cause == "joint_states refused":
             positions = positions.copy()
             positions[5] = math.nan
-        session.on_joint_states(_joint_states(ur5, positions, ns), ns)
-        session.on_obstacles(_far_person(), ns)
+        edge(session).on_joint_states(_joint_states(ur5, positions, ns), ns)
+        edge(session).on_obstacles(_far_person(), ns)
         j = session.judge(ns)
     if cause == "sweep rebuilt":
         assert j.level == OK, j.message  # measured, late, clear
@@ -131,7 +132,7 @@ def test_a_late_robot_stays_flagged_when_its_progress_on_the_plan_is_not_known(u
         session.set_config(dataclasses.replace(cfg, settings=dataclasses.replace(
             cfg.settings, safety_margin=cfg.settings.safety_margin + 0.01)))
     now = 3.0
-    session.on_obstacles(_far_person(), NOW + int(now * S))
+    edge(session).on_obstacles(_far_person(), NOW + int(now * S))
     j = session.judge(NOW + int(now * S))  # joint_states stopped (or refused): fail safe
     _assert_fails_safe(j)
     truly_in = int((now - delay) / 0.5)  # the robot's segment at plan time now - delay
@@ -147,10 +148,10 @@ def test_a_clock_jump_keeps_the_approach_of_a_plan_that_starts_ahead_flagged(ur5
     session = WatchdogSession(ur5, SessionConfig(prediction_timeout=100.0))
     stand = HOME.copy()
     stand[0] = -1.6
-    session.on_joint_states(_joint_states(ur5, stand, NOW - S // 10), NOW - S // 10)
-    session.on_obstacles(_far_person(), NOW - S // 10)
-    session.on_plan(conv.plan_to_msg(plan, NOW), NOW - S // 10)
-    session.on_joint_states(_joint_states(ur5, stand, NOW + S // 2), NOW + S // 2)
+    edge(session).on_joint_states(_joint_states(ur5, stand, NOW - S // 10), NOW - S // 10)
+    edge(session).on_obstacles(_far_person(), NOW - S // 10)
+    edge(session).on_plan(plan_to_msg(plan, NOW), NOW - S // 10)
+    edge(session).on_joint_states(_joint_states(ur5, stand, NOW + S // 2), NOW + S // 2)
     assert session.judge(NOW + S // 2).level == OK
     j = session.judge(NOW - S // 2)  # the clock jumped back by 1 s
     _assert_fails_safe(j)
@@ -167,8 +168,8 @@ def test_each_obstacle_must_be_current_not_just_one_of_them(ur5, steps, reason):
     other = make_obstacle("other", 0.3, 1.7, 0.3, list(steps), [[4.0, -3.0, 0.8]] * 2)
     for obstacles in ([fresh], [other], [other, fresh], [fresh, other]):
         session = WatchdogSession(ur5, SessionConfig(prediction_timeout=0.5, require_joint_states=False))
-        session.on_plan(conv.plan_to_msg(plan, NOW), NOW)
-        session.on_obstacles(conv.obstacles_to_markers(obstacles, NOW), now)
+        edge(session).on_plan(plan_to_msg(plan, NOW), NOW)
+        edge(session).on_obstacles(obstacles_to_markers(obstacles, NOW), now)
         j = session.judge(now)
         if obstacles == [fresh]:
             assert j.level == OK, j.message
@@ -230,13 +231,13 @@ def test_every_configured_path_topic_must_have_spoken_before_clear(ur5):
     session = WatchdogSession(ur5, SessionConfig(path_topics=("person_a", "person_b"),
                                                  path_sizes=(0.6, 0.8, 0.8) * 2, uncertainty_growth_rate=0.02,
                                                  prediction_timeout=30.0))
-    session.on_plan(conv.plan_to_msg(scenario.plan, start), NOW)
-    session.on_obstacles(MarkerArray(), NOW)
-    session.on_path("person_a", np.array([0.6, 0.8, 0.8]), Path(), NOW)  # nobody on person_a
+    edge(session).on_plan(plan_to_msg(scenario.plan, start), NOW)
+    edge(session).on_obstacles(MarkerArray(), NOW)
+    edge(session).on_path("person_a", np.array([0.6, 0.8, 0.8]), Path(), NOW)  # nobody on person_a
     j = session.judge(NOW)
     _assert_fails_safe(j)
     assert "no predictions yet on the path topics ['person_b']" in j.message, j.message
-    session.on_path("person_b", np.array([0.6, 0.8, 0.8]), _path(scenario.obstacles[0], start), NOW)
+    edge(session).on_path("person_b", np.array([0.6, 0.8, 0.8]), _path(scenario.obstacles[0], start), NOW)
     j = session.judge(NOW)
     assert j.level == WARN and j.at_risk_segments == expected.at_risk_segments
 
@@ -248,8 +249,8 @@ def test_a_sweep_that_cannot_be_built_fails_safe_with_its_reason(ur5, colliding,
     scenario, expected = colliding
     start = NOW + 2 * S
     session = WatchdogSession(ur5, SessionConfig(uncertainty_growth_rate=scenario.obstacles[0].growth_rate))
-    session.on_plan(conv.plan_to_msg(scenario.plan, start), NOW)
-    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, start), NOW)
+    edge(session).on_plan(plan_to_msg(scenario.plan, start), NOW)
+    edge(session).on_obstacles(obstacles_to_markers(scenario.obstacles, start), NOW)
     cfg = session.config
     session.set_config(dataclasses.replace(cfg, settings=dataclasses.replace(
         cfg.settings, method="paper", resolution=10000, mesh=(1000, 1000))))
@@ -268,7 +269,7 @@ def test_a_sweep_that_cannot_be_built_fails_safe_with_its_reason(ur5, colliding,
     _assert_fails_safe(j)
     assert "the plan's sweep could not be built: MemoryError('simulated')" in j.message, j.message
     monkeypatch.undo()
-    session.on_plan(conv.plan_to_msg(scenario.plan, start), NOW)  # sent again: built, judged
+    edge(session).on_plan(plan_to_msg(scenario.plan, start), NOW)  # sent again: built, judged
     assert session.judge(NOW).at_risk_segments == expected.at_risk_segments
 
 
@@ -279,10 +280,10 @@ def test_a_plan_whose_motion_is_too_large_to_measure_is_refused_by_its_slab_coun
     can wrap round into an error that names numpy's repeat), saying how large its numbers are."""
     q = np.repeat(HOME[None, :], 3, axis=0)
     q[1, 0] = value
-    msg = conv.plan_msg_from_arrays(list(ur5.joint_names[:6]), np.array([0.0, 0.5, 1.0]) * duration, q, NOW)
+    msg = plan_msg_from_arrays(list(ur5.joint_names[:6]), np.array([0.0, 0.5, 1.0]) * duration, q, NOW)
     session = WatchdogSession(ur5, SessionConfig())
-    session.on_plan(serialize_message(msg), NOW)
-    session.on_obstacles(_far_person(), NOW)
+    edge(session).on_plan(serialize_message(msg), NOW)
+    edge(session).on_obstacles(_far_person(), NOW)
     j = session.judge(NOW)
     _assert_fails_safe(j)
     assert j.at_risk_segments == [0, 1]
@@ -300,11 +301,11 @@ def test_a_plan_value_no_robot_reaches_is_refused_naming_it(ur5, field, value, m
     "clear" (its poses at cos(1e300) are noise), and the conservative one refused it only by its slab count."""
     q, v, a = np.repeat(HOME[None, :], 3, axis=0), np.zeros((3, 6)), np.zeros((3, 6))
     {"positions": q, "velocities": v, "accelerations": a}[field][1, 2] = value
-    msg = conv.plan_msg_from_arrays(list(ur5.joint_names[:6]), np.array([0.0, 1.0, 2.0]), q, NOW, velocities=v,
+    msg = plan_msg_from_arrays(list(ur5.joint_names[:6]), np.array([0.0, 1.0, 2.0]), q, NOW, velocities=v,
                                     accelerations=a)
     session = WatchdogSession(ur5, SessionConfig.from_values({"method": method}))
-    session.on_plan(serialize_message(msg), NOW)
-    session.on_obstacles(_far_person(), NOW)
+    edge(session).on_plan(serialize_message(msg), NOW)
+    edge(session).on_obstacles(_far_person(), NOW)
     j = session.judge(NOW)
     _assert_fails_safe(j)
     assert j.at_risk_segments == [0, 1]
@@ -358,19 +359,19 @@ def test_the_paper_method_refuses_an_obstacle_cloud_too_large_to_allocate(ur5, s
     every segment flagged); the same plan against a person of usual size is judged."""
     q = np.repeat(HOME[None, :], 4, axis=0)
     q[:, 0] = np.linspace(-1.0, 1.0, 4)
-    msg = conv.plan_msg_from_arrays(list(ur5.joint_names[:6]), np.linspace(0.0, duration, 4), q, NOW)
+    msg = plan_msg_from_arrays(list(ur5.joint_names[:6]), np.linspace(0.0, duration, 4), q, NOW)
     session = WatchdogSession(ur5, SessionConfig.from_values({"method": "paper", **settings,
                                                              "prediction_timeout": 3600.0}))
-    session.on_plan(msg, NOW)
+    edge(session).on_plan(msg, NOW)
     huge = make_obstacle("huge", width, 1.8, 0.4, [0.0, duration], [[0.5, 0.0, 0.5]] * 2)
-    session.on_obstacles(conv.obstacles_to_markers([huge], NOW), NOW)
+    edge(session).on_obstacles(obstacles_to_markers([huge], NOW), NOW)
     j = session.judge(NOW)
     _assert_fails_safe(j)
     assert j.at_risk_segments == [0, 1, 2]
     assert "the paper method's cloud of obstacle 'huge' needs" in j.message, j.message
     assert "refusing rather than allocating it" in j.message and "MemoryError" not in j.message, j.message
     person = make_obstacle("person", 0.6, 1.8, 0.4, [0.0, duration], [[3.0, 3.0, 0.5]] * 2)
-    session.on_obstacles(conv.obstacles_to_markers([person], NOW), NOW)
+    edge(session).on_obstacles(obstacles_to_markers([person], NOW), NOW)
     if not settings:  # a usual person at the usual grid: judged (a 1e-4 m grid makes even them too large)
         j = session.judge(NOW)
         assert (j.level, j.message) == (OK, "clear"), j.message
@@ -381,15 +382,15 @@ def test_a_plan_the_watchdog_could_not_judge_stays_flagged_when_a_refused_one_fo
     cannot judge it), then an empty one (refused: the controller keeps what it runs): every segment of the
     frame-error plan stays flagged beside the first plan's remaining ones."""
     session = WatchdogSession(ur5, SessionConfig(prediction_timeout=100.0))
-    session.on_obstacles(_far_person(), NOW)
+    edge(session).on_obstacles(_far_person(), NOW)
     q = np.repeat(HOME[None, :], 3, axis=0)
     q[:, 0] = [-1.0, -0.9, -0.8]
     short = make_plan(ur5, list(ur5.joint_names[:6]), np.array([0.0, 0.5, 1.0]), q)  # segments 0 and 1
-    session.on_plan(conv.plan_to_msg(short, NOW + S), NOW)
+    edge(session).on_plan(plan_to_msg(short, NOW + S), NOW)
     assert session.judge(NOW).level == OK
-    session.on_plan(conv.plan_to_msg(_swing(ur5), NOW + S, "map"), NOW)
+    edge(session).on_plan(plan_to_msg(_swing(ur5), NOW + S, "map"), NOW)
     assert session.judge(NOW).at_risk_segments == list(range(8))
-    session.on_plan(_refused_plans(list(short.joint_names), NOW + S)["empty"], NOW)
+    edge(session).on_plan(_refused_plans(list(short.joint_names), NOW + S)["empty"], NOW)
     j = session.judge(NOW)
     _assert_fails_safe(j)
     assert j.at_risk_segments == list(range(8)), j.at_risk_segments
@@ -400,12 +401,12 @@ def test_a_clock_jump_keeps_every_segment_of_a_plan_never_judged_flagged(ur5, pl
     """A plan that was never judged flags all its segments (an undecodable one: -1 to 999; one whose first point
     lies ahead: its approach -1 too); after the clock jumps back it still does."""
     session = WatchdogSession(ur5, SessionConfig(prediction_timeout=100.0))
-    session.on_obstacles(_far_person(), NOW)
+    edge(session).on_obstacles(_far_person(), NOW)
     if plan == "undecodable":
-        session.on_plan(b"\x00\x01\x00\x00garbage", NOW)
+        edge(session).on_plan(b"\x00\x01\x00\x00garbage", NOW)
         expected = [-1, *range(1000)]
     else:
-        session.on_plan(conv.plan_to_msg(_swing(ur5, first=1.5), NOW, "map"), NOW)
+        edge(session).on_plan(plan_to_msg(_swing(ur5, first=1.5), NOW, "map"), NOW)
         expected = [-1, *range(8)]
     assert session.judge(NOW + S // 2).at_risk_segments == expected
     j = session.judge(NOW - S // 2)  # the clock jumped back by 1 s
@@ -450,12 +451,12 @@ def _judged_after_robot_description(xml: str) -> tuple[str | None, Judgement]:
     session = WatchdogSession(load_robot(urdf=_chain_urdf()), SessionConfig(uncertainty_growth_rate=0.0))
     q = np.zeros((3, 5))
     q[:, 1] = [0.0, 0.5, 1.0]
-    session.on_plan(conv.plan_msg_from_arrays(CHAIN_JOINTS, np.array([0.0, 1.0, 2.0]), q, NOW + S), NOW)
-    session.on_obstacles(conv.obstacles_to_markers([make_obstacle("p", 0.1, 0.1, 0.1, [0.0], [[0.08, 0.0, 0.3]])],
+    edge(session).on_plan(plan_msg_from_arrays(CHAIN_JOINTS, np.array([0.0, 1.0, 2.0]), q, NOW + S), NOW)
+    edge(session).on_obstacles(obstacles_to_markers([make_obstacle("p", 0.1, 0.1, 0.1, [0.0], [[0.08, 0.0, 0.3]])],
                                                    NOW), NOW)
     j = session.judge(NOW)
     assert j.level == WARN and j.at_risk_segments == [0, 1], j
-    error = session.on_robot_description(xml, [])
+    error = described(session, xml)
     return error, session.judge(NOW)
 
 
@@ -515,12 +516,12 @@ def test_a_refused_robot_description_fails_safe_before_any_plan_arrives(ur5):
     that reads as clear; a usable one clears it."""
     session = WatchdogSession(ur5, SessionConfig())
     assert session.judge(NOW).level == OK
-    error = session.on_robot_description(_chain_urdf().replace('<axis xyz="0 1 0"/>', '<axis xyz="0 0 0"/>'), [])
+    error = described(session, _chain_urdf().replace('<axis xyz="0 1 0"/>', '<axis xyz="0 0 0"/>'))
     assert error is not None
     j = session.judge(NOW)
     _assert_fails_safe(j)
     assert j.message == f"cannot judge: {error}" and j.at_risk_segments == [-1]
-    assert session.on_robot_description(_chain_urdf(), []) is None
+    assert described(session, _chain_urdf()) is None
     j = session.judge(NOW)
     assert j.level == OK and j.message == "waiting for a plan" and j.at_risk_segments == []
 
@@ -536,10 +537,10 @@ def test_a_robot_description_that_is_not_xml_is_named_so_and_never_opened_as_a_f
     """robot_description carries the URDF itself: an empty one was reported as "URDF file not found: " and any
     other text was opened as a file path on the watchdog's machine (a URDF file there replaced the model)."""
     session = WatchdogSession(ur5, SessionConfig(require_predictions=False))
-    msg = conv.plan_msg_from_arrays(list(ur5.joint_names), np.array([0.0, 1.0]), np.repeat(HOME[None, :], 2, axis=0),
+    msg = plan_msg_from_arrays(list(ur5.joint_names), np.array([0.0, 1.0]), np.repeat(HOME[None, :], 2, axis=0),
                                     NOW)
-    session.on_plan(serialize_message(msg), NOW)
-    error = session.on_robot_description(data, [])
+    edge(session).on_plan(serialize_message(msg), NOW)
+    error = described(session, data)
     assert error is not None and error.startswith(reason), error
     assert session.robot is ur5
     j = session.judge(NOW)
@@ -552,12 +553,12 @@ def test_joint_states_naming_a_joint_twice_name_that_joint(ur5):
     did not), and every segment of the plan stays flagged."""
     plan = _swing(ur5)
     session = WatchdogSession(ur5, SessionConfig())
-    session.on_plan(conv.plan_to_msg(plan, NOW), NOW)
-    session.on_obstacles(_far_person(), NOW)
+    edge(session).on_plan(plan_to_msg(plan, NOW), NOW)
+    edge(session).on_obstacles(_far_person(), NOW)
     names = list(ur5.joint_names[:6])
     msg = JointState(name=[*names, "elbow_joint"], position=[*plan.positions[0].tolist(), 0.3])
-    msg.header.stamp = conv.to_stamp(NOW)
-    session.on_joint_states(msg, NOW)
+    msg.header.stamp = to_stamp(NOW)
+    edge(session).on_joint_states(msg, NOW)
     j = session.judge(NOW)
     _assert_fails_safe(j)
     assert "joint_states rejected: joint_states name the joints ['elbow_joint'] more than once" in j.message
@@ -570,8 +571,8 @@ def test_a_lone_point_plan_the_watchdog_refuses_flags_the_motion_to_it(ur5, t0):
     the robot stands (at once for time_from_start 0). Without a start state the watchdog cannot judge it, and
     its fail-safe must flag that motion (segment -1), not publish the empty list that means "clear"."""
     session = WatchdogSession(ur5, SessionConfig(require_predictions=False))
-    msg = conv.plan_msg_from_arrays(list(ur5.joint_names), np.array([t0]), HOME[None, :], NOW)
-    session.on_plan(serialize_message(msg), NOW)
+    msg = plan_msg_from_arrays(list(ur5.joint_names), np.array([t0]), HOME[None, :], NOW)
+    edge(session).on_plan(serialize_message(msg), NOW)
     j = session.judge(NOW)
     _assert_fails_safe(j)
     assert j.at_risk_segments == [-1]
@@ -582,7 +583,7 @@ def test_a_clock_that_reads_zero_cannot_place_anything_on_the_plan(ur5, collidin
     clock runs, look long finished. Judged at 0: ERROR, the plan's segments flagged, never clear."""
     scenario, expected = colliding
     session = WatchdogSession(ur5, SessionConfig(require_predictions=False))
-    session.on_plan(conv.plan_to_msg(scenario.plan, 0), 0)
+    edge(session).on_plan(plan_to_msg(scenario.plan, 0), 0)
     j = session.judge(0)
     _assert_fails_safe(j)
     assert "clock reads 0" in j.message and set(expected.at_risk_segments) <= set(j.at_risk_segments)
@@ -597,8 +598,8 @@ def test_a_coarse_sim_clock_is_not_a_jump_but_a_leap_the_predictions_cannot_outl
                            max_prediction_lead=60.0)  # predictions on the plan's clock, 10 s ahead
     session = WatchdogSession(ur5, config)
     start = NOW + 10 * S
-    session.on_plan(conv.plan_to_msg(scenario.plan, start), NOW)
-    session.on_obstacles(conv.obstacles_to_markers(scenario.obstacles, start), NOW)
+    edge(session).on_plan(plan_to_msg(scenario.plan, start), NOW)
+    edge(session).on_obstacles(obstacles_to_markers(scenario.obstacles, start), NOW)
     for step in (1 * S, 2 * S):
         session.clock_jumped_forward(step, NOW + step)
         assert session.judge(NOW + step).at_risk_segments == expected.at_risk_segments
@@ -620,8 +621,8 @@ def test_a_sweep_max_slabs_allows_but_memory_cannot_hold_is_refused(ur5):
     values = {"max_slabs": 100_000_000, "max_slab_duration": 1e-4, "prediction_timeout": 3600.0}
     for duration, built in ((400.0, False), (1.0, True)):
         session = WatchdogSession(ur5, SessionConfig.from_values(values))
-        session.on_plan(conv.plan_msg_from_arrays(list(ur5.joint_names[:6]), np.array([0.0, duration]), q, NOW), NOW)
-        session.on_obstacles(_far_person(), NOW)
+        edge(session).on_plan(plan_msg_from_arrays(list(ur5.joint_names[:6]), np.array([0.0, duration]), q, NOW), NOW)
+        edge(session).on_obstacles(_far_person(), NOW)
         j = session.judge(NOW)
         if built:
             assert (j.level, j.message) == (OK, "clear"), j.message

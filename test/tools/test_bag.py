@@ -21,9 +21,12 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from paci_watchdog.core.errors import InputError
-from paci_watchdog.ros import conversions as conv
 from paci_watchdog.ros import node as wd
+from paci_watchdog.ros.build import obstacles_to_markers, path_to_msg, plan_to_msg, to_stamp
+from paci_watchdog.ros.cdr import jazzy_typestore
+from paci_watchdog.ros.decode import stamp_ns
 from paci_watchdog.session import session
+from paci_watchdog.session.outputs import DIAGNOSTICS_PERIOD
 from paci_watchdog.session.session import SessionConfig
 from paci_watchdog.tools import bag
 from paci_watchdog.tools.scenario import load_scenario
@@ -61,7 +64,7 @@ def _filtered(source, target, drop: set[str] = frozenset(), keep=lambda topic, s
     the messages `keep` refuses, and with `extra` ones added: (topic, type, stamp, message object)."""
     from rosbags.rosbag2 import Reader, Writer
 
-    store = conv.jazzy_typestore()
+    store = jazzy_typestore()
     with Reader(source) as reader, Writer(target, version=9) as writer:
         conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=store)
                  for c in reader.connections if c.topic not in drop}
@@ -115,7 +118,7 @@ def test_scenario_bag_holds_the_executed_joint_states_and_live_snapshots(tmp_pat
     ex, plan = scenario.execution, scenario.plan
     from rosbags.rosbag2 import Reader
 
-    store = conv.jazzy_typestore()
+    store = jazzy_typestore()
     with Reader(path) as reader:
         by_topic = {c.topic: c for c in reader.connections}
         states = [(t, store.deserialize_cdr(d, c.msgtype)) for c, t, d in
@@ -126,7 +129,7 @@ def test_scenario_bag_holds_the_executed_joint_states_and_live_snapshots(tmp_pat
                         reader.messages(connections=[by_topic["/plan"]]))
     stamps = np.array([t for t, _ in states])
     assert np.all(np.diff(stamps) == 10_000_000) and stamps[0] < start and end - 10_000_000 < stamps[-1] <= end
-    assert all(conv.stamp_ns(m.header.stamp) == t and list(m.name) == list(plan.joint_names) for t, m in states)
+    assert all(stamp_ns(m.header.stamp) == t and list(m.name) == list(plan.joint_names) for t, m in states)
     q = np.array([m.position for _, m in states])
     standing = stamps < start + int(ex.start_delay * 1e9)  # at the approach's start until it moves
     assert standing.sum() > 100
@@ -139,7 +142,7 @@ def test_scenario_bag_holds_the_executed_joint_states_and_live_snapshots(tmp_pat
     assert np.all(np.diff([t for t, _ in snapshots]) == 100_000_000) and snapshots[0][0] < _plan_start()
     ob = scenario.obstacles[0]
     for t_snap, msg in snapshots[::10]:
-        steps = np.array([conv.stamp_ns(m.header.stamp) for m in msg.markers])
+        steps = np.array([stamp_ns(m.header.stamp) for m in msg.markers])
         assert abs(steps[0] - t_snap) <= 1 and np.all(np.abs(np.diff(steps) - 100_000_000) <= 1)
         assert end - 100_000_000 < steps[-1] <= end + 1  # a long prediction runs to the executed end
         times = (steps - start) * 1e-9
@@ -153,7 +156,7 @@ def test_scenario_bag_holds_the_executed_joint_states_and_live_snapshots(tmp_pat
     with Reader(tmp_path / "short") as reader:
         conns = [c for c in reader.connections if c.topic == "/obstacles"]
         for _, _, data in reader.messages(connections=conns):
-            steps = [conv.stamp_ns(m.header.stamp) for m in store.deserialize_cdr(data, conns[0].msgtype).markers]
+            steps = [stamp_ns(m.header.stamp) for m in store.deserialize_cdr(data, conns[0].msgtype).markers]
             assert (steps[-1] - steps[0]) * 1e-9 == pytest.approx(span, abs=1e-6)  # its own horizon length
 
 
@@ -193,7 +196,7 @@ def test_bag_without_its_joint_states_is_timed_nominally(tmp_path):
     assert nominal and all(v.timing == {"timing": NOMINAL} for v in nominal)
     from rosbags.rosbag2 import Reader
 
-    store = conv.jazzy_typestore()
+    store = jazzy_typestore()
     with Reader(out) as reader:
         assert "/joint_states" not in {c.topic for c in reader.connections}
         diag = [c for c in reader.connections if c.topic == "/diagnostics"]
@@ -213,7 +216,7 @@ def test_out_bag_holds_inputs_and_the_node_outputs(tmp_path):
     with Reader(out) as reader:
         topics = {c.topic for c in reader.connections}
         assert {"/plan", "/obstacles", "/robot_description", "/joint_states", *bag.OUTPUT_TOPICS} <= topics
-        store = conv.jazzy_typestore()
+        store = jazzy_typestore()
         conns = [c for c in reader.connections if c.topic == "/paci_watchdog/at_risk_segments"]
         recorded = [list(store.deserialize_cdr(d, c.msgtype).data) for c, _, d in reader.messages(connections=conns)]
         diag = [c for c in reader.connections if c.topic == "/diagnostics"]
@@ -231,7 +234,7 @@ def test_out_bag_holds_inputs_and_the_node_outputs(tmp_path):
     changes = [v.stamp_ns for before, v in zip([None, *verdicts], verdicts, strict=False)
                if before is None or (before.level, before.at_risk_segments) != (v.level, v.at_risk_segments)]
     assert len(changes) > 2 and set(changes) <= set(published)
-    assert all(any(0 <= v.stamp_ns - t <= session.DIAGNOSTICS_PERIOD * 1e9 for t in published) for v in verdicts)
+    assert all(any(0 <= v.stamp_ns - t <= DIAGNOSTICS_PERIOD * 1e9 for t in published) for v in verdicts)
     assert len(published) < len(verdicts)
 
 
@@ -269,7 +272,7 @@ def _write_bag(path, topics, stamps=None):
     """A bag of (topic, type, message object), each message at its stamp (default: all at 1 ns)."""
     from rosbags.rosbag2 import Writer
 
-    store = conv.jazzy_typestore()
+    store = jazzy_typestore()
     with Writer(path, version=9) as writer:
         conns = {}
         for (topic, msgtype, msg), stamp in zip(topics, stamps or [1] * len(topics), strict=True):
@@ -330,7 +333,7 @@ def _play_into_node(h: Harness, path) -> list:
         for conn, stamp, data in reader.messages():
             judged_before = h.judgement()
             for _ in range(5):
-                clock_pub.publish(Clock(clock=conv.to_stamp(stamp)))
+                clock_pub.publish(Clock(clock=to_stamp(stamp)))
                 if h.spin_until(lambda s=stamp: h.now_ns() == s, 0.5):
                     break
             assert h.now_ns() == stamp
@@ -396,7 +399,7 @@ def test_a_replay_whose_verdicts_failed_safe_does_not_exit_clear(tmp_path):
     start = bag.BAG_EPOCH_NS + 10**9
     for frame, code in (("map", 1), ("", 0)):
         path = tmp_path / f"plan_in_{frame or 'the_planning_frame'}"
-        _write_bag(path, [("/plan", bag.PLAN_TYPE, conv.plan_to_msg(scenario.plan, start, frame)),
+        _write_bag(path, [("/plan", bag.PLAN_TYPE, plan_to_msg(scenario.plan, start, frame)),
                           ("/obstacles", bag.OBSTACLES_TYPE, MarkerArray())])
         proc = _cli("replay", str(path), "--json")
         lines = [json.loads(line) for line in proc.stdout.splitlines()]
@@ -476,7 +479,7 @@ def _path_bag(scenario, source, target, topic: str = "/person") -> None:
     (ob,) = scenario.obstacles
     start, end = _plan_start(), bag.executed_end(scenario)
     stamps = range(bag.BAG_EPOCH_NS + bag.OBSTACLES_AT_NS, start + int(end * 1e9), int(bag.PREDICTION_STEP * 1e9))
-    extra = [(topic, bag.PATH_TYPE, stamp, conv.path_to_msg(p.times, p.positions, start))
+    extra = [(topic, bag.PATH_TYPE, stamp, path_to_msg(p.times, p.positions, start))
              for stamp in stamps for p in bag.predicted_from([ob], (stamp - start) * 1e-9, end)]
     _filtered(source, target, drop={"/obstacles"}, extra=tuple(extra))
 
@@ -563,8 +566,8 @@ def test_a_replay_that_failed_safe_until_its_plan_finished_does_not_exit_clear(t
     assert labels[name][0]["collision"]
     start = _plan_start()
     stamps = list(range(start - 10**8, start + int((scenario.plan.window[1] + 1.0) * 1e9), 10**8))
-    messages = [("/plan", bag.PLAN_TYPE, conv.plan_to_msg(scenario.plan, start))]
-    messages += [("/obstacles", bag.OBSTACLES_TYPE, conv.obstacles_to_markers(scenario.obstacles, start, "camera_link"))
+    messages = [("/plan", bag.PLAN_TYPE, plan_to_msg(scenario.plan, start))]
+    messages += [("/obstacles", bag.OBSTACLES_TYPE, obstacles_to_markers(scenario.obstacles, start, "camera_link"))
                  for _ in stamps]
     path = tmp_path / "foreign_frame"
     _write_bag(path, messages, [start - 2 * 10**8, *stamps])

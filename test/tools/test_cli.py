@@ -195,15 +195,16 @@ def test_a_bag_with_fewer_messages_than_its_metadata_lists_is_bad_input(tmp_path
 def test_a_bag_with_undecodable_obstacle_messages_is_bad_input(tmp_path):
     from rosbags.rosbag2 import Writer
 
-    from paci_watchdog.ros import conversions as conv
+    from paci_watchdog.ros.build import plan_to_msg
+    from paci_watchdog.ros.cdr import jazzy_typestore
 
     scenario = load_scenario(str(SCENARIO))
     path = tmp_path / "corrupt"
-    store = conv.jazzy_typestore()
+    store = jazzy_typestore()
     start = bag.BAG_EPOCH_NS + 10**9
     with Writer(path, version=9) as writer:
         plan = writer.add_connection("/plan", bag.PLAN_TYPE, typestore=store)
-        writer.write(plan, bag.BAG_EPOCH_NS, bag._serialize(conv.plan_to_msg(scenario.plan, start)))
+        writer.write(plan, bag.BAG_EPOCH_NS, bag._serialize(plan_to_msg(scenario.plan, start)))
         obstacles = writer.add_connection("/obstacles", bag.OBSTACLES_TYPE, typestore=store)
         writer.write(obstacles, bag.BAG_EPOCH_NS + 10**7, b"\x00\x01\x00\x00\x05\x00\x00\x00garbage")
     code, out, err = run("replay", str(path))
@@ -221,14 +222,15 @@ def test_a_bag_with_an_undecodable_plan_fails_safe_as_the_node_does_and_is_read_
     until the next plan. The replay does the same and goes on (it used to stop there), then says the bag is bad."""
     from rosbags.rosbag2 import Writer
 
-    from paci_watchdog.ros import conversions as conv
+    from paci_watchdog.ros.build import obstacles_to_markers, plan_to_msg
+    from paci_watchdog.ros.cdr import jazzy_typestore
 
     scenario = load_scenario(str(SCENARIO))
     path = tmp_path / "corrupt_plan"
-    store = conv.jazzy_typestore()
+    store = jazzy_typestore()
     start = bag.BAG_EPOCH_NS + 10**9
-    good = bag._serialize(conv.plan_to_msg(scenario.plan, start))
-    snapshot = bag._serialize(conv.obstacles_to_markers(scenario.obstacles, start))
+    good = bag._serialize(plan_to_msg(scenario.plan, start))
+    snapshot = bag._serialize(obstacles_to_markers(scenario.obstacles, start))
     with Writer(path, version=9) as writer:
         plan = writer.add_connection("/plan", bag.PLAN_TYPE, typestore=store)
         obstacles = writer.add_connection("/obstacles", bag.OBSTACLES_TYPE, typestore=store)
@@ -461,7 +463,7 @@ def test_a_relative_topic_in_a_bag_is_read_as_ros2_bag_play_publishes_it(tmp_pat
     source, relative = tmp_path / "source", tmp_path / "relative"
     run("scenario-to-bag", str(SCENARIO), str(source))
     with Reader(source) as reader, Writer(relative, version=9) as writer:
-        conns = {c.id: writer.add_connection(c.topic.lstrip("/"), c.msgtype, typestore=bag.conv.jazzy_typestore())
+        conns = {c.id: writer.add_connection(c.topic.lstrip("/"), c.msgtype, typestore=bag.jazzy_typestore())
                  for c in reader.connections}
         for conn, stamp, data in reader.messages():
             writer.write(conns[conn.id], stamp, data)

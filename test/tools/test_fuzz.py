@@ -21,9 +21,12 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from paci_watchdog.check.watchdog import Watchdog
 from paci_watchdog.core.errors import InputError
-from paci_watchdog.ros import conversions as conv
+from paci_watchdog.ros.build import plan_msg_from_arrays, to_stamp
+from paci_watchdog.ros.decode import stamp_ns
+from paci_watchdog.session.records import stamp_text
 from paci_watchdog.session.session import ERROR, OK, SessionConfig, WatchdogSession
 from paci_watchdog.tools.scenario import parse_scenario
+from test.feeding import edge
 
 from ..conftest import SCENARIOS
 from ..ros_harness import offline, scenario_inputs
@@ -43,7 +46,7 @@ def plans(draw) -> JointTrajectory:
     names = draw(st.one_of(st.just(UR5), st.lists(st.sampled_from(UR5 + ["nope", "", "elbow"]), max_size=8)))
     count = draw(st.integers(0, 12))
     msg = JointTrajectory(joint_names=list(names))
-    msg.header.stamp = conv.to_stamp(draw(stamps))
+    msg.header.stamp = to_stamp(draw(stamps))
     msg.header.frame_id = draw(st.sampled_from(["", "world", "/world", "camera"]))
     t = 0
     for _ in range(count):
@@ -63,7 +66,7 @@ def snapshots(draw, start_ns: int) -> MarkerArray:
                    type=draw(st.sampled_from([Marker.SPHERE, Marker.CUBE, Marker.CYLINDER, Marker.ARROW,
                                               Marker.TEXT_VIEW_FACING])),
                    action=draw(st.sampled_from([Marker.ADD, Marker.ADD, Marker.DELETE, Marker.DELETEALL])))
-        m.header.stamp = conv.to_stamp(max(draw(st.one_of(st.integers(start_ns - 10**9, start_ns + 5 * 10**9),
+        m.header.stamp = to_stamp(max(draw(st.one_of(st.integers(start_ns - 10**9, start_ns + 5 * 10**9),
                                                           stamps)), 0))
         m.header.frame_id = draw(st.sampled_from(["", "world", "base_link"]))
         m.pose.position.x, m.pose.position.y, m.pose.position.z = (draw(floats) for _ in range(3))
@@ -105,8 +108,8 @@ def _assert_fail_safe_or_judged(session, judgement, now, plan_msg):
 
 def _assert_recovers(session, scenario, expected, now):
     plan_msg, markers = scenario_inputs(scenario, now + 20 * 10**9)
-    session.on_plan(plan_msg, now)
-    session.on_obstacles(markers, now)
+    edge(session).on_plan(plan_msg, now)
+    edge(session).on_obstacles(markers, now)
     judgement = session.judge(now)
     assert judgement.level == 1 and judgement.at_risk_segments == expected.at_risk_segments
 
@@ -118,8 +121,8 @@ def test_fuzzed_plans_never_raise_and_fail_safe(ur5, reference, msg, offset, as_
     scenario, expected = reference
     session = WatchdogSession(ur5, SessionConfig(max_prediction_lead=60.0))  # predictions for plans 20 s ahead
     now = NOW + offset
-    session.on_obstacles(MarkerArray(), now)  # an empty world: a valid plan is judged, not refused for lack of it
-    session.on_plan(serialize_message(msg) if as_bytes else msg, now)
+    edge(session).on_obstacles(MarkerArray(), now)  # an empty world: a valid plan is judged, not refused for lack of it
+    edge(session).on_plan(serialize_message(msg) if as_bytes else msg, now)
     _assert_fail_safe_or_judged(session, session.judge(now), now, msg)
     _assert_recovers(session, scenario, expected, now + 10**9)
 
@@ -131,8 +134,8 @@ def test_fuzzed_obstacle_snapshots_never_raise_and_fail_safe(ur5, reference, dat
     session = WatchdogSession(ur5, SessionConfig(max_prediction_lead=60.0))  # predictions for plans 20 s ahead
     start = NOW + 20 * 10**9
     plan_msg, _ = scenario_inputs(scenario, start)
-    session.on_plan(plan_msg, NOW)
-    session.on_obstacles(data.draw(snapshots(start)), NOW)
+    edge(session).on_plan(plan_msg, NOW)
+    edge(session).on_obstacles(data.draw(snapshots(start)), NOW)
     judgement = session.judge(NOW)
     _assert_fail_safe_or_judged(session, judgement, NOW, plan_msg)
     if judgement.level == ERROR:
@@ -144,18 +147,18 @@ def test_huge_plan_and_many_obstacles_are_judged_or_refused_clearly(ur5):
     count = 100_000
     t = np.arange(count) * 0.01
     q = np.zeros((count, 6)) + 0.3 * np.sin(t[:, None] * 0.5)
-    msg = conv.plan_msg_from_arrays(UR5, t, q, NOW + 10**9)
+    msg = plan_msg_from_arrays(UR5, t, q, NOW + 10**9)
     session = WatchdogSession(ur5, SessionConfig.from_values({"uncertainty_growth_rate": 0.0}))
-    session.on_plan(msg, NOW)
+    edge(session).on_plan(msg, NOW)
     markers = MarkerArray()
     for i in range(1000):
         for step in range(2):
             m = Marker(ns=f"o{i}", id=step, type=Marker.SPHERE, action=Marker.ADD)
-            m.header.stamp = conv.to_stamp(NOW + step * 10**9)
+            m.header.stamp = to_stamp(NOW + step * 10**9)
             m.pose.position.x, m.pose.position.y = 3.0 + 0.01 * i, 2.0
             m.scale.x = m.scale.y = m.scale.z = 0.3
             markers.markers.append(m)
-    session.on_obstacles(markers, NOW)
+    edge(session).on_obstacles(markers, NOW)
     judgement = session.judge(NOW)
     # every obstacle stands 3 m or more from the UR5's base (it reaches 0.85 m): judged clear
     assert judgement.level == OK and judgement.at_risk_segments == [], judgement.message
@@ -163,13 +166,13 @@ def test_huge_plan_and_many_obstacles_are_judged_or_refused_clearly(ur5):
     # growing at 0.05 m/s (never vanishing), they reach the arm after about a minute of the 1000 s plan:
     # judged as a collision that late, or refused as too large a check, never clear
     growing = WatchdogSession(ur5, SessionConfig())
-    growing.on_plan(msg, NOW)
-    growing.on_obstacles(markers, NOW)
+    edge(growing).on_plan(msg, NOW)
+    edge(growing).on_obstacles(markers, NOW)
     judgement = growing.judge(NOW)
     assert (judgement.level == 1 and judgement.time_to_collision > 40.0) or (
         judgement.level == ERROR and "robot-obstacle pairs" in judgement.message and judgement.at_risk_segments)
     small = WatchdogSession(ur5, SessionConfig(settings=SessionConfig().settings.__class__(max_slabs=1000)))
-    small.on_plan(msg, NOW)
+    edge(small).on_plan(msg, NOW)
     refused = small.judge(NOW)
     assert refused.level == ERROR and "max_slabs" in refused.message
     assert refused.at_risk_segments == list(range(count - 1))
@@ -235,8 +238,8 @@ def test_fuzzed_messages_through_dds_keep_the_node_up_and_it_recovers(live, refe
         live.plan_pub.publish(plan_msg)
         drawn = data.draw(snapshots(NOW))  # drawn on a fixed clock (hypothesis replays draws), then moved
         for m in drawn.markers:
-            ns = conv.stamp_ns(m.header.stamp)
-            m.header.stamp = conv.to_stamp(ns + (start - NOW) if ns > 10**12 else ns)
+            ns = stamp_ns(m.header.stamp)
+            m.header.stamp = to_stamp(ns + (start - NOW) if ns > 10**12 else ns)
         live.obstacles_pub.publish(drawn)
     live.spin(0.15)
     judgement = live.judgement()
@@ -247,7 +250,7 @@ def test_fuzzed_messages_through_dds_keep_the_node_up_and_it_recovers(live, refe
     plan_msg, markers = scenario_inputs(scenario, start)
     live.plan_pub.publish(plan_msg)
     live.obstacles_pub.publish(markers)
-    live.settle(lambda j: j.level == 1 and j.values.get("plan stamp") == conv.stamp_text(start)
+    live.settle(lambda j: j.level == 1 and j.values.get("plan stamp") == stamp_text(start)
                 and j.values.get("obstacles") == "1" and j.at_risk_segments == expected.at_risk_segments)
 
 

@@ -1,0 +1,92 @@
+"""Where the robot can be in its plan: timing from joint_states (or the nominal schedule), and the
+segments it may still move through, which the fail-safe flags."""
+
+from __future__ import annotations
+
+from paci_watchdog.check.watchdog import all_segments
+from paci_watchdog.core.errors import InputError
+from paci_watchdog.core.plan import APPROACH
+from paci_watchdog.core.progress import Progress
+from paci_watchdog.core.settings import SessionConfig
+from paci_watchdog.core.timing import Timing
+from paci_watchdog.session import freshness
+from paci_watchdog.session.state import JointStateSample, PlanState
+
+# a plan whose bytes do not even say how many points it has: segments -1 (the approach) to this - 1 are flagged,
+# so that at_risk_segments is never the empty list ("clear") for a plan the robot may be running
+UNREADABLE_PLAN_SEGMENTS = 1000
+
+
+def timing(state: PlanState, sample: JointStateSample | None, sample_error: str | None, now_ns: int,
+           cfg: SessionConfig) -> tuple[Timing, dict[str, str]]:
+    """Where the robot can be in its plan from now on: from joint_states when they arrive, else the
+    nominal schedule. InputError when the robot's execution cannot be trusted (fail safe)."""
+    plan = state.plan
+    if plan is None or state.tracker is None:  # judge() times only a plan that was built
+        raise InputError("no valid plan to time")
+    t_now = state.plan_time(now_ns)
+    if sample_error:
+        raise InputError(sample_error)
+    if sample is None:
+        if cfg.require_joint_states:
+            raise InputError("no joint_states yet (require_joint_states is true)")
+        return Timing.nominal(t_now, plan.window), {"timing": "nominal (no joint_states)"}
+    measured_at = freshness.check_joint_states(sample, state.start_ns, now_ns, cfg)
+    progress: Progress = state.tracker.update(min(measured_at, t_now), sample.for_joints(plan.joint_names),
+                                              cfg.tracking_tolerance)
+    values = {"timing": "measured (joint_states)", "progress (s)": f"{progress.lo:.3f}..{progress.hi:.3f}",
+              "progress rate": "n/a" if progress.rate is None else f"{progress.rate:.2f}",
+              "tracking error": f"{progress.error:.4f} ({progress.worst_joint})"}
+    if not progress.tracking:
+        raise InputError(f"the robot is not following the plan: joint '{progress.worst_joint}' is "
+                         f"{progress.error:.3f} from every pose it can have reached (plan times "
+                         f"{progress.searched[0]:.2f}..{progress.searched[1]:.2f} s; tracking_tolerance "
+                         f"{cfg.tracking_tolerance})")
+    result = Timing(t_now, progress.lo, progress.hi, cfg.min_speed_scale, cfg.timing_tolerance, progress.at)
+    values["lag behind schedule (s)"] = f"{result.lag(plan.window[0]):.3f}"
+    return result, values
+
+
+def unchecked_approach(state: PlanState, timing: Timing) -> bool:
+    """A plan whose first point is in the future moves from wherever the robot is: without that
+    start state its approach is unknown, so it is flagged until its time has passed."""
+    plan = state.plan
+    if plan is None:
+        return True  # nothing to tell: flag it
+    return (not plan.has_approach and plan.times[0] > 0 and timing.now < plan.times[0]
+            and state.initial_positions is None)
+
+
+def unexecuted_segments(state: PlanState, now_ns: int, cfg: SessionConfig, measured: bool) -> list[int]:
+    """The segments of one plan the robot may still move through. measured: the robot's progress is measured
+    (joint_states arrived, were refused, or are required)."""
+    if state.plan is None:
+        if state.undecoded and not state.point_count:
+            return all_segments(UNREADABLE_PLAN_SEGMENTS + 1, approach=True)
+        # a lone point is a motion even at time 0: the controller goes there from wherever the robot is
+        return all_segments(state.point_count, approach=state.may_approach() or state.point_count == 1)
+    progress = state.tracker.last if state.tracker is not None else None
+    if progress is not None:
+        executed_to = progress.lo - cfg.timing_tolerance
+    elif measured:
+        # the robot's progress is measured, but not on this plan yet (a rebuilt sweep, states refused
+        # or off the plan): it may be anywhere behind schedule, never judged by the nominal one
+        executed_to = state.plan.window[0]
+    else:
+        executed_to = state.plan_time(now_ns)  # no joint_states: the nominal schedule, as judged
+    segments = state.plan.remaining_segments(executed_to)
+    if unchecked_approach(state, Timing.nominal(state.plan_time(now_ns), state.plan.window)):
+        segments = [APPROACH, *segments]
+    return segments
+
+
+def flagged_segments(state: PlanState | None, now_ns: int, cfg: SessionConfig, measured: bool) -> list[int]:
+    """What the fail-safe flags: every segment not yet executed (all of them when the plan is unreadable; -1
+    without a plan), and those of the plans running before it when this one could not be judged."""
+    if state is None:  # the motion to whatever plan comes (an empty list would read as clear)
+        return [APPROACH]
+    segments = unexecuted_segments(state, now_ns, cfg, measured)
+    if state.plan is None and state.previous:
+        segments = sorted({*segments, *(s for p in state.previous
+                                        for s in unexecuted_segments(p, now_ns, cfg, measured))})
+    return segments
