@@ -34,7 +34,10 @@ from bench.common import REPO
 from bench.common import write_diagnosis as write
 from paci_watchdog.check import kernels
 from paci_watchdog.core.obstacles import make_obstacle
-from paci_watchdog.ros import conversions as conv
+from paci_watchdog.ros.build import obstacles_to_markers
+from paci_watchdog.ros.cdr import jazzy_typestore
+from paci_watchdog.ros.marker_cdr import read_marker_array_cdr
+from paci_watchdog.ros.marker_decode import MarkerArrayReader, obstacles_from_markers
 
 MARKERS_TYPE = "visualization_msgs/msg/MarkerArray"
 START_NS = 1_800_000_000 * 1_000_000_000
@@ -59,7 +62,7 @@ def message(obstacles: int, steps: int, seed: int = 0) -> bytes:
         start, velocity = rng.uniform(-3, 3, 3), rng.uniform(-1, 1, 3)
         predictions.append(make_obstacle(f"person_{i}", 0.45, 1.7, 0.3, t, start + t[:, None] * velocity, 0.05,
                                          extents=np.array([0.3, 0.45, 1.7]) + 0.1 * t[:, None]))
-    return serialize_message(conv.obstacles_to_markers(predictions, START_NS, "world"))
+    return serialize_message(obstacles_to_markers(predictions, START_NS, "world"))
 
 
 def summary(snapshot) -> list[tuple]:
@@ -96,13 +99,13 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=1.0, help="time per variant and size")
     args = parser.parse_args()
     old = old_conversions(args.old_rev)
-    store = conv.jazzy_typestore()
+    store = jazzy_typestore()
     assert kernels.ready(), kernels.compile_error
-    reader, numpy_reader = conv.MarkerArrayReader(), conv.MarkerArrayReader(compiled=False)
+    reader, numpy_reader = MarkerArrayReader(), MarkerArrayReader(compiled=False)
     variants = {
         "old": lambda data: old.obstacles_from_markers(store.deserialize_cdr(data, MARKERS_TYPE), "world"),
-        "gather": lambda data: conv.obstacles_from_markers(store.deserialize_cdr(data, MARKERS_TYPE), "world"),
-        "new": lambda data: conv.obstacles_from_markers(conv.read_marker_array_cdr(data), "world"),
+        "gather": lambda data: obstacles_from_markers(store.deserialize_cdr(data, MARKERS_TYPE), "world"),
+        "new": lambda data: obstacles_from_markers(read_marker_array_cdr(data), "world"),
         "reader": lambda data: reader.read(data, "world"),
         "reader, numpy": lambda data: numpy_reader.read(data, "world"),
     }

@@ -46,8 +46,10 @@ from bench.common import write_diagnosis as write
 from bench.latency import people
 from bench.timing import smooth_plan
 from paci_watchdog.check.watchdog import Watchdog
-from paci_watchdog.ros import conversions as conv
+from paci_watchdog.ros import build as ros_build
+from paci_watchdog.ros import marker_cdr, marker_decode
 from paci_watchdog.ros import node as wd
+from paci_watchdog.ros.build import obstacles_to_markers, plan_to_msg
 from paci_watchdog.tools.scenario import cached_robot
 
 
@@ -115,8 +117,8 @@ def instrument(node: wd.PaciWatchdogNode, stages: Stages, executor: Executor | N
     session = node.session
     sub = next(s for s in node.subscriptions if s.topic_name.endswith("/obstacles"))
     stages.wrap(sub, "callback", "callback, rest")
-    stages.wrap(conv, "read_marker_array_cdr", "decode")
-    stages.wrap(conv, "obstacles_from_markers", "decode")
+    stages.wrap(marker_cdr, "read_marker_array_cdr", "decode")
+    stages.wrap(marker_decode, "obstacles_from_markers", "decode")
     if hasattr(session, "_marker_reader"):  # after the change: the layout-reusing reader
         stages.wrap(session._marker_reader, "read", "decode")
     stages.wrap(session, "on_obstacles", "on_obstacles")
@@ -126,8 +128,8 @@ def instrument(node: wd.PaciWatchdogNode, stages: Stages, executor: Executor | N
     stages.wrap(Watchdog, "check", "check")
     if hasattr(session, "output_builders"):
         stages.wrap_builders(session, "output_builders", "outputs")
-    for owner, attr in ((session, "outputs"), (conv, "diagnostics_msg"), (conv, "diagnostics_cdr"),
-                        (conv, "at_risk_msg"), (conv, "float_msg"), (conv, "to_stamp")):
+    for owner, attr in ((session, "outputs"), (ros_build, "diagnostics_msg"), (ros_build, "diagnostics_cdr"),
+                        (ros_build, "at_risk_msg"), (ros_build, "float_msg"), (ros_build, "to_stamp")):
         if hasattr(owner, attr):  # the node before and after the change: both are timed
             stages.wrap(owner, attr, "outputs")
     for name, pub in node.publishers_by_output.items():
@@ -145,9 +147,9 @@ def start(people_count: int, markers: bool):
         Parameter("check_rate", value=1.0)])
     robot = cached_robot("ur5", None, ())
     plan_start = node.get_clock().now().nanoseconds + int(PLAN_LEAD_S * 1e9)
-    node._on_plan(conv.plan_to_msg(smooth_plan(robot), plan_start))
-    near = serialize_message(conv.obstacles_to_markers(people(people_count, True), plan_start))
-    far = serialize_message(conv.obstacles_to_markers(people(people_count, False), plan_start))
+    node._on_plan(plan_to_msg(smooth_plan(robot), plan_start))
+    near = serialize_message(obstacles_to_markers(people(people_count, True), plan_start))
+    far = serialize_message(obstacles_to_markers(people(people_count, False), plan_start))
     return context, node, (near, far)
 
 

@@ -22,13 +22,13 @@ from rclpy.node import Node
 from std_msgs.msg import Float64, Int32MultiArray
 
 from bench.common import write_diagnosis as write
-from paci_watchdog.ros import conversions as conv
+from paci_watchdog.ros.build import DIAGNOSTIC_NAME, at_risk_cdr, at_risk_msg, diagnostics_cdr, float64_cdr, float_msg
 
 STAMP_NS = 1_800_000_000_123_456_789
 
 
 def diagnostics_object(judgement, stamp_ns: int, hardware_id: str) -> DiagnosticArray:
-    status = DiagnosticStatus(level=bytes([judgement.level]), name=conv.DIAGNOSTIC_NAME, message=judgement.message,
+    status = DiagnosticStatus(level=bytes([judgement.level]), name=DIAGNOSTIC_NAME, message=judgement.message,
                               hardware_id=hardware_id,
                               values=[KeyValue(key=k, value=str(v)) for k, v in judgement.values.items()])
     out = DiagnosticArray(status=[status])
@@ -50,10 +50,10 @@ def main() -> None:
     judgement = SimpleNamespace(level=1, message="collision predicted with person_2 in 1.25 s", values=values)
     segments = [*range(12, 20), 23]
     cases = {
-        "at_risk_segments": (Int32MultiArray, lambda: conv.at_risk_msg(segments), lambda: conv.at_risk_cdr(segments)),
-        "time_to_collision": (Float64, lambda: conv.float_msg(1.25), lambda: conv.float64_cdr(1.25)),
+        "at_risk_segments": (Int32MultiArray, lambda: at_risk_msg(segments), lambda: at_risk_cdr(segments)),
+        "time_to_collision": (Float64, lambda: float_msg(1.25), lambda: float64_cdr(1.25)),
         "diagnostics": (DiagnosticArray, lambda: diagnostics_object(judgement, STAMP_NS, "/paci_watchdog"),
-                        lambda: conv.diagnostics_cdr(judgement, STAMP_NS, "/paci_watchdog")),
+                        lambda: diagnostics_cdr(judgement, STAMP_NS, "/paci_watchdog")),
     }
     context = rclpy.Context()
     rclpy.init(context=context)

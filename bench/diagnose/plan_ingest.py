@@ -23,7 +23,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from bench.common import write_diagnosis as write
 from bench.diagnose.ingest import timed
-from paci_watchdog.ros import conversions as conv
+from paci_watchdog.ros.decode import plan_from_msg
 from paci_watchdog.session.session import _same_plan
 from paci_watchdog.tools.scenario import cached_robot
 
@@ -47,15 +47,15 @@ def main() -> None:
     print(f"{'points':>7} {'objects p50 ms':>15} {'bytes p50 ms':>13} {'speed-up':>9}")
     for points in (10, 100, 1000, 10_000):
         data = message(robot, points)
-        objects = conv.plan_from_msg(deserialize_message(data, JointTrajectory), robot)
-        from_bytes = conv.plan_from_msg(data, robot)
+        objects = plan_from_msg(deserialize_message(data, JointTrajectory), robot)
+        from_bytes = plan_from_msg(data, robot)
         if not _same_plan(objects, from_bytes):
             raise SystemExit(f"{points} points: the two decoders give different plans")
         seconds = args.seconds * (3 if points >= 10_000 else 1)
         row = {"points": points, "bytes": len(data),
-               "objects": timed(lambda d=data: conv.plan_from_msg(deserialize_message(d, JointTrajectory), robot),
+               "objects": timed(lambda d=data: plan_from_msg(deserialize_message(d, JointTrajectory), robot),
                                 seconds),
-               "bytes_decoded": timed(lambda d=data: conv.plan_from_msg(d, robot), seconds)}
+               "bytes_decoded": timed(lambda d=data: plan_from_msg(d, robot), seconds)}
         rows.append(row)
         a, b = row["objects"]["median_ms"], row["bytes_decoded"]["median_ms"]
         print(f"{points:>7} {a:>15.3f} {b:>13.3f} {a / b:>8.1f}x")
