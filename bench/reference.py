@@ -58,18 +58,28 @@ class Robot:
         """Full model configurations (P, nq) for plan positions (P, len(joint_names)), by joint name."""
         base = pin.neutral(self.model).copy()
         for name, value in (spec.get("fixed_joints") or {}).items():
-            base[self._idx_q(name)] = float(value)
+            self._set(base[None, :], name, np.array([float(value)]))
         q = np.repeat(base[None, :], len(positions), axis=0)
-        q[:, [self._idx_q(n) for n in joint_names]] = positions
+        positions = np.asarray(positions, dtype=float)
+        for j, name in enumerate(joint_names):
+            self._set(q, name, positions[:, j])
         return q
 
-    def _idx_q(self, name: str) -> int:
+    def _set(self, q: np.ndarray, name: str, angle: np.ndarray) -> None:
+        """q[:, joint] = angle; a continuous joint (pinocchio's unbounded revolute, nq=2) as (cos, sin)."""
+        joint = self._joint(name)
+        if joint.nq == 2 and joint.nv == 1:
+            q[:, joint.idx_q], q[:, joint.idx_q + 1] = np.cos(angle), np.sin(angle)
+        else:
+            q[:, joint.idx_q] = angle
+
+    def _joint(self, name: str):
         if not self.model.existJointName(name):
             raise ValueError(f"joint '{name}' is not in the model")
         joint = self.model.joints[self.model.getJointId(name)]
-        if joint.nq != 1:
+        if joint.nv != 1 or joint.nq not in (1, 2):
             raise ValueError(f"joint '{name}' has {joint.nq} configuration values; only 1-dof joints")
-        return joint.idx_q
+        return joint
 
     def placements(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """World rotation (P, G, 3, 3) and translation (P, G, 3) of every geometry (pinocchio FK)."""
@@ -201,7 +211,27 @@ class Motion:
         return [int(i) for i in self.index[hit]]
 
 
-def motion_of(data: dict) -> Motion:
+def continuous_of(robot: Robot, names: list[str]) -> list[bool]:
+    """Per plan joint: a URDF continuous joint (pinocchio's unbounded revolute: RUBX.., RevoluteUnbounded..)."""
+    shorts = [robot.model.joints[robot.model.getJointId(n)].shortname() for n in names]
+    return ["RUB" in short or "Unbounded" in short for short in shorts]
+
+
+def _wrapped(start: np.ndarray, target: np.ndarray, wrap: list[bool]) -> np.ndarray:
+    """Version 3: a continuous joint's approach start moved by whole turns to within pi of points[0] (at exactly
+    pi the way points[0] lies), as the controller's wraparound_joint."""
+    out = start.copy()
+    for j, w in enumerate(wrap):
+        if w:
+            d = (target[j] - start[j] + np.pi) % (2 * np.pi) - np.pi
+            if abs(abs(d) - np.pi) < 1e-9:
+                d = abs(d) if target[j] > start[j] else -abs(d)
+            out[j] = target[j] - d
+    return out
+
+
+def motion_of(data: dict, wrap: list[bool] | None = None) -> Motion:
+    """wrap: per plan joint, a continuous joint (version 3; None: none)."""
     spec, plan = data.get("robot") or {}, data["plan"]
     pts = plan["points"]
     t = [float(p["t"]) for p in pts]
@@ -212,10 +242,13 @@ def motion_of(data: dict) -> Motion:
     init = spec.get("initial_positions")
     approach = init is not None and t[0] > 0
     if approach:
-        p0 = np.asarray(init, dtype=float)
+        p0 = _wrapped(np.asarray(init, dtype=float), pos[0], wrap or [])
         zero = np.zeros_like(p0)
-        v0 = None if vel[0] is None else zero
-        a0 = None if acc[0] is None else zero
+        # version 3: the start state's velocities and accelerations where it has them, else zeros where point 0
+        # carries the field
+        given_v, given_a = spec.get("initial_velocities"), spec.get("initial_accelerations")
+        v0 = np.asarray(given_v, dtype=float) if given_v is not None else (None if vel[0] is None else zero)
+        a0 = np.asarray(given_a, dtype=float) if given_a is not None else (None if acc[0] is None else zero)
         starts.append(0.0), ends.append(t[0]), index.append(-1)
         coeffs.append(_segment(p0, v0, a0, pos[0], vel[0], acc[0], t[0]))
     for i in range(len(pts) - 1):
@@ -338,7 +371,8 @@ def wall_steps(motion: Motion) -> np.ndarray:
 # misspelt optional key must not be labelled as absent (a linear segment, a default depth): refused instead.
 FORMAT_KEYS = {
     "": {"name", "robot", "plan", "obstacles", "execution"},
-    "robot": {"model", "fixed_joints", "initial_positions", "urdf", "package_dirs"},
+    "robot": {"model", "fixed_joints", "initial_positions", "initial_velocities", "initial_accelerations", "urdf",
+              "package_dirs"},
     "plan": {"joint_names", "points"}, "plan.points[]": {"t", "positions", "velocities", "accelerations"},
     "obstacles[]": {"id", "size", "growth_rate", "roll", "samples"}, "obstacles[].size": {"width", "height", "depth"},
     "obstacles[].samples[]": {"t", "position", "size"}, "obstacles[].samples[].size": {"width", "height", "depth"},
@@ -365,7 +399,7 @@ def label_data(data: dict, base_dir: str = ".", check_times: np.ndarray | None =
     checks exact geometry only there)."""
     refuse_unknown_keys(data)
     robot = robot_of(data, base_dir)
-    motion = motion_of(data)
+    motion = motion_of(data, continuous_of(robot, data["plan"]["joint_names"]))
     wall = wall_steps(motion) if check_times is None else np.asarray(check_times, dtype=float)
     tau = motion.tau(wall)
     q = robot.configurations(data.get("robot") or {}, data["plan"]["joint_names"], motion.positions(tau))
