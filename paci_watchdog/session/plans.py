@@ -8,7 +8,8 @@ from paci_watchdog.check.watchdog import Watchdog
 from paci_watchdog.core.errors import InputError
 from paci_watchdog.core.model import RobotModel
 from paci_watchdog.core.progress import ProgressTracker
-from paci_watchdog.session.records import plan_from_record
+from paci_watchdog.core.settings import SessionConfig
+from paci_watchdog.session.records import PlanMessage, plan_from_record
 from paci_watchdog.session.state import JointStateSample, PlanState, same_plan
 
 START_STATE_TOLERANCE = 1e-3  # rad or m: a start state that moved less than this keeps the sweep
@@ -65,3 +66,18 @@ def start_state_moved(state: PlanState, measured: np.ndarray) -> bool:
     if state.initial_positions is None:
         return True
     return not np.abs(measured - state.initial_positions).max() <= START_STATE_TOLERANCE
+
+
+def fresh(sample: JointStateSample | None, now_ns: int, config: SessionConfig) -> JointStateSample | None:
+    """The newest joint state if it arrived within joint_states_timeout, else None."""
+    if sample is None or (now_ns - sample.received_ns) * 1e-9 > config.joint_states_timeout:
+        return None
+    return sample
+
+
+def frame_error(record: PlanMessage, planning_frame: str) -> str | None:
+    """Why a plan cannot be judged in this planning frame (its own is another; empty: the planning frame)."""
+    frame = record.frame_id.lstrip("/")
+    if frame and frame != planning_frame.lstrip("/"):
+        return f"plan is in frame '{record.frame_id}', expected '{planning_frame}'"
+    return None

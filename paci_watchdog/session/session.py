@@ -82,9 +82,8 @@ class WatchdogSession:
 
     # ----------------------------------------------------------------- input
     def feed(self, record: Record, now_ns: int) -> bool:
-        """Take one input record; is it to be judged now? Plans, predictions and robot descriptions are judged
-        on arrival; joint_states are stored (judged on the timer and on new predictions), but judged at once
-        when they bring the start state a plan's approach waited for. The node and the bag replay both ask."""
+        """Take one input record; judge now? Plans, predictions, robot descriptions: yes; joint_states only when
+        they bring the start state a plan's approach waited for (the node and the bag replay both ask)."""
         kind = record.kind if isinstance(record, Undecodable) else _KINDS.get(type(record))
         if kind == "robot_description":
             self._take_robot(record)  # type: ignore[arg-type]
@@ -120,17 +119,11 @@ class WatchdogSession:
         were validated against the old frame are dropped (fail safe until new ones arrive)."""
         state = self.plan_state
         if state is not None and state.raw is not None:
-            state.frame_error = self._plan_frame_error(state.raw)
+            state.frame_error = plans.frame_error(state.raw, self.planning_frame)
             self._rebuild_plan()
         if self.predictions.snapshot is not None or self.predictions.paths:
             self.predictions.drop(f"the planning frame changed from '{old_frame}' to '{self.planning_frame}': "
                                   "predictions in the old frame were dropped; waiting for new ones", only_seen=False)
-
-    def _plan_frame_error(self, record: PlanMessage) -> str | None:
-        frame = record.frame_id.lstrip("/")
-        if frame and frame != self.planning_frame.lstrip("/"):
-            return f"plan is in frame '{record.frame_id}', expected '{self.planning_frame}'"
-        return None
 
     def _take_robot(self, description: RobotDescription) -> None:
         """Replace the model; robot_error (failing safe) when the URDF is unusable. The message carries the
@@ -161,9 +154,8 @@ class WatchdogSession:
             self.latest_now_ns = now_ns if latest is None else max(now_ns, latest)
 
     def clock_jumped_forward(self, jump_ns: int, now_ns: int) -> None:
-        """The clock leapt ahead (a sim clock starting or skipping, a bag played from later): the nominal
-        schedule would count the plan as run through the leap and the predictions as current. Told by the
-        node's clock (a jump handler); handled as a backward jump is, unless it is a coarse clock's tick."""
+        """The clock leapt ahead (told by the node's clock): the nominal schedule would count the plan as run
+        through the leap and the predictions as current; handled as a backward jump, unless a coarse tick."""
         if not freshness.is_forward_jump(jump_ns, self.config):
             return
         if self.plan_state is None and self.predictions.snapshot is None and not self.predictions.paths:
@@ -204,9 +196,9 @@ class WatchdogSession:
         if self.ignored_plan is not None:
             return  # as the controller does: the plan it runs (or none) stays the one judged
         state = PlanState(start_ns=record.stamp_ns or now_ns, point_count=record.point_count, raw=record,
-                          frame_error=self._plan_frame_error(record), previous=previous)
+                          frame_error=plans.frame_error(record, self.planning_frame), previous=previous)
         self.plan_state = state
-        sample = self._fresh_joint_state(now_ns)
+        sample = plans.fresh(self.joint_state, now_ns, self.config)
         if sample is not None and record.joint_names:
             with contextlib.suppress(InputError):  # the judgement says which joints are missing
                 state.initial_positions = sample.for_joints(record.joint_names)
@@ -218,7 +210,7 @@ class WatchdogSession:
         """A plan that arrived before any joint_states: its unnamed joints from the first fresh sample."""
         if state.held_joints is not None or state.raw is None:
             return
-        sample = self._fresh_joint_state(now_ns)
+        sample = plans.fresh(self.joint_state, now_ns, self.config)
         if sample is None:
             return
         state.held_joints = sample.held_joints(state.raw, self.robot)
@@ -229,16 +221,10 @@ class WatchdogSession:
         if self.plan_state is not None:
             plans.rebuild(self.plan_state, self.robot, self.config.fixed_joints, self.watchdog)
 
-    def _fresh_joint_state(self, now_ns: int) -> JointStateSample | None:
-        sample = self.joint_state
-        if sample is None or (now_ns - sample.received_ns) * 1e-9 > self.config.joint_states_timeout:
-            return None
-        return sample
-
     def _seed_start_state(self, state: PlanState, now_ns: int) -> None:
         """The approach starts from the measured state: the newest one when the plan arrives, and it
         follows the robot until the plan starts (rebuilding the sweep when the robot moved)."""
-        measured = plans.measured_start_state(state, self._fresh_joint_state(now_ns), now_ns)
+        measured = plans.measured_start_state(state, plans.fresh(self.joint_state, now_ns, self.config), now_ns)
         if measured is not None and plans.start_state_moved(state, measured):
             state.initial_positions = measured
             self._rebuild_plan()
@@ -256,17 +242,16 @@ class WatchdogSession:
         """Did the newest joint_states bring the start state that the current plan's approach waited for (the
         plan arrived before any joint_states)? True once per plan: judged at once then, so that the approach's
         fail-safe flag lasts until the robot's state arrives, not until the next snapshot."""
-        state = self.plan_state
+        state, sample = self.plan_state, plans.fresh(self.joint_state, now_ns, self.config)
         if (state is None or state.start_state_judged or state.initial_positions is not None
-                or plans.measured_start_state(state, self._fresh_joint_state(now_ns), now_ns) is None):
+                or plans.measured_start_state(state, sample, now_ns) is None):
             return False
         state.start_state_judged = True
         return True
 
     # --------------------------------------------------------------- outputs
     def due_outputs(self, judgement: Judgement, now_ns: int) -> list[str]:
-        """The outputs due for this judgement, at-risk segments first (OutputSchedule); the edge builds each
-        (ros/build.py) and reports it built (output_sent)."""
+        """The outputs due, at-risk segments first (OutputSchedule); the edge builds each, then output_sent."""
         state, cfg = self.plan_state, self.config
         return self.schedule.due(judgement, now_ns, None if state is None else state.start_ns,
                                  cfg.markers_period if cfg.publish_markers else None)

@@ -275,8 +275,7 @@ def test_joint_states_that_bring_a_missing_start_state_ask_for_a_judgement_once(
     asked = []
     for _ in range(3):
         ns += 10_000_000
-        edge(session).on_joint_states(_joint_state(joints, q[0], ns), ns)
-        asked.append(session.start_state_arrived(ns))
+        asked.append(edge(session).on_joint_states(_joint_state(joints, q[0], ns), ns))  # judge now?
     assert asked == [True, False, False]
     j = session.judge(ns)
     assert APPROACH not in j.at_risk_segments and j.level == OK, j.message
