@@ -170,12 +170,12 @@ def retimed(obstacle: ObstaclePrediction, c: float, scale: float) -> ObstaclePre
     """The obstacle on the virtual clock u = c + scale (t - c): samples moved, growth per second divided by the
     scale (its growth counts from its first sample, which moves with it). Position and size are affine in time
     between samples and held outside them, so the virtual obstacle at u is the real one at t."""
-    moved = ObstaclePrediction(obstacle.id, obstacle.width, obstacle.height, obstacle.depth,
-                               c + scale * (obstacle.times - c), obstacle.positions, obstacle.growth_rate / scale,
-                               obstacle.roll, obstacle.extents)
-    for cached in ("frames", "sample_table"):  # same positions and sizes: reuse what was computed
-        if cached in obstacle.__dict__:
-            moved.__dict__[cached] = obstacle.__dict__[cached]
+    # a copy of the instance's fields (and its cached frames and sample table: same positions and sizes) with the
+    # times and growth rate replaced: the dataclass's own construction cost more than the check of the copy
+    moved = object.__new__(ObstaclePrediction)
+    moved.__dict__.update(obstacle.__dict__)
+    moved.__dict__["times"] = c + scale * (obstacle.times - c)
+    moved.__dict__["growth_rate"] = obstacle.growth_rate / scale
     return moved
 
 
@@ -229,24 +229,52 @@ def stop_horizon(timing: Timing, window: tuple[float, float]) -> tuple[float, fl
     return floor, max(window[1], c + (window[1] - timing.progress_lo + timing.tolerance), floor)
 
 
+MAX_HELD_SLABS = 1024  # about the most slabs of a stop's stationary sweep (held slabs x pieces); past it: longer pieces
+
+
 def stationary_sweep(sweep: conservative.ConservativeSweep, tau: tuple[float, float],
-                     wall: tuple[float, float]) -> conservative.ConservativeSweep:
+                     wall: tuple[float, float], step: float | None = None) -> conservative.ConservativeSweep:
     """The slabs holding plan times tau = [lo, hi], each occupied over the whole of `wall`: a robot that
-    stands somewhere in tau. A slab's capsules contain the robot at every plan time of the slab."""
+    stands somewhere in tau. A slab's capsules contain the robot at every plan time of the slab.
+
+    Each held slab is repeated over consecutive pieces of `wall` of about `step` (default: the sweep's
+    max_slab_duration; longer when more than MAX_HELD_SLABS slabs would be needed): the check bounds an
+    obstacle's motion within a row's time span as an added distance, which a row spanning the whole window
+    would pay in full. The union of the pieces is `wall`, so nothing is judged over less time."""
     first = int(np.clip(np.searchsorted(sweep.slab_end, tau[0], side="left"), 0, len(sweep.slab_end) - 1))
     last = int(np.clip(np.searchsorted(sweep.slab_start, tau[1], side="right") - 1, first, len(sweep.slab_end) - 1))
-    keep = slice(first, last + 1)
     count = last + 1 - first
+    edges = held_edges(count, wall, sweep.window_start, sweep.settings.max_slab_duration if step is None else step)
+    pieces = len(edges) - 1
+    keep = np.repeat(np.arange(first, last + 1), pieces)  # slab-major: a block is one slab over consecutive pieces
     held = dataclasses.replace(
-        sweep, slab_start=np.full(count, wall[0]), slab_end=np.full(count, wall[1]),
+        sweep, slab_start=np.tile(edges[:-1], count), slab_end=np.tile(edges[1:], count),
         slab_segment=sweep.slab_segment[keep], a=sweep.a[keep], b=sweep.b[keep], radius=sweep.radius[keep],
         sphere_centre=sweep.sphere_centre[keep], sphere_radius=sweep.sphere_radius[keep],
         motion_bound=sweep.motion_bound[keep], half_axis=sweep.half_axis[keep],
         robot_centre=sweep.robot_centre[keep], robot_radius=sweep.robot_radius[keep],
-        boundaries=np.concatenate([[wall[0]], np.full(count, wall[1])]),
+        boundaries=np.concatenate([edges[:1], np.tile(edges[1:], count)]),
         capsule_table=None if sweep.capsule_table is None else sweep.capsule_table[keep], kernel_inputs=None)
     conservative._add_blocks(held)  # the block spheres of the first cut, as build_sweep makes them
     return held
+
+
+def held_edges(count: int, wall: tuple[float, float], origin: float, step: float) -> np.ndarray:
+    """Edges of the time pieces of `wall` each of `count` held slabs is repeated over: the cells of a grid of
+    `step` x 2^k from `origin` that meet `wall`, clipped to it, k the smallest that keeps the stationary sweep
+    within MAX_HELD_SLABS. On one grid, a longer wall's pieces contain a shorter one's (a wider timing model
+    never judges a piece over less time); an unbounded or empty wall is one piece."""
+    span = wall[1] - wall[0]
+    if not (np.isfinite(span) and span > 0 and step > 0):
+        return np.array([wall[0], wall[1]], dtype=float)
+    room = max(MAX_HELD_SLABS // max(count, 1), 1)
+    cells = span / step + 2
+    if cells > room:
+        step *= 2.0 ** np.ceil(np.log2(cells / room))
+    lo, hi = np.floor((wall[0] - origin) / step), np.ceil((wall[1] - origin) / step)
+    edges = origin + step * np.arange(lo, max(hi, lo + 1) + 1)
+    inner = edges[(edges > wall[0]) & (edges < wall[1])]
+    return np.concatenate([[wall[0]], inner, [wall[1]]])
 
 
 MAX_STOP_SAMPLES = 20_000  # samples an obstacle is subdivided into at most for the stop (beyond: coarser steps)
@@ -285,32 +313,15 @@ def subdivided(obstacle: ObstaclePrediction, t0: float, t1: float, step: float,
 
 def _stopped(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePrediction], timing: Timing,
              window: tuple[float, float], speed_change_time: float) -> ScaleVerdict:
-    """Scale 0: the robot stands in `stop_range` for the whole `stop_horizon`. Judged against the obstacles as
-    given first; those found in contact again with their samples subdivided (a tighter, still exact bound)."""
+    """Scale 0: the robot stands in `stop_range` for the whole `stop_horizon`, judged in one pass against the
+    stationary sweep (its slabs held over pieces of max_slab_duration, longer past MAX_HELD_SLABS)."""
     wall = stop_horizon(timing, window)
     held = _held(sweep, stop_range(timing, window, speed_change_time), wall)
-    still = Timing.nominal(wall[0], wall)
-    found = conservative.check_obstacles(held, obstacles, still) if obstacles else []
-    again = [i for i, v in enumerate(found) if v.collision]
-    if again:
-        step = sweep.settings.max_slab_duration
-        fine = conservative.check_obstacles(held, [subdivided(obstacles[i], wall[0], wall[1], step,
-                                                              _close(found[i])) for i in again], still)
-        for i, v in zip(again, fine, strict=True):
-            found[i] = v
+    found = conservative.check_obstacles(held, obstacles, Timing.nominal(wall[0], wall)) if obstacles else []
     first = min((v.first_collision_time for v in found if v.first_collision_time is not None), default=None)
     return ScaleVerdict(0.0, not any(v.collision for v in found), first,
                         min((v.min_separation for v in found), default=float("inf")),
                         sorted({g for v in found for g in v.at_risk_segments}), wall[1], tuple(found))
-
-
-STOP_REFINE_BAND = 0.1  # m: the stop's obstacle intervals whose bound is within this of contact are subdivided
-
-
-def _close(verdict: conservative.ConservativeVerdict) -> np.ndarray:
-    """(N, 2) wall-time spans where a verdict's bound came within STOP_REFINE_BAND of contact."""
-    rows = verdict.timeline
-    return rows[rows[:, 2] <= STOP_REFINE_BAND, :2]
 
 
 _last_held: list = []  # [sweep reference, (tau, wall), stationary sweep]: the stop's sweep of the last call

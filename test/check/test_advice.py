@@ -194,3 +194,31 @@ def test_check_json_carries_the_advice(capsys):
     assert [v["scale"] for v in line["speed_scales"]] == list(LADDER)
     assert [v["clear"] for v in line["speed_scales"]][:2] == [False, True]
     assert cli.main(["check", str(FOLDER / f"{name}.yaml"), "--speed-scale-ladder", "0.5", "1"]) == cli.EXIT_BAD_INPUT
+
+
+def test_the_stop_holds_each_slab_over_pieces_that_tile_its_horizon(judged):
+    """The stationary sweep: every held slab over consecutive pieces that cover the stop's horizon exactly (no
+    instant left out), none longer than max_slab_duration unless the cap forces longer ones, on one grid so
+    that a longer horizon's pieces contain a shorter one's."""
+    scenario, dog, _ = judged["a712_0001_panda_advice"]
+    sweep, (w0, w1) = dog.sweep, scenario.plan.window
+    step = sweep.settings.max_slab_duration
+    for tau, wall in (((w0, w0), (w0, w1)), ((w0, w0 + 0.3), (w0 - 0.013, w1 + 0.4))):
+        held = advice.stationary_sweep(sweep, tau, wall)
+        slabs = sorted(set(map(int, np.searchsorted(sweep.slab_start, held.slab_start[:1]))))
+        assert slabs  # the held slabs' capsules are the sweep's own
+        pieces = np.column_stack([held.slab_start, held.slab_end])
+        per_slab = np.split(pieces, np.flatnonzero(np.diff(pieces[:, 0]) < 0) + 1)
+        assert len(per_slab) * len(per_slab[0]) == len(pieces) <= advice.MAX_HELD_SLABS + 2 * len(per_slab)
+        for own in per_slab:
+            assert own[0, 0] == wall[0] and own[-1, 1] == wall[1]
+            np.testing.assert_array_equal(own[1:, 0], own[:-1, 1])  # contiguous: the union is the wall
+        longest = float(np.max(pieces[:, 1] - pieces[:, 0]))
+        if len(per_slab) * (wall[1] - wall[0]) / step < advice.MAX_HELD_SLABS / 2:
+            assert longest <= step * (1 + 1e-9)
+    short = advice.held_edges(1, (0.05, 1.0), 0.0, step)
+    long = advice.held_edges(1, (0.0, 1.3), 0.0, 4 * step)
+    inner = long[(long > 0.05) & (long < 1.0)]
+    assert len(inner) and set(np.round(inner, 9)) <= set(np.round(short, 9))  # each long piece a union of short ones
+    assert len(advice.held_edges(50, (0.0, 100.0), 0.0, step)) - 1 <= advice.MAX_HELD_SLABS // 50 + 2
+    assert list(advice.held_edges(3, (1.0, float("inf")), 0.0, step)) == [1.0, float("inf")]
