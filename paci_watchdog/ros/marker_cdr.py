@@ -165,6 +165,8 @@ def _run_strings(data: bytes, first: int, stride: int, n: int, out: np.ndarray, 
         out[rows.start + a:rows.start + b] = c_string(chars[a].tobytes()).decode()
 
 
+# Hand-written decoder, kept: bench/results/ingest.json (in git history) measures bytes -> snapshot against rosbags'
+# message objects gathered at 16.55 vs 0.81 ms (20x) for 500 markers, 105.6 vs 2.93 ms (36x) for 2500.
 def read_marker_array_cdr(data: bytes, max_markers: int = 100_000) -> MarkerColumns:
     """Columns of a serialized visualization_msgs/MarkerArray (little-endian CDR, as DDS delivers it).
 

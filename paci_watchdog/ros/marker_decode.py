@@ -311,6 +311,8 @@ def _snapshot(grouping: _Grouping, stamps: np.ndarray, positions: np.ndarray, qu
     return snapshot
 
 
+# Layout cache, kept: bench/results/ingest.json (in git history) measures a message laid out as the last at
+# 0.109 vs 0.81 ms for a full decode of 500 markers (7.4x), 0.825 vs 2.93 ms for 2500 (3.6x).
 class MarkerArrayReader:
     """Obstacle snapshots from CDR bytes, as read_marker_array_cdr and obstacles_from_markers give them (and
     raise), for a stream of messages: a message laid out as the previous one, byte for byte but for the
