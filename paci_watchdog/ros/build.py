@@ -136,7 +136,7 @@ _FLOAT64 = struct.Struct("<d")
 _EMPTY_LAYOUT = bytes(8)  # std_msgs/MultiArrayLayout: no dimensions, data_offset 0
 
 
-# Hand-written encoders, kept: bench/results/outputs.json (in git history) measures build + publish of message objects against
+# Hand-written encoders, kept: bench/results/outputs.json (in git history): build + publish of message objects vs
 # these bytes at 29.5 vs 12.2 us (2.4x) for at_risk_segments, 18.7 vs 5.6 us (3.3x) for a Float64 and
 # 75.8 vs 42.3 us (1.8x) for diagnostics of 16 values.
 def at_risk_cdr(segments: list[int]) -> bytes:

@@ -71,7 +71,7 @@ _POINT_SEQUENCES = 4  # positions, velocities, accelerations, effort; then time_
 _PLAN = "plan message"
 
 
-# Hand-written decoder, kept: bench/results/plan_ingest.json (in git history) measures bytes -> PlanMessage against rclpy's
+# Hand-written decoder, kept: bench/results/plan_ingest.json (in git history): bytes -> PlanMessage vs rclpy's
 # deserialize_message + objects at 1.03 vs 0.27 ms (3.8x) for 100 points, 8.58 vs 0.98 ms (8.8x) for 1000.
 def read_joint_trajectory_cdr(data: bytes) -> PlanMessage:
     """A JointTrajectory's CDR bytes (little-endian, as the middleware and bags carry it) as a PlanMessage.
