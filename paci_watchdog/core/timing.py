@@ -7,8 +7,8 @@ state corresponds to, at `now`), the model bounds the plan time tau(t) at every 
 
 * never faster than planned, and never more than `tolerance` ahead of the schedule, where the
   schedule is tau = max(window start, t) (a robot measured ahead keeps that lead, no more; measured
-  at m, lead = progress_hi - m: before the window's start the robot may run from m on while the
-  schedule stands at w0):
+  at m, lead = progress_hi - max(w0, m), but progress_hi - m when measured before the window's
+  start already past w0: the robot runs the plan early while the schedule stands at w0):
       tau(t) <= min(progress_hi + (t - m), max(w0, t) + lead) + tolerance
 * never slower than `min_speed_scale` once it may move (from now, or the window's start if later),
   and at most `tolerance` behind the measured progress:
@@ -61,10 +61,11 @@ class Timing:
         w0 = float(window_start)
         measured_at = self.measured_at
         m = self.now if measured_at is None else measured_at
-        # the lead over the schedule max(w0, t): measured before the window's start, a controller that started on
-        # receipt keeps gaining on a schedule that stands at w0 until the stamp, so its lead is progress - m
-        # (not progress - w0); from the window's start on both are progress - m
-        lead = max(0.0, self.progress_hi - m)
+        # the lead over the schedule max(w0, t). Measured before the window's start already past w0, the robot is
+        # running the plan early (a controller that started it on receipt) and keeps gaining on a schedule that
+        # stands at w0 until the stamp: its lead is progress - m, not progress - w0
+        progress = self.progress_hi
+        lead = progress - m if m < w0 < progress else max(0.0, progress - max(w0, m))
         # nominal: the plan's window only (before it the robot is not executing it); measured: from now, since a
         # controller may start moving before the stamp (the Jazzy JTC interpolates from receipt)
         floor = self.now if measured_at is not None else max(self.now, w0)
