@@ -27,6 +27,7 @@ when the replan targets hold (0 misses, no 'not following' ERROR, false alarms <
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import random
@@ -313,8 +314,8 @@ def revision() -> dict:
     def git(*args: str) -> str:
         return subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True).stdout.strip()
 
-    changed = [line for line in git("status", "--porcelain", "--", "paci_watchdog").splitlines() if line]
-    return {"commit": git("rev-parse", "HEAD"), "package_files_uncommitted": len(changed),
+    changed = [line[3:] for line in git("status", "--porcelain", "--", "paci_watchdog").splitlines() if line]
+    return {"commit": git("rev-parse", "HEAD"), "package_files_uncommitted": changed,
             "note": "the node installed from the working tree" + (" (with uncommitted changes to the package)"
                                                                   if changed else "")}
 
@@ -395,8 +396,9 @@ def print_advice(rows: list[dict], summary: dict) -> None:
 
 
 def corpus(args: argparse.Namespace) -> dict[str, list[dict]]:
-    """The generated scenarios, cached in out/live_replan by seed and counts."""
-    key = f"seed{args.seed}_c{args.collide}_k{args.clear}_a{args.advice}"
+    """The generated scenarios, cached in out/live_replan by seed, counts and the generator's source."""
+    source = hashlib.sha1(Path(scen.__file__).read_bytes()).hexdigest()[:8]
+    key = f"seed{args.seed}_c{args.collide}_k{args.clear}_a{args.advice}_{source}"
     path = REPO / "out" / "live_replan" / f"{key}.json"
     if path.exists():
         return json.loads(path.read_text())
