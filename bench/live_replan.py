@@ -283,8 +283,9 @@ def run_advice(cell: Cell, robot: ref.Robot, scn: dict, apply: bool) -> dict:
         value = advice_value(cell, since)
         if value is not None and (not seen or seen[-1] != value):
             seen.append(value)
-        if apply and value is not None:
+        if apply and value is not None and min(max(value, 0.0), 1.0) != ctl.rate:
             ctl.set_rate(t, min(max(value, 0.0), 1.0))
+            next_speed = now  # the factor applied goes out at once, then every 0.1 s
         if now >= next_js:
             p, v, _ = ctl.state(t)
             cell.publish_state(now, p, v)
