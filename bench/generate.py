@@ -1,6 +1,7 @@
-"""A seeded scenario generator (format version 2), labelled by the exact reference.
+"""A seeded scenario generator (format version 3), labelled by the exact reference.
 
 usage: .venv/bin/python -m bench.generate [OUT_DIR] [--count 200] [--seed 1] [--jobs 2]
+       .venv/bin/python -m bench.generate out/gen_arms --count 200 --seed 31 --arms new --families all
        .venv/bin/python -m bench.generate --live [OUT_DIR] [--count 36]      (default out/generated_live)
 Families, in turn (the name's last word, as in test/scenarios):
 - version 1: `normal` (people, arms and objects walking straight or curved or reaching through a point the
@@ -11,7 +12,15 @@ Families, in turn (the name's last word, as in test/scenarios):
   executed polynomial leaves the waypoints' hull; obstacles aimed at the overshooting pose),
   `approach` (initial_positions away from point 0, points[0].t > 0; obstacles aimed at the approach or
   later), `short_horizon` (predictions of 0-0.5 s, a single sample included, held after their end), `sizes`
-  (a size on every sample, growing, shrinking or pulsing).
+  (a size on every sample, growing, shrinking or pulsing);
+- version 3: `moving` (the approach from a moving start: robot.initial_velocities, half the time
+  initial_accelerations, as a plan replacing a running one starts; obstacles mostly aimed at the approach),
+  `wrap` (the same with the continuous joints' initial_positions whole turns away from points[0], some
+  near half a turn, so the controller's wrap-around decides which way the joint goes; only on arms with
+  continuous joints: on another arm's turn the next such arm takes it, `moving` when there is none).
+--families: a comma-separated list, `all` (versions 1-3) or the default (versions 1-2, as before).
+--arms (or --robots): comma-separated models, `new` for the example-robot-data arms of issue 29
+(NEW_ARMS: kinova, bravo7_no_ee, ur10, ur3, z1, xarm7, talos_arm), in turn.
 Robots UR5 and Panda alternate (--live: UR5 only by default, the robot tools/live_cell.py runs). Most
 obstacles are aimed at a point of the robot's executed path (a good share collide), the rest beside it.
 --live writes scenarios with an `execution` block (start_delay 0-0.6 s, speed_scale 0.7-1.0) in every
@@ -29,22 +38,32 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from bench.reference import family, label_data, load_robot, motion_of
+from bench.reference import continuous_of, family, label_data, load_robot, motion_of
 
 REPO = Path(__file__).resolve().parents[1]
 OUT = REPO / "out" / "generated"
 OUT_LIVE = REPO / "out" / "generated_live"
 ARMS = {"ur5": ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
                 "wrist_3_joint"],
-        "panda": [f"panda_joint{i}" for i in range(1, 8)]}
-FIXED = {"ur5": {}, "panda": {"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.02}}
+        "panda": [f"panda_joint{i}" for i in range(1, 8)],
+        "ur10": ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
+                 "wrist_3_joint"],
+        "kinova": [f"j2s6s200_joint_{i}" for i in range(1, 7)], "bravo7_no_ee": [f"joint{i}" for i in range(1, 7)],
+        "z1": [f"joint{i}" for i in range(1, 7)], "xarm7": [f"joint{i}" for i in range(1, 8)],
+        "talos_arm": [f"arm_left_{i}_joint" for i in range(2, 8)]}
+ARMS["ur3"] = ARMS["ur10"]
+NEW_ARMS = ("kinova", "bravo7_no_ee", "ur10", "ur3", "z1", "xarm7", "talos_arm")  # issue 29; continuous: the first 2
+FIXED = {"panda": {"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.02}, "z1": {"jointGripper": -0.5},
+         "talos_arm": {"gripper_left_joint": -0.5}}  # the rest: none (neutral)
 KINDS = {  # width, height, depth (m), and how often
     "person": ((0.45, 1.7, 0.3), 0.2), "torso": ((0.45, 0.6, 0.3), 0.2), "arm": ((0.12, 0.12, 0.35), 0.25),
     "hand": ((0.1, 0.1, 0.18), 0.15), "object": ((0.1, 0.1, 0.1), 0.2),
 }
 V1 = ("normal", "time_shift", "standing", "static_robot")
 V2 = ("spline", "overshoot", "approach", "short_horizon", "sizes")
-FAMILIES = V1 + V2
+V3 = ("moving", "wrap")
+FAMILIES = V1 + V2  # the default, as before version 3
+ALL_FAMILIES = FAMILIES + V3
 LIVE_FAMILIES = FAMILIES + ("plain",)
 SAMPLE_DT = 0.1
 
@@ -74,9 +93,11 @@ class Smooth:
 
 
 def _limits(robot, joints):
+    """Each joint's range within [-3, 3]; a continuous joint (cos, sin in pinocchio's limits) has none: [-3, 3]."""
     idx = [robot.model.joints[robot.model.getJointId(j)].idx_q for j in joints]
-    lo = np.maximum(robot.model.lowerPositionLimit[idx], -3.0)
-    hi = np.minimum(robot.model.upperPositionLimit[idx], 3.0)
+    wrap = np.array(continuous_of(robot, joints))
+    lo = np.where(wrap, -3.0, np.maximum(robot.model.lowerPositionLimit[idx], -3.0))
+    hi = np.where(wrap, 3.0, np.minimum(robot.model.upperPositionLimit[idx], 3.0))
     return lo, hi
 
 
@@ -111,7 +132,7 @@ def _plan(rng, robot, name: str, fam: str) -> tuple[dict, dict, float | None]:
     """(robot spec, plan, a trajectory time worth aiming at or None) for one family."""
     joints = ARMS[name]
     lo, hi = _limits(robot, joints)
-    spec = {"model": name, "fixed_joints": dict(FIXED[name])}
+    spec = {"model": name, "fixed_joints": dict(FIXED.get(name, {}))}
     if fam == "overshoot":
         for _ in range(20):  # until the polynomial clearly leaves the waypoints' hull
             count, duration = int(rng.integers(3, 7)), float(rng.uniform(2.0, 5.0))
@@ -141,6 +162,9 @@ def _plan(rng, robot, name: str, fam: str) -> tuple[dict, dict, float | None]:
     kind = {"spline": rng.choice(["cubic", "quintic"]), "normal": "linear", "time_shift": "linear",
             "standing": "linear"}.get(fam, rng.choice(["linear", "cubic", "quintic"], p=[0.3, 0.3, 0.4]))
     aim = None
+    if fam in V3:  # mostly polynomial: a moving start shapes only a cubic or quintic approach
+        kind = rng.choice(["linear", "cubic", "quintic"], p=[0.1, 0.4, 0.5])
+        return spec, *_moving_start(rng, robot, spec, joints, f, t, lo, hi, str(kind), fam == "wrap")
     if fam == "approach":
         t0 = float(rng.uniform(0.6, 1.5))
         t = t0 + t
@@ -157,6 +181,38 @@ def _plan(rng, robot, name: str, fam: str) -> tuple[dict, dict, float | None]:
         if acc is not None:
             acc[0] = 0.0
     return spec, {"joint_names": joints, "points": _points(t, pos, vel, acc)}, aim
+
+
+def _moving_start(rng, robot, spec: dict, joints: list[str], f: Smooth, t: np.ndarray, lo, hi, kind: str,
+                  wrap: bool) -> tuple[dict, float | None]:
+    """Version 3: the approach (points[0].t > 0) from a moving start, wrapped continuous joints when `wrap`: the
+    start lies off the plan (as a replaced plan's commanded state does), moving at up to 1 rad/s, half the time
+    accelerating; points[0] moving too (a plan that replaces a running one) or at rest. (plan, aim or None)."""
+    t0 = float(rng.uniform(0.6, 1.5))
+    t = t0 + t
+    f.phase = f.phase - f.w * t0  # same shape, shifted to start at t0
+    offset = rng.uniform(0.1, 0.8, len(joints)) * rng.choice([-1, 1], len(joints)) * (rng.random(len(joints)) < 0.7)
+    start = np.clip(f.q(t0) + offset, lo, hi)
+    if wrap:  # continuous joints: up to 2 turns away, some near half a turn off points[0] (which way is the wrap's)
+        turn = np.array(continuous_of(robot, joints))
+        d = np.where(rng.random(len(joints)) < 0.4, rng.uniform(2.5, 3.1, len(joints)), rng.uniform(0.0, 2.5,
+                                                                                                 len(joints)))
+        d *= rng.choice([-1, 1], len(joints))
+        k = rng.choice([-2, -1, 1, 2], len(joints))
+        start = np.where(turn, f.q(t0) + d + 2 * np.pi * k, start)
+    spec["initial_positions"] = [round(float(x), 6) for x in start]
+    spec["initial_velocities"] = [round(float(x), 6) for x in rng.uniform(-1.5, 1.5, len(joints))]
+    if rng.random() < 0.5:
+        spec["initial_accelerations"] = [round(float(x), 6) for x in rng.normal(0.0, 1.0, len(joints))]
+    pos = f.q(t)
+    vel = f.v(t) if kind in ("cubic", "quintic") else None
+    acc = f.a(t) if kind == "quintic" else None
+    if vel is not None and rng.random() < 0.3:
+        vel[0] = 0.0  # points[0] at rest, as a planner's output from a standstill
+        if acc is not None:
+            acc[0] = 0.0
+    aim = float(rng.uniform(0.3, 0.9) * t0) if rng.random() < 0.8 else None  # the approach, where the start matters
+    return {"joint_names": joints, "points": _points(t, pos, vel, acc)}, aim
 
 
 # ------------------------------------------------------------------------------------ obstacles
@@ -189,10 +245,23 @@ def _overshoot_point(robot, spec, plan, motion, wall: float) -> np.ndarray:
     return executed[j] + 0.05 * (executed[j] - straight[j]) / max(gap[j], 1e-9)
 
 
+def _start_point(robot, spec, plan, motion, wall: float) -> np.ndarray:
+    """Where the robot is at `wall` on the approach from its moving start and would not be from a start at rest
+    (what a checker assuming rest sees): the geometry displaced most between the two, a little beyond its centre."""
+    tau = motion.tau(np.array([wall]))
+    rest = {k: v for k, v in spec.items() if k not in ("initial_velocities", "initial_accelerations")}
+    still = motion_of({"robot": rest, "plan": plan}, continuous_of(robot, plan["joint_names"]))
+    executed = _centres(robot, spec, plan, motion.positions(tau)[0])
+    at_rest = _centres(robot, spec, plan, still.positions(tau)[0])
+    gap = np.linalg.norm(executed - at_rest, axis=1)
+    j = int(gap.argmax())
+    return executed[j] + 0.05 * (executed[j] - at_rest[j]) / max(gap[j], 1e-9)
+
+
 def _obstacle(rng, i: int, fam: str, robot, spec, plan, motion, aim_tau: float | None) -> dict:
     names = list(KINDS)
     kind = str(rng.choice(names, p=[KINDS[k][1] for k in names]))
-    if fam == "overshoot":
+    if fam in ("overshoot", *V3):  # small: a person would cover both the moving and the resting approach
         kind = str(rng.choice(["object", "hand", "arm"]))
     width, height, depth = KINDS[kind][0]
     start, end = motion.w0, motion.wall_end
@@ -203,6 +272,8 @@ def _obstacle(rng, i: int, fam: str, robot, spec, plan, motion, aim_tau: float |
         t_meet = float(rng.uniform(start + 0.1 * (end - start), start + 0.9 * (end - start)))
     if fam == "overshoot" and aimed:
         target = _overshoot_point(robot, spec, plan, motion, t_meet)
+    elif fam in V3 and aimed:
+        target = _start_point(robot, spec, plan, motion, t_meet)
     else:
         target = _robot_point(rng, robot, spec, plan, motion, t_meet)
     if kind == "person" and rng.random() < 0.7:
@@ -216,6 +287,8 @@ def _obstacle(rng, i: int, fam: str, robot, spec, plan, motion, aim_tau: float |
             "static_robot": str(rng.choice(["straight", "curved", "reaching"])),
             "overshoot": str(rng.choice(["standing", "reaching", "straight"], p=[0.5, 0.3, 0.2]))}.get(
         fam, str(rng.choice(["straight", "curved", "standing", "reaching"], p=[0.4, 0.25, 0.15, 0.2])))
+    if fam in V3:  # as overshoot: near the moving approach's own pose
+        mode = str(rng.choice(["standing", "reaching", "straight"], p=[0.5, 0.3, 0.2]))
     speed = float(rng.uniform(0.3, 1.5))
     if fam == "short_horizon":
         horizon = 0.0 if rng.random() < 0.3 else float(rng.choice([0.1, 0.2, 0.3, 0.4, 0.5]))
@@ -266,7 +339,7 @@ def scenario(rng, name: str, fam: str, robot_name: str, live: bool) -> dict:
     if live:
         data["execution"] = {"start_delay": round(float(rng.uniform(0.0, 0.6)), 3),
                              "speed_scale": round(float(rng.uniform(0.7, 1.0)), 3)}
-    motion = motion_of(data)
+    motion = motion_of(data, continuous_of(robot, plan["joint_names"]))  # as labelled: the wrap-around included
     data["obstacles"] = [_obstacle(rng, i, fam, robot, spec, plan, motion, aim_tau)
                          for i in range(int(rng.integers(1, 3)))]
     if not data["robot"]["fixed_joints"]:
@@ -275,16 +348,23 @@ def scenario(rng, name: str, fam: str, robot_name: str, live: bool) -> dict:
 
 
 def generate(out: Path, count: int, seed: int, live: bool = False, jobs: int = 1,
-             robots: tuple[str, ...] | None = None) -> dict:
+             robots: tuple[str, ...] | None = None, families: tuple[str, ...] | None = None) -> dict:
     """Write `count` scenarios and their labels.json into `out`; returns the labels."""
     rng = np.random.default_rng(seed)
     robots = robots or (("ur5",) if live else ("ur5", "panda"))
-    families = LIVE_FAMILIES if live else FAMILIES
+    families = families or (LIVE_FAMILIES if live else FAMILIES)
+    unknown = sorted(set(families) - set(ALL_FAMILIES + ("plain",)))
+    if unknown:
+        raise SystemExit(f"unknown families {unknown}; known: {', '.join(ALL_FAMILIES)}")
     out.mkdir(parents=True, exist_ok=True)
     scenarios = []
+    wrappable = [r for r in robots if "wrap" in families and any(continuous_of(load_robot(r), ARMS[r]))]
     for k in range(count):
         fam = families[k % len(families)]
         robot_name = robots[(k // len(families) + k % len(families)) % len(robots)]
+        if fam == "wrap" and robot_name not in wrappable:  # the next arm with continuous joints, else `moving`
+            robot_name, fam = (wrappable[k // len(families) % len(wrappable)], fam) if wrappable else (robot_name,
+                                                                                                      "moving")
         name = f"gen{seed}_{k:04d}_{robot_name}_{fam}" + ("_exec" if live else "")
         scenarios.append(scenario(rng, name, fam, robot_name, live))
     if jobs > 1 and len(scenarios) > 1:
@@ -309,14 +389,22 @@ def main() -> None:
     ap.add_argument("--count", type=int, default=None, help="scenarios (default 200, --live 36)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--live", action="store_true", help="scenarios with an execution block, wall-time labels")
-    ap.add_argument("--robots", default=None, help="comma-separated models (default ur5,panda; --live: ur5)")
+    ap.add_argument("--robots", "--arms", dest="robots", default=None,
+                    help=f"comma-separated models of {', '.join(ARMS)}, or `new` ({', '.join(NEW_ARMS)}) "
+                         "(default ur5,panda; --live: ur5)")
+    ap.add_argument("--families", default=None, help=f"comma-separated families of {', '.join(ALL_FAMILIES)}, or "
+                    "`all` (default: versions 1-2; --live: those and plain)")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
     args = ap.parse_args()
     out = Path(args.out) if args.out else (OUT_LIVE if args.live else OUT)
     count = args.count if args.count is not None else (36 if args.live else 200)
-    robots = tuple(args.robots.split(",")) if args.robots else None
+    robots = (NEW_ARMS if args.robots == "new" else tuple(args.robots.split(","))) if args.robots else None
+    unknown = sorted(set(robots or ()) - set(ARMS))
+    if unknown:
+        raise SystemExit(f"unknown arms {unknown}; known: {', '.join(ARMS)}")
+    families = (ALL_FAMILIES if args.families == "all" else tuple(args.families.split(","))) if args.families else None
     start = time.perf_counter()
-    labels = generate(out, count, args.seed, args.live, args.jobs, robots)
+    labels = generate(out, count, args.seed, args.live, args.jobs, robots, families)
     obstacles = [(n, o) for n, v in labels.items() for o in v]
     print(f"{'family':<14} {'scen.':>5} {'obst.':>5} {'collide':>7} {'clear':>5} {'near':>5}")
     for fam in sorted({family(n) for n in labels}):
