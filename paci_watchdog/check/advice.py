@@ -45,7 +45,8 @@ class ScaleVerdict:
     scale: float
     clear: bool | None  # None: not judged (the advice stopped at a faster clear scale)
     first_collision_time: float | None
-    min_separation: float | None  # a lower bound (m); inf: nothing within reach
+    min_separation: float | None  # a lower bound (m); inf: nothing within reach; -inf: in contact (judged until
+    # its first contact only: the early check)
     at_risk_segments: list[int]
     judged_until: float | None  # the run's horizon: the plan's end at this scale (the window's end for a stop)
     # per obstacle, the check's verdicts on the clock u = clock[0] + clock[1] (t - clock[0]) (for drawing)
@@ -186,12 +187,12 @@ def _moving(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePredi
     c = anchor(timing, window[0])
     batch = [retimed(o, c, s) for s in scales for o in obstacles]
     try:
-        found = conservative.check_obstacles(sweep, batch, virtual) if batch else []
+        found = conservative.check_obstacles(sweep, batch, virtual, early=True) if batch else []
     except InputError:
         if len(scales) == 1:
             raise
-        found = [v for s in scales for v in conservative.check_obstacles(sweep, [retimed(o, c, s) for o in obstacles],
-                                                                         virtual)]
+        found = [v for s in scales for v in conservative.check_obstacles(
+            sweep, [retimed(o, c, s) for o in obstacles], virtual, early=True)]
     end = _virtual_end(sweep, virtual)
     out = {}
     for i, s in enumerate(scales):
@@ -206,9 +207,13 @@ def _moving(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePredi
 
 
 def _virtual_end(sweep: conservative.ConservativeSweep, virtual: Timing) -> float:
-    """The latest virtual time at which the robot can still be in the plan (its last slab's occupancy)."""
-    _, hi, _ = virtual.occupancy(sweep.slab_end[-1:], sweep.slab_end[-1:], sweep.window_start)
-    return float(hi[0])
+    """The latest virtual time at which the robot can still be in the plan: `Timing.occupancy`'s upper end of
+    its last slab, for one slab in Python numbers (the arrays' fixed cost was a tenth of an advice)."""
+    m, lead, tol, w0, progress_lo, progress_hi, speed, floor = virtual.occupancy_terms(sweep.window_start)
+    end = float(sweep.slab_end[-1])
+    cap = end - lead - tol
+    lo = max(m, m + end - tol - progress_hi, cap if cap > w0 else -np.inf, floor)
+    return max(max(m, w0) + (end - progress_lo + tol) / speed, lo)
 
 
 def stop_range(timing: Timing, window: tuple[float, float], speed_change_time: float = 0.0) -> tuple[float, float]:
@@ -240,20 +245,22 @@ def stationary_sweep(sweep: conservative.ConservativeSweep, tau: tuple[float, fl
     Each held slab is repeated over consecutive pieces of `wall` of about `step` (default: the sweep's
     max_slab_duration; longer when more than MAX_HELD_SLABS slabs would be needed): the check bounds an
     obstacle's motion within a row's time span as an added distance, which a row spanning the whole window
-    would pay in full. The union of the pieces is `wall`, so nothing is judged over less time."""
+    would pay in full. The union of the pieces is `wall`, so nothing is judged over less time. Piece by
+    piece (every held slab over the first piece, then over the second...): the slabs, and so the blocks, start
+    in time order, as the early check (`kernel_check`) needs."""
     first = int(np.clip(np.searchsorted(sweep.slab_end, tau[0], side="left"), 0, len(sweep.slab_end) - 1))
     last = int(np.clip(np.searchsorted(sweep.slab_start, tau[1], side="right") - 1, first, len(sweep.slab_end) - 1))
     count = last + 1 - first
     edges = held_edges(count, wall, sweep.window_start, sweep.settings.max_slab_duration if step is None else step)
     pieces = len(edges) - 1
-    keep = np.repeat(np.arange(first, last + 1), pieces)  # slab-major: a block is one slab over consecutive pieces
+    keep = np.tile(np.arange(first, last + 1), pieces)  # piece-major: slabs (and blocks) start in time order
     held = dataclasses.replace(
-        sweep, slab_start=np.tile(edges[:-1], count), slab_end=np.tile(edges[1:], count),
+        sweep, slab_start=np.repeat(edges[:-1], count), slab_end=np.repeat(edges[1:], count),
         slab_segment=sweep.slab_segment[keep], a=sweep.a[keep], b=sweep.b[keep], radius=sweep.radius[keep],
         sphere_centre=sweep.sphere_centre[keep], sphere_radius=sweep.sphere_radius[keep],
         motion_bound=sweep.motion_bound[keep], half_axis=sweep.half_axis[keep],
         robot_centre=sweep.robot_centre[keep], robot_radius=sweep.robot_radius[keep],
-        boundaries=np.concatenate([edges[:1], np.tile(edges[1:], count)]),
+        boundaries=np.concatenate([edges[:1], np.repeat(edges[1:], count)]),
         capsule_table=None if sweep.capsule_table is None else sweep.capsule_table[keep], kernel_inputs=None)
     conservative._add_blocks(held)  # the block spheres of the first cut, as build_sweep makes them
     return held
@@ -317,7 +324,8 @@ def _stopped(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePred
     stationary sweep (its slabs held over pieces of max_slab_duration, longer past MAX_HELD_SLABS)."""
     wall = stop_horizon(timing, window)
     held = _held(sweep, stop_range(timing, window, speed_change_time), wall)
-    found = conservative.check_obstacles(held, obstacles, Timing.nominal(wall[0], wall)) if obstacles else []
+    still = Timing.nominal(wall[0], wall)
+    found = conservative.check_obstacles(held, obstacles, still, early=True) if obstacles else []
     first = min((v.first_collision_time for v in found if v.first_collision_time is not None), default=None)
     return ScaleVerdict(0.0, not any(v.collision for v in found), first,
                         min((v.min_separation for v in found), default=float("inf")),

@@ -395,10 +395,12 @@ def _too_many_rows(rows: int) -> InputError:
 
 
 def check_obstacles(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction],
-                    timing: Timing) -> list[ConservativeVerdict]:
+                    timing: Timing, early: bool = False) -> list[ConservativeVerdict]:
     """Every obstacle against the sweep: one compiled pass (kernels.py), or the numpy original
-    (`check_obstacles_numpy`) while the kernel is not loaded. Both give the same rows and bounds."""
-    found = kernels.check(sweep, obstacles, timing.occupancy_terms(sweep.window_start), REFINE_BAND, MAX_ROWS)
+    (`check_obstacles_numpy`) while the kernel is not loaded. Both give the same rows and bounds.
+    early (the speed advice): the compiled pass judges an obstacle only until its first contact (its
+    min_separation -inf: not judged); the numpy original judges it in full."""
+    found = kernels.check(sweep, obstacles, timing.occupancy_terms(sweep.window_start), REFINE_BAND, MAX_ROWS, early)
     if found is None:
         return check_obstacles_numpy(sweep, obstacles, timing)
     if found.status == 2:

@@ -201,6 +201,48 @@ def _occupancy_s(start: float, end: float, timing: np.ndarray) -> tuple[float, f
     return lo, max(hi, lo), (end >= progress_lo - tol) and (lo <= hi)
 
 
+@jit
+def _robot_cut(r: int, row_slab: np.ndarray, robot_centre: np.ndarray, robot_radius: np.ndarray,
+               geometry: np.ndarray) -> float:
+    """Row r's first cut: the robot's sphere of its slab against the obstacle's bounds (a lower bound for
+    every capsule; `_check_rows` phase B's, the same arithmetic)."""
+    kk = row_slab[r]
+    dx, dy = robot_centre[kk, 0] - geometry[r, 0], robot_centre[kk, 1] - geometry[r, 1]
+    dz = robot_centre[kk, 2] - geometry[r, 2]
+    return (np.sqrt(dx * dx + dy * dy + dz * dz) - robot_radius[kk]
+            - max(geometry[r, 3], max(geometry[r, 4], geometry[r, 5])) - geometry[r, 6])
+
+
+@jit
+def _decide_block(row_lo: int, row_hi: int, inside_lo: int, inside_hi: int, row_slab: np.ndarray,
+                  robot_centre: np.ndarray, robot_radius: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray,
+                  frames: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray, capsule_table: np.ndarray,
+                  iterations: int, band: float, near: np.ndarray, sep: np.ndarray, refined: np.ndarray,
+                  touched: np.ndarray, heap: np.ndarray, key: np.ndarray, rows: np.ndarray, row_capsule: np.ndarray,
+                  inside: np.ndarray) -> float:
+    """The early check's rows row_lo:row_hi and inside pairs inside_lo:inside_hi of one block: every row's
+    separation bound (the robot's sphere; where it is <= 0 the narrow phase's contact rounds, horizon 0: no
+    separation refined beyond deciding contact) into rows[:, 2]; returns the earliest contact's start (inf:
+    none)."""
+    count = 0
+    for r in range(row_lo, row_hi):
+        cut = _robot_cut(r, row_slab, robot_centre, robot_radius, geometry)
+        rows[r, 2], row_capsule[r] = cut, 0
+        if cut <= 0.0:
+            near[count] = r
+            count += 1
+    if count:
+        _narrow_group(near, count, row_slab, geometry, frame_of, frames, a, b, radius, capsule_table, 0.0,
+                      iterations, band, sep, refined, touched, heap, key, rows, row_capsule)
+    first = np.inf
+    for r in range(row_lo, row_hi):
+        if rows[r, 2] <= 0.0:
+            first = min(first, rows[r, 0])
+    for g in range(inside_lo, inside_hi):
+        first = min(first, inside[g, 0])
+    return first
+
+
 # --------------------------------------------------------------------------------------------------
 # the whole check, and its one entry
 
@@ -216,7 +258,7 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
                 near: np.ndarray, sep: np.ndarray, refined: np.ndarray, touched: np.ndarray, heap: np.ndarray,
                 key: np.ndarray, box: np.ndarray, far: np.ndarray, inside: np.ndarray, hits: np.ndarray,
                 flags: np.ndarray, segments: np.ndarray, ends: np.ndarray, summary: np.ndarray,
-                needed: np.ndarray) -> int:
+                needed: np.ndarray, early: int) -> int:
     """The whole conservative check of every obstacle in one compiled pass (`conservative.check_obstacles_numpy`
     step by step, in the same order, so the same rows and the same bounds come out).
 
@@ -233,10 +275,17 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
     2 when obstacle needed[0] alone needs needed[1] > max_rows close pairs, 3 when all obstacles together
     need needed[0] > max_rows rows. Scratch: geometry, frame_of, near, sep, refined, touched, heap, key, box,
     flags.
+
+    early (the speed advice's runs, which need clear or not and when first): each block's rows are decided as
+    they are made (robot sphere, then the contact rounds of the narrow phase, no separation refined), and an
+    obstacle stops at the first block that starts after a contact found (blocks start in time order, so that
+    contact is its first): its rows, contacts and segments are those of the blocks judged, its smallest
+    separation -inf (not judged). An obstacle with no contact found so early is judged in full, as without.
     """
     obstacles = params.shape[0]
     blocks = block_first.shape[0]
     n_rows, n_far, n_inside = 0, 0, 0
+    decided = np.zeros(obstacles, dtype=np.uint8)  # early: judged only until its first contact
     # phase A: rows, far and inside pairs of every obstacle
     for o in range(obstacles):
         first, count = firsts[0, o], firsts[0, o + 1] - firsts[0, o]
@@ -245,10 +294,15 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
         _segment_frames_into(table, first, count, params[o, 0], params[o, 1], frames, frame0)
         close = 0  # slabs of the close block pairs: past max_rows the obstacle is refused (counted, not expanded)
         j_first = 0
+        contact = np.inf  # early: the first contact found so far
         for blk in range(blocks):
             block_lo, block_hi, live = _occupancy_s(block_start[blk], block_end[blk], timing)
             if not live:
                 continue
+            if early and block_lo > contact:  # every later block starts later still: the first contact is known
+                decided[o] = 1
+                break
+            block_rows, block_inside = n_rows, n_inside
             j_first = _after(times, first, count, block_lo, j_first)  # blocks come in time order: a good guess
             j_last = max(_after(times, first, count, block_hi, j_first), j_first)
             if j_last > j_first and times[first + j_last - 1] == block_hi:
@@ -288,6 +342,11 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
                         frame_of[n_rows] = frame0 + min(max(j - 1, 0), frame_count - 1)
                         _interval_bounds(times, table, first, count, rate, r0, r1, j, geometry, n_rows)
                     n_rows += 1
+            if early and n_rows <= rows.shape[0] and n_inside <= inside.shape[0] and close <= max_rows:
+                contact = min(contact, _decide_block(block_rows, n_rows, block_inside, n_inside, row_slab, robot_centre,
+                                                     robot_radius, geometry, frame_of, frames, a, b, radius,
+                                                     capsule_table, iterations, band, near, sep, refined, touched,
+                                                     heap, key, rows, row_capsule, inside))
         if close > max_rows:
             needed[0], needed[1] = o, close
             return 2
@@ -306,7 +365,7 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
         far_lo = 0 if o == 0 else ends[o - 1, 1]
         inside_lo = 0 if o == 0 else ends[o - 1, 2]
         count = 0
-        for r in range(row_lo, ends[o, 0]):
+        for r in range(row_lo, ends[o, 0] if not decided[o] else row_lo):  # decided: its rows were, block by block
             kk = row_slab[r]
             dx, dy = robot_centre[kk, 0] - geometry[r, 0], robot_centre[kk, 1] - geometry[r, 1]
             dz = robot_centre[kk, 2] - geometry[r, 2]
@@ -349,7 +408,7 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
                 if flags[s]:
                     segments[n_segments] = s - segment_offset
                     n_segments += 1
-        summary[o, 0], summary[o, 1] = smallest, first_hit
+        summary[o, 0], summary[o, 1] = -np.inf if decided[o] else smallest, first_hit
         ends[o, 3], ends[o, 4] = n_hits, n_segments
     return 0
 
@@ -369,14 +428,14 @@ def _check_signature(numba: ModuleType) -> Any:
     f8, i8, u8 = t.float64, t.int64, t.uint8
     return i8(array(f8, 1), array(i8, 1),  # the sweep
               array(f8, 1), array(f8, 1), array(f8, 2), out(f8, 3),  # the timing and the obstacles
-              f8, i8, f8, i8, i8, array(i8, 1),
+              f8, i8, f8, i8, i8, i8, array(i8, 1),
               out(f8, 1), out(i8, 1), out(u8, 1), out(f8, 1), out(i8, 1))  # scratch, outputs
 
 
 @entry(_check_signature)
 def _check_kernel(sweep_f8: np.ndarray, sweep_i8: np.ndarray, header: np.ndarray, times: np.ndarray,
                   table: np.ndarray, frames: np.ndarray, horizon: float, iterations: int, band: float,
-                  max_rows: int, segment_offset: int, capacity: np.ndarray,
+                  max_rows: int, segment_offset: int, early: int, capacity: np.ndarray,
                   scratch_f8: np.ndarray, scratch_i8: np.ndarray, scratch_u8: np.ndarray, out_f8: np.ndarray,
                   out_i8: np.ndarray) -> int:
     """`_check_rows` with its 47 arrays packed into 12: dispatching a call costs about 0.2 microseconds per
@@ -452,4 +511,4 @@ def _check_kernel(sweep_f8: np.ndarray, sweep_i8: np.ndarray, header: np.ndarray
                        block_centre, block_radius, block_start, block_end, a, b, radius, capsule_table, timing, firsts,
                        times, table, params, frames, horizon, iterations, band, max_rows, segment_offset, rows,
                        row_slab, row_capsule, geometry, frame_of, near, sep, refined, touched, heap, key, box, far,
-                       inside, hits, flags, segments, ends, summary, needed)
+                       inside, hits, flags, segments, ends, summary, needed, early)

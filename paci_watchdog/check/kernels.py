@@ -246,8 +246,9 @@ def _packed(obstacles: Sequence[ObstaclePrediction], timing_terms: Sequence[floa
 
 
 def check(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], timing_terms: Sequence[float],
-          band: float, max_rows: int) -> Checked | None:
-    """The whole conservative check in one compiled call; None while the kernel is not ready (use numpy)."""
+          band: float, max_rows: int, early: bool = False) -> Checked | None:
+    """The whole conservative check in one compiled call; None while the kernel is not ready (use numpy).
+    early: each obstacle judged only until its first contact (`kernel_check._check_rows`: the advice's runs)."""
     if not (_ready.is_set() or ready()) or not obstacles:
         return None
     (sweep_f8, sweep_i8), offset, segments, (horizon, iterations) = _sweep_inputs(sweep)
@@ -263,7 +264,7 @@ def check(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], tim
         out_i8 = np.empty(2 * rows_cap + 5 * count + 3 + count * segments, dtype=np.int64)
         try:
             status = kernel_check._check_kernel(sweep_f8, sweep_i8, *packed, frames, horizon, iterations, band,
-                                                max_rows, offset, *scratch, out_f8, out_i8)
+                                                max_rows, offset, int(early), *scratch, out_f8, out_i8)
         except TypeError as exc:  # types the one compiled signature does not take: numpy answers, never a failure
             record_dispatch_error(exc)
             return None

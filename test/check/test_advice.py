@@ -205,12 +205,14 @@ def test_the_stop_holds_each_slab_over_pieces_that_tile_its_horizon(judged):
     step = sweep.settings.max_slab_duration
     for tau, wall in (((w0, w0), (w0, w1)), ((w0, w0 + 0.3), (w0 - 0.013, w1 + 0.4))):
         held = advice.stationary_sweep(sweep, tau, wall)
-        slabs = sorted(set(map(int, np.searchsorted(sweep.slab_start, held.slab_start[:1]))))
-        assert slabs  # the held slabs' capsules are the sweep's own
+        count = int(np.sum(held.slab_start == wall[0]))  # held slabs, each over the first piece first
+        assert count == int(np.sum(sweep.slab_end >= tau[0]) - np.sum(sweep.slab_start > tau[1]))
         pieces = np.column_stack([held.slab_start, held.slab_end])
-        per_slab = np.split(pieces, np.flatnonzero(np.diff(pieces[:, 0]) < 0) + 1)
-        assert len(per_slab) * len(per_slab[0]) == len(pieces) <= advice.MAX_HELD_SLABS + 2 * len(per_slab)
-        for own in per_slab:
+        assert np.all(np.diff(held.slab_start) >= 0)  # slabs (so blocks) start in time order: the early check
+        assert len(pieces) % count == 0 and len(pieces) <= advice.MAX_HELD_SLABS + 2 * count
+        per_slab = [pieces[i::count] for i in range(count)]
+        for i, own in enumerate(per_slab):
+            np.testing.assert_array_equal(held.a[i::count], np.broadcast_to(held.a[i], held.a[i::count].shape))
             assert own[0, 0] == wall[0] and own[-1, 1] == wall[1]
             np.testing.assert_array_equal(own[1:, 0], own[:-1, 1])  # contiguous: the union is the wall
         longest = float(np.max(pieces[:, 1] - pieces[:, 0]))
@@ -222,3 +224,11 @@ def test_the_stop_holds_each_slab_over_pieces_that_tile_its_horizon(judged):
     assert len(inner) and set(np.round(inner, 9)) <= set(np.round(short, 9))  # each long piece a union of short ones
     assert len(advice.held_edges(50, (0.0, 100.0), 0.0, step)) - 1 <= advice.MAX_HELD_SLABS // 50 + 2
     assert list(advice.held_edges(3, (1.0, float("inf")), 0.0, step)) == [1.0, float("inf")]
+
+
+@pytest.mark.parametrize("timing", [Timing(0.0, 0.0, 0.0), Timing(1.0, 1.2, 1.3, 0.5, 0.1, 0.9),
+                                    Timing(0.3, -0.2, 0.1, 0.25, 0.05, 0.2), Timing(2.0, 2.5, 2.6, 1.0, 0.0, None)])
+def test_the_end_of_a_run_is_the_timing_models_last_occupancy(judged, timing):
+    sweep = judged["a712_0018_ur5_advice"][1].sweep
+    _, hi, _ = timing.occupancy(sweep.slab_end[-1:], sweep.slab_end[-1:], sweep.window_start)
+    assert advice._virtual_end(sweep, timing) == pytest.approx(float(hi[0]), abs=1e-12)
