@@ -232,3 +232,30 @@ def test_the_end_of_a_run_is_the_timing_models_last_occupancy(judged, timing):
     sweep = judged["a712_0018_ur5_advice"][1].sweep
     _, hi, _ = timing.occupancy(sweep.slab_end[-1:], sweep.slab_end[-1:], sweep.window_start)
     assert advice._virtual_end(sweep, timing) == pytest.approx(float(hi[0]), abs=1e-12)
+
+
+def test_the_early_check_finds_the_same_contacts_and_first_times_as_a_full_numpy_check(judged):
+    """The early check (judged until the first contact) against the numpy original judging everything: the same
+    clear or not and the same first contact per obstacle, at every scale of every labelled scenario; a run judged
+    in full also the same separation."""
+    from paci_watchdog.check import conservative, kernels
+
+    if not kernels.ready():
+        pytest.skip("compiled kernel unavailable")
+    early_stops = 0
+    for name in NAMES:
+        scenario, dog, _ = judged[name]
+        c = scenario.plan.window[0]
+        timing = Timing.whole_window(scenario.plan.window)
+        for s in (1.0, 0.5, 0.25):
+            batch = [advice.retimed(o, c, s) for o in scenario.obstacles]
+            fast = conservative.check_obstacles(dog.sweep, batch, timing, early=True)
+            full = conservative.check_obstacles_numpy(dog.sweep, batch, timing)
+            for f, g in zip(fast, full, strict=True):
+                assert f.collision == g.collision and f.first_collision_time == pytest.approx(g.first_collision_time)
+                if f.min_separation == -np.inf:
+                    early_stops += 1
+                    assert g.collision
+                else:
+                    assert f.min_separation == pytest.approx(g.min_separation, abs=1e-9)
+    assert early_stops > 10  # the corpus has runs that stop early
