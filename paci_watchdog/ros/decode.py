@@ -234,6 +234,15 @@ def joint_state_arrays(msg) -> tuple[tuple[str, ...], np.ndarray]:
     return names, positions
 
 
+def joint_state_velocities(msg, count: int) -> np.ndarray | None:
+    """A sensor_msgs/JointState's velocities paired with its `count` names (NaN where not finite); None when it
+    carries none or not one per name (the approach then starts at rest, as without them)."""
+    velocities = np.asarray(msg.velocity, dtype=float).reshape(-1)
+    if len(velocities) != count or not count:
+        return None
+    return np.where(np.isfinite(velocities), velocities, np.nan)
+
+
 _POSE_NUMBERS = operator.attrgetter("header.stamp.sec", "header.stamp.nanosec", "pose.position.x", "pose.position.y",
                                     "pose.position.z")
 _POSE_FRAME = operator.attrgetter("header.frame_id")
@@ -327,12 +336,13 @@ class Edge:
 
     @staticmethod
     def joint_states(msg) -> JointStates | Undecodable:
-        """A sensor_msgs/JointState's names, positions and stamp; Undecodable when they do not pair up."""
+        """A sensor_msgs/JointState's names, positions, velocities and stamp; Undecodable when names and
+        positions do not pair up."""
         try:
             names, positions = joint_state_arrays(msg)
         except InputError as exc:
             return Undecodable("joint_states", str(exc))
-        return JointStates(names, positions, stamp_ns(msg.header.stamp))
+        return JointStates(names, positions, stamp_ns(msg.header.stamp), joint_state_velocities(msg, len(names)))
 
     def path(self, topic: str, size: np.ndarray, msg) -> PathSamples:
         """A nav_msgs/Path on the path topic configured as `topic`, checked against the planning frame."""

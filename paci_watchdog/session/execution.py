@@ -3,8 +3,12 @@ segments it may still move through, which the fail-safe flags."""
 
 from __future__ import annotations
 
-from paci_watchdog.check.watchdog import all_segments
+import dataclasses
+from collections.abc import Iterable
+
+from paci_watchdog.check.watchdog import ObstacleVerdict, Verdict, Watchdog, all_segments
 from paci_watchdog.core.errors import InputError
+from paci_watchdog.core.obstacles import ObstaclePrediction
 from paci_watchdog.core.plan import APPROACH
 from paci_watchdog.core.progress import Progress
 from paci_watchdog.core.settings import SessionConfig
@@ -32,8 +36,13 @@ def timing(state: PlanState, sample: JointStateSample | None, sample_error: str 
             raise InputError("no joint_states yet (require_joint_states is true)")
         return Timing.nominal(t_now, plan.window), {"timing": "nominal (no joint_states)"}
     measured_at = freshness.check_joint_states(sample, state.start_ns, now_ns, cfg)
-    progress: Progress = state.tracker.update(min(measured_at, t_now), sample.for_joints(plan.joint_names),
-                                              cfg.tracking_tolerance)
+    at, positions = min(measured_at, t_now), sample.for_joints(plan.joint_names)
+    progress: Progress = state.tracker.update(at, positions, cfg.tracking_tolerance)
+    alternate = state.alternate
+    if alternate is not None:  # the approach from the other start: the robot may be following either
+        other = alternate.tracker.update(at, positions, cfg.tracking_tolerance)
+        alternate.following = other.tracking
+        progress = _either(progress, other)
     values = {"timing": "measured (joint_states)", "progress (s)": f"{progress.lo:.3f}..{progress.hi:.3f}",
               "progress rate": "n/a" if progress.rate is None else f"{progress.rate:.2f}",
               "tracking error": f"{progress.error:.4f} ({progress.worst_joint})"}
@@ -47,6 +56,62 @@ def timing(state: PlanState, sample: JointStateSample | None, sample_error: str 
     return result, values
 
 
+def _either(main: Progress, other: Progress) -> Progress:
+    """The progress on a plan whose approach may start from two states: the span of the approaches the robot
+    follows (within tracking_tolerance), else the closer miss (reported as not following)."""
+    if main.tracking and other.tracking:
+        best = main if main.error <= other.error else other
+        return Progress(main.at, min(main.lo, other.lo), max(main.hi, other.hi),
+                        (min(main.searched[0], other.searched[0]), max(main.searched[1], other.searched[1])),
+                        best.error, best.worst_joint, True, main.rate if main.rate is not None else other.rate)
+    if other.tracking or (not main.tracking and other.error < main.error):
+        return other
+    return main
+
+
+def check(state: PlanState, watchdog: Watchdog, obstacles: Iterable[ObstaclePrediction], timing: Timing) -> Verdict:
+    """The plan's verdict, joined with that of its approach from the other start state when there is one and the
+    robot may be following it (not measured, or measured within tracking_tolerance of it): the union is flagged."""
+    obstacles = list(obstacles)
+    verdict = watchdog.check(obstacles, timing)
+    alternate = state.alternate
+    if alternate is not None and not (timing.measured and not alternate.following) and (
+            timing.progress_lo - timing.tolerance < alternate.plan.window[1]):  # else its approach is behind the robot
+        verdict = joined(verdict, alternate.watchdog.check(obstacles, timing))
+    return from_knot(verdict, watchdog.plan.remaining_segments(timing.progress_lo - timing.tolerance)[0]
+                     if watchdog.plan is not None else None)
+
+
+def from_knot(verdict: Verdict, first: int | None) -> Verdict:
+    """At a point's time the robot is in the segment that starts there (as the controller reports it): a slab that
+    ends exactly where the executed part ends can still be occupied at that instant, but its segment is done, so
+    what it flags is the first remaining segment's (the same pose: point i ends segment i - 1 and starts i)."""
+    if first is None or all(not o.at_risk_segments or o.at_risk_segments[0] >= first for o in verdict.obstacles):
+        return verdict
+    moved = [dataclasses.replace(o, at_risk_segments=sorted({max(s, first) for s in o.at_risk_segments}))
+             for o in verdict.obstacles]
+    return dataclasses.replace(verdict, obstacles=moved)
+
+
+def joined(verdict: Verdict, other: Verdict) -> Verdict:
+    """Per obstacle the union of two verdicts: colliding if either is, the earlier first collision, every segment
+    at risk in either, the smaller separation; the detail (drawn) is the first verdict's."""
+    extra = {o.id: o for o in other.obstacles}
+    merged = []
+    for o in verdict.obstacles:
+        b = extra.pop(o.id, None)
+        if b is None:
+            merged.append(o)
+            continue
+        times = [t for t in (o.first_collision_time, b.first_collision_time) if t is not None]
+        separations = [s for s in (o.min_separation, b.min_separation) if s is not None]
+        merged.append(ObstacleVerdict(o.id, o.collision or b.collision, min(times) if times else None,
+                                      sorted({*o.at_risk_segments, *b.at_risk_segments}),
+                                      min(separations) if separations else None, o.detail))
+    merged.extend(extra.values())
+    return Verdict(merged, verdict.method, verdict.resolution, verdict.check_ms + other.check_ms)
+
+
 def unchecked_approach(state: PlanState, timing: Timing) -> bool:
     """A plan whose first point is in the future moves from wherever the robot is: without that
     start state its approach is unknown, so it is flagged until its time has passed."""
@@ -54,7 +119,7 @@ def unchecked_approach(state: PlanState, timing: Timing) -> bool:
     if plan is None:
         return True  # nothing to tell: flag it
     return (not plan.has_approach and plan.times[0] > 0 and timing.now < plan.times[0]
-            and state.initial_positions is None)
+            and state.initial_positions is None and state.commanded_start is None)
 
 
 def unexecuted_segments(state: PlanState, now_ns: int, cfg: SessionConfig, measured: bool) -> list[int]:

@@ -42,14 +42,19 @@ class PlanMessage:
 
 
 def plan_from_record(record: PlanMessage, robot: RobotModel, fixed_joints: dict[str, float] | None = None,
-                     initial_positions: np.ndarray | None = None) -> Plan:
+                     initial_positions: np.ndarray | None = None, initial_velocities: np.ndarray | None = None,
+                     initial_accelerations: np.ndarray | None = None) -> Plan:
     """A JointTrajectory as a core Plan (times = time_from_start), velocities and accelerations kept:
-    the controller's polynomials depend on them. initial_positions (plan joint order): the measured
-    state when the plan arrived, the start of the approach segment. Raises InputError on bad input."""
+    the controller's polynomials depend on them. initial_positions / _velocities / _accelerations (plan
+    joint order): the start state the controller takes, the start of the approach segment (None: not
+    known; velocities and accelerations not known: at rest). Continuous joints' start wrapped as the
+    controller wraps it. Raises InputError on bad input."""
     if not record.point_count:
         raise InputError("plan has no points")
     return make_plan(robot, list(record.joint_names), record.times, record.positions, fixed_joints,
-                     record.velocities, record.accelerations, initial_positions)
+                     record.velocities, record.accelerations, initial_positions,
+                     initial_velocities=initial_velocities, initial_accelerations=initial_accelerations,
+                     wrap_continuous=True)
 
 
 @dataclass(frozen=True)
@@ -70,6 +75,9 @@ class JointStates:
     names: tuple[str, ...]
     positions: np.ndarray  # (J,)
     stamp_ns: int  # header.stamp; 0: not stamped (the session takes the receipt time)
+    # (J,) velocities paired with the names, NaN where not finite; None: the message has none (or fewer, or
+    # more, than positions: JointState pairs them by index only when the lengths agree)
+    velocities: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)

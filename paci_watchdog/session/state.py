@@ -7,13 +7,37 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from paci_watchdog.check.watchdog import Watchdog
 from paci_watchdog.core.errors import InputError
 from paci_watchdog.core.model import RobotModel
-from paci_watchdog.core.plan import Plan
+from paci_watchdog.core.plan import CommandedState, Plan
 from paci_watchdog.core.progress import ProgressTracker
 from paci_watchdog.session.records import PlanMessage
 
 MAX_UNJUDGED_PLANS = 8  # plans the fail-safe keeps flagged besides the newest while none of them is judged
+
+
+@dataclass(frozen=True)
+class StartState:
+    """One start state the controller may take for a plan's approach (plan joint order): the measured one (closed
+    loop) or the running plan's last command (open loop). velocities / accelerations None: not known (at rest)."""
+
+    source: str  # "measured" or "commanded": said in diagnostics
+    positions: np.ndarray
+    velocities: np.ndarray | None = None
+    accelerations: np.ndarray | None = None
+
+
+@dataclass
+class ApproachVariant:
+    """The approach from the other start state where the two differ: point 0 alone from that start (a plan of
+    the approach only, its own small sweep and tracker), judged besides the plan, its verdicts joined to it."""
+
+    start: StartState
+    plan: Plan
+    watchdog: Watchdog
+    tracker: ProgressTracker
+    following: bool = True  # the newest joint_states lay within tracking_tolerance of it (or none came yet)
 
 
 @dataclass
@@ -28,6 +52,11 @@ class PlanState:
     plan: Plan | None = None
     error: str | None = None
     initial_positions: np.ndarray | None = None  # measured start state (plan joint order) the sweep was built from
+    initial_velocities: np.ndarray | None = None  # its velocities, None: joint_states carried none for every joint
+    # the running plan's commanded state at this plan's start (plan joint order) when this one replaced it while
+    # it ran: where an open-loop controller starts the approach from
+    commanded_start: CommandedState | None = None
+    alternate: ApproachVariant | None = None  # the approach from the other start, where the two differ
     # model joints the plan does not name, as joint_states had them when it arrived (a controller that takes
     # partial goals holds them there); None: no joint_states then
     held_joints: dict[str, float] | None = None
@@ -85,12 +114,24 @@ def unnamed_joints(record: PlanMessage, robot: RobotModel) -> list[str]:
 
 @dataclass(frozen=True)
 class JointStateSample:
-    """The newest measured joint state: names and positions as received, measurement and receipt times."""
+    """The newest measured joint state: names, positions (and velocities) as received, measurement and receipt
+    times."""
 
     names: tuple[str, ...]
     positions: np.ndarray
     stamp_ns: int
     received_ns: int
+    velocities: np.ndarray | None = None  # NaN where not finite; None: the message carried none
+
+    def velocities_for(self, joint_names: tuple[str, ...]) -> np.ndarray | None:
+        """Velocities in the given joint order, None unless every one of them is measured (and finite)."""
+        if self.velocities is None:
+            return None
+        index = {n: i for i, n in enumerate(self.names)}
+        if any(n not in index for n in joint_names):
+            return None
+        values = self.velocities[[index[n] for n in joint_names]]
+        return values if np.isfinite(values).all() else None
 
     def for_joints(self, joint_names: tuple[str, ...]) -> np.ndarray:
         """Positions in the given joint order; InputError naming the joints it lacks."""
