@@ -14,20 +14,24 @@ REPO = Path(__file__).resolve().parents[1]
 SCENARIOS = Path(os.environ.get("PACI_SCENARIOS", REPO / "test" / "scenarios"))
 
 
-def _domain_base() -> int:
-    """The first of the ten ROS domains this test process uses (ros_harness.DOMAIN_ID + 0..9), in 20-99.
+DOMAIN_BLOCKS = 21  # ROS domains 20-229 in blocks of ten (Fast DDS takes domain ids up to 232)
 
-    PACI_TEST_DOMAIN_ID if set, else drawn from the pid (other engineers' concurrent runs on this machine draw
-    theirs). pytest-xdist workers inherit the controller's value; worker gwN takes the block 10 * N above it,
-    so two workers of a run never share a DDS domain (a node would hear the other worker's plans)."""
-    base = int(os.environ.get("PACI_TEST_DOMAIN_ID") or 20 + 10 * random.Random(os.getpid()).randrange(8))
+
+def domain_base() -> int:
+    """The first of the ten ROS domains this test process uses (ros_harness.DOMAIN_ID + 0..9), in 20-229.
+
+    PACI_TEST_DOMAIN_ID if set, else a block drawn from the pid (other engineers' concurrent runs on this machine
+    draw theirs: 21 blocks make two runs' meeting unlikely). pytest-xdist workers inherit the controller's
+    value; worker gwN takes the block N above it, so two workers of a run never share a DDS domain (a node
+    would hear the other worker's plans)."""
+    base = int(os.environ.get("PACI_TEST_DOMAIN_ID") or 20 + 10 * random.Random(os.getpid()).randrange(DOMAIN_BLOCKS))
     worker = os.environ.get("PYTEST_XDIST_WORKER", "")
     if worker.startswith("gw") and worker[2:].isdigit():
-        base = 20 + (base - 20 + 10 * int(worker[2:])) % 80
+        base = 20 + (base - 20 + 10 * int(worker[2:])) % (10 * DOMAIN_BLOCKS)
     return base
 
 
-os.environ["PACI_TEST_DOMAIN_ID"] = str(_domain_base())
+os.environ["PACI_TEST_DOMAIN_ID"] = str(domain_base())
 
 
 def capsule_segments(robot, q):

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import random
 import time
 from collections.abc import Callable
 from typing import Any
@@ -18,10 +17,12 @@ from visualization_msgs.msg import MarkerArray
 
 from paci_watchdog.ros import node as wd
 
+from .conftest import domain_base
+
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 # the first of ten ROS domains this test process may use (DOMAIN_ID + 0..9): test/conftest.py gives each
-# pytest-xdist worker a block of its own; outside pytest a block drawn from the pid
-DOMAIN_ID = int(os.environ.get("PACI_TEST_DOMAIN_ID", 20 + 10 * random.Random(os.getpid()).randrange(8)))
+# pytest-xdist worker a block of its own
+DOMAIN_ID = int(os.environ.get("PACI_TEST_DOMAIN_ID") or domain_base())  # set by conftest under pytest
 
 
 class Harness:
