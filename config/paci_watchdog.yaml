@@ -66,6 +66,8 @@
     tracking_tolerance: 0.1
     # joint states older than this count as missing (s) -- [0.01, 60.0]
     joint_states_timeout: 0.5
+    # speed advice and speed_scaling: how long the robot may keep its current rate after a new speed scale is sent or applied before it runs at it (the switching logic's, relay's and controller's reaction) (s) -- [0.0, 10.0]
+    speed_change_time: 0.2
     # fail safe without recent joint states; false judges by the clock alone
     require_joint_states: false
     # ---- outputs

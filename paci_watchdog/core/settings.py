@@ -260,6 +260,10 @@ class SessionConfig:
                                       group="plan following")
     joint_states_timeout: float = param(0.5, "joint states older than this count as missing", unit="s", min=0.01,
                                         max=60.0, group="plan following")
+    speed_change_time: float = param(0.2, "speed advice and speed_scaling: how long the robot may keep its current "
+                                     "rate after a new speed scale is sent or applied before it runs at it (the "
+                                     "switching logic's, relay's and controller's reaction)", unit="s", min=0.0,
+                                     max=10.0, group="plan following")
     require_joint_states: bool = param(False, "fail safe without recent joint states; false judges by the clock "
                                        "alone", group="plan following")
     # outputs

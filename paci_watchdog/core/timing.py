@@ -10,7 +10,8 @@ state corresponds to, at `now`), the model bounds the plan time tau(t) at every 
   at m, lead = progress_hi - max(w0, m), but progress_hi - m when measured before the window's
   start already past w0: the robot runs the plan early while the schedule stands at w0):
       tau(t) <= min(progress_hi + (t - m), max(w0, t) + lead) + tolerance
-* never slower than `min_speed_scale` once it may move (from now, or the window's start if later),
+* never slower than `min_speed_scale` (lowered to the speed scale a controller is known to apply,
+  `at_least`) once it may move (from now, or the window's start if later),
   and at most `tolerance` behind the measured progress:
       tau(t) >= progress_lo - tolerance + min_speed_scale * max(0, t - max(now, w0))
 
@@ -22,6 +23,7 @@ obstacles over.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,6 +54,13 @@ class Timing:
     def whole_window(window: tuple[float, float]) -> Timing:
         """Offline: judge the whole window on the nominal schedule."""
         return Timing.nominal(window[0], window)
+
+    def at_least(self, speed: float) -> Timing:
+        """This model with its lower speed bound at most `speed` (the speed scale a controller applies: a robot
+        run at 0.25 breaks a min_speed_scale of 0.5); never raised, and the upper bound stays the plan's speed."""
+        if not speed < self.min_speed_scale:
+            return self
+        return dataclasses.replace(self, min_speed_scale=max(float(speed), 0.0))
 
     def occupancy_terms(self, window_start: float) -> tuple[float, ...]:
         """The constants of `occupancy` for this check: (m, lead, tolerance, w0, progress_lo, progress_hi,

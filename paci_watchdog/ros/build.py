@@ -95,13 +95,15 @@ def path_to_msg(times: np.ndarray, positions: np.ndarray, start_ns: int, frame: 
 # ------------------------------------------------------------------- outputs
 def output_bytes(name: str, judgement: Judgement, session: WatchdogSession, now_ns: int, hardware_id: str) -> bytes:
     """One output of a judgement, serialized (CDR, as rclpy publishes and rosbag2 records it): at_risk_segments,
-    time_to_collision, min_separation, diagnostics or markers."""
+    time_to_collision, min_separation, safe_speed_scale, diagnostics or markers."""
     if name == "at_risk_segments":
         return at_risk_cdr(judgement.at_risk_segments)
     if name == "time_to_collision":
         return float64_cdr(judgement.time_to_collision)
     if name == "min_separation":
         return float64_cdr(judgement.min_separation)
+    if name == "safe_speed_scale":
+        return float64_cdr(judgement.safe_speed_scale)
     if name == "diagnostics":
         return diagnostics_cdr(judgement, now_ns, hardware_id)
     if name == "markers":

@@ -73,6 +73,12 @@ ROBOT_DESCRIPTION_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIAB
                                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
 LATCHED_VERDICT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# ~/safe_speed_scale: latched like the verdict, so a switching logic that starts late reads the current advice
+SAFE_SPEED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# speed_scaling (the factor the controller applies): every factor in order, as a broadcaster or relay publishes it
+SPEED_SCALING_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+                               history=HistoryPolicy.KEEP_LAST)
 STREAM_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 __all__ = ["ERROR", "OK", "WARN", "PaciWatchdogNode", "main"]  # levels = DiagnosticStatus OK/WARN/ERROR
@@ -113,6 +119,8 @@ class PaciWatchdogNode(Node):
             "time_to_collision": self.create_publisher(Float64, "~/time_to_collision", STREAM_QOS,
                                                        event_callbacks=quiet),
             "min_separation": self.create_publisher(Float64, "~/min_separation", STREAM_QOS, event_callbacks=quiet),
+            "safe_speed_scale": self.create_publisher(Float64, "~/safe_speed_scale", SAFE_SPEED_QOS,
+                                                      event_callbacks=quiet),
             "diagnostics": self.create_publisher(DiagnosticArray, "/diagnostics", STREAM_QOS, event_callbacks=quiet),
             "markers": self.create_publisher(MarkerArray, "~/markers", STREAM_QOS, event_callbacks=quiet),
         }
@@ -121,6 +129,7 @@ class PaciWatchdogNode(Node):
         # robot's state (its approach starts there) and the predictions, not flagged for want of them.
         self._graph = PublisherWatch()  # the inputs, watched for publishers they cannot hear (_watch_publishers)
         self._input(JointState, "joint_states", self._on_joint_states, JOINT_STATES_QOS)
+        self._input(Float64, "speed_scaling", self._on_speed_scaling, SPEED_SCALING_QOS)
         # Obstacle snapshots arrive at high rates: take the raw CDR bytes and decode them straight into
         # arrays (decode.Edge, through the layout cache), never into per-marker Python objects (bench/ingest.py).
         self._input(MarkerArray, "obstacles", self._on_obstacles, OBSTACLES_QOS, raw=True,
@@ -223,6 +232,12 @@ class PaciWatchdogNode(Node):
         """Stored: judging runs on the timer and on new predictions, not at the joint_states rate; but at once
         when they bring the start state a plan's approach waited for (it stays flagged until judged)."""
         if self.edge.on_joint_states(msg, self._now_ns()):
+            self._evaluate()
+
+    def _on_speed_scaling(self, msg: Float64) -> None:
+        """The speed scale the controller applies: the checks bound the robot's rate by it (session/advice.py);
+        judged at once when it changed."""
+        if self.session.applied_speed.take(msg.data, self._now_ns(), self.config):
             self._evaluate()
 
     def _on_plan(self, msg: bytes | JointTrajectory) -> None:

@@ -6,6 +6,7 @@ import math
 from collections.abc import Callable
 from typing import NamedTuple
 
+from paci_watchdog.check.advice import NO_SAFE_SCALE
 from paci_watchdog.check.watchdog import SweepDrawing, Verdict, segments_text
 from paci_watchdog.core.model import RobotModel
 from paci_watchdog.core.obstacles import ObstaclePrediction
@@ -33,6 +34,10 @@ class Judgement:
         self.time_to_collision, self.min_separation = time_to_collision, min_separation
         self.verdict, self.obstacles = verdict, [] if obstacles is None else obstacles
         self.extra: Values = {}
+        # the safe speed scale and why, computed when first read (session/advice.py sets it after the check, so
+        # the verdict leaves first); until set: -1, fail safe, with this judgement's message
+        self.speed_advice: Callable[[], tuple[float, str]] = lambda: (NO_SAFE_SCALE, message)
+        self._speed: tuple[float, str] | None = None
         self._describe: Callable[[], Values] | None = None if isinstance(values, dict) else values
         self._values: Values | None = values if isinstance(values, dict) else None
 
@@ -42,10 +47,24 @@ class Judgement:
         if self._values is None:
             assert self._describe is not None
             self._values = self._describe()
+        if "safe speed scale" not in self._values:
+            scale, reason = self.speed
+            self._values["safe speed scale"] = f"{scale:g}" if scale != NO_SAFE_SCALE else f"{scale:g} ({reason})"
         if self.extra:
             self._values.update(self.extra)
             self.extra = {}
         return self._values
+
+    @property
+    def speed(self) -> tuple[float, str]:
+        """The safe speed scale (-1: none is clear, or the watchdog cannot judge) and why, in one line."""
+        if self._speed is None:
+            self._speed = self.speed_advice()
+        return self._speed
+
+    @property
+    def safe_speed_scale(self) -> float:
+        return self.speed[0]
 
     def __repr__(self) -> str:
         return (f"Judgement(level={self.level}, message={self.message!r}, at_risk_segments={self.at_risk_segments}, "

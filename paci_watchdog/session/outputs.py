@@ -7,7 +7,8 @@ import re
 from paci_watchdog.session.judgement import Judgement
 
 DIAGNOSTICS_PERIOD = 1.0  # s between /diagnostics messages while the verdict stays the same (diagnostic_updater's)
-VERDICT_OUTPUTS = ("at_risk_segments", "time_to_collision", "min_separation")
+# every judgement, in this order; safe_speed_scale last: its advice is computed when built, after the verdict left
+VERDICT_OUTPUTS = ("at_risk_segments", "time_to_collision", "min_separation", "safe_speed_scale")
 _NUMBERS = re.compile(r"[-+\d.]+")  # a reason's numbers: the same reason with other numbers is no change
 
 
@@ -17,8 +18,8 @@ def _period_over(last_ns: int | None, now_ns: int, period: float) -> bool:
 
 
 class OutputSchedule:
-    """at_risk_segments, time_to_collision and min_separation: every judgement. diagnostics: when the verdict
-    changes (level, at-risk segments, the reason without its numbers, the plan), else once per
+    """at_risk_segments, time_to_collision, min_separation and safe_speed_scale: every judgement. diagnostics:
+    when the verdict changes (level, at-risk segments, the reason without its numbers, the plan), else once per
     DIAGNOSTICS_PERIOD, as /diagnostics is read (aggregators, rqt_robot_monitor). markers: at most once per
     markers_period. An output counts as sent once built (`sent`): one whose building failed is due again at
     the next judgement, not a period later."""

@@ -16,7 +16,7 @@ from paci_watchdog.check.watchdog import Watchdog
 from paci_watchdog.core.errors import InputError
 from paci_watchdog.core.model import RobotModel, load_robot
 from paci_watchdog.core.settings import SessionConfig  # the schema: session and node settings, declared in settings.py
-from paci_watchdog.session import execution, freshness, plans
+from paci_watchdog.session import advice, execution, freshness, plans
 from paci_watchdog.session.freshness import CLOCK_JUMP_FORWARD_NS
 from paci_watchdog.session.judgement import ERROR, OK, WARN, Drawn, Facts, Judgement, Values, describe, of_verdict
 from paci_watchdog.session.outputs import OutputSchedule
@@ -60,9 +60,9 @@ class WatchdogSession:
         self.joint_state: JointStateSample | None = None
         self.joint_states_received = 0
         self.joint_state_error: str | None = None
+        self.applied_speed = advice.AppliedSpeed()  # speed_scaling: the factor the controller applies (the node's)
         self.internal_errors: dict[str, str] = {}  # callback name -> why it failed (cleared when it next works)
-        # input topic -> why a publisher on it cannot reach the watchdog (incompatible QoS or type): its plans or
-        # predictions would never arrive, and the watchdog would judge without them
+        # input topic -> why a publisher on it cannot reach the watchdog (incompatible QoS or type): never heard
         self.unheard_publishers: dict[str, str] = {}
         self.ignored_parameters: str | None = None  # given to the node but not declared by it (typos), said
         self.schedule = OutputSchedule()
@@ -271,14 +271,13 @@ class WatchdogSession:
         self.last_judged_ns = now_ns
         self.observe_clock(now_ns)
         try:
-            return self._judge(now_ns)
+            return advice.idle(self._judge(now_ns), self.config)
         except Exception as exc:
             return self._fail_safe(f"internal error: {exc!r}", now_ns)
 
     def timer_due(self, now_ns: int) -> bool:
         """Does a re-check timer tick at now_ns judge? Not within half a check period after the last judgement
-        (snapshots arriving faster than check_rate keep the verdict fresh); the node's timer and the bag
-        replay's simulated one both ask here."""
+        (snapshots faster than check_rate keep the verdict fresh); the node's and the bag replay's timers ask."""
         last = self.last_judged_ns
         return last is None or not 0 <= now_ns - last < 0.5e9 / self.config.check_rate
 
@@ -293,8 +292,7 @@ class WatchdogSession:
     def _values(self, state: PlanState | None, segments: list[int], *more: Values | Callable[[], Values]
                 ) -> Callable[[], Values]:
         """A judgement's diagnostics key-values, described when first read (Judgement.values): what may change
-        before then (the counts, the sweep's resolution, the model, the ignored inputs) is taken now; `more`
-        (dicts, or functions giving one) follow the common ones."""
+        before then (counts, resolution, model, ignored inputs) is taken now; `more` (dicts or functions) follow."""
         facts = Facts(self.plans_received, self.predictions.snapshots_received, self.joint_states_received,
                       self.watchdog.resolution, self.robot, self.planning_frame, self.ignored_plan,
                       self.ignored_parameters, self.predictions.ignored_marker_types, self.config,
@@ -330,6 +328,7 @@ class WatchdogSession:
         try:
             timing, timing_values = execution.timing(state, self.joint_state, self.joint_state_error, now_ns,
                                                       self.config)
+            checked = advice.follow(timing, timing_values, self.applied_speed, state.start_ns, now_ns, self.config)
         except InputError as exc:
             return self._fail_safe(str(exc), now_ns)
         if timing.progress_lo - timing.tolerance >= plan.window[1] or (
@@ -337,9 +336,10 @@ class WatchdogSession:
             return Judgement(OK, "plan finished", [], math.inf, math.inf, self._values(state, [], timing_values))
         try:
             obstacles = self.predictions.on_plan_clock(state.start_ns, now_ns, self.config, self.clock_error)
-            verdict = self.watchdog.check(obstacles, timing)
+            verdict = self.watchdog.check(obstacles, checked)
         except InputError as exc:
             return self._fail_safe(str(exc), now_ns)
-        return of_verdict(verdict, obstacles, timing.now,
-                          plan.window[0] if execution.unchecked_approach(state, timing) else None,
-                          lambda segments, more: self._values(state, segments, timing_values, more))
+        judgement = of_verdict(verdict, obstacles, timing.now,
+                               plan.window[0] if execution.unchecked_approach(state, timing) else None,
+                               lambda segments, more: self._values(state, segments, timing_values, more))
+        return advice.advised(judgement, self.watchdog, obstacles, timing, self.config)  # the advice's own timing

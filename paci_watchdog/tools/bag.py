@@ -48,6 +48,7 @@ OUTPUTS = {  # output name (as WatchdogSession.outputs) -> topic at the root nam
     "at_risk_segments": ("/paci_watchdog/at_risk_segments", "std_msgs/msg/Int32MultiArray"),
     "time_to_collision": ("/paci_watchdog/time_to_collision", "std_msgs/msg/Float64"),
     "min_separation": ("/paci_watchdog/min_separation", "std_msgs/msg/Float64"),
+    "safe_speed_scale": ("/paci_watchdog/safe_speed_scale", "std_msgs/msg/Float64"),
     "markers": ("/paci_watchdog/markers", "visualization_msgs/msg/MarkerArray"),
     "diagnostics": ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
 }
