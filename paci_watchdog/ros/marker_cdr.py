@@ -167,6 +167,30 @@ def _run_strings(data: bytes, first: int, stride: int, n: int, out: np.ndarray, 
 
 # Hand-written decoder, kept: bench/results/ingest.json (in git history) measures bytes -> snapshot against rosbags'
 # message objects gathered at 16.55 vs 0.81 ms (20x) for 500 markers, 105.6 vs 2.93 ms (36x) for 2500.
+# visualization_msgs/Marker before texture_resource, texture, uv_coordinates and mesh_file were added (rosbags'
+# Foxy and Galactic definitions): what a bag from a distribution without them carries (issue 29: a Humble bag)
+_OLDER_MARKER_FIELDS = "texture_resource, texture, uv_coordinates and mesh_file"
+
+
+def _refuse_older_layout(data: bytes) -> None:
+    """InputError saying so when bytes that are no Jazzy MarkerArray fit the older Marker layout exactly (a bag
+    recorded where Marker lacks the fields Jazzy has): not "truncated", but another message definition."""
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_GALACTIC)
+    try:
+        msg = store.deserialize_cdr(data, "visualization_msgs/msg/MarkerArray")
+        again = bytes(store.serialize_cdr(msg, "visualization_msgs/msg/MarkerArray"))
+    except Exception:
+        return  # not that layout either: malformed, as reported
+    if again.rstrip(b"\0") != bytes(data).rstrip(b"\0"):
+        return  # it read, but not the whole message: no claim about its layout
+    markers: list = msg.markers  # type: ignore[attr-defined]  # rosbags' generated message class
+    raise InputError(f"obstacle message is a MarkerArray of {len(markers)} markers in an older layout, not "
+                     f"Jazzy's: its Marker lacks {_OLDER_MARKER_FIELDS} (as a bag from a ROS 2 distribution "
+                     "without them carries it, a Humble bag, say); convert it to the Jazzy definition")
+
+
 def read_marker_array_cdr(data: bytes, max_markers: int = 100_000) -> MarkerColumns:
     """Columns of a serialized visualization_msgs/MarkerArray (little-endian CDR, as DDS delivers it).
 
@@ -289,9 +313,11 @@ def _read_cdr(data: bytes, max_markers: int) -> tuple[MarkerColumns, _Places | N
             i += found
             p = base + length * found
     except struct.error:
+        _refuse_older_layout(data)
         raise InputError(f"obstacle message is truncated or malformed: marker {i} of {count} runs "
                          f"past its {size} bytes") from None
     if p > size:
+        _refuse_older_layout(data)
         raise InputError(f"obstacle message is truncated: {count} markers need {p} bytes, got {size}")
     signed = words.view("<i4")  # every field gathered here is aligned in the payload, so in the buffer too
     head = heads >> 2
