@@ -129,13 +129,14 @@ class PaciWatchdogNode(Node):
         # robot's state (its approach starts there) and the predictions, not flagged for want of them.
         self._graph = PublisherWatch()  # the inputs, watched for publishers they cannot hear (_watch_publishers)
         self._input(JointState, "joint_states", self._on_joint_states, JOINT_STATES_QOS)
-        self._input(Float64, "speed_scaling", self._on_speed_scaling, SPEED_SCALING_QOS)
         # Obstacle snapshots arrive at high rates: take the raw CDR bytes and decode them straight into
         # arrays (decode.Edge, through the layout cache), never into per-marker Python objects (bench/ingest.py).
         self._input(MarkerArray, "obstacles", self._on_obstacles, OBSTACLES_QOS, raw=True,
                     qos_overriding_options=overrides)
         self._input(JointTrajectory, "plan", self._on_plan, PLAN_QOS, raw=True,
                     qos_overriding_options=overrides)  # CDR bytes: decoded into arrays
+        # after the plan: a factor that came with it judges again at once when it changed (_on_speed_scaling)
+        self._input(Float64, "speed_scaling", self._on_speed_scaling, SPEED_SCALING_QOS)
         self._input(String, "robot_description", self._on_robot_description, ROBOT_DESCRIPTION_QOS,
                     latch=False)  # sent once, latched by its publisher: nothing would ever clear a latch
         self._create_path_subscriptions()

@@ -39,6 +39,7 @@ EXPECTED = {
     "fixed_joint_values": ((0.0,), None, None), "path_topics": (("__none__",), None, None),
     "path_sizes": ((0.0,), 0.0, 100.0), "min_speed_scale": (0.5, 0.01, 1.0), "timing_tolerance": (0.1, 0.0, 5.0),
     "tracking_tolerance": (0.1, 1e-4, 3.2), "joint_states_timeout": (0.5, 0.01, 60.0),
+    "speed_change_time": (0.2, 0.0, 10.0),
     "require_joint_states": (False, None, None), "check_rate": (20.0, 0.1, 1000.0),
     "publish_markers": (True, None, None), "markers_period": (0.5, 0.0, 3600.0),
 }
