@@ -8,7 +8,6 @@ never touches a ROS graph or a message class, so a bag replays exactly as the no
 
 from __future__ import annotations
 
-import contextlib
 import math
 from collections.abc import Callable
 
@@ -198,12 +197,7 @@ class WatchdogSession:
         state = PlanState(start_ns=record.stamp_ns or now_ns, point_count=record.point_count, raw=record,
                           frame_error=plans.frame_error(record, self.planning_frame), previous=previous)
         self.plan_state = state
-        sample = plans.fresh(self.joint_state, now_ns, self.config)
-        if sample is not None and record.joint_names:
-            with contextlib.suppress(InputError):  # the judgement says which joints are missing
-                state.initial_positions = sample.for_joints(record.joint_names)
-        if sample is not None:
-            state.held_joints = sample.held_joints(record, self.robot)
+        plans.seed_arrival(state, plans.fresh(self.joint_state, now_ns, self.config), self.robot)
         self._rebuild_plan()
 
     def _seed_held_joints(self, state: PlanState, now_ns: int) -> None:
@@ -224,9 +218,7 @@ class WatchdogSession:
     def _seed_start_state(self, state: PlanState, now_ns: int) -> None:
         """The approach starts from the measured state: the newest one when the plan arrives, and it
         follows the robot until the plan starts (rebuilding the sweep when the robot moved)."""
-        measured = plans.measured_start_state(state, plans.fresh(self.joint_state, now_ns, self.config), now_ns)
-        if measured is not None and plans.start_state_moved(state, measured):
-            state.initial_positions = measured
+        if plans.follow_measured_start(state, plans.fresh(self.joint_state, now_ns, self.config), now_ns):
             self._rebuild_plan()
 
     def _take_joint_states(self, record: JointStates | Undecodable, now_ns: int) -> None:
@@ -236,7 +228,8 @@ class WatchdogSession:
             self.joint_state_error = f"joint_states rejected: {record.reason}"
             return
         self.joint_state_error = None
-        self.joint_state = JointStateSample(record.names, record.positions, record.stamp_ns or now_ns, now_ns)
+        self.joint_state = JointStateSample(record.names, record.positions, record.stamp_ns or now_ns, now_ns,
+                                            record.velocities)
 
     def start_state_arrived(self, now_ns: int) -> bool:
         """Did the newest joint_states bring the start state that the current plan's approach waited for (the
@@ -336,7 +329,7 @@ class WatchdogSession:
             return Judgement(OK, "plan finished", [], math.inf, math.inf, self._values(state, [], timing_values))
         try:
             obstacles = self.predictions.on_plan_clock(state.start_ns, now_ns, self.config, self.clock_error)
-            verdict = self.watchdog.check(obstacles, checked)
+            verdict = execution.check(state, self.watchdog, obstacles, checked)
         except InputError as exc:
             return self._fail_safe(str(exc), now_ns)
         judgement = of_verdict(verdict, obstacles, timing.now,
