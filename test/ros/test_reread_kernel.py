@@ -12,24 +12,33 @@ import sys
 import textwrap
 from pathlib import Path
 
-import pytest
-
-from paci_watchdog.check import jit, kernels
-from paci_watchdog.ros import reread_kernel
-
 REPO = Path(__file__).resolve().parents[2]
 
 
+def _probe(code: str) -> list[str]:
+    """code run in a process of its own (the import order is its own, not this test run's): its printed words."""
+    run = subprocess.run([sys.executable, "-c", textwrap.dedent(code)], cwd=REPO, capture_output=True, text=True,
+                         timeout=600)
+    assert run.returncode == 0, run.stderr
+    return run.stdout.split()
+
+
 def test_loading_the_kernels_compiles_the_reread_kernel_for_its_one_signature():
-    if not kernels.ready():
-        pytest.fail(f"the compiled kernel is unavailable: {kernels.compile_error}")
-    dispatcher = jit.compiled(reread_kernel._reread_kernel)
-    assert dispatcher is not None and not jit.pending()
-    assert len(dispatcher.signatures) == 1
+    """Imported before the kernels load, as the node imports it. Not in this process: test/check/test_kernels.py
+    loads the kernels when it is collected, before this module imports the re-read kernel."""
+    assert _probe("""
+        from paci_watchdog.ros import reread_kernel
+        from paci_watchdog.check import jit, kernels
+        assert jit.pending() and jit.compiled(reread_kernel._reread_kernel) is None
+        assert kernels.ready(), f"the compiled kernel is unavailable: {kernels.compile_error}"
+        dispatcher = jit.compiled(reread_kernel._reread_kernel)
+        assert dispatcher is not None and not jit.pending()
+        print(len(dispatcher.signatures))
+    """) == ["1"]
 
 
 def test_a_reread_kernel_imported_after_the_kernels_loaded_is_compiled_then():
-    probe = textwrap.dedent("""
+    probe = """
         import numpy as np
         from paci_watchdog.check import jit, kernels
         assert kernels.ready(), kernels.compile_error
@@ -42,7 +51,5 @@ def test_a_reread_kernel_imported_after_the_kernels_loaded_is_compiled_then():
         thread.join(timeout=300)
         assert not jit.pending() and jit.compiled(reread_kernel._reread_kernel) is not None, kernels.compile_error
         print(len(reread_kernel._reread_kernel.signatures))
-    """)
-    run = subprocess.run([sys.executable, "-c", probe], cwd=REPO, capture_output=True, text=True, timeout=600)
-    assert run.returncode == 0, run.stderr
-    assert run.stdout.split() == ["1"]
+    """
+    assert _probe(probe) == ["1"]

@@ -12,6 +12,7 @@ import errno
 import io
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -22,13 +23,14 @@ import yaml
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+from paci_watchdog.check import kernels
 from paci_watchdog.tools import bag, cli
 from paci_watchdog.tools.scenario import load_scenario, parse_scenario
 
 from ..conftest import SCENARIOS
 
 SCENARIO = SCENARIOS / "s101_0002_ur5_time_shift.yaml"  # one obstacle, short plan
-TWO_OBSTACLES = next(p for p in sorted(SCENARIOS.glob("*.yaml"))
+TWO_OBSTACLES = next(p for p in sorted(SCENARIOS.glob("*.yaml"))  # a712_0001_panda_advice: block style
                      if len(yaml.safe_load(p.read_text())["obstacles"]) > 1)
 FUZZ = settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                       HealthCheck.too_slow])
@@ -61,10 +63,16 @@ def test_random_bytes_are_bad_input(tmp_path, content):
     assert_bad_input(run("check", str(path)), str(path))
 
 
+# block style (one number a line, as the version-3 files are written): a sample's position up to its last number
+_BLOCK_SAMPLE_END = re.compile(r"\n *position:\n(?: *- \S+\n){2} *- -?\d[\d.]*(?:[eE][-+]\d+)?\s*$")
+
+
 def _complete_prefix(text: str, cut: int) -> bool:
     """A cut right after a whole sample inside the obstacles leaves a valid, shorter prediction: a file
-    cut there is a well-formed scenario, which no reader can tell from one written that way."""
-    return cut > text.index("\nobstacles:") and text[:cut].rstrip().endswith("]")
+    cut there is a well-formed scenario, which no reader can tell from one written that way. In block style
+    so does a cut inside a sample's last number: what is left of it is a number."""
+    head = text[:cut]
+    return cut > text.index("\nobstacles:") and (head.rstrip().endswith("]") or bool(_BLOCK_SAMPLE_END.search(head)))
 
 
 @FUZZ
@@ -79,12 +87,13 @@ def test_truncated_scenarios_are_bad_input(tmp_path, data):
     assert_bad_input(run("check", str(path)), str(path))
 
 
-def test_cuts_the_fuzz_skips_are_complete_scenarios():
-    text = SCENARIO.read_text()
+@pytest.mark.parametrize("source", [SCENARIO, TWO_OBSTACLES], ids=["flow", "block"])
+def test_cuts_the_fuzz_skips_are_complete_scenarios(source):
+    text = source.read_text()
     cuts = [k for k in range(0, len(text), 7) if _complete_prefix(text, k)]
     assert cuts
     for k in cuts[:: max(1, len(cuts) // 5)]:
-        parse_scenario(yaml.safe_load(text[:k]))  # valid: fewer samples of the obstacle
+        parse_scenario(yaml.safe_load(text[:k]))  # valid: fewer samples (or a shorter last number)
 
 
 @pytest.mark.parametrize("content,reason", [
@@ -531,6 +540,9 @@ def test_the_readme_check_json_example_is_real_output():
     assert result[0] == (cli.EXIT_COLLISION if shown["collision"] else cli.EXIT_CLEAR), result
     real = json.loads(result[1])
     assert set(shown.pop("timing_ms")) == set(real.pop("timing_ms"))
+    if not kernels.ready(wait=False):  # numpy judges a run in contact in full; the compiled early check to its
+        for run_at in real["speed_scales"]:  # first contact, its min_separation null (docs/advice.md)
+            run_at["min_separation"] = None if run_at["clear"] is False else run_at["min_separation"]
     assert _rounded(shown) == _rounded(real)
 
 

@@ -27,14 +27,15 @@ def default_verdicts(corpus_files):
 
 
 FAMILIES = {"normal", "time_shift", "standing", "static_robot", "spline", "overshoot", "approach", "short_horizon",
-            "sizes"}
+            "sizes", "moving", "wrap", "advice"}  # the name's last word (test/scenarios/README.md): v1, v2, v3
 
 
 def test_default_method_misses_nothing_in_any_family_and_keeps_false_alarms_under_two_percent(default_verdicts,
                                                                                               labels):
     misses, false_alarms, clear, collisions = [], [], 0, dict.fromkeys(FAMILIES, 0)
     for name, expected in labels.items():
-        family = next(f for f in FAMILIES if name.endswith(f))
+        family = next((f for f in FAMILIES if name.endswith(f)), None)
+        assert family is not None, f"{name}: a family this test does not know (test/scenarios/README.md)"
         for label in expected:
             got = default_verdicts[name][label["id"]]
             collisions[family] += label["collision"]
@@ -44,7 +45,7 @@ def test_default_method_misses_nothing_in_any_family_and_keeps_false_alarms_unde
                 clear += 1
                 if got.collision:
                     false_alarms.append((name, label["id"]))
-    assert all(collisions.values()), collisions  # every family of semantics v2 is exercised
+    assert all(collisions.values()), collisions  # every family of semantics v3 is exercised
     assert misses == []
     assert clear > 0 and len(false_alarms) <= 0.02 * clear, false_alarms
 
@@ -77,7 +78,7 @@ def test_check_json_has_one_well_formed_line_per_scenario_with_the_paper_method(
     assert proc.returncode == (1 if any(line["collision"] for line in lines) else 0)
 
 
-def test_check_exit_codes_and_errors(tmp_path, corpus_files):
+def test_check_exit_codes_and_errors(tmp_path, corpus_files, labels):
     bad = tmp_path / "bad.yaml"
     bad.write_text("plan: {joint_names: [a], points: [{t: 0, positions: [0]}]\n")
     proc = subprocess.run([sys.executable, "-m", "paci_watchdog", "check", str(bad)], capture_output=True,
@@ -90,7 +91,9 @@ def test_check_exit_codes_and_errors(tmp_path, corpus_files):
     assert proc.returncode == 2 and "plan.points" in proc.stderr
     proc = subprocess.run([sys.executable, "-m", "paci_watchdog", "check", str(corpus_files[0])],
                           capture_output=True, text=True)
-    assert proc.returncode in (0, 1) and corpus_files[0].stem in proc.stdout and "obstacle_0" in proc.stdout
+    expected = labels[corpus_files[0].stem]
+    assert proc.returncode in ((1,) if any(o["collision"] for o in expected) else (0, 1)), proc  # 1: collision
+    assert corpus_files[0].stem in proc.stdout and all(o["id"] in proc.stdout for o in expected), proc.stdout
 
 
 def test_plot_command_and_check_plot_write_pictures(tmp_path, corpus_files):
