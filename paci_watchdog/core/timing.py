@@ -39,6 +39,9 @@ class Timing:
     min_speed_scale: float = 1.0
     tolerance: float = 0.0
     measured_at: float | None = None  # when the progress was measured (joint_states); None: nominal, at now
+    # measured at the pose of the window's start (a robot waiting for the stamp): not running the plan early, though
+    # progress_hi lies past w0 (the progress interval reaches a sample step beyond the pose it matched)
+    at_start: bool = False
 
     @property
     def measured(self) -> bool:
@@ -74,7 +77,7 @@ class Timing:
         # running the plan early (a controller that started it on receipt) and keeps gaining on a schedule that
         # stands at w0 until the stamp: its lead is progress - m, not progress - w0
         progress = self.progress_hi
-        lead = progress - m if m < w0 < progress else max(0.0, progress - max(w0, m))
+        lead = progress - m if m < w0 < progress and not self.at_start else max(0.0, progress - max(w0, m))
         # nominal: the plan's window only (before it the robot is not executing it); measured: from now, since a
         # controller may start moving before the stamp (the Jazzy JTC interpolates from receipt)
         floor = self.now if measured_at is not None else max(self.now, w0)

@@ -6,6 +6,8 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterable
 
+import numpy as np
+
 from paci_watchdog.check.watchdog import ObstacleVerdict, Verdict, Watchdog, all_segments
 from paci_watchdog.core.errors import InputError
 from paci_watchdog.core.obstacles import ObstaclePrediction
@@ -14,6 +16,7 @@ from paci_watchdog.core.progress import Progress
 from paci_watchdog.core.settings import SessionConfig
 from paci_watchdog.core.timing import Timing
 from paci_watchdog.session import freshness
+from paci_watchdog.session.plans import START_STATE_TOLERANCE
 from paci_watchdog.session.state import JointStateSample, PlanState
 
 # a plan whose bytes do not even say how many points it has: segments -1 (the approach) to this - 1 are flagged,
@@ -51,9 +54,19 @@ def timing(state: PlanState, sample: JointStateSample | None, sample_error: str 
                          f"{progress.error:.3f} from every pose it can have reached (plan times "
                          f"{progress.searched[0]:.2f}..{progress.searched[1]:.2f} s; tracking_tolerance "
                          f"{cfg.tracking_tolerance})")
-    result = Timing(t_now, progress.lo, progress.hi, cfg.min_speed_scale, cfg.timing_tolerance, progress.at)
+    result = Timing(t_now, progress.lo, progress.hi, cfg.min_speed_scale, cfg.timing_tolerance, progress.at,
+                    at_start=_at_start(state, positions))
     values["lag behind schedule (s)"] = f"{result.lag(plan.window[0]):.3f}"
     return result, values
+
+
+def _at_start(state: PlanState, positions: np.ndarray) -> bool:
+    """Is the robot measured at the pose of the window's start of either approach (within START_STATE_TOLERANCE)?
+    Then it waits for the stamp and keeps the schedule's lead: the tracker's progress_hi lies a sample step past
+    w0 even for a robot at rest there, which would otherwise read as running the plan early (Timing)."""
+    trackers = [state.tracker, None if state.alternate is None else state.alternate.tracker]
+    return any(t is not None and np.abs(positions - t.poses[0]).max(initial=0.0) <= START_STATE_TOLERANCE
+               for t in trackers)
 
 
 def _either(main: Progress, other: Progress) -> Progress:
