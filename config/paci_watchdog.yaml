@@ -1,5 +1,5 @@
 # Parameters of the paci_watchdog node.
-# Generated from paci_watchdog/settings.py by `python -m paci_watchdog.core.settings --write`:
+# Generated from paci_watchdog/core/settings.py by `python -m paci_watchdog.core.settings --write`:
 # edit the schema there, not this file. The wildcard key applies in any namespace
 # (a bare node-name key would be ignored once the node runs in a namespace).
 /**/paci_watchdog:
@@ -77,5 +77,5 @@
     publish_markers: true
     # minimum time between marker messages (s) -- [0.0, 3600.0]
     markers_period: 0.5
-    # speed advice: the speed scales the plan is judged at, strictly decreasing (1: as planned, 0: stop); the advice is the largest whose run is clear, -1 when none is -- each in [0.0, 1.0]
+    # speed advice: the speed scales the plan is judged at, strictly decreasing (1: as planned, 0: stop); the advice is the largest whose run is clear, -1 when none is -- each in [0.0, 1.0], strictly decreasing
     speed_scale_ladder: [1.0, 0.75, 0.5, 0.25, 0.0]

@@ -45,6 +45,7 @@ class ParameterSpec:
     max: float | None = None  # inclusive; for a list, of each value
     choices: tuple[str, ...] = ()
     length: int | None = None  # a list of exactly this many values
+    decreasing: bool = False  # a list of at least one value, strictly decreasing (the speed ladder: fastest first)
     read_only: bool = False  # read at start-up only: refused as a live change
     rebuilds_sweep: bool = False  # changing it rebuilds the current plan's sweep
     group: str = ""
@@ -84,6 +85,8 @@ class ParameterSpec:
             parts.append("one of " + ", ".join(self.choices))
         if self.min is not None:
             parts.append(("each in " if self.is_list else "") + f"[{_number(self.min)}, {_number(self.max or 0.0)}]")
+        if self.decreasing:
+            parts.append("strictly decreasing")
         return ", ".join(parts)
 
     @property
@@ -105,6 +108,10 @@ class ParameterSpec:
             items.append(item)
         if self.length is not None and len(items) != self.length:
             return value, f"{self.name} must have {self.length} values, got {list(items)}"
+        if self.decreasing and not items:
+            return value, f"{self.name} needs at least one value"
+        if self.decreasing and any(b >= a for a, b in itertools.pairwise(items)):
+            return value, f"{self.name} must be strictly decreasing, got {list(items)}"
         return tuple(items), None
 
     def _coerce_one(self, value: Any, what: str) -> tuple[Any, str | None]:
@@ -276,7 +283,7 @@ class SessionConfig:
     speed_scale_ladder: tuple[float, ...] = param((1.0, 0.75, 0.5, 0.25, 0.0), "speed advice: the speed scales the "
                                                   "plan is judged at, strictly decreasing (1: as planned, 0: stop); "
                                                   "the advice is the largest whose run is clear, -1 when none is",
-                                                  min=0.0, max=1.0, group="outputs")
+                                                  min=0.0, max=1.0, decreasing=True, group="outputs")
 
     def __post_init__(self) -> None:
         problems = [] if isinstance(self.settings, WatchdogSettings) else ["settings must be a WatchdogSettings"]
@@ -290,9 +297,6 @@ class SessionConfig:
             # a path obstacle without its size could not be judged: refused here, never left unwatched
             problems.append(f"path_sizes needs a positive width, height and depth for each of the {len(topics)} "
                             f"path_topics ({3 * len(topics)} numbers); got {list(self.path_sizes)}")
-        ladder = ladder_problem(self.speed_scale_ladder)
-        if ladder:
-            problems.append(ladder)
         if problems:
             raise InputError("; ".join(problems))
 
@@ -343,15 +347,8 @@ class SessionConfig:
 
 def ladder_problem(ladder: tuple[float, ...]) -> str | None:
     """Why a speed scale ladder cannot be judged (None: it can): the advice is "the largest clear value", read
-    fastest first, so a ladder must be non-empty, within [0, 1] and strictly decreasing."""
-    values = [float(v) for v in ladder]
-    if not values:
-        return "speed_scale_ladder needs at least one speed scale"
-    if not all(0.0 <= v <= 1.0 for v in values):
-        return f"speed_scale_ladder values must be in [0, 1], got {values}"
-    if any(b >= a for a, b in itertools.pairwise(values)):
-        return f"speed_scale_ladder must be strictly decreasing (fastest first), got {values}"
-    return None
+    fastest first, so a ladder must be non-empty, within [0, 1] and strictly decreasing, as its spec declares."""
+    return PARAMETERS["speed_scale_ladder"].coerce(tuple(ladder))[1]
 
 
 _SETTINGS_NAMES = frozenset(s.name for s in specs(WatchdogSettings) if not s.internal)
@@ -386,7 +383,7 @@ def yaml_value(value: Any) -> str:
     return _number(value)
 
 
-GENERATED_NOTE = "generated from paci_watchdog/settings.py by `python -m paci_watchdog.core.settings --write`"
+GENERATED_NOTE = "generated from paci_watchdog/core/settings.py by `python -m paci_watchdog.core.settings --write`"
 
 
 def render_yaml() -> str:

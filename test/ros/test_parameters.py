@@ -42,11 +42,13 @@ EXPECTED = {
     "speed_change_time": (0.2, 0.0, 10.0),
     "require_joint_states": (False, None, None), "check_rate": (20.0, 0.1, 1000.0),
     "publish_markers": (True, None, None), "markers_period": (0.5, 0.0, 3600.0),
+    "speed_scale_ladder": ((1.0, 0.75, 0.5, 0.25, 0.0), 0.0, 1.0),
 }
 REBUILDS_SWEEP = {"method", "resolution", "mesh", "grid", "time_step", "arm_width", "safety_margin",
                   "joint_uncertainty", "prismatic_uncertainty", "interpolation_tolerance", "max_slab_duration",
                   "max_slabs", "fixed_joint_names", "fixed_joint_values"}
 READ_ONLY = {"robot_model", "urdf_path", "path_topics", "path_sizes"}
+DECREASING = {"speed_scale_ladder"}  # lists whose values must decrease strictly (fastest first)
 
 
 def _ros(value):
@@ -62,6 +64,7 @@ def test_the_schema_declares_the_agreed_names_defaults_ranges_and_flags():
         assert spec.description, name
     assert {n for n, s in PARAMETERS.items() if s.rebuilds_sweep} == REBUILDS_SWEEP
     assert {n for n, s in PARAMETERS.items() if s.read_only} == READ_ONLY
+    assert {n for n, s in PARAMETERS.items() if s.decreasing} == DECREASING
     # the Watchdog holds its settings: a settings change must always make a new one
     assert all(s.rebuilds_sweep for s in schema.specs(WatchdogSettings))
     assert SessionConfig.from_values({}) == SessionConfig()
@@ -91,6 +94,9 @@ def test_validation_uses_the_declared_inclusive_range(name):
     ({"method": "bogus"}, "method"), ({"mesh": [8]}, "mesh"), ({"resolution": 2.5}, "integer"),
     ({"grid": float("nan")}, "finite"), ({"publish_markers": 1}, "true or false"), ({"nope": 1}, "unknown"),
     ({"fixed_joint_names": ["a", "b"]}, "fixed_joint_values"),
+    ({"speed_scale_ladder": [0.5, 1.0]}, "speed_scale_ladder must be strictly decreasing"),
+    ({"speed_scale_ladder": [1.0, 0.5, 0.5]}, "speed_scale_ladder must be strictly decreasing"),
+    ({"speed_scale_ladder": []}, "speed_scale_ladder needs at least one value"),
 ])
 def test_bad_values_are_refused_with_a_reason(values, reason):
     with pytest.raises(InputError, match=reason):
@@ -110,7 +116,10 @@ def test_only_rebuilds_sweep_parameters_rebuild_the_sweep(ur5):
 
 
 def _value(spec, scalar):
-    return tuple([scalar] * (spec.length or len(spec.default))) if spec.is_list else scalar
+    """A value of the spec's type holding `scalar` (each value of a list; a strictly decreasing list: it alone)."""
+    if not spec.is_list:
+        return scalar
+    return (scalar,) if spec.decreasing else tuple([scalar] * (spec.length or len(spec.default)))
 
 
 def _outside(spec):
@@ -213,6 +222,7 @@ def test_out_of_range_changes_are_refused_with_a_reason(live, name):
 @pytest.mark.parametrize("name,value,reason", [
     ("method", "bogus", "method"), ("mesh", [8], "mesh"), ("mesh", [1, 8], "mesh"),
     ("fixed_joint_names", ["a", "b"], "fixed_joint_values"), ("robot_model", "panda", "read-only"),
+    ("speed_scale_ladder", [1.0, 0.25, 0.5], "strictly decreasing"),
 ])
 def test_invalid_changes_are_refused_with_the_reason(live, name, value, reason):
     result = live.node.set_parameters([Parameter(name, value=value)])[0]
