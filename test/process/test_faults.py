@@ -209,7 +209,9 @@ def test_a_plan_that_arrives_before_the_sim_clock_starts_is_never_judged_finishe
         plan_msg, markers = scenario_inputs(scenario, 0)
         h.plan_pub.publish(plan_msg)
         h.obstacles_pub.publish(markers)
-        j = h.settle(lambda j: j.level == ERROR and h.node.session.snapshots_received > 0)
+        # both taken (the obstacles may come first: a judgement before the plan flags only its approach, -1)
+        j = h.settle(lambda j: j.level == ERROR and h.node.session.snapshots_received > 0
+                     and h.node.session.plans_received > 0)
         assert j.at_risk_segments == list(range(scenario.plan.segment_count))
         _sim_clock(h)(1_000 * 10**9)
         j = h.settle(lambda j: "clock jumped forward" in j.message)
