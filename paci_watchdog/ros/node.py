@@ -19,8 +19,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Path
-from rclpy.clock import Clock, ClockType, JumpThreshold, ROSClock, TimeJump
-from rclpy.duration import Duration
+from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -45,10 +44,10 @@ from paci_watchdog.core.model import RobotModel
 from paci_watchdog.core.settings import NODE_NAME, PARAMETERS
 from paci_watchdog.ros import build
 from paci_watchdog.ros import parameters as params
+from paci_watchdog.ros.clock_watch import ClockWatch
 from paci_watchdog.ros.decode import Edge, ament_package_dirs
 from paci_watchdog.ros.graph import PUBLISHER_WATCH_PERIOD, PublisherWatch
 from paci_watchdog.session.session import (
-    CLOCK_JUMP_FORWARD_NS,
     ERROR,
     OK,
     WARN,
@@ -141,14 +140,7 @@ class PaciWatchdogNode(Node):
                     latch=False)  # sent once, latched by its publisher: nothing would ever clear a latch
         self._create_path_subscriptions()
         self._start_timer()
-        # a sim clock that leaps ahead would make the nominal schedule run through the leap (backward jumps the
-        # session sees itself); one that stops is watched on the steady clock, which it cannot stop
-        self._jump_handler = self.get_clock().create_jump_callback(
-            JumpThreshold(min_forward=Duration(nanoseconds=CLOCK_JUMP_FORWARD_NS), min_backward=None,
-                          on_clock_change=False), post_callback=self._guarded("clock jump", self._on_clock_jump))
-        self._ros_time_seen: tuple[int, float] | None = None  # (ROS time, steady time when it last changed)
-        self.create_timer(1.0, self._guarded("clock watch", self._watch_clock),
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.clock_watch = ClockWatch(self, self.session, self._guarded, self._evaluate)  # leaps and a stopped clock
         self.create_timer(PUBLISHER_WATCH_PERIOD, self._guarded("publisher watch", self._watch_publishers),
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"watching plans for robot '{self.robot.name}' in frame '{self.planning_frame}' "
@@ -320,30 +312,6 @@ class PaciWatchdogNode(Node):
         """Judge without new input (time to collision counts down, inputs that stopped fail safe); not when
         an input was judged within the last half period (snapshots at a higher rate keep the verdict fresh)."""
         if self.session.timer_due(self._now_ns()):
-            self._evaluate()
-
-    def _on_clock_jump(self, jump: TimeJump) -> None:
-        self.session.clock_jumped_forward(jump.delta.nanoseconds, self._now_ns())
-        self._evaluate()
-
-    def _watch_clock(self) -> None:
-        """Under use_sim_time, a /clock that has not advanced for prediction_timeout of wall time (stopped, or
-        never started) fails safe: the timer on ROS time would stop with it and leave the last verdict latched."""
-        now, steady = self._now_ns(), time.monotonic()
-        if self._ros_time_seen is None or self._ros_time_seen[0] != now:
-            self._ros_time_seen = (now, steady)
-        stalled = steady - self._ros_time_seen[1]
-        errors = self.session.internal_errors
-        clock = self.get_clock()
-        if isinstance(clock, ROSClock) and clock.ros_time_is_active and stalled > self.config.prediction_timeout:
-            reason = (f"the ROS clock has not advanced for {stalled:.1f} s of wall time (use_sim_time: is /clock "
-                      "published?)")
-            first = "clock" not in errors
-            errors["clock"] = reason
-            if first:
-                self.get_logger().error(reason)
-            self._evaluate()
-        elif errors.pop("clock", None) is not None:
             self._evaluate()
 
     def _now_ns(self) -> int:
