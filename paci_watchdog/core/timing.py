@@ -8,7 +8,8 @@ state corresponds to, at `now`), the model bounds the plan time tau(t) at every 
 * never faster than planned, and never more than `tolerance` ahead of the schedule, where the
   schedule is tau = max(window start, t) (a robot measured ahead keeps that lead, no more; measured
   at m, lead = progress_hi - max(w0, m), but progress_hi - m when measured before the window's
-  start already past w0: the robot runs the plan early while the schedule stands at w0):
+  start already past w0: the robot runs the plan early while the schedule stands at w0; one measured at
+  w0's pose, `at_start`, is not past it, whatever the progress interval's last sample step says):
       tau(t) <= min(progress_hi + (t - m), max(w0, t) + lead) + tolerance
 * never slower than `min_speed_scale` (lowered to the speed scale a controller is known to apply,
   `at_least`) once it may move (from now, or the window's start if later),
