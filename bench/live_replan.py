@@ -18,6 +18,7 @@ the obstacle's actual motion, exact distances with pinocchio/coal (bench/referen
 
 usage: .venv/bin/python -m bench.live_replan [--exe .venv/bin/paci_watchdog] [--parts replan advice]
            [--collide 10] [--clear 6] [--advice 6] [--seed 29] [--no-advice] [--warn 0.3] [--label latest]
+           [--only NAME ...]  (a subset of the corpus by name: a miss re-run alone)
        (also `python bench/live_replan.py`; reinstall the node first:
         .venv/bin/python -m pip install -q --no-deps --force-reinstall .)
 Writes bench/results/live_replan.json and live_advice.json (each run under its --label, others kept); exit 0
@@ -89,11 +90,17 @@ def trajectory(plan: dict, start: float) -> JointTrajectory:
 
 
 def snapshot(obstacle: ref.Obstacle | None, t_now: float, t_end: float, start: float) -> MarkerArray:
-    """The predictor: the obstacle from scenario time t_now to t_end every 0.1 s (None: an empty world)."""
+    """The predictor: the obstacle from scenario time t_now to t_end every 0.1 s and at each of its own samples in
+    between (None: an empty world). The samples are where the hand turns: a grid alone, linear between its
+    points, cuts the turn short (r41_003: the grid 0.05 s either side of the apex put the hand 27 mm short of it,
+    the executed motion clear by 23 mm of that prediction while it grazed the actual hand)."""
     out = MarkerArray()
     if obstacle is None:
         return out
-    times = np.arange(t_now, t_end + 1e-9, 0.1)
+    grid = np.arange(t_now, t_end + 1e-9, 0.1)
+    knots = obstacle.times[(obstacle.times > t_now) & (obstacle.times < t_end)]
+    knots = knots[np.abs(knots[:, None] - grid[None, :]).min(axis=1, initial=np.inf) > 1e-6]
+    times = np.sort(np.concatenate([grid, knots]))
     _, centres, semi = obstacle.at(times)
     for k, (t, c, s) in enumerate(zip(times, centres, semi, strict=True)):
         m = Marker(type=Marker.SPHERE, action=Marker.ADD, ns=obstacle.id, id=k, text="growth_rate=0.0")
@@ -424,8 +431,14 @@ def main() -> None:
     ap.add_argument("--no-advice", action="store_true", help="closed loop without the advice applied only")
     ap.add_argument("--label", default="latest", help="the run's key in the results files (e.g. before, after)")
     ap.add_argument("--budget", type=float, default=240.0, help="s: no new run starts after this")
+    ap.add_argument("--only", nargs="+", default=None, metavar="NAME",
+                    help="run only these scenarios of the corpus (by name), e.g. to re-run a miss")
     args = ap.parse_args()
     made = corpus(args)
+    if args.only:
+        made = {part: [s for s in made[part] if s["name"] in args.only] for part in made}
+        if not any(made.values()):
+            sys.exit(f"no scenario named {' '.join(args.only)} in the corpus")
     robot = ref.load_robot("ur5")
     domain = random.Random().randint(201, 230)  # apart from bench.common (150-200) and the tests
     log = Path(tempfile.gettempdir()) / f"live_replan_node_{domain}.log"
