@@ -19,7 +19,8 @@ spreads over all of them), each --runs times per number of people:
 --baseline DIR adds "baseline" and "baseline, cached check": the node as that tree's node.main() runs it,
 from another source tree (e.g. `git archive <rev> | tar -x -C DIR`, with PYTHONPATH=DIR), in turns with
 the others; --tree NAME=DIR (repeatable) adds NAME and "NAME, cached check" likewise.
-bench/diagnose/node_variant.py (this tree's, for every tree) picks the executor.
+Each tree's own node_variant.py picks the executor (bench/diagnose/ here, bench/ in trees before the layer
+packages: this tree's imports paci_watchdog.ros, which an older tree's package has not).
 The latency is counted from the probe's publish() returning (the figure as before). On this 2-core
 machine the node often wakes, and even answers, before that publish returns (bench/diagnose/latency_trace.py:
 the node preempts the probe), so each run also gives it counted from the publish's start
@@ -60,6 +61,12 @@ VARIANTS = {"main": ("main", {}), "main, numpy": ("main", {"PACI_WATCHDOG_NUMBA"
 PROBES = ("rclpy", "lean")
 
 
+def node_variant(root: Path) -> Path:
+    """The node_variant.py that runs `root`'s node (bench/diagnose/ from the layer packages on, bench/ before)."""
+    here = root / "bench" / "diagnose" / "node_variant.py"
+    return here if here.exists() else root / "bench" / "node_variant.py"
+
+
 def people(count: int, near: bool) -> list:
     """In the way: the first person crosses the arm; passing: everyone 1.2 m and more off its path."""
     first = 0.3 if near else 1.2
@@ -83,21 +90,21 @@ def main() -> None:
     ap.add_argument("--no-cached", action="store_true", help="trees without their cached-check variants")
     ap.add_argument("--out", default="latency", help="results file name in bench/results (without .json)")
     args = ap.parse_args()
-    variants = {v: (*VARIANTS[v], {}) for v in args.variants}
+    variants = {v: (*VARIANTS[v], {}, REPO) for v in args.variants}
     trees = [f"baseline={args.baseline}"] if args.baseline else []
     for name, root in (t.split("=", 1) for t in trees + args.tree):
         tree = {"PYTHONPATH": str(Path(root).resolve())}
-        variants[name] = (*VARIANTS["main"], tree)
+        variants[name] = (*VARIANTS["main"], tree, Path(root).resolve())
         if not args.no_cached:
-            variants[f"{name}, cached check"] = (*VARIANTS["main, cached check"], tree)
+            variants[f"{name}, cached check"] = (*VARIANTS["main, cached check"], tree, Path(root).resolve())
     cells = [(v, p) for v in variants for p in args.probe]
     label = {cell: cell[0] if len(args.probe) == 1 else f"{cell[0]} [{cell[1]} probe]" for cell in cells}
     runs: dict[tuple[str, str], dict[int, list[dict]]] = {c: {n: [] for n in args.people} for c in cells}
     for _ in range(args.runs):
         for count in args.people:
             for variant, probe in cells:
-                executor, env, tree = variants[variant]
-                command = [sys.executable, str(REPO / "bench" / "diagnose" / "node_variant.py"), executor, "background"]
+                executor, env, tree, root = variants[variant]
+                command = [sys.executable, str(node_variant(root)), executor, "background"]
                 with running_node("paci_latency_probe", "check_rate:=1.0", *args.param, command=command,
                                   env={**env, **tree}) as (proc, peer):
                     result = _run(args, peer, count, probe, proc.pid)

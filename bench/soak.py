@@ -34,6 +34,7 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from bench.common import REPO, running_node, write
+from bench.latency import node_variant
 from bench.timing import person, smooth_plan
 from paci_watchdog.ros import node as wd
 from paci_watchdog.ros.build import obstacles_to_markers, plan_to_msg, to_stamp
@@ -75,9 +76,9 @@ def main() -> None:
             variants[f"{name}, cached check"] = (root, {**env, "PACI_BENCH_CACHED_CHECK": "1"})
     results: dict[str, list[dict]] = {name: [] for name in variants}
     for _ in range(args.runs):
-        for name, (_root, env) in variants.items():
-            # as node.main() spins (this tree's node_variant.py; the tree's own paci_watchdog by PYTHONPATH)
-            command = [sys.executable, str(REPO / "bench" / "diagnose" / "node_variant.py"), "main", "background"]
+        for name, (root, env) in variants.items():
+            # as node.main() spins (the tree's own node_variant.py and, by PYTHONPATH, its own paci_watchdog)
+            command = [sys.executable, str(node_variant(root)), "main", "background"]
             print(f"== {name}", flush=True)
             with running_node("paci_soak", command=command, env=env) as (proc, peer):
                 results[name].append(_run(args, proc, peer))

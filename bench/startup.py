@@ -1,6 +1,7 @@
 """Start-up: node executable started -> first verdict on a latched plan (issue target <= 3 s, JIT included).
 
-usage: .venv/bin/python -m bench.startup [--runs 5]   (writes bench/results/startup.json)
+usage: .venv/bin/python -m bench.startup [--runs 5] [--baseline DIR] [--timeout 60] [--out startup]
+       (writes bench/results/OUT.json; --baseline: that source tree too, in turns)
 A probe publishes a UR5 100-waypoint plan latched (TRANSIENT_LOCAL; the node subscribes with the
 durability override) and a person in the arm's way at 20 Hz, then starts the node and times the
 first judged collision: a finite, positive ~/time_to_collision (the person is met about 40 s ahead).
@@ -28,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.common import REPO, write
+from bench.latency import node_variant
 from bench.timing import person, smooth_plan
 
 EXECUTABLE = str(Path(sys.executable).with_name("paci_watchdog"))
@@ -99,34 +101,62 @@ def first_verdict_s(command: list[str], env: dict, timeout: float = 60.0, detail
         rclpy.try_shutdown(context=context)
 
 
+def tree_commands(root: Path) -> tuple[list[str], list[str]]:
+    """(the node as its executable starts it, the first-check variant) for source tree `root`, run with
+    PYTHONPATH=root: its own entry module (-P: not the working directory's package) and node_variant.py (an older
+    tree's package is flat)."""
+    layered = (root / "paci_watchdog" / "ros" / "entry.py").exists()
+    entry = "paci_watchdog.ros.entry" if layered else "paci_watchdog.entry"
+    return ([sys.executable, "-P", "-c", f"import sys; from {entry} import main; sys.exit(main())"],
+            [sys.executable, str(node_variant(root)), "main", "first-check"])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--baseline", type=Path, help="a source tree started as well, in turns (both trees then start "
+                    "as `python -c 'from <entry> import main'` with PYTHONPATH=<tree>, the executable's own code)")
+    ap.add_argument("--timeout", type=float, default=60.0, help="seconds to wait for a first verdict")
+    ap.add_argument("--out", default="startup", help="results file name in bench/results (without .json)")
     args = ap.parse_args()
-    samples: dict[str, list[float]] = {"numpy": [], "cold cache": [], "warm cache": [],
-                                       "cold, first check compiles": []}
+    trees = {"node": ([EXECUTABLE], VARIANT, {})}
+    if args.baseline:
+        trees = {name: (*tree_commands(root.resolve()), {"PYTHONPATH": str(root.resolve())})
+                 for name, root in (("node", REPO), ("baseline", args.baseline))}
+    names = ("numpy", "cold cache", "warm cache", "cold, first check compiles")
+    samples: dict[str, dict[str, list]] = {tree: {name: [] for name in names} for tree in trees}
     for _ in range(args.runs):
-        cache = tempfile.mkdtemp(prefix="paci-numba-")
-        try:
-            runs = [("numpy", EXECUTABLE, {"PACI_WATCHDOG_NUMBA": "0"}),
-                    ("cold cache", EXECUTABLE, {"NUMBA_CACHE_DIR": cache}),
-                    ("warm cache", EXECUTABLE, {"NUMBA_CACHE_DIR": cache})]
-            for name, command, env in runs:
-                samples[name].append(first_verdict_s([command], env))
-            shutil.rmtree(cache)
-            os.makedirs(cache)
-            samples["cold, first check compiles"].append(first_verdict_s(VARIANT, {"NUMBA_CACHE_DIR": cache}))
-        finally:
-            shutil.rmtree(cache, ignore_errors=True)
-    rows = {}
-    for name, values in samples.items():
-        ok = np.array([v for v in values if v is not None])
-        rows[name] = {"runs": len(values), "no_verdict": len(values) - len(ok), "min_s": float(ok.min()),
-                      "p50_s": float(np.median(ok)), "max_s": float(ok.max()), "samples_s": ok.tolist()}
-        print(f"{name:<28} first verdict p50 {rows[name]['p50_s']:.2f} s (min {rows[name]['min_s']:.2f}, "
-              f"max {rows[name]['max_s']:.2f}; {len(ok)}/{len(values)} runs)")
-    path = write("startup", {"target_s": 3.0, "plan": "UR5, 100 waypoints, latched", "rows": rows,
-                             "load_average": os.getloadavg()})
+        for tree, (node, variant, path) in trees.items():
+            cache = tempfile.mkdtemp(prefix="paci-numba-")
+            try:
+                runs = [("numpy", {"PACI_WATCHDOG_NUMBA": "0"}), ("cold cache", {"NUMBA_CACHE_DIR": cache}),
+                        ("warm cache", {"NUMBA_CACHE_DIR": cache})]
+                for name, env in runs:
+                    samples[tree][name].append(first_verdict_s(node, {**path, **env}, args.timeout))
+                shutil.rmtree(cache)
+                os.makedirs(cache)
+                samples[tree][names[3]].append(first_verdict_s(variant, {**path, "NUMBA_CACHE_DIR": cache},
+                                                               args.timeout))
+            finally:
+                shutil.rmtree(cache, ignore_errors=True)
+            print(f"{tree}: " + ", ".join(f"{n} {v[-1]}" for n, v in samples[tree].items()), flush=True)
+    by_tree = {}
+    for tree, by_name in samples.items():
+        rows = by_tree[tree] = {}
+        for name, values in by_name.items():
+            ok = np.array([v for v in values if v is not None])
+            rows[name] = {"runs": len(values), "no_verdict": len(values) - len(ok),
+                          "min_s": float(ok.min()) if len(ok) else None,
+                          "p50_s": float(np.median(ok)) if len(ok) else None,
+                          "max_s": float(ok.max()) if len(ok) else None, "samples_s": ok.tolist()}
+            if len(ok):
+                print(f"{tree:<9} {name:<28} first verdict p50 {rows[name]['p50_s']:.2f} s (min "
+                      f"{rows[name]['min_s']:.2f}, max {rows[name]['max_s']:.2f}; {len(ok)}/{len(values)} runs)")
+            else:
+                print(f"{tree:<9} {name:<28} no verdict within {args.timeout:.0f} s in {len(values)} runs")
+    extra = {"trees": by_tree, "baseline": str(args.baseline)} if args.baseline else {}
+    path = write(args.out, {"target_s": 3.0, "plan": "UR5, 100 waypoints, latched", "rows": by_tree["node"],
+                            "load_average": os.getloadavg(), **extra})
     print(f"written {path}")
 
 

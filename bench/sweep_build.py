@@ -1,6 +1,6 @@
 """Sweep build (Watchdog.set_plan, conservative method) of today's package against an older revision's.
 
-usage: .venv/bin/python -m bench.sweep_build [--old-rev REV] [--repeat N] [--waypoints 100 1000 10000]
+usage: .venv/bin/python -m bench.sweep_build [--old-rev REV | --old-tree DIR] [--repeat N] [--waypoints 100 1000 10000]
        (writes bench/results/sweep_build.json)
 
 Both packages are loaded into one process (the old one from `git archive REV paci_watchdog`, imported
@@ -57,11 +57,17 @@ def timed(dog, plan, samples: list[float]) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--old-rev", default="main")
+    parser.add_argument("--old-tree", type=Path, help="the old package from this source tree instead of --old-rev "
+                        "(e.g. a `git archive` extracted where git is not: a tree copied out of the repository)")
     parser.add_argument("--repeat", type=int, default=200, help="repetitions (a tenth past 5000 slabs)")
     parser.add_argument("--waypoints", type=int, nargs="*", default=[100, 1000, 10000])
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
-        old = old_package(args.old_rev, Path(tmp))
+        old = "paci_watchdog_old"
+        if args.old_tree:
+            load_tree(str(args.old_tree.resolve()), old)
+        else:
+            old_package(args.old_rev, Path(tmp))
         old_scenario = importlib.import_module(f"{old}.scenario")
         old_watchdog = importlib.import_module(f"{old}.watchdog")
         robot, old_robot = cached_robot("ur5", None, ()), old_scenario.cached_robot("ur5", None, ())
@@ -97,7 +103,7 @@ def main() -> None:
                   f"(p10-p90 {row['old']['p10_ms']:.2f}-{row['old']['p90_ms']:.2f})  new p50 "
                   f"{row['new']['p50_ms']:7.2f} ms (p10-p90 {row['new']['p10_ms']:.2f}-{row['new']['p90_ms']:.2f})"
                   f"  x{row['old']['p50_ms'] / row['new']['p50_ms']:.1f}  max |diff| {worst:.1e}  n={repeat}")
-    path = write("sweep_build", {"old_rev": args.old_rev, "rows": rows})
+    path = write("sweep_build", {"old_rev": str(args.old_tree) if args.old_tree else args.old_rev, "rows": rows})
     print(f"written {path}")
 
 
