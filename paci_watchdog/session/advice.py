@@ -105,6 +105,10 @@ def advised(judgement: Judgement, dog: Watchdog, obstacles: list[ObstaclePredict
     if APPROACH in judgement.at_risk_segments and dog.plan is not None and not dog.plan.has_approach:
         judgement.speed_advice = lambda: (NO_SAFE_SCALE, "the approach (segment -1) is not checked")
         return judgement
+    fastest = float(config.speed_scale_ladder[0])
+    if clear_as_planned(judgement, fastest):
+        judgement.speed_advice = lambda: (fastest, "clear as planned: the check itself covers the run at scale 1")
+        return judgement
     judged = copy.copy(dog)
     ladder, change_time = config.speed_scale_ladder, config.speed_change_time
 
@@ -119,6 +123,18 @@ def advised(judgement: Judgement, dog: Watchdog, obstacles: list[ObstaclePredict
 
     judgement.speed_advice = run
     return judgement
+
+
+def clear_as_planned(judgement: Judgement, fastest: float) -> bool:
+    """Is the plan run at scale 1 known clear without advising? When the check itself found it clear: the check
+    covers every rate between its lower speed bound (min_speed_scale, or lower while a slower factor may still be
+    in effect) and the plan's, from the measured progress on, and the run at scale 1 (the robot keeping the plan's
+    speed, or regaining it from a slower factor that follow() already counts) stays within that: no speed change is
+    asked of a robot at scale 1, so speed_change_time (in which advise() lets the robot hold any slower rate) does
+    not apply. Saves the ladder's cost on every clear check (test_advice: ..._clear_means_the_run_at_scale_one_is_
+    clear); any other ladder top, or anything flagged, is advised in full."""
+    return (fastest == 1.0 and judgement.level == OK and not judgement.at_risk_segments
+            and judgement.verdict is not None)
 
 
 def idle(judgement: Judgement, config: SessionConfig) -> Judgement:

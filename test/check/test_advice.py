@@ -259,3 +259,29 @@ def test_the_early_check_finds_the_same_contacts_and_first_times_as_a_full_numpy
                 else:
                     assert f.min_separation == pytest.approx(g.min_separation, abs=1e-9)
     assert early_stops > 10  # the corpus has runs that stop early
+
+
+def test_a_check_that_is_clear_means_the_run_at_scale_one_is_clear(judged):
+    """The session advises the ladder's top (1) without running the ladder when its own check is clear
+    (session.advice.clear_as_planned): the check covers every rate in [min_speed_scale, 1] from the measured
+    progress, and advising the top means no change of speed, so no speed_change_time applies (advise's change
+    time lets a robot hold any slower rate, even 0, which the check's own assumption excludes). Held here
+    against advise() itself, over measured timings at several points of each plan and obstacles shifted in time
+    (clear and colliding)."""
+    import dataclasses
+
+    clear_checks = 0
+    for name in NAMES:
+        scenario, dog, _ = judged[name]
+        w0, w1 = scenario.plan.window
+        for fraction in (0.0, 0.3, 0.6):
+            m = w0 + fraction * (w1 - w0)
+            timing = Timing(m, m - 0.02, m + 0.02, 0.5, 0.1, m)
+            for shift in (-1.0, 0.0, 1.0, 2.5):
+                obstacles = [dataclasses.replace(o, times=o.times + shift) for o in scenario.obstacles]
+                if dog.check(obstacles, timing).collision:
+                    continue
+                clear_checks += 1
+                at_one = advice.advise(dog, obstacles, (1.0, 0.0), timing, speed_change_time=0.0).scales[0]
+                assert at_one.clear, (name, fraction, shift)
+    assert clear_checks >= 40, clear_checks  # the implication was exercised, not vacuous
