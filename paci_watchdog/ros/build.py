@@ -135,6 +135,7 @@ def float_msg(value: float) -> Float64:
 
 
 _FLOAT64 = struct.Struct("<d")
+_ZEROS = bytes(4)
 _EMPTY_LAYOUT = bytes(8)  # std_msgs/MultiArrayLayout: no dimensions, data_offset 0
 
 
@@ -158,9 +159,7 @@ def at_risk_cdr(segments: list[int]) -> bytes:
 
 def float64_cdr(value: float) -> bytes:
     """float_msg(value), serialized (std_msgs/Float64: the encapsulation, then the double)."""
-    out = cdr.Writer()
-    out.pack(8, _FLOAT64, float(value))
-    return out.bytes()
+    return cdr.CDR_LE + _FLOAT64.pack(float(value))  # the payload starts 8-aligned: no padding
 
 
 def diagnostics_cdr(judgement: Judgement, stamp_ns: int, hardware_id: str) -> bytes:
@@ -169,22 +168,32 @@ def diagnostics_cdr(judgement: Judgement, stamp_ns: int, hardware_id: str) -> by
     rclpy's serialize_message gives. Building the message objects (a KeyValue per value) and converting them
     took a quarter of the node's work on a message that changed the verdict (bench/node_stages.py)."""
     values = judgement.values
-    out = cdr.Writer()
-    out.pack(4, _DIAGNOSTICS_HEAD, *cdr.stamp_words(stamp_ns), 1, 1, judgement.level)
-    out.raw(_NAME_CDR, 4)
-    out.string(judgement.message)
-    out.string(hardware_id)
-    out.u32(len(values))
+    # every part after the head starts 4-aligned: each string padded to 4 but the last, which ends at its NUL as
+    # serialize_message's do; parts joined once (cdr.Writer's align per field cost 2x, refactor_ab / soak.json)
+    parts = [cdr.CDR_LE, _DIAGNOSTICS_HEAD.pack(*cdr.stamp_words(stamp_ns), 1, 1, judgement.level), _NAME_CDR,
+             _padded(cdr.string_bytes(judgement.message)), _hardware_cdr(hardware_id), cdr.u32_bytes(len(values))]
     for key, value in values.items():
-        out.raw(_key_cdr(key), 4)
-        out.string(str(value))
-    return out.bytes()
+        parts += (_key_cdr(key), _padded(cdr.string_bytes(str(value))))
+    last = parts[-1]
+    parts[-1] = last[:4 + cdr.u32(last)[0]]  # without the padding after the last NUL (no value: a u32, whole)
+    return b"".join(parts)
+
+
+def _padded(string: bytes) -> bytes:
+    """A CDR string (string_bytes) with the zeros up to the next 4-byte boundary: what follows it is 4-aligned."""
+    return string + _ZEROS[:-len(string) & 3]
 
 
 @lru_cache(maxsize=256)
 def _key_cdr(key: str) -> bytes:
-    """A diagnostics key as a CDR string: the keys are the code's few names, the same every time."""
-    return cdr.string_bytes(key)
+    """A diagnostics key as a padded CDR string: the keys are the code's few names, the same every time."""
+    return _padded(cdr.string_bytes(key))
+
+
+@lru_cache(maxsize=8)
+def _hardware_cdr(hardware_id: str) -> bytes:
+    """The node's hardware_id, padded: one per node, the same every time."""
+    return _padded(cdr.string_bytes(hardware_id))
 
 
 # stamp, frame_id "" (length 1, its NUL, padding), one status, its level (padded: the name's length is 4-aligned)

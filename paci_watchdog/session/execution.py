@@ -91,8 +91,12 @@ def check(state: PlanState, watchdog: Watchdog, obstacles: Iterable[ObstaclePred
     if alternate is not None and not (timing.measured and not alternate.following) and (
             timing.progress_lo - timing.tolerance < alternate.plan.window[1]):  # else its approach is behind the robot
         verdict = joined(verdict, alternate.watchdog.check(obstacles, timing))
-    return from_knot(verdict, watchdog.plan.remaining_segments(timing.progress_lo - timing.tolerance)[0]
-                     if watchdog.plan is not None else None)
+    plan = watchdog.plan
+    if plan is None:
+        return from_knot(verdict, None)
+    # remaining_segments(t)[0] without listing every remaining segment (a tenth of the node's work per message)
+    piece = int(plan.piece_at(np.array([timing.progress_lo - timing.tolerance]))[0])
+    return from_knot(verdict, int(plan.piece_segment[piece]))
 
 
 def from_knot(verdict: Verdict, first: int | None) -> Verdict:
