@@ -102,6 +102,8 @@ def advised(judgement: Judgement, dog: Watchdog, obstacles: list[ObstaclePredict
             config: SessionConfig) -> Judgement:
     """The judgement of a check, its safe speed scale to come (advise, when first read): the watchdog is copied
     (its plan and sweep as judged), so a plan replacing this one before the output is built does not leak in."""
+    if not config.speed_advice:
+        return judgement  # off: nothing reads the advice, nothing is copied or judged for it
     if APPROACH in judgement.at_risk_segments and dog.plan is not None and not dog.plan.has_approach:
         judgement.speed_advice = lambda: (NO_SAFE_SCALE, "the approach (segment -1) is not checked")
         return judgement

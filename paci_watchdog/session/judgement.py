@@ -38,6 +38,7 @@ class Judgement:
         # the verdict leaves first); until set: -1, fail safe, with this judgement's message
         self.speed_advice: Callable[[], tuple[float, str]] = lambda: (NO_SAFE_SCALE, message)
         self._speed: tuple[float, str] | None = None
+        self.advice_on = True  # speed_advice: the session sets it; off, the diagnostics carry no advice
         self._describe: Callable[[], Values] | None = None if isinstance(values, dict) else values
         self._values: Values | None = values if isinstance(values, dict) else None
 
@@ -47,7 +48,7 @@ class Judgement:
         if self._values is None:
             assert self._describe is not None
             self._values = self._describe()
-        if "safe speed scale" not in self._values:
+        if self.advice_on and "safe speed scale" not in self._values:
             scale, reason = self.speed
             self._values["safe speed scale"] = f"{scale:g}" if scale != NO_SAFE_SCALE else f"{scale:g} ({reason})"
         if self.extra:

@@ -31,9 +31,10 @@ class OutputSchedule:
         self._pending_key: tuple | None = None  # what the diagnostics due now say
 
     def due(self, judgement: Judgement, now_ns: int, plan_start_ns: int | None,
-            markers_period: float | None) -> list[str]:
-        """The outputs due for one judgement, at-risk segments first; markers_period None: no markers."""
-        due = list(VERDICT_OUTPUTS)
+            markers_period: float | None, advice: bool = True) -> list[str]:
+        """The outputs due for one judgement, at-risk segments first; markers_period None: no markers; advice
+        False: no safe_speed_scale (speed_advice off)."""
+        due = [name for name in VERDICT_OUTPUTS if advice or name != "safe_speed_scale"]
         key = (judgement.level, tuple(judgement.at_risk_segments), _NUMBERS.sub("#", judgement.message),
                plan_start_ns)
         if key != self._diagnostics_key or _period_over(self._last_diagnostics_ns, now_ns, DIAGNOSTICS_PERIOD):

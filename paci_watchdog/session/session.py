@@ -247,7 +247,7 @@ class WatchdogSession:
         """The outputs due, at-risk segments first (OutputSchedule); the edge builds each, then output_sent."""
         state, cfg = self.plan_state, self.config
         return self.schedule.due(judgement, now_ns, None if state is None else state.start_ns,
-                                 cfg.markers_period if cfg.publish_markers else None)
+                                 cfg.markers_period if cfg.publish_markers else None, cfg.speed_advice)
 
     def output_sent(self, name: str, now_ns: int) -> None:
         self.schedule.sent(name, now_ns)
@@ -264,9 +264,11 @@ class WatchdogSession:
         self.last_judged_ns = now_ns
         self.observe_clock(now_ns)
         try:
-            return advice.idle(self._judge(now_ns), self.config)
+            judgement = advice.idle(self._judge(now_ns), self.config)
         except Exception as exc:
-            return self._fail_safe(f"internal error: {exc!r}", now_ns)
+            judgement = self._fail_safe(f"internal error: {exc!r}", now_ns)
+        judgement.advice_on = self.config.speed_advice
+        return judgement
 
     def timer_due(self, now_ns: int) -> bool:
         """Does a re-check timer tick at now_ns judge? Not within half a check period after the last judgement

@@ -44,8 +44,8 @@ def _wrist(tau: float) -> np.ndarray:
 @pytest.fixture()
 def harness():
     # the re-check timer at 0.1 Hz: each judgement is the one on a snapshot's arrival, paired with its advice
-    h = Harness(prediction_timeout=5.0, joint_states_timeout=5.0, check_rate=0.1, publish_markers=False,
-                uncertainty_growth_rate=0.0)
+    h = Harness(speed_advice=True, prediction_timeout=5.0, joint_states_timeout=5.0, check_rate=0.1,
+                publish_markers=False, uncertainty_growth_rate=0.0)
     h.advice: list[float] = []  # type: ignore[attr-defined]
     h.peer.create_subscription(Float64, "paci_watchdog/safe_speed_scale", lambda m: h.advice.append(m.data),
                                wd.SAFE_SPEED_QOS)

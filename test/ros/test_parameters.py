@@ -42,7 +42,7 @@ EXPECTED = {
     "speed_change_time": (0.2, 0.0, 10.0),
     "require_joint_states": (False, None, None), "check_rate": (20.0, 0.1, 1000.0),
     "publish_markers": (True, None, None), "markers_period": (0.5, 0.0, 3600.0),
-    "speed_scale_ladder": ((1.0, 0.75, 0.5, 0.25, 0.0), 0.0, 1.0),
+    "speed_scale_ladder": ((1.0, 0.75, 0.5, 0.25, 0.0), 0.0, 1.0), "speed_advice": (False, None, None),
 }
 REBUILDS_SWEEP = {"method", "resolution", "mesh", "grid", "time_step", "arm_width", "safety_margin",
                   "joint_uncertainty", "prismatic_uncertainty", "interpolation_tolerance", "max_slab_duration",

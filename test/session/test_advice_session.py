@@ -56,7 +56,7 @@ class SlowCell:
         self.samples = samples
         self.plan = make_plan(robot, JOINTS, TIMES, Q)
         self.session = WatchdogSession(robot, SessionConfig(uncertainty_growth_rate=0.0, min_speed_scale=0.5,
-                                                            **config))
+                                                            **{"speed_advice": True, **config}))
         self.edge = Edge(self.session)
 
     def prediction(self, t: float):
@@ -140,7 +140,7 @@ def test_without_speed_scaling_the_min_speed_scale_model_misses_the_slow_robot(u
 
 # ------------------------------------------------------------ applied factor: what it cannot vouch for
 def _config(**values) -> SessionConfig:
-    return SessionConfig(**{"joint_states_timeout": 0.5, "speed_change_time": 0.2, **values})
+    return SessionConfig(**{"joint_states_timeout": 0.5, "speed_change_time": 0.2, "speed_advice": True, **values})
 
 
 def test_a_replaced_factor_stays_in_effect_for_the_change_time():
@@ -204,3 +204,21 @@ def test_no_plan_advises_the_fastest_scale_and_a_checked_plan_follows_the_advice
     for _, j in judged:
         assert j.safe_speed_scale in (*cell.session.config.speed_scale_ladder, NO_SAFE_SCALE)
         assert j.values["safe speed scale"].split(" ")[0] == f"{j.safe_speed_scale:g}"
+
+
+def test_with_speed_advice_off_nothing_is_advised_published_or_said(ur5, slow_hand, monkeypatch):
+    """speed_advice false (the default): no ~/safe_speed_scale output is due, the diagnostics carry no advice,
+    and the ladder is never judged (its cost is not paid)."""
+    from paci_watchdog.session import advice as session_advice
+
+    samples, _ = slow_hand
+    cell = SlowCell(ur5, samples, speed_advice=False)
+    calls = []
+    monkeypatch.setattr(session_advice, "advise", lambda *a, **k: calls.append(a))
+    judged = cell.run(1.0, speed_scaling=False)
+    assert judged
+    for _, j in judged:
+        assert "safe speed scale" not in j.values
+        assert "safe_speed_scale" not in cell.session.due_outputs(j, _ns(1.0))
+    assert calls == []
+    assert SessionConfig().speed_advice is False

@@ -224,7 +224,7 @@ def test_diagnostics_follow_every_change_of_verdict_at_once_and_are_periodic_oth
     start = NOW + 20 * 10**9
     session = _session(ur5, scenario, start, publish_markers=False)
     assert session.judge(NOW).level == ERROR  # no predictions yet
-    verdict = ["at_risk_segments", "time_to_collision", "min_separation", "safe_speed_scale"]
+    verdict = ["at_risk_segments", "time_to_collision", "min_separation"]  # speed_advice off: no safe_speed_scale
     assert _due(session, NOW) == [*verdict, "diagnostics"]  # the first
     assert _due(session, NOW + 10**8) == verdict  # the same verdict (its numbers aside): not yet
     edge(session).on_obstacles(obstacles_to_markers(scenario.obstacles, start), NOW + 2 * 10**8)
