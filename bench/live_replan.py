@@ -181,7 +181,7 @@ class Cell:
 def start_node(exe: str, domain: int, log: Path) -> subprocess.Popen:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     args = [exe, "--ros-args", "-p", "robot_model:=ur5", "-p", "uncertainty_growth_rate:=0.0",
-            "-p", "publish_markers:=false"]
+            "-p", "publish_markers:=false", "-p", "speed_advice:=true"]
     return subprocess.Popen(args, env=env, stdout=log.open("w"), stderr=subprocess.STDOUT, text=True)
 
 
@@ -453,7 +453,8 @@ def main() -> None:
             sys.exit(1)
         meta = {**revision(), "when": time.strftime("%Y-%m-%dT%H:%M:%S"), "command": " ".join(sys.argv),
                 "exe": args.exe, "seed": args.seed, "warn_s": args.warn,
-                "node_parameters": ["robot_model:=ur5", "uncertainty_growth_rate:=0.0", "publish_markers:=false"]}
+                "node_parameters": ["robot_model:=ur5", "uncertainty_growth_rate:=0.0", "publish_markers:=false",
+                                    "speed_advice:=true"]}
         rows: list[dict] = []
         if "replan" in args.parts:
             for scn in made["replan"]:
