@@ -30,7 +30,6 @@ import numpy as np
 from paci_watchdog.check import conservative
 from paci_watchdog.check.watchdog import Watchdog
 from paci_watchdog.core.errors import InputError
-from paci_watchdog.core.limits import MOVING_STEP
 from paci_watchdog.core.obstacles import ObstaclePrediction
 from paci_watchdog.core.settings import ladder_problem
 from paci_watchdog.core.timing import Timing
@@ -282,40 +281,6 @@ def held_edges(count: int, wall: tuple[float, float], origin: float, step: float
     edges = origin + step * np.arange(lo, max(hi, lo + 1) + 1)
     inner = edges[(edges > wall[0]) & (edges < wall[1])]
     return np.concatenate([[wall[0]], inner, [wall[1]]])
-
-
-MAX_STOP_SAMPLES = 20_000  # samples an obstacle is subdivided into at most for the stop (beyond: coarser steps)
-
-
-def subdivided(obstacle: ObstaclePrediction, t0: float, t1: float, step: float,
-               near: np.ndarray | None = None) -> ObstaclePrediction:
-    """The same obstacle with samples added so that no sample interval within [t0, t1] is longer than about
-    `step`: the check bounds an obstacle's motion within an interval as an added distance, which a standing
-    robot judged over the whole window would otherwise pay in full. Exact: position and size are linear
-    between samples (the added ones lie on them) and every added piece keeps its segment's direction (a
-    piece never becomes shorter than MOVING_STEP, the length below which a step counts as standing)."""
-    times = obstacle.times
-    if len(times) < 2 or not np.isfinite(t1) or t1 <= t0:
-        return obstacle
-    step = max(step, (t1 - t0) / MAX_STOP_SAMPLES)
-    lo, hi = np.maximum(times[:-1], t0), np.minimum(times[1:], t1)
-    moves = np.diff(obstacle.sample_table, axis=0)  # (S-1, 6) centre and extents per interval
-    length = np.linalg.norm(moves[:, :3], axis=1)
-    pieces = np.where(hi > lo, np.ceil((hi - lo) / step), 1.0)
-    if near is not None:  # only the intervals overlapping these (start, end) spans: where it came close
-        touching = ((near[None, :, 0] <= times[1:, None]) & (near[None, :, 1] >= times[:-1, None])).any(axis=1)
-        pieces = np.where(touching, pieces, 1.0)
-    pieces = np.where(length > MOVING_STEP, np.minimum(pieces, np.floor(length / (2 * MOVING_STEP))), pieces)
-    pieces = np.maximum(pieces, 1).astype(int)
-    if int(pieces.max()) == 1:
-        return obstacle
-    owner = np.repeat(np.arange(len(pieces)), pieces)
-    fraction = (np.arange(len(owner)) - np.repeat(np.cumsum(pieces) - pieces, pieces)) / pieces[owner]
-    table = np.vstack([obstacle.sample_table[owner] + fraction[:, None] * moves[owner], obstacle.sample_table[-1:]])
-    new_times = np.append(times[owner] + fraction * np.diff(times)[owner], times[-1])  # fraction 0: as given
-    return ObstaclePrediction(obstacle.id, obstacle.width, obstacle.height, obstacle.depth, new_times,
-                              np.ascontiguousarray(table[:, :3]), obstacle.growth_rate, obstacle.roll,
-                              np.ascontiguousarray(table[:, 3:]))
 
 
 def _stopped(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePrediction], timing: Timing,

@@ -118,19 +118,6 @@ def test_a_retimed_obstacle_at_virtual_time_is_the_real_one_at_wall_time():
     np.testing.assert_allclose(o.frames, moved.frames)
 
 
-def test_subdividing_an_obstacle_changes_nothing_it_predicts():
-    o = make_obstacle("p", 0.3, 0.4, 0.2, [0.0, 0.1, 0.3, 0.4], [[0, 0, 0], [0.2, 0, 0], [0.2, 0, 0], [0, 0.1, 0.3]],
-                      growth_rate=0.05, extents=[[0.2, 0.3, 0.4], [0.3, 0.3, 0.4], [0.1, 0.5, 0.4], [0.1, 0.2, 0.3]])
-    fine = advice.subdivided(o, 0.0, 0.4, 0.01)
-    assert len(fine.times) > 30 and set(o.times) <= set(fine.times)
-    t = np.linspace(-0.5, 1.0, 401)
-    for a, b in zip(o.centre_and_extents(t), fine.centre_and_extents(t), strict=True):
-        np.testing.assert_allclose(a, b, atol=1e-12)
-    # each sample step's direction of motion is its segment's (the standing one takes the previous moving one)
-    owner = o.segment_index(0.5 * (fine.times[:-1] + fine.times[1:]))
-    np.testing.assert_allclose(fine.frames, o.frames[owner], atol=1e-12)
-
-
 def test_measured_timing_and_a_change_time_only_widen_what_can_collide(judged):
     """With tolerances and a time to change speed every run is judged over more (never a clear it would
     not be nominally), and the advice is never faster than the nominal one."""
