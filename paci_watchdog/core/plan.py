@@ -38,6 +38,13 @@ BERNSTEIN = np.array([[comb(i, k) / comb(DEGREE, k) if k <= i else 0.0 for k in 
                       for i in range(DEGREE + 1)])
 
 
+def name_order(names: Sequence[str], wanted: Sequence[str]) -> tuple[list[int], list[str]]:
+    """Where each wanted name stands in `names` (joint states, a commanded state), and the wanted names missing
+    from it: values are mapped by joint name, never by position."""
+    index = {n: i for i, n in enumerate(names)}
+    return [index[n] for n in wanted if n in index], [n for n in wanted if n not in index]
+
+
 class CommandedState(NamedTuple):
     """What the controller commands at one plan time (its sample()): per plan joint, in plan joint order."""
 
@@ -48,11 +55,9 @@ class CommandedState(NamedTuple):
 
     def for_joints(self, joint_names: Sequence[str]) -> CommandedState:
         """The same state for another plan's joint order (a replacing plan); InputError for a joint it lacks."""
-        where = {n: i for i, n in enumerate(self.joint_names)}
-        missing = [n for n in joint_names if n not in where]
+        idx, missing = name_order(self.joint_names, joint_names)
         if missing:
             raise InputError(f"the commanded state has no value for joints {missing} (it has {list(self.joint_names)})")
-        idx = [where[n] for n in joint_names]
         return CommandedState(tuple(joint_names), self.positions[idx], self.velocities[idx], self.accelerations[idx])
 
 

@@ -10,7 +10,7 @@ import numpy as np
 from paci_watchdog.check.watchdog import Watchdog
 from paci_watchdog.core.errors import InputError
 from paci_watchdog.core.model import RobotModel
-from paci_watchdog.core.plan import CommandedState, Plan
+from paci_watchdog.core.plan import CommandedState, Plan, name_order
 from paci_watchdog.core.progress import ProgressTracker
 from paci_watchdog.session.records import PlanMessage
 
@@ -127,19 +127,18 @@ class JointStateSample:
         """Velocities in the given joint order, None unless every one of them is measured (and finite)."""
         if self.velocities is None:
             return None
-        index = {n: i for i, n in enumerate(self.names)}
-        if any(n not in index for n in joint_names):
+        idx, missing = name_order(self.names, joint_names)
+        if missing:
             return None
-        values = self.velocities[[index[n] for n in joint_names]]
+        values = self.velocities[idx]
         return values if np.isfinite(values).all() else None
 
     def for_joints(self, joint_names: tuple[str, ...]) -> np.ndarray:
         """Positions in the given joint order; InputError naming the joints it lacks."""
-        index = {n: i for i, n in enumerate(self.names)}
-        missing = [n for n in joint_names if n not in index]
+        idx, missing = name_order(self.names, joint_names)
         if missing:
             raise InputError(f"joint_states lack the plan's joints {missing}")
-        return self.positions[[index[n] for n in joint_names]]
+        return self.positions[idx]
 
     def held_joints(self, record: PlanMessage, robot: RobotModel) -> dict[str, float]:
         """The measured positions of the model joints the plan does not name (a controller holds them there)."""
