@@ -9,8 +9,13 @@ A fail-safe verdict (no predictions yet: every segment flagged, time to collisio
 turns so that machine load spreads over all of them:
   numpy        PACI_WATCHDOG_NUMBA=0 (the numpy check: before)
   cold cache   a fresh NUMBA_CACHE_DIR: the kernel compiles (in the background: numpy answers meanwhile)
-  warm cache   the same NUMBA_CACHE_DIR again: the kernel loads from it
+  warm cache   a NUMBA_CACHE_DIR the tree's kernels were compiled into before the runs (untimed): the kernel loads
+               from it (the cold run's cache cannot serve: it ends at its first verdict, seconds before its
+               compilation would)
   cold, first check compiles   no background warm-up: the first check waits for the compilation
+Each run also records when the probe first saw the node's plan subscription (matched_s: DDS discovery, which on
+this machine is bimodal with Fast DDS whatever the node does: a pair of bare rclpy nodes match either at once or
+about 3 s after the participant was created, its periodic announcement) and the first verdict after it.
 """
 
 from __future__ import annotations
@@ -42,7 +47,8 @@ def first_verdict_s(command: list[str], env: dict, timeout: float = 60.0, detail
 
     detail, if given, receives "first_message_s": the node's first at_risk_segments of any content
     (it publishes one when it has judged anything, a fail-safe verdict included: the split between
-    start-up and judging)."""
+    start-up and judging), and "matched_s": when the probe's plan publisher first saw a subscription (the node's
+    plan subscription discovered: DDS discovery, not the node's work)."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -63,6 +69,7 @@ def first_verdict_s(command: list[str], env: dict, timeout: float = 60.0, detail
     obstacles_pub = probe.create_publisher(MarkerArray, "obstacles", wd.OBSTACLES_QOS)
     got: list[float] = []
     seen: list[float] = []
+    matched: list[float] = []
 
     def on_time_to_collision(msg: Float64) -> None:
         if 0.0 < msg.data < float("inf"):  # judged: plan and person (a fail-safe verdict says 0)
@@ -89,9 +96,12 @@ def first_verdict_s(command: list[str], env: dict, timeout: float = 60.0, detail
             if time.perf_counter() >= next_send:
                 obstacles_pub.publish(near)
                 next_send = time.perf_counter() + 0.05
+            if not matched and plan_pub.get_subscription_count():
+                matched.append(time.perf_counter())
             executor.spin_once(timeout_sec=0.005)
         if detail is not None:
             detail["first_message_s"] = seen[0] - started if seen else None
+            detail["matched_s"] = matched[0] - started if matched else None
         return got[0] - started if got else None
     finally:
         proc.send_signal(signal.SIGTERM)
@@ -99,6 +109,17 @@ def first_verdict_s(command: list[str], env: dict, timeout: float = 60.0, detail
         executor.shutdown()
         probe.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+def warm_cache(root: Path | None, cache: str) -> None:
+    """Compile `root`'s kernels (None: the installed package's) into `cache` as its node loads them (the node module
+    imported first: the MarkerArray re-read kernel too), untimed."""
+    layered = root is None or (root / "paci_watchdog" / "ros" / "entry.py").exists()
+    node, kernels = (("paci_watchdog.ros.node", "paci_watchdog.check.kernels") if layered
+                     else ("paci_watchdog.node", "paci_watchdog.kernels"))
+    code = f"import {node}, {kernels} as k; assert k.ready(), k.compile_error"
+    env = dict(os.environ, NUMBA_CACHE_DIR=cache, **({"PYTHONPATH": str(root)} if root else {}))
+    subprocess.run([sys.executable, *(["-P"] if root else []), "-c", code], env=env, check=True)
 
 
 def tree_commands(root: Path) -> tuple[list[str], list[str]]:
@@ -119,39 +140,59 @@ def main() -> None:
     ap.add_argument("--timeout", type=float, default=60.0, help="seconds to wait for a first verdict")
     ap.add_argument("--out", default="startup", help="results file name in bench/results (without .json)")
     args = ap.parse_args()
-    trees = {"node": ([EXECUTABLE], VARIANT, {})}
+    trees = {"node": ([EXECUTABLE], VARIANT, {}, None)}
     if args.baseline:
-        trees = {name: (*tree_commands(root.resolve()), {"PYTHONPATH": str(root.resolve())})
+        trees = {name: (*tree_commands(root.resolve()), {"PYTHONPATH": str(root.resolve())}, root.resolve())
                  for name, root in (("node", REPO), ("baseline", args.baseline))}
     names = ("numpy", "cold cache", "warm cache", "cold, first check compiles")
     samples: dict[str, dict[str, list]] = {tree: {name: [] for name in names} for tree in trees}
-    for _ in range(args.runs):
-        for tree, (node, variant, path) in trees.items():
-            cache = tempfile.mkdtemp(prefix="paci-numba-")
-            try:
-                runs = [("numpy", {"PACI_WATCHDOG_NUMBA": "0"}), ("cold cache", {"NUMBA_CACHE_DIR": cache}),
-                        ("warm cache", {"NUMBA_CACHE_DIR": cache})]
-                for name, env in runs:
-                    samples[tree][name].append(first_verdict_s(node, {**path, **env}, args.timeout))
-                shutil.rmtree(cache)
-                os.makedirs(cache)
-                samples[tree][names[3]].append(first_verdict_s(variant, {**path, "NUMBA_CACHE_DIR": cache},
-                                                               args.timeout))
-            finally:
-                shutil.rmtree(cache, ignore_errors=True)
-            print(f"{tree}: " + ", ".join(f"{n} {v[-1]}" for n, v in samples[tree].items()), flush=True)
+    matched: dict[str, dict[str, list]] = {tree: {name: [] for name in names} for tree in trees}
+    warm = {tree: tempfile.mkdtemp(prefix="paci-numba-warm-") for tree in trees}
+    try:
+        for tree, (*_, root) in trees.items():
+            warm_cache(root, warm[tree])
+        for _ in range(args.runs):
+            for tree, (node, variant, path, _root) in trees.items():
+                cache = tempfile.mkdtemp(prefix="paci-numba-")
+                try:
+                    runs = [("numpy", node, {"PACI_WATCHDOG_NUMBA": "0"}),
+                            ("cold cache", node, {"NUMBA_CACHE_DIR": cache}),
+                            ("warm cache", node, {"NUMBA_CACHE_DIR": warm[tree]})]
+                    for name, command, env in runs:
+                        detail: dict = {}
+                        samples[tree][name].append(first_verdict_s(command, {**path, **env}, args.timeout, detail))
+                        matched[tree][name].append(detail.get("matched_s"))
+                    shutil.rmtree(cache)
+                    os.makedirs(cache)
+                    detail = {}
+                    samples[tree][names[3]].append(first_verdict_s(variant, {**path, "NUMBA_CACHE_DIR": cache},
+                                                                   args.timeout, detail))
+                    matched[tree][names[3]].append(detail.get("matched_s"))
+                finally:
+                    shutil.rmtree(cache, ignore_errors=True)
+                print(f"{tree}: " + ", ".join(f"{n} {v[-1]} (matched {matched[tree][n][-1]})"
+                                              for n, v in samples[tree].items()), flush=True)
+    finally:
+        for path in warm.values():
+            shutil.rmtree(path, ignore_errors=True)
     by_tree = {}
     for tree, by_name in samples.items():
         rows = by_tree[tree] = {}
         for name, values in by_name.items():
             ok = np.array([v for v in values if v is not None])
+            found = [m for m in matched[tree][name] if m is not None]
+            after = [v - m for v, m in zip(values, matched[tree][name], strict=True) if v is not None and m is not None]
             rows[name] = {"runs": len(values), "no_verdict": len(values) - len(ok),
                           "min_s": float(ok.min()) if len(ok) else None,
                           "p50_s": float(np.median(ok)) if len(ok) else None,
-                          "max_s": float(ok.max()) if len(ok) else None, "samples_s": ok.tolist()}
+                          "max_s": float(ok.max()) if len(ok) else None, "samples_s": ok.tolist(),
+                          "matched_samples_s": matched[tree][name],
+                          "matched_p50_s": float(np.median(found)) if found else None,
+                          "after_match_p50_s": float(np.median(after)) if after else None}
             if len(ok):
                 print(f"{tree:<9} {name:<28} first verdict p50 {rows[name]['p50_s']:.2f} s (min "
-                      f"{rows[name]['min_s']:.2f}, max {rows[name]['max_s']:.2f}; {len(ok)}/{len(values)} runs)")
+                      f"{rows[name]['min_s']:.2f}, max {rows[name]['max_s']:.2f}; {len(ok)}/{len(values)} runs); "
+                      f"plan subscription matched p50 {rows[name]['matched_p50_s']}")
             else:
                 print(f"{tree:<9} {name:<28} no verdict within {args.timeout:.0f} s in {len(values)} runs")
     extra = {"trees": by_tree, "baseline": str(args.baseline)} if args.baseline else {}
