@@ -2,6 +2,8 @@
 
 usage: .venv/bin/python -m bench.startup [--runs 5] [--baseline DIR] [--timeout 60] [--out startup]
        (writes bench/results/OUT.json; --baseline: that source tree too, in turns)
+       .venv/bin/python -m bench.startup --bare-pair 10 [--out startup]
+       (DDS discovery alone: "bare_pair" added to OUT.json, the rest of it kept)
 A probe publishes a UR5 100-waypoint plan latched (TRANSIENT_LOCAL; the node subscribes with the
 durability override) and a person in the arm's way at 20 Hz, then starts the node and times the
 first judged collision: a finite, positive ~/time_to_collision (the person is met about 40 s ahead).
@@ -21,6 +23,7 @@ about 3 s after the participant was created, its periodic announcement) and the 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import random
 import shutil
@@ -111,6 +114,47 @@ def first_verdict_s(command: list[str], env: dict, timeout: float = 60.0, detail
         rclpy.try_shutdown(context=context)
 
 
+BARE_NODE = ("import rclpy; from rclpy.qos import qos_profile_sensor_data as q; from visualization_msgs.msg import "
+             "MarkerArray as M; rclpy.init(); n = rclpy.create_node('paci_watchdog'); "
+             "n.create_subscription(M, 'obstacles', lambda m: None, q); rclpy.spin(n)")
+
+
+def bare_match_s(settle: float, timeout: float = 10.0) -> dict:
+    """DDS discovery without the watchdog: a bare rclpy node subscribing at once (as bench.startup starts the node:
+    private domain, LOCALHOST range) and a probe publisher, created `settle` s before the node starts. Seconds from
+    the node's start to its node being created (stamped by the node on stderr) and to the probe matching it."""
+    import rclpy
+    from visualization_msgs.msg import MarkerArray
+
+    from paci_watchdog.ros import node as wd
+
+    domain = random.randint(150, 200)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    probe = rclpy.create_node("paci_startup_probe", context=context)
+    publisher = probe.create_publisher(MarkerArray, "obstacles", wd.OBSTACLES_QOS)
+    time.sleep(settle)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    code = BARE_NODE.replace("rclpy.spin(n)", "import sys, time; print(time.perf_counter(), file=sys.stderr, "
+                             "flush=True); rclpy.spin(n)")
+    started = time.perf_counter()
+    proc = subprocess.Popen([sys.executable, "-c", code], env=env, stderr=subprocess.PIPE, text=True)
+    matched = None
+    try:
+        while time.perf_counter() - started < timeout and proc.poll() is None:
+            if publisher.get_subscription_count():
+                matched = time.perf_counter() - started
+                break
+            time.sleep(0.005)
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=20)
+        probe.destroy_node()
+        rclpy.try_shutdown(context=context)
+    stamps = [float(line) for line in err.split() if line.replace(".", "", 1).isdigit()]
+    return {"settle_s": settle, "matched_s": matched, "node_created_s": stamps[0] - started if stamps else None}
+
+
 def warm_cache(root: Path | None, cache: str) -> None:
     """Compile `root`'s kernels (None: the installed package's) into `cache` as its node loads them (the node module
     imported first: the MarkerArray re-read kernel too), untimed."""
@@ -139,7 +183,19 @@ def main() -> None:
                     "as `python -c 'from <entry> import main'` with PYTHONPATH=<tree>, the executable's own code)")
     ap.add_argument("--timeout", type=float, default=60.0, help="seconds to wait for a first verdict")
     ap.add_argument("--out", default="startup", help="results file name in bench/results (without .json)")
+    ap.add_argument("--bare-pair", type=int, default=0, metavar="N",
+                    help="only DDS discovery: N runs of a bare rclpy pair each with a fresh probe and one settled 4 s")
     args = ap.parse_args()
+    if args.bare_pair:
+        runs = [bare_match_s(settle) for _ in range(args.bare_pair) for settle in (0.0, 4.0)]
+        for run in runs:
+            print(run, flush=True)
+        path = REPO / "bench" / "results" / f"{args.out}.json"
+        kept = json.loads(path.read_text()) if path.exists() else {}
+        kept.pop("machine", None)
+        bare = {"node": BARE_NODE, "runs": runs, "load_average": os.getloadavg()}
+        print(f"written {write(args.out, {**kept, 'bare_pair': bare})}")
+        return
     trees = {"node": ([EXECUTABLE], VARIANT, {}, None)}
     if args.baseline:
         trees = {name: (*tree_commands(root.resolve()), {"PYTHONPATH": str(root.resolve())}, root.resolve())
