@@ -3,6 +3,7 @@
 usage: .venv/bin/python -m bench.generate [OUT_DIR] [--count 200] [--seed 1] [--jobs 2]
        .venv/bin/python -m bench.generate out/gen_arms --count 200 --seed 31 --arms new --families all
        .venv/bin/python -m bench.generate --live [OUT_DIR] [--count 36]      (default out/generated_live)
+       .venv/bin/python -m bench.generate --advice [OUT_DIR] [--count 100] [--seed 30]  (default out/generated_advice)
 Families, in turn (the name's last word, as in test/scenarios):
 - version 1: `normal` (people, arms and objects walking straight or curved or reaching through a point the
   robot passes, at that time or aimed beside it), `time_shift` (the same, 1-3 s early or late),
@@ -25,7 +26,15 @@ Robots UR5 and Panda alternate (--live: UR5 only by default, the robot tools/liv
 obstacles are aimed at a point of the robot's executed path (a good share collide), the rest beside it.
 --live writes scenarios with an `execution` block (start_delay 0-0.6 s, speed_scale 0.7-1.0) in every
 family (plus `plain`), named ..._exec, labelled in executed wall time like test/scenarios/live.
+--advice writes the crossing family (issue 30), named ..._advice as test/scenarios/advice: UR5 and Panda in turn,
+one or two crossers (three or four late in the plan on a stop's turn; a person of person size, a torso, a forearm or
+a hand, sizes +-15 %, 0.3-1.6 m/s, growing 0-0.05 m/s, most in view from t = 0) on straight lines through the arm's
+path at the time the plan run at 1, 0.75, 0.5 or 0.25 is there, and advice.json: per ladder scale clear, min
+distance and first contact, and the safe speed scale, from the exact reference (reference.label_scales); the answers
+in MIX's proportions (issue 30's hidden set), each scenario drawn (at most 12 times) until its labels give the answer
+its turn asks for (a 20 ms screen first).
 """
+
 
 from __future__ import annotations
 
@@ -38,11 +47,12 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from bench.reference import continuous_of, family, label_data, load_robot, motion_of
+from bench.reference import LADDER, continuous_of, family, label_data, label_scales, load_robot, motion_of
 
 REPO = Path(__file__).resolve().parents[1]
 OUT = REPO / "out" / "generated"
 OUT_LIVE = REPO / "out" / "generated_live"
+OUT_ADVICE = REPO / "out" / "generated_advice"
 ARMS = {"ur5": ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
                 "wrist_3_joint"],
         "panda": [f"panda_joint{i}" for i in range(1, 8)],
@@ -347,6 +357,138 @@ def scenario(rng, name: str, fam: str, robot_name: str, live: bool) -> dict:
     return data
 
 
+# ------------------------------------------------------------------- crossing family (--advice, issue 30)
+CROSSERS = {"person": ((0.45, 1.7, 0.3), 0.2), "torso": ((0.45, 0.6, 0.3), 0.3), "forearm": ((0.12, 0.12, 0.35), 0.25),
+            "hand": ((0.1, 0.1, 0.18), 0.25)}  # width, height, depth (m), and how often
+AIMS = (1.0, 0.75, 0.5, 0.25)  # the plan run at one of these meets the crosser
+# the largest clear ladder scale in issue 30's hidden set of 100: 1.0 in 39, slower 9, stop 10, none 42
+MIX = {"full": 39, "slower": 9, "stop": 10, "none": 42}
+TRIES = 12  # draws per scenario until its labelled answer is the one its turn in MIX asks for (else the last)
+SCREEN_STEP = 0.02  # s: the screen's step; the labels written are the 2 ms ones
+
+
+def answer(safe: float) -> str:
+    """The kind of answer of a safe speed scale, as MIX counts them."""
+    return "full" if safe >= 1.0 else "slower" if safe > 0 else "stop" if safe == 0 else "none"
+
+
+def _crossing_plan(rng, robot, name: str) -> tuple[dict, dict]:
+    """A plan of 2-4 s: a smooth multi-joint motion or a rest-to-rest sweep, linear, cubic or quintic points,
+    starting at t = 0, later (window from points[0].t) or after an approach from initial_positions."""
+    joints = ARMS[name]
+    lo, hi = _limits(robot, joints)
+    spec = {"model": name, "fixed_joints": dict(FIXED.get(name, {}))}
+    count, duration = int(rng.integers(4, 27)), float(rng.uniform(2.0, 4.0))
+    x = np.linspace(0.0, 1.0, count)
+    if rng.random() < 0.5:
+        f = Smooth(rng, lo, hi, duration)
+        t = x * duration
+        pos, vel, acc = f.q(t), f.v(t), f.a(t)
+    else:  # min-jerk from one pose to another, the base joint turning most
+        span = hi - lo
+        q0 = rng.uniform(lo + 0.25 * span, hi - 0.25 * span)
+        step = rng.uniform(-0.5, 0.5, len(joints))
+        step[0] = rng.choice([-1, 1]) * rng.uniform(1.0, 2.2)
+        d = np.clip(q0 + step, lo, hi)[None, :] - q0
+        pos = q0 + d * (10 * x**3 - 15 * x**4 + 6 * x**5)[:, None]
+        vel = d * ((30 * x**2 - 60 * x**3 + 30 * x**4) / duration)[:, None]
+        acc = d * ((60 * x - 180 * x**2 + 120 * x**3) / duration**2)[:, None]
+    kind = rng.choice(["linear", "cubic", "quintic"], p=[0.4, 0.2, 0.4])
+    start = str(rng.choice(["zero", "later", "approach"], p=[0.6, 0.2, 0.2]))
+    t0 = float(rng.uniform(0.3, 1.2)) if start != "zero" else 0.0
+    if start == "approach":
+        offset = rng.uniform(0.1, 0.5, len(joints)) * rng.choice([-1, 1], len(joints))
+        spec["initial_positions"] = [round(float(v), 6) for v in np.clip(pos[0] + offset, lo, hi)]
+    plan = {"joint_names": joints, "points": _points(t0 + x * duration, pos, vel if kind != "linear" else None,
+                                                    acc if kind == "quintic" else None)}
+    return spec, plan
+
+
+def _crosser(rng, i: int, robot, spec: dict, plan: dict, motion, scale: float, late: bool = False) -> dict:
+    """A person, torso, forearm or hand on a straight line through a point of the arm's path at the wall time the
+    plan run at `scale` is there (on it, or passing 0.1-0.5 m beside it), at its own speed and heading; `late`:
+    where the arm is in the last part of the plan (far from its start pose, which a stop holds)."""
+    names = list(CROSSERS)
+    kind = str(rng.choice(names, p=[CROSSERS[k][1] for k in names]))
+    width, height, depth = (round(float(v), 3) for v in np.array(CROSSERS[kind][0]) * rng.uniform(0.85, 1.15))
+    w0, span = motion.w0, motion.w1 - motion.w0
+    tau = w0 + float(rng.uniform(0.6, 0.95) if late else rng.uniform(0.15, 0.85)) * span
+    meet = w0 + (tau - w0) / scale
+    centres = _centres(robot, spec, plan, motion.positions(np.array([tau]))[0])
+    moving = [j for j, o in enumerate(robot.geom.geometryObjects) if o.parentJoint >= 2]
+    aim = centres[int(rng.choice(moving[len(moving) // 2:]))]  # the forearm, wrist or hand: what moves most
+    # mostly a line that passes the base's axis at `clear` or more (a crossing, not a walk into the robot's foot)
+    clear, radius = (0.6 if kind in ("person", "torso") else 0.3), float(np.hypot(*aim[:2]))
+    heading = rng.uniform(0, 2 * np.pi)
+    if radius > clear + 0.05 and rng.random() < 0.8:
+        off = rng.uniform(np.arcsin(clear / radius), np.pi - np.arcsin(clear / radius)) * rng.choice([-1, 1])
+        heading = np.arctan2(aim[1], aim[0]) + off
+    climb = rng.normal(0, 0.2) if kind in ("forearm", "hand") else 0.0
+    direction = np.array([np.cos(heading), np.sin(heading), climb]) / np.hypot(1.0, climb)
+    if rng.random() < 0.3:  # beside the path
+        side = np.cross(direction, rng.normal(size=3))
+        aim = aim + side / max(np.linalg.norm(side), 1e-9) * rng.uniform(0.1, 0.5)
+    if kind == "person":
+        aim[2] = height / 2  # standing on the floor
+    speed = float(rng.uniform(0.5, 1.6) if kind in ("person", "torso") else rng.uniform(0.3, 1.2))
+    first = 0.0 if rng.random() < 0.7 else float(np.floor(rng.uniform(0.0, max(meet - 1.0, 0.0)) * 10) / 10)
+    ts = np.round(first + np.arange(0.0, w0 + span / min(AIMS) + 0.5 - first, SAMPLE_DT), 3)
+    pos = aim + np.outer((ts - meet) * speed, direction)
+    return {"id": f"{kind}_{i}", "size": {"width": width, "height": height, "depth": depth},
+            "growth_rate": float(rng.choice([0.0, 0.01, 0.02, 0.05], p=[0.45, 0.2, 0.25, 0.1])),
+            "roll": float(round(rng.normal(0, 0.1), 4)),
+            "samples": [{"t": float(t), "position": [round(float(v), 5) for v in p]} for t, p in zip(ts, pos,
+                                                                                                    strict=True)]}
+
+
+def crossing(job: tuple[int, int, str, str]) -> tuple[dict, dict]:
+    """One crossing scenario (seed, index, robot, the answer its turn asks for) and its per-scale labels: draws
+    until the labelled answer is the one asked (a 20 ms screen first; at most TRIES; else the last draw)."""
+    seed, k, robot_name, want = job
+    rng = np.random.default_rng([seed, k])  # per scenario: the same scenarios on any number of jobs
+    robot = load_robot(robot_name)
+    for _ in range(TRIES):
+        spec, plan = _crossing_plan(rng, robot, robot_name)
+        data = {"name": f"gen{seed}_{k:04d}_{robot_name}_advice", "robot": spec, "plan": plan}
+        motion = motion_of(data, continuous_of(robot, plan["joint_names"]))
+        # one or two crossers, each meeting one scale's run; a stop asked for: three or four meeting distinct
+        # scales late in the plan
+        late = want == "stop"
+        aims = rng.choice(AIMS, int(rng.choice([3, 4])), replace=False) if late else rng.choice(AIMS, int(rng.choice(
+            [1, 2])))
+        data["obstacles"] = [_crosser(rng, i, robot, spec, plan, motion, float(a), late) for i, a in enumerate(aims)]
+        if not spec["fixed_joints"]:
+            del spec["fixed_joints"]
+        if answer(label_scales(data, step=SCREEN_STEP)["safe_speed_scale"]) != want:
+            continue
+        labels = label_scales(data)
+        if answer(labels["safe_speed_scale"]) == want:
+            return data, labels
+    return data, label_scales(data)
+
+
+def generate_advice(out: Path, count: int, seed: int, jobs: int = 1) -> dict:
+    """Write `count` crossing scenarios (UR5 and Panda in turn) and their per-scale labels (advice.json, the
+    format bench/advice.py reads) into `out`; the answers in MIX's proportions, in a seeded order."""
+    quota = np.repeat(list(MIX), np.round(np.array(list(MIX.values())) * count / sum(MIX.values())).astype(int))
+    order = list(np.random.default_rng(seed).permutation(quota)) + ["full"] * count
+    todo = [(seed, k, ("ur5", "panda")[k % 2], str(order[k])) for k in range(count)]
+    if jobs > 1 and count > 1:
+        import multiprocessing as mp
+
+        with mp.get_context("fork").Pool(jobs) as pool:
+            made = pool.map(crossing, todo, chunksize=1)
+    else:
+        made = [crossing(job) for job in todo]
+    out.mkdir(parents=True, exist_ok=True)
+    for data, _ in made:
+        text = yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=120)
+        (out / f"{data['name']}.yaml").write_text(text)
+    labels = {"ladder": list(LADDER), "scenarios": {data["name"]: lab for data, lab in made}}
+    (out / "advice.json").write_text(json.dumps(labels, indent=1))
+    return labels
+
+
 def generate(out: Path, count: int, seed: int, live: bool = False, jobs: int = 1,
              robots: tuple[str, ...] | None = None, families: tuple[str, ...] | None = None) -> dict:
     """Write `count` scenarios and their labels.json into `out`; returns the labels."""
@@ -389,6 +531,7 @@ def main() -> None:
     ap.add_argument("--count", type=int, default=None, help="scenarios (default 200, --live 36)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--live", action="store_true", help="scenarios with an execution block, wall-time labels")
+    ap.add_argument("--advice", action="store_true", help="the crossing family and its per-scale labels (advice.json)")
     ap.add_argument("--robots", "--arms", dest="robots", default=None,
                     help=f"comma-separated models of {', '.join(ARMS)}, or `new` ({', '.join(NEW_ARMS)}) "
                          "(default ur5,panda; --live: ur5)")
@@ -396,6 +539,14 @@ def main() -> None:
                     "`all` (default: versions 1-2; --live: those and plain)")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
     args = ap.parse_args()
+    if args.advice:
+        start = time.perf_counter()
+        found = generate_advice(Path(args.out or OUT_ADVICE), 100 if args.count is None else args.count, args.seed,
+                                args.jobs)["scenarios"]
+        kinds = {kind: sum(answer(v["safe_speed_scale"]) == kind for v in found.values()) for kind in MIX}
+        print(f"{len(found)} crossing scenarios, largest clear scale: {kinds}; {time.perf_counter() - start:.0f} s "
+              f"-> {args.out or OUT_ADVICE}")
+        return
     out = Path(args.out) if args.out else (OUT_LIVE if args.live else OUT)
     count = args.count if args.count is not None else (36 if args.live else 200)
     robots = (NEW_ARMS if args.robots == "new" else tuple(args.robots.split(","))) if args.robots else None

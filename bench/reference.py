@@ -19,6 +19,8 @@ It imports nothing from paci_watchdog, so it can judge it.
 usage: .venv/bin/python -m bench.reference FILE.yaml ...       print the labels as JSON
        .venv/bin/python -m bench.reference --check [DIR ...]   compare with DIR/labels.json (default:
                                                                test/scenarios and test/scenarios/live)
+       .venv/bin/python -m bench.reference --advice [DIR ...]  per-scale labels (speed advice) against
+                                                               DIR/advice.json (default: test/scenarios/advice)
 """
 
 from __future__ import annotations
@@ -418,6 +420,49 @@ def label_data(data: dict, base_dir: str = ".", check_times: np.ndarray | None =
     return out
 
 
+LADDER = (1.0, 0.75, 0.5, 0.25, 0.0)  # the default speed_scale_ladder (issue 30)
+
+
+def scaled_steps(motion: Motion, scale: float, step: float = STEP) -> tuple[np.ndarray, np.ndarray]:
+    """Speed advice (version 3): the 2 ms wall steps of the plan run at `scale` from the window's start w0 and
+    their trajectory times tau = w0 + scale (t - w0), until the plan ends at that scale; scale 0 (stop) holds
+    the start pose (tau = w0) over [w0, w1]."""
+    end = motion.w1 if scale <= 0 else motion.w0 + (motion.w1 - motion.w0) / scale
+    wall = motion.w0 + step * np.arange(int(np.floor((end - motion.w0) / step + EPS)) + 1)
+    return wall, np.minimum(motion.w0 + scale * (wall - motion.w0), motion.w1)
+
+
+def label_scales(data: dict, ladder: tuple[float, ...] = LADDER, base_dir: str = ".", step: float = STEP) -> dict:
+    """Per-scale labels of one raw scenario (the speed advice's truth, the format of advice.json): per ladder
+    value (key repr(float)) clear of every obstacle or not, the least signed distance over the run and its first
+    contact time; and the safe speed scale, the largest clear ladder value or -1 when none is. An `execution`
+    block is refused: a run at a speed scale replaces it. A coarser `step` only screens (bench/generate.py)."""
+    refuse_unknown_keys(data)
+    if data.get("execution"):
+        raise ValueError("per-scale labels are for scenarios without an execution block")
+    robot = robot_of(data, base_dir)
+    motion = motion_of(data, continuous_of(robot, data["plan"]["joint_names"]))
+    obstacles = [obstacle_of(spec) for spec in data.get("obstacles") or []]
+    per_scale = {}
+    for scale in ladder:
+        wall, tau = scaled_steps(motion, float(scale), step)
+        if scale <= 0:  # one pose: FK once, the same placement at every step
+            tau = tau[:1]
+        q = robot.configurations(data.get("robot") or {}, data["plan"]["joint_names"], motion.positions(tau))
+        rot, pos = robot.placements(q)
+        rot, pos = np.broadcast_to(rot, (len(wall), *rot.shape[1:])), np.broadcast_to(pos, (len(wall), *pos.shape[1:]))
+        best, first = float("inf"), None
+        for obstacle in obstacles:
+            contact, d = _distances(robot, rot, pos, *obstacle.at(wall))
+            best = min(best, d)
+            if contact.any():
+                t = round(float(wall[contact][0]), 6)
+                first = t if first is None else min(first, t)
+        per_scale[repr(float(scale))] = {"clear": first is None, "min_distance": best, "first_collision_time": first}
+    clear = [float(s) for s in ladder if per_scale[repr(float(s))]["clear"]]
+    return {"per_scale": per_scale, "safe_speed_scale": max(clear) if clear else -1.0}
+
+
 def waypoint_times(data: dict) -> np.ndarray:
     """The baseline's check times: the window's start and the plan's points (trajectory time)."""
     motion = motion_of(data)
@@ -510,12 +555,39 @@ def check(dirs: list[Path], jobs: int = 2) -> int:
     return total
 
 
+def check_advice(dirs: list[Path]) -> int:
+    """Recompute each DIR/advice.json (per-scale labels) and print what differs; returns the count."""
+    total = 0
+    for d in dirs:
+        stored = json.loads((d / "advice.json").read_text())
+        bad, worst = 0, 0.0
+        for name, theirs in sorted(stored["scenarios"].items()):
+            mine = label_scales(read(d / f"{name}.yaml"), tuple(stored["ladder"]), str(d))
+            for key, label in theirs["per_scale"].items():
+                worst = max(worst, abs(mine["per_scale"][key]["min_distance"] - label["min_distance"]))
+                if mine["per_scale"][key]["clear"] != label["clear"]:
+                    bad += 1
+                    print(f"MISMATCH {name} scale {key}: clear {mine['per_scale'][key]['clear']} != {label['clear']}")
+            if mine["safe_speed_scale"] != theirs["safe_speed_scale"]:
+                bad += 1
+                print(f"MISMATCH {name}: safe_speed_scale {mine['safe_speed_scale']} != {theirs['safe_speed_scale']}")
+        print(f"{d}: {len(stored['scenarios'])} scenarios, {bad} mismatching, largest min_distance difference "
+              f"{worst:.2e} m")
+        total += bad
+    return total
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("paths", nargs="*", help="scenario files (print labels) or, with --check, corpus folders")
     ap.add_argument("--check", action="store_true", help="compare with each folder's labels.json")
+    ap.add_argument("--advice", action="store_true", help="compare per-scale labels with each folder's advice.json")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
     args = ap.parse_args()
+    if args.advice:
+        count = check_advice([Path(p) for p in args.paths] or [REPO / "test" / "scenarios" / "advice"])
+        print(f"mismatches: {count}")
+        sys.exit(1 if count else 0)
     if args.check:
         count = check([Path(p) for p in args.paths] or list(DEFAULT_DIRS), args.jobs)
         print(f"mismatches: {count}")
