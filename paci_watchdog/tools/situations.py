@@ -1,4 +1,5 @@
-"""Built-in situations on the UR5: the paper's test cases A, B and C (section 3), and D, a late controller.
+"""Built-in situations on the UR5: the paper's test cases A, B and C (section 3), D, a late controller, and E, a
+person crossing in front of a reaching arm, played with the speed advice applied and without it.
 
 Used by the demo, the plots and the tests. Pure core: numpy only.
 """
@@ -26,6 +27,9 @@ class Situation:
     expect_collision: bool
     execution: Execution = field(default_factory=Execution)  # how the simulated controller runs the plan
     on_schedule: bool = True  # judged as the paper does: the robot exactly on schedule (else the timing model)
+    # speed advice: None off; True the simulated controller applies ~/safe_speed_scale, False it keeps full speed
+    advice_applied: bool | None = None
+    expect_contact: bool | None = None  # the executed motion meets the obstacle (None: not computed)
 
 
 def pan_plan(robot: RobotModel, pan_from: float = -1.0, pan_to: float = 1.0, duration: float = 4.0,
@@ -69,6 +73,45 @@ def case_late(robot: RobotModel, plan: Plan) -> ObstaclePrediction:
     passed, but a controller running 0.8 s late meets them."""
     target = forearm_point(robot, plan, 1.2)
     return make_obstacle("D", 0.15, 0.15, 0.15, [1.6, 2.0], [target + np.array([0.0, 0.0, 1.5]), target])
+
+
+FOLDED = np.array([0.0, -1.4, 2.4, -1.0, 0.0, 0.0])  # UR5: the wrist 0.28 m out in front of the base
+EXTENDED = np.array([0.0, -0.3, 0.6, -0.3, 0.0, 0.0])  # the wrist 0.78 m out
+WALKWAY_X = 0.95  # m: the person walks along +y this far in front of the base (0.2 m radius: from 0.75 on)
+PERSON = 0.4  # m across (a sphere: a person's torso as the demo's other situations size one)
+WALK_SPEED = 1.2  # m/s
+PASSES_AT = 2.7  # s: the person's centre passes y = 0 as the full-speed arm reaches into the walkway
+# E is judged on schedule as A-C are (the controller runs exactly the scale it applies), with a short change time:
+# this controller applies the advice on receipt, in the demo's process. Under the default timing model
+# (min_speed_scale 0.5, speed_change_time 0.2 s) every moving scale is flagged for this walking person and the
+# advice is 0 (stop) until they have passed: docs/advice.md, "The demo situation".
+ADVICE_PARAMETERS = {"speed_advice": True, "speed_change_time": 0.02}
+
+
+def reach_plan(robot: RobotModel, duration: float = 3.0, points: int = 9) -> Plan:
+    """The arm reaches straight out in front of it, from FOLDED to EXTENDED over duration seconds."""
+    t = np.linspace(0.0, duration, points)
+    q = FOLDED + np.linspace(0.0, 1.0, points)[:, None] * (EXTENDED - FOLDED)
+    return make_plan(robot, list(robot.joint_names[:6]), t, q)
+
+
+def case_crossing() -> ObstaclePrediction:
+    """Case E: a person walks along the walkway in front of the robot at WALK_SPEED, passing the arm's line
+    (y = 0) at PASSES_AT, just as the arm at full speed reaches into the walkway: at half its speed the arm gets
+    there after the person has passed (the exact reference labels both: test_situations_advice.py)."""
+    times = np.array([-4.0, 20.0])
+    positions = np.column_stack([np.full(2, WALKWAY_X), WALK_SPEED * (times - PASSES_AT), np.full(2, 0.15)])
+    return make_obstacle("E", PERSON, PERSON, PERSON, times, positions)
+
+
+def crossing_situations(robot: RobotModel) -> list[Situation]:
+    """E twice: the controller applying the node's ~/safe_speed_scale, and at full speed (the advice ignored)."""
+    plan, person = reach_plan(robot), case_crossing()
+    what = "a person crosses in front of the reaching arm"
+    return [Situation("E_speed_advice", f"{what}; the controller applies the speed advice", plan, [person], True,
+                      advice_applied=True, expect_contact=False),
+            Situation("E_without_advice", f"{what}; the controller keeps full speed", plan, [person], True,
+                      advice_applied=False, expect_contact=True)]
 
 
 def paper_situations(robot: RobotModel) -> list[Situation]:
