@@ -40,6 +40,7 @@ OBSTACLES_TYPE = "visualization_msgs/msg/MarkerArray"
 DESCRIPTION_TYPE = "std_msgs/msg/String"
 JOINT_STATES_TYPE = "sensor_msgs/msg/JointState"
 PATH_TYPE = "nav_msgs/msg/Path"
+SPEED_SCALING_TYPE = "std_msgs/msg/Float64"  # the factor the controller applies (session/advice.py)
 MAX_LEAD = 3600.0  # s: scenario-to-bag's longest lead and snapshot period
 MIN_SNAPSHOT_PERIOD = 1e-3  # s: a predictor at 1 kHz
 MAX_BAG_MESSAGES = 5_000_000  # a scenario bag's messages: beyond it the plan or execution block is unreasonable
@@ -284,7 +285,8 @@ class ReplayVerdict:
     obstacles: list[dict] = field(default_factory=list)
     judged: tuple = ()  # (robot, plan, predictions) behind the verdict, for pictures; not in the JSON
     values: dict[str, str] = field(default_factory=dict)  # the diagnostics' key-values of the verdict
-    trigger: str = ""  # what the node judged on: plan, obstacles, path TOPIC, robot_description, joint_states, timer
+    trigger: str = ""  # what the node judged on: plan, obstacles, path TOPIC, robot_description, joint_states,
+    # speed_scaling, timer
     checked: bool = False  # the plan was checked against the predictions (not: waiting, finished, failed safe)
 
     @property
@@ -353,14 +355,17 @@ def replay(path: str, robot: RobotModel | None, config: SessionConfig, plan_topi
            out: str | None = None, storage: str = "mcap",
            joint_states_topic: str = "/joint_states", timer: bool = True,
            resolve: Callable[[str], str] = lambda topic: topic,
-           on_unused_joint_states: Callable[[list[str]], None] = lambda topics: None) -> Iterator[ReplayVerdict]:
+           on_unused_joint_states: Callable[[list[str]], None] = lambda topics: None,
+           speed_scaling_topic: str = "/speed_scaling") -> Iterator[ReplayVerdict]:
     """Yield a verdict wherever the node judges, on the bag's clock.
 
     After every plan, obstacle snapshot, configured path (config.path_topics) and robot_description
     message; after the joint_states that bring the start state a plan's approach waited for (others are
-    stored, not judged); with `timer`, at every tick of the node's re-check timer (check_rate from the
-    bag's first message; a tick within half a period of a judgement is skipped, as the node skips it),
-    so predictions that stop fail safe here too. robot: None starts from config's robot_model/urdf_path.
+    stored, not judged); after a speed_scaling factor (the speed scale the controller applied, when the bag
+    holds it) that changed, taken as the node takes it (session.applied_speed); with `timer`, at every tick of
+    the node's re-check timer (check_rate from the bag's first message; a tick within half a period of a
+    judgement is skipped, as the node skips it), so predictions that stop fail safe here too. robot: None
+    starts from config's robot_model/urdf_path.
     resolve: a configured path topic's name in the bag (the node resolves relative names in its namespace).
     The bag's own topic names are read as `ros2 bag play` publishes them (played_topic). on_unused_joint_states:
     called once, before the first verdict, with the bag's JointState topics other than joint_states_topic
@@ -373,11 +378,12 @@ def replay(path: str, robot: RobotModel | None, config: SessionConfig, plan_topi
         path_sizes = {resolve(t): sizes[3 * i:3 * i + 3] for i, t in enumerate(config.path_topic_names)}
         path_names = {resolve(t): t for t in config.path_topic_names}  # the session knows them as configured
         kinds = {plan_topic: PLAN_TYPE, obstacles_topic: OBSTACLES_TYPE, description_topic: DESCRIPTION_TYPE,
-                 joint_states_topic: JOINT_STATES_TYPE, **dict.fromkeys(path_sizes, PATH_TYPE)}
-        topics = (plan_topic, obstacles_topic, description_topic, joint_states_topic, *path_sizes)
+                 joint_states_topic: JOINT_STATES_TYPE, speed_scaling_topic: SPEED_SCALING_TYPE,
+                 **dict.fromkeys(path_sizes, PATH_TYPE)}
+        topics = (plan_topic, obstacles_topic, description_topic, joint_states_topic, speed_scaling_topic, *path_sizes)
         if len(kinds) < len(topics):
-            raise InputError(f"the plan, obstacles, robot_description, joint_states and path topics must differ: "
-                             f"{topics}")
+            raise InputError(f"the plan, obstacles, robot_description, joint_states, speed_scaling and path topics "
+                             f"must differ: {topics}")
         connections = [c for c in reader.connections if played_topic(c.topic) in kinds]
         for c in connections:
             if c.msgtype != kinds[played_topic(c.topic)]:
@@ -396,7 +402,8 @@ def replay(path: str, robot: RobotModel | None, config: SessionConfig, plan_topi
         if unused:
             on_unused_joint_states(unused)
         session = WatchdogSession(robot or initial_robot(config, ament_package_dirs()), config)
-        names = _Topics(plan_topic, obstacles_topic, description_topic, joint_states_topic, path_sizes, path_names)
+        names = _Topics(plan_topic, obstacles_topic, description_topic, joint_states_topic, path_sizes, path_names,
+                        speed_scaling_topic)
         writer = _OutputWriter(out, storage) if out else None
         yield from _judged_messages(reader, connections, path, session, names, writer, timer)
     finally:
@@ -411,6 +418,7 @@ class _Topics:
     joint_states: str
     paths: dict[str, np.ndarray]  # topic -> width, height, depth
     path_names: dict[str, str]  # topic -> its name in path_topics
+    speed_scaling: str = "/speed_scaling"
 
 
 def _judged_messages(reader, connections, path: str, session: WatchdogSession, topics: _Topics,
@@ -420,7 +428,7 @@ def _judged_messages(reader, connections, path: str, session: WatchdogSession, t
     edge = Edge(session)  # the node's edge: the same decoders, the same MarkerArray layout cache
     plan_index = -1
     triggers = {topics.obstacles: "obstacles", topics.plan: "plan", topics.joint_states: "joint_states",
-                topics.description: "robot_description"}
+                topics.description: "robot_description", topics.speed_scaling: "speed_scaling"}
     undecodable: list[str] = []  # plans and obstacle messages the CDR reader refused: the bag is malformed
     period_ns = max(int(round(1e9 / session.config.check_rate)), 1)
     next_tick: int | None = None
@@ -459,6 +467,10 @@ def _judged_messages(reader, connections, path: str, session: WatchdogSession, t
                     msg = store.deserialize_cdr(data, conn.msgtype)
                 except Exception as exc:
                     raise InputError(f"bag {path}: message on {topic} at {stamp} cannot be decoded: {exc}") from exc
+                if topic == topics.speed_scaling:  # as the node's _on_speed_scaling: judged when it changed
+                    if session.applied_speed.take(msg.data, stamp, session.config):
+                        yield judged("speed_scaling", stamp)
+                    continue
                 if topic == topics.joint_states:
                     record = edge.joint_states(msg)
                 elif topic == topics.description:

@@ -26,7 +26,8 @@ if TYPE_CHECKING:
 EXIT_CLEAR, EXIT_COLLISION, EXIT_BAD_INPUT = 0, 1, 2
 # replay options named otherwise than their parameter (the parameter's own name works too)
 REPLAY_ALIASES = {"uncertainty_growth_rate": ("--growth-rate",), "urdf_path": ("--urdf",)}
-TOPIC_OPTIONS = ("plan", "obstacles", "robot_description", "joint_states")  # replay's --<name>-topic options
+# replay's --<name>-topic options
+TOPIC_OPTIONS = ("plan", "obstacles", "robot_description", "joint_states", "speed_scaling")
 
 
 def _method_specs() -> list[ParameterSpec]:
@@ -298,7 +299,7 @@ def _replayed(args: argparse.Namespace, config):
     """The replay's verdicts; any failure of reading the bag is bad input naming it, never a traceback."""
     from paci_watchdog.tools.bag import JOINT_STATES_TYPE, replay
 
-    plan, obstacles, description, joint_states = (
+    plan, obstacles, description, joint_states, speed_scaling = (
         resolve_topic(getattr(args, f"{topic}_topic"), args.node_name, f"--{topic.replace('_', '-')}-topic")
         for topic in TOPIC_OPTIONS)
 
@@ -311,7 +312,8 @@ def _replayed(args: argparse.Namespace, config):
     try:
         yield from replay(args.bag, None, config, plan, obstacles, description, args.out, args.storage, joint_states,
                           timer=not args.no_timer, on_unused_joint_states=unused,
-                          resolve=lambda topic: resolve_topic(topic, args.node_name, "path topic"))
+                          resolve=lambda topic: resolve_topic(topic, args.node_name, "path topic"),
+                          speed_scaling_topic=speed_scaling)
     except (InputError, KeyboardInterrupt, BrokenPipeError):
         raise
     except Exception as exc:
