@@ -20,10 +20,12 @@ which the robot may still run at any rate up to the plan's before it runs at the
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -35,6 +37,7 @@ from paci_watchdog.core.settings import ladder_problem
 from paci_watchdog.core.timing import Timing
 
 NO_SAFE_SCALE = -1.0  # the safe speed scale when no ladder value is clear, not even stopping
+_ladder_problem = functools.lru_cache(maxsize=16)(ladder_problem)  # a ladder is read once, not per advice
 
 
 @dataclass(frozen=True)
@@ -105,7 +108,7 @@ def advise(dog: Watchdog, obstacles: Sequence[ObstaclePrediction], ladder: Seque
     (what a switching logic needs; the slower scales are reported as not judged).
     Raises InputError for a ladder it cannot read, a method without a timing bound, or a check that cannot
     be done: the caller fails safe, never "clear"."""
-    problem = ladder_problem(tuple(ladder))
+    problem = _ladder_problem(tuple(ladder))
     if problem:
         raise InputError(problem)
     if not np.isfinite(speed_change_time) or speed_change_time < 0:
@@ -120,27 +123,78 @@ def advise(dog: Watchdog, obstacles: Sequence[ObstaclePrediction], ladder: Seque
     timing = timing or Timing.whole_window(window)
     obstacles = list(obstacles)
     scales = [float(s) for s in ladder]
+    # complete: every scale in one compiled pass; else the fastest alone (often clear), then the rest together
+    batches = [scales] if complete else [scales[:1], scales[1:]]
     found: dict[float, ScaleVerdict] = {}
-    if complete:  # every positive scale, those sharing a virtual timing in one call
-        groups: dict[Timing, list[float]] = {}
-        for s in scales:
-            if s > 0:
-                groups.setdefault(virtual_timing(timing, s, window[0], speed_change_time), []).append(s)
-        for virtual, group in groups.items():
-            found.update(_moving(sweep, obstacles, timing, virtual, group, window))
-        if 0.0 in scales:
-            found[0.0] = _stopped(sweep, obstacles, timing, window, speed_change_time)
-    else:
-        for s in scales:
-            if s > 0:
-                found.update(_moving(sweep, obstacles, timing, virtual_timing(timing, s, window[0], speed_change_time),
-                                     [s], window))
-            else:
-                found[s] = _stopped(sweep, obstacles, timing, window, speed_change_time)
-            if found[s].clear:
-                break
-    verdicts = [found.get(s) or ScaleVerdict(s, None, None, None, [], None) for s in scales]
+    for batch in batches:
+        if batch and not (found and any(v.clear for v in found.values())):
+            found.update(_judge(sweep, obstacles, timing, batch, window, speed_change_time))
+    verdicts, cleared = [], False
+    for s in scales:
+        if s in found and not cleared:
+            verdicts.append(found[s])
+            cleared = not complete and bool(found[s].clear)
+        else:  # complete=False: a scale slower than the first clear one is not judged (or its verdict not kept)
+            verdicts.append(ScaleVerdict(s, None, None, None, [], None))
     return Advice(verdicts, (time.perf_counter() - start) * 1e3)
+
+
+def _judge(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePrediction], timing: Timing,
+           scales: list[float], window: tuple[float, float], speed_change_time: float) -> dict[float, ScaleVerdict]:
+    """The runs at `scales` in one compiled pass: the moving ones against the plan's sweep on their virtual
+    clocks, the stop against its stationary sweep (both in one sweep: `_held`); each run on its own when the
+    pass together is refused as too large; without the kernel, numpy checks of re-timed copies."""
+    moving = [s for s in scales if s > 0]
+    c = anchor(timing, window[0])
+    virtual = [virtual_timing(timing, s, window[0], speed_change_time) for s in moving]
+    blocks = len(sweep.block_first)
+    runs: list[tuple[Timing, float, float | None, float, int, int]] = [
+        (v, sweep.window_start, s, c, 0, blocks) for v, s in zip(virtual, moving, strict=True)]
+    target, wall = sweep, (0.0, 0.0)
+    held = sweep
+    if 0.0 in scales:
+        wall = stop_horizon(timing, window)
+        held, target = _held(sweep, stop_range(timing, window, speed_change_time), wall)
+        runs.append((Timing.nominal(wall[0], wall), held.window_start, None, wall[0], blocks,
+                     blocks + len(held.block_first)))
+    if not obstacles:
+        found: list[list[conservative.ConservativeVerdict]] | None = [[] for _ in runs]
+    else:
+        try:
+            found = conservative.check_runs(target, obstacles, runs)
+        except InputError:
+            if len(runs) == 1:
+                raise
+            alone = [conservative.check_runs(target, obstacles, [run]) for run in runs]
+            found = None if any(f is None for f in alone) else [f[0] for f in alone if f is not None]
+    if found is None:  # no kernel: each virtual timing's runs in one numpy check, the stop in another
+        found = _numpy_runs(sweep, held, obstacles, runs, c)
+    out = {s: _scale_verdict(s, mine, c, _virtual_end(sweep, v))
+           for s, v, mine in zip(moving, virtual, found, strict=False)}
+    if 0.0 in scales:
+        stop = found[-1]
+        first = min((v.first_collision_time for v in stop if v.first_collision_time is not None), default=None)
+        out[0.0] = ScaleVerdict(0.0, not any(v.collision for v in stop), first,
+                                min((v.min_separation for v in stop), default=float("inf")),
+                                sorted({g for v in stop for g in v.at_risk_segments}), wall[1], tuple(stop))
+    return out
+
+
+def _numpy_runs(sweep: conservative.ConservativeSweep, held: conservative.ConservativeSweep,
+                obstacles: list[ObstaclePrediction], runs: list,
+                c: float) -> list[list[conservative.ConservativeVerdict]]:
+    """`_judge`'s runs without the compiled kernel: the moving runs sharing a virtual timing in one numpy check
+    of re-timed copies (`retimed`), the stop against the stationary sweep alone."""
+    groups: dict[Timing, list[float]] = {}
+    for v, _, s, _, _, _ in runs:
+        if s is not None:
+            groups.setdefault(v, []).append(s)
+    by_scale = {}
+    for v, group in groups.items():
+        found = conservative.check_obstacles(sweep, [retimed(o, c, s) for s in group for o in obstacles], v)
+        by_scale.update({s: found[i * len(obstacles):(i + 1) * len(obstacles)] for i, s in enumerate(group)})
+    return [by_scale[s] if s is not None else conservative.check_obstacles(held, obstacles, v)
+            for v, _, s, _, _, _ in runs]
 
 
 def anchor(timing: Timing, window_start: float) -> float:
@@ -179,30 +233,12 @@ def retimed(obstacle: ObstaclePrediction, c: float, scale: float) -> ObstaclePre
     return moved
 
 
-def _moving(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePrediction], timing: Timing,
-            virtual: Timing, scales: list[float], window: tuple[float, float]) -> dict[float, ScaleVerdict]:
-    """The runs at `scales` (all with the virtual timing `virtual`), judged in one check when the check can
-    take them together."""
-    c = anchor(timing, window[0])
-    batch = [retimed(o, c, s) for s in scales for o in obstacles]
-    try:
-        found = conservative.check_obstacles(sweep, batch, virtual, early=True) if batch else []
-    except InputError:
-        if len(scales) == 1:
-            raise
-        found = [v for s in scales for v in conservative.check_obstacles(
-            sweep, [retimed(o, c, s) for o in obstacles], virtual, early=True)]
-    end = _virtual_end(sweep, virtual)
-    out = {}
-    for i, s in enumerate(scales):
-        mine = found[i * len(obstacles):(i + 1) * len(obstacles)]
-        first = min((v.first_collision_time for v in mine if v.first_collision_time is not None), default=None)
-        out[s] = ScaleVerdict(s, not any(v.collision for v in mine),
-                              None if first is None else c + (first - c) / s,
-                              min((v.min_separation for v in mine), default=float("inf")),
-                              sorted({g for v in mine for g in v.at_risk_segments}), c + (end - c) / s,
-                              tuple(mine), (c, s))
-    return out
+def _scale_verdict(s: float, mine: list[conservative.ConservativeVerdict], c: float, end: float) -> ScaleVerdict:
+    """The run at scale s > 0 from its obstacles' verdicts on the virtual clock (times mapped back to wall time)."""
+    first = min((v.first_collision_time for v in mine if v.first_collision_time is not None), default=None)
+    return ScaleVerdict(s, not any(v.collision for v in mine), None if first is None else c + (first - c) / s,
+                        min((v.min_separation for v in mine), default=float("inf")),
+                        sorted({g for v in mine for g in v.at_risk_segments}), c + (end - c) / s, tuple(mine), (c, s))
 
 
 def _virtual_end(sweep: conservative.ConservativeSweep, virtual: Timing) -> float:
@@ -283,29 +319,42 @@ def held_edges(count: int, wall: tuple[float, float], origin: float, step: float
     return np.concatenate([[wall[0]], inner, [wall[1]]])
 
 
-def _stopped(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePrediction], timing: Timing,
-             window: tuple[float, float], speed_change_time: float) -> ScaleVerdict:
-    """Scale 0: the robot stands in `stop_range` for the whole `stop_horizon`, judged in one pass against the
-    stationary sweep (its slabs held over pieces of max_slab_duration, longer past MAX_HELD_SLABS)."""
-    wall = stop_horizon(timing, window)
-    held = _held(sweep, stop_range(timing, window, speed_change_time), wall)
-    still = Timing.nominal(wall[0], wall)
-    found = conservative.check_obstacles(held, obstacles, still, early=True) if obstacles else []
-    first = min((v.first_collision_time for v in found if v.first_collision_time is not None), default=None)
-    return ScaleVerdict(0.0, not any(v.collision for v in found), first,
-                        min((v.min_separation for v in found), default=float("inf")),
-                        sorted({g for v in found for g in v.at_risk_segments}), wall[1], tuple(found))
-
-
-_last_held: list = []  # [sweep reference, (tau, wall), stationary sweep]: the stop's sweep of the last call
+_HELD: dict[int, tuple] = {}  # id(plan sweep) -> (its weak ref, (tau, wall), stationary sweep, both): per sweep
 
 
 def _held(sweep: conservative.ConservativeSweep, tau: tuple[float, float],
-          wall: tuple[float, float]) -> conservative.ConservativeSweep:
-    """stationary_sweep, kept from the last call while the sweep and the times are the same (offline and
-    between obstacle updates at one progress they are): its blocks and compiled inputs are made once."""
-    if _last_held and _last_held[0]() is sweep and _last_held[1] == (tau, wall):
-        return _last_held[2]
+          wall: tuple[float, float]) -> tuple[conservative.ConservativeSweep, conservative.ConservativeSweep]:
+    """stationary_sweep, and the plan's sweep with it appended (`joined`: one compiled pass judges the moving runs
+    and the stop), kept per plan sweep from its last stop while the times are the same (offline and between
+    obstacle updates at one progress they are): blocks and compiled inputs made once. Per sweep, so that
+    watchdogs (threads) with plans of their own never evict each other's; the entry goes with its sweep."""
+    entry = _HELD.get(id(sweep))
+    if entry is not None and entry[0]() is sweep and entry[1] == (tau, wall):
+        return entry[2], entry[3]
     held = stationary_sweep(sweep, tau, wall)
-    _last_held[:] = [weakref.ref(sweep), (tau, wall), held]
-    return held
+    if entry is None or entry[0]() is not sweep:
+        weakref.finalize(sweep, _HELD.pop, id(sweep), None)
+    both = joined(sweep, held)
+    _HELD[id(sweep)] = (weakref.ref(sweep), (tau, wall), held, both)
+    return held, both
+
+
+def joined(first: conservative.ConservativeSweep,
+           second: conservative.ConservativeSweep) -> conservative.ConservativeSweep:
+    """One sweep holding both sweeps' slabs and blocks, first's then second's (its blocks from
+    len(first.block_first) on): the kernel judges each run against a range of blocks. Times as they are: each
+    run's timing terms count from its own sweep's window start."""
+    def cat(name: str) -> np.ndarray:
+        return np.concatenate([getattr(first, name), getattr(second, name)])
+
+    names = ("slab_start", "slab_end", "slab_segment", "a", "b", "radius", "sphere_centre", "sphere_radius",
+             "motion_bound", "half_axis", "robot_centre", "robot_radius", "block_count", "block_centre",
+             "block_radius", "block_start", "block_end")
+    tables = None
+    if first.capsule_table is not None and second.capsule_table is not None:
+        tables = np.concatenate([first.capsule_table, second.capsule_table])
+    fields: dict[str, Any] = {n: cat(n) for n in names}
+    return dataclasses.replace(first, **fields, boundaries=first.boundaries,
+                               block_first=np.concatenate([first.block_first,
+                                                           second.block_first + len(first.slab_start)]),
+                               capsule_table=tables, kernel_inputs=None)

@@ -403,6 +403,28 @@ def check_obstacles(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePredic
     found = kernels.check(sweep, obstacles, timing.occupancy_terms(sweep.window_start), REFINE_BAND, MAX_ROWS, early)
     if found is None:
         return check_obstacles_numpy(sweep, obstacles, timing)
+    return _kernel_verdicts(found, obstacles)
+
+
+def check_runs(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction],
+               runs: Sequence[tuple[Timing, float, float | None, float, int, int]],
+               ) -> list[list[ConservativeVerdict]] | None:
+    """The speed advice's runs in one compiled pass (`kernels.check_runs`): per run (its timing model, the window
+    start its terms count from, a scale, an anchor, its first and end block of the sweep) every obstacle on the
+    clock u = anchor + scale (t - anchor) (None: as it is), judged until its first contact with the shared spatial
+    cut; per run its obstacles' verdicts, their min_separation the early pass's bound (a lower bound, not refined).
+    None while the kernel is not loaded (the caller judges each run with `check_obstacles` then)."""
+    terms = [(timing.occupancy_terms(start), scale, anchor, lo, hi) for timing, start, scale, anchor, lo, hi in runs]
+    found = kernels.check_runs(sweep, obstacles, terms, REFINE_BAND, MAX_ROWS)
+    if found is None:
+        return None
+    count = len(obstacles)
+    verdicts = _kernel_verdicts(found, [o for _ in runs for o in obstacles])
+    return [verdicts[r * count:(r + 1) * count] for r in range(len(runs))]
+
+
+def _kernel_verdicts(found: kernels.Checked, obstacles: Sequence[ObstaclePrediction]) -> list[ConservativeVerdict]:
+    """Every obstacle's verdict from the compiled check's outputs; InputError when it refused the check."""
     if found.status == 2:
         raise _too_many_pairs(obstacles[found.needed[0]], found.needed[1])
     if found.status == 3:

@@ -186,12 +186,12 @@ def _narrow_group(near: np.ndarray, count: int, slab: np.ndarray, geometry: np.n
 
 
 @jit
-def _occupancy_s(start: float, end: float, timing: np.ndarray) -> tuple[float, float, bool]:
+def _occupancy_s(start: float, end: float, timing: np.ndarray, ti: int) -> tuple[float, float, bool]:
     """`Timing.occupancy` of one plan-time slab [start, end]: wall interval [lo, hi] and whether it is live.
 
-    timing: `Timing.occupancy_terms` (m, lead, tolerance, w0, progress_lo, progress_hi, speed, floor)."""
-    m, lead, tol, w0 = timing[0], timing[1], timing[2], timing[3]
-    progress_lo, progress_hi, speed, floor = timing[4], timing[5], timing[6], timing[7]
+    timing[ti]: `Timing.occupancy_terms` (m, lead, tolerance, w0, progress_lo, progress_hi, speed, floor)."""
+    m, lead, tol, w0 = timing[ti, 0], timing[ti, 1], timing[ti, 2], timing[ti, 3]
+    progress_lo, progress_hi, speed, floor = timing[ti, 4], timing[ti, 5], timing[ti, 6], timing[ti, 7]
     cap = start - lead - tol
     lo = max(m, m + start - tol - progress_hi)
     if cap > w0:
@@ -244,6 +244,58 @@ def _decide_block(row_lo: int, row_hi: int, inside_lo: int, inside_hi: int, row_
 
 
 # --------------------------------------------------------------------------------------------------
+# the speed advice's shared spatial cut: where an obstacle can be at all, whatever its timing
+
+HEADER_PARAMS = 11  # per obstacle in the header: roll cosine, sine, growth rate, table row, timing, owner, frame,
+# scale and anchor of its clock, its blocks
+
+PRUNE_CHUNK = 8  # obstacle intervals per chunk sphere of the shared spatial cut
+PRUNE_SLACK = 1e-9  # m taken off the shared cut's bound: its pairs are then far by the per-pair bound too,
+# whatever the rounding of either
+
+
+@jit
+def _interval_spheres(table: np.ndarray, tfirst: int, count: int, spheres: np.ndarray, base: int,
+                      chunks: np.ndarray, chunk_base: int) -> None:
+    """Per obstacle interval j = 0..count (before the first sample, between samples j-1 and j, after the last) a
+    sphere (centre, radius) holding the obstacle without its growth throughout j, into spheres[base + j]: the
+    centre moves on the segment between the samples and each extent between theirs, so the ball about the
+    segment's middle of half its length plus half the largest extent holds every ball `_interval_bounds`
+    bounds a part of j by (its middle on the segment, its motion, half its largest extent). It depends on the
+    samples' positions only, not their times: one for every re-timing of the obstacle. Per PRUNE_CHUNK
+    consecutive intervals a sphere holding theirs, into chunks[chunk_base + q]."""
+    for j in range(count + 1):
+        lo, hi = tfirst + min(max(j - 1, 0), count - 1), tfirst + min(j, count - 1)
+        dx, dy, dz = table[hi, 0] - table[lo, 0], table[hi, 1] - table[lo, 1], table[hi, 2] - table[lo, 2]
+        extent = max(max(table[lo, 3], table[hi, 3]), max(max(table[lo, 4], table[hi, 4]),
+                                                          max(table[lo, 5], table[hi, 5])))
+        for k in range(3):
+            spheres[base + j, k] = 0.5 * (table[lo, k] + table[hi, k])
+        spheres[base + j, 3] = 0.5 * np.sqrt(dx * dx + dy * dy + dz * dz) + 0.5 * extent
+    for q in range((count + PRUNE_CHUNK) // PRUNE_CHUNK):
+        j0, j1 = base + q * PRUNE_CHUNK, base + min((q + 1) * PRUNE_CHUNK, count + 1)
+        for k in range(3):
+            low, high = np.inf, -np.inf
+            for j in range(j0, j1):
+                low, high = min(low, spheres[j, k]), max(high, spheres[j, k])
+            chunks[chunk_base + q, k] = 0.5 * (low + high)
+        reach = 0.0
+        for j in range(j0, j1):
+            dx, dy = spheres[j, 0] - chunks[chunk_base + q, 0], spheres[j, 1] - chunks[chunk_base + q, 1]
+            dz = spheres[j, 2] - chunks[chunk_base + q, 2]
+            reach = max(reach, np.sqrt(dx * dx + dy * dy + dz * dz) + spheres[j, 3])
+        chunks[chunk_base + q, 3] = reach
+
+
+@jit
+def _sphere_gap(centre: np.ndarray, radius: np.ndarray, blk: int, spheres: np.ndarray, at: int) -> float:
+    """The distance between block blk's sphere and spheres[at], less both radii (a lower bound between them)."""
+    dx, dy = centre[blk, 0] - spheres[at, 0], centre[blk, 1] - spheres[at, 1]
+    dz = centre[blk, 2] - spheres[at, 2]
+    return np.sqrt(dx * dx + dy * dy + dz * dz) - radius[blk] - spheres[at, 3]
+
+
+# --------------------------------------------------------------------------------------------------
 # the whole check, and its one entry
 
 
@@ -262,8 +314,11 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
     """The whole conservative check of every obstacle in one compiled pass (`conservative.check_obstacles_numpy`
     step by step, in the same order, so the same rows and the same bounds come out).
 
-    Per obstacle o (samples firsts[0, o]:firsts[0, o+1] of times/table; its intrinsic frames, rolled by the
-    angle of cosine and sine params[o, :2], written into frames from firsts[1, o]; growth rate params[o, 2]):
+    Per obstacle o (sample times firsts[0, o]:firsts[0, o+1] of times, its sample table rows from params[o, 3];
+    its intrinsic frames, rolled by the angle of cosine and sine params[o, :2], written into frames from
+    params[o, 6] by its owner params[o, 5] (the first of the obstacles sharing that table: the advice's
+    re-timings of one obstacle); growth rate params[o, 2]; timing model timing[params[o, 4]]; the blocks
+    params[o, 9]:params[o, 10] of the sweep, which may hold two: the advice's plan and stop):
     (slab block, obstacle interval) pairs under the timing model, settled at block level when far (-> far)
     or inside the obstacle throughout (-> inside), else expanded to (slab, interval) rows (-> rows: start,
     end, separation; row_slab, row_capsule); then the robot's sphere per row, the narrow phase of the near
@@ -281,22 +336,47 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
     obstacle stops at the first block that starts after a contact found (blocks start in time order, so that
     contact is its first): its rows, contacts and segments are those of the blocks judged, its smallest
     separation -inf (not judged). An obstacle with no contact found so early is judged in full, as without.
+    early == 2 (the advice) adds the shared spatial cut: a (block, interval) pair whose block sphere is beyond
+    the horizon from a sphere holding the obstacle throughout its interval (or a chunk of PRUNE_CHUNK of them:
+    `_interval_spheres`, made once per table), plus the most it grows meanwhile, is far without its own bound,
+    which is at least as large: the same pairs go on to rows, only the far ones' recorded bounds (all beyond the
+    horizon) are coarser, and a chunk's far intervals are one far pair.
     """
     obstacles = params.shape[0]
     blocks = block_first.shape[0]
     n_rows, n_far, n_inside = 0, 0, 0
     decided = np.zeros(obstacles, dtype=np.uint8)  # early: judged only until its first contact
+    prune = early == 2
+    sphere_at = np.zeros(obstacles, dtype=np.int64)  # prune: each owner's first interval sphere, first chunk
+    chunk_at = np.zeros(obstacles, dtype=np.int64)
+    n_spheres, n_chunks = 0, 0
+    for o in range(obstacles):
+        if prune and int(params[o, 5]) == o:
+            count = firsts[0, o + 1] - firsts[0, o]
+            sphere_at[o], chunk_at[o] = n_spheres, n_chunks
+            n_spheres += count + 1
+            n_chunks += (count + PRUNE_CHUNK) // PRUNE_CHUNK
+    spheres, chunks = np.empty((n_spheres, 4)), np.empty((n_chunks, 4))
+    chunk_gap = np.empty((blocks, n_chunks))  # block sphere to chunk sphere, less both radii
     # phase A: rows, far and inside pairs of every obstacle
     for o in range(obstacles):
         first, count = firsts[0, o], firsts[0, o + 1] - firsts[0, o]
-        frame0, frame_count = firsts[1, o], firsts[1, o + 1] - firsts[1, o]
         rate = params[o, 2]
-        _segment_frames_into(table, first, count, params[o, 0], params[o, 1], frames, frame0)
+        tfirst, ti, owner, frame0 = int(params[o, 3]), int(params[o, 4]), int(params[o, 5]), int(params[o, 6])
+        frame_count = max(count - 1, 1)
+        if owner == o:  # an obstacle's re-timings share its table, frames and spheres: made once, by the first
+            _segment_frames_into(table, tfirst, count, params[o, 0], params[o, 1], frames, frame0)
+            if prune:
+                _interval_spheres(table, tfirst, count, spheres, sphere_at[o], chunks, chunk_at[o])
+                for blk in range(blocks):
+                    for q in range(chunk_at[o], chunk_at[o] + (count + PRUNE_CHUNK) // PRUNE_CHUNK):
+                        chunk_gap[blk, q] = _sphere_gap(block_centre, block_radius, blk, chunks, q)
+        base, chunk0 = sphere_at[owner], chunk_at[owner]
         close = 0  # slabs of the close block pairs: past max_rows the obstacle is refused (counted, not expanded)
         j_first = 0
         contact = np.inf  # early: the first contact found so far
-        for blk in range(blocks):
-            block_lo, block_hi, live = _occupancy_s(block_start[blk], block_end[blk], timing)
+        for blk in range(int(params[o, 9]), int(params[o, 10])):
+            block_lo, block_hi, live = _occupancy_s(block_start[blk], block_end[blk], timing, ti)
             if not live:
                 continue
             if early and block_lo > contact:  # every later block starts later still: the first contact is known
@@ -308,11 +388,30 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
             if j_last > j_first and times[first + j_last - 1] == block_hi:
                 j_last -= 1  # side="left" for the interval holding block_hi
             j_last = max(j_last, j_first)
+            # prune: the growth the pair bounds below add over any part of this block's occupancy, at most
+            grows = rate * (block_hi - min(block_lo, times[first])) + PRUNE_SLACK
+            skip_to = j_first
             for j in range(j_first, j_last + 1):
+                if j < skip_to:
+                    continue
                 edge_lo = -np.inf if j == 0 else times[first + j - 1]
                 edge_hi = np.inf if j == count else times[first + j]
+                if prune:  # far by the shared spatial cut: far by the pair's own bound (it is at most that)
+                    q_last = min((j // PRUNE_CHUNK + 1) * PRUNE_CHUNK - 1, j_last)
+                    gap = chunk_gap[blk, chunk0 + j // PRUNE_CHUNK] - grows
+                    if not gap > horizon:
+                        q_last = j
+                        gap = _sphere_gap(block_centre, block_radius, blk, spheres, base + j) - grows
+                    if gap > horizon:  # the intervals j..q_last as one far pair, with the shared bound
+                        edge_hi = np.inf if q_last == count else times[first + q_last]
+                        if n_far < far.shape[0]:
+                            far[n_far, 0], far[n_far, 1], far[n_far, 2] = max(block_lo, edge_lo), min(block_hi,
+                                                                                                      edge_hi), gap
+                        n_far += 1
+                        skip_to = q_last + 1
+                        continue
                 t0, t1 = max(block_lo, edge_lo), min(block_hi, edge_hi)
-                inner = _interval_bounds(times, table, first, count, rate, t0, t1, j, box, 0)
+                inner = _interval_bounds(times, table, first, count, rate, t0, t1, j, box, 0, tfirst)
                 gx, gy = block_centre[blk, 0] - box[0, 0], block_centre[blk, 1] - box[0, 1]
                 gz = block_centre[blk, 2] - box[0, 2]
                 gap = np.sqrt(gx * gx + gy * gy + gz * gz)
@@ -332,7 +431,7 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
                 if close > max_rows:
                     continue
                 for kk in range(block_first[blk], block_first[blk] + block_count[blk]):
-                    slab_lo, slab_hi, slab_live = _occupancy_s(slab_start[kk], slab_end[kk], timing)
+                    slab_lo, slab_hi, slab_live = _occupancy_s(slab_start[kk], slab_end[kk], timing, ti)
                     r0, r1 = max(slab_lo, edge_lo), min(slab_hi, edge_hi)
                     if not (slab_live and r0 <= r1):
                         continue
@@ -340,7 +439,7 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
                         rows[n_rows, 0], rows[n_rows, 1] = r0, r1
                         row_slab[n_rows] = kk
                         frame_of[n_rows] = frame0 + min(max(j - 1, 0), frame_count - 1)
-                        _interval_bounds(times, table, first, count, rate, r0, r1, j, geometry, n_rows)
+                        _interval_bounds(times, table, first, count, rate, r0, r1, j, geometry, n_rows, tfirst)
                     n_rows += 1
             if early and n_rows <= rows.shape[0] and n_inside <= inside.shape[0] and close <= max_rows:
                 contact = min(contact, _decide_block(block_rows, n_rows, block_inside, n_inside, row_slab, robot_centre,
@@ -365,7 +464,8 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
         far_lo = 0 if o == 0 else ends[o - 1, 1]
         inside_lo = 0 if o == 0 else ends[o - 1, 2]
         count = 0
-        for r in range(row_lo, ends[o, 0] if not decided[o] else row_lo):  # decided: its rows were, block by block
+        # decided, or the advice (prune): its rows were, block by block
+        for r in range(row_lo, ends[o, 0] if not (decided[o] or prune) else row_lo):
             kk = row_slab[r]
             dx, dy = robot_centre[kk, 0] - geometry[r, 0], robot_centre[kk, 1] - geometry[r, 1]
             dz = robot_centre[kk, 2] - geometry[r, 2]
@@ -442,20 +542,33 @@ def _check_kernel(sweep_f8: np.ndarray, sweep_i8: np.ndarray, header: np.ndarray
     array argument (on a slow machine), and making a small array from Python a microsecond or more.
 
     sweep_f8, sweep_i8: the sweep packed once per plan (`_sweep_inputs`; sweep_i8 starts with the slab,
-    capsule, block and segment counts); header: the timing terms (8, `Timing.occupancy_terms`), then per obstacle
-    (O of them) where its samples start (O + 1: the last one where they end), where its frames start (O + 1),
-    and its roll's cosine and sine and its growth rate (O x 3), all as floats (the offsets are small
-    integers, exact in a float); capacity: rows, far, inside that the scratch and outputs hold; the scratch
+    capsule, block and segment counts); header: the number T of timing models, their terms (T x 8,
+    `Timing.occupancy_terms`), then per obstacle (O of them) where its sample times start (O + 1: the last one
+    where they end), and its HEADER_PARAMS: its roll's cosine and sine, its growth rate, its first sample table
+    row, its timing model, its owner (the obstacle that makes the frames of that table), where its frames
+    start, the scale and anchor of its clock (scale 0: times as they are) and its blocks, all as floats (the
+    offsets are small integers, exact in a float); capacity: rows, far, inside that
+    the scratch and outputs hold; the scratch
     (scratch_f8: geometry, sep, key, box; scratch_i8: frame_of, near, heap; scratch_u8: refined, touched,
     flags) and the outputs (out_f8: rows, far, inside, hits, summary; out_i8: row_slab, row_capsule, ends,
     needed, segments) are carved here, in the order `_Workspace` and `Checked` use."""
     slabs, caps, blocks, n_segments = sweep_i8[0], sweep_i8[1], sweep_i8[2], sweep_i8[3]
-    obstacles = (header.shape[0] - 10) // 5
-    timing = header[:8]
-    firsts = np.empty((2, obstacles + 1), dtype=np.int64)
+    timings = int(header[0])
+    at = 1 + 8 * timings
+    obstacles = (header.shape[0] - at - 1) // (1 + HEADER_PARAMS)
+    timing = header[1:at].reshape((timings, 8))
+    firsts = np.empty((1, obstacles + 1), dtype=np.int64)
     for o in range(obstacles + 1):
-        firsts[0, o], firsts[1, o] = int(header[8 + o]), int(header[9 + obstacles + o])
-    params = header[10 + 2 * obstacles:].reshape((obstacles, 3))
+        firsts[0, o] = int(header[at + o])
+    params = header[at + obstacles + 1:].reshape((obstacles, HEADER_PARAMS))
+    # each obstacle's sample times on its clock u = anchor + scale (t - anchor) (scale 0: as they are), the
+    # arithmetic of `advice.retimed`, from the table rows' times
+    vtimes = np.empty(firsts[0, obstacles])
+    for o in range(obstacles):
+        tfirst, scale, anchor = int(params[o, 3]), params[o, 7], params[o, 8]
+        for i in range(firsts[0, o + 1] - firsts[0, o]):
+            t = times[tfirst + i]
+            vtimes[firsts[0, o] + i] = t if scale == 0.0 else anchor + scale * (t - anchor)
     n_rows, n_far, n_inside = capacity[0], capacity[1], capacity[2]
     at = 0
     slab_start = sweep_f8[at:at + slabs]
@@ -509,6 +622,6 @@ def _check_kernel(sweep_f8: np.ndarray, sweep_i8: np.ndarray, header: np.ndarray
     segments = out_i8[at + 3:at + 3 + obstacles * n_segments]
     return _check_rows(slab_start, slab_end, slab_segment, robot_centre, robot_radius, block_first, block_count,
                        block_centre, block_radius, block_start, block_end, a, b, radius, capsule_table, timing, firsts,
-                       times, table, params, frames, horizon, iterations, band, max_rows, segment_offset, rows,
+                       vtimes, table, params, frames, horizon, iterations, band, max_rows, segment_offset, rows,
                        row_slab, row_capsule, geometry, frame_of, near, sep, refined, touched, heap, key, box, far,
                        inside, hits, flags, segments, ends, summary, needed, early)

@@ -166,24 +166,28 @@ def _after(times: np.ndarray, first: int, count: int, t: float, guess: int) -> i
 
 @jit
 def _interval_bounds(times: np.ndarray, table: np.ndarray, first: int, count: int, rate: float, t0: float,
-                     t1: float, j: int, geometry: np.ndarray, at: int) -> float:
+                     t1: float, j: int, geometry: np.ndarray, at: int, tfirst: int) -> float:
     """`conservative._obstacle_bounds` over [t0, t1] within obstacle interval j: centre (3), semi-axes (3)
     and added distance into geometry[at] (7 columns; a row index, not a view of the row: a view per row cost
     2.5 % of a whole check); returns the radius of a ball about the centre it contains.
 
-    Centre and extents at t0 and t1 as `ObstaclePrediction.centre_and_extents` has them (the same
-    clamping, sample index and arithmetic, so the same values to the bit)."""
+    The obstacle's sample times are times[first:first+count], its sample table rows table[tfirst:tfirst+count]
+    (apart: the speed advice's runs share one table under several timings). Centre and extents at t0 and t1
+    as `ObstaclePrediction.centre_and_extents` has them (the same clamping, sample index and arithmetic, so
+    the same values to the bit)."""
     tm = 0.5 * (t0 + t1)
     start = times[first]
     grown = rate * max(tm - start, 0.0)
-    i0, i1, a0, a1 = first, first, 0.0, 0.0
+    i0, i1, a0, a1 = 0, 0, 0.0, 0.0
     if count > 1:
         last = times[first + count - 1]
         tc0, tc1 = min(max(t0, start), last), min(max(t1, start), last)
-        i0 = min(max(_after(times, first, count, tc0, j) - 1, 0), count - 2) + first
-        i1 = min(max(_after(times, first, count, tc1, j) - 1, 0), count - 2) + first
-        a0 = (tc0 - times[i0]) / (times[i0 + 1] - times[i0])
-        a1 = (tc1 - times[i1]) / (times[i1 + 1] - times[i1])
+        i0 = min(max(_after(times, first, count, tc0, j) - 1, 0), count - 2)
+        i1 = min(max(_after(times, first, count, tc1, j) - 1, 0), count - 2)
+        a0 = (tc0 - times[first + i0]) / (times[first + i0 + 1] - times[first + i0])
+        a1 = (tc1 - times[first + i1]) / (times[first + i1 + 1] - times[first + i1])
+    i0 += tfirst
+    i1 += tfirst
     motion2, smallest = 0.0, np.inf
     for k in range(3):
         c0, c1, e0, e1 = table[i0, k], table[i1, k], table[i0, k + 3], table[i1, k + 3]
