@@ -340,7 +340,8 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
     the horizon from a sphere holding the obstacle throughout its interval (or a chunk of PRUNE_CHUNK of them:
     `_interval_spheres`, made once per table), plus the most it grows meanwhile, is far without its own bound,
     which is at least as large: the same pairs go on to rows, only the far ones' recorded bounds (all beyond the
-    horizon) are coarser, and a chunk's far intervals are one far pair.
+    horizon) are coarser, and a chunk's far intervals are one far pair; and an obstacle's rows are judged once,
+    in the early pass (no separation refined after it): its smallest separation is that pass's bound.
     """
     obstacles = params.shape[0]
     blocks = block_first.shape[0]

@@ -272,3 +272,41 @@ def test_a_check_that_is_clear_means_the_run_at_scale_one_is_clear(judged):
                 at_one = advice.advise(dog, obstacles, (1.0, 0.0), timing, speed_change_time=0.0).scales[0]
                 assert at_one.clear, (name, fraction, shift)
     assert clear_checks >= 40, clear_checks  # the implication was exercised, not vacuous
+
+
+def test_the_one_pass_over_every_run_finds_what_full_numpy_checks_of_each_run_find(judged):
+    """advise() judges every run in one compiled pass (re-timed in the kernel, the spatial cut shared, no
+    separation refined): per scale of every labelled scenario, the same clear or not and first contact as the
+    numpy original judging that run in full (re-timed copies; the stop on its stationary sweep), at-risk
+    segments among its, and a separation bound never above the full check's."""
+    from paci_watchdog.check import conservative, kernels
+
+    if not kernels.ready():
+        pytest.skip("compiled kernel unavailable")
+    coarser = 0
+    for name in NAMES:
+        scenario, dog, found = judged[name]
+        window = scenario.plan.window
+        timing = Timing.whole_window(window)
+        for v in found.scales:
+            if v.scale > 0:
+                run = [advice.retimed(o, window[0], v.scale) for o in scenario.obstacles]
+                full = conservative.check_obstacles_numpy(dog.sweep, run, timing)
+                first = min((f.first_collision_time for f in full if f.collision), default=None)
+                first = None if first is None else window[0] + (first - window[0]) / v.scale
+            else:
+                wall = advice.stop_horizon(timing, window)
+                held = advice.stationary_sweep(dog.sweep, advice.stop_range(timing, window), wall)
+                full = conservative.check_obstacles_numpy(held, scenario.obstacles, Timing.nominal(wall[0], wall))
+                first = min((f.first_collision_time for f in full if f.collision), default=None)
+            assert v.clear == (not any(f.collision for f in full)), (name, v.scale)
+            assert (v.first_collision_time is None) == (first is None), (name, v.scale)
+            if first is not None:
+                assert v.first_collision_time == pytest.approx(first, abs=1e-9), (name, v.scale)
+            # judged until the first contact: the segments of the blocks judged, among the full check's
+            segments = {g for f in full for g in f.at_risk_segments}
+            assert set(v.at_risk_segments) <= segments and bool(v.at_risk_segments) == bool(segments), (name, v.scale)
+            smallest = min((f.min_separation for f in full), default=np.inf)
+            assert v.min_separation <= smallest + 1e-9, (name, v.scale)
+            coarser += v.min_separation < smallest - 1e-9
+    assert coarser > 0  # the bound is the early pass's, not refined: the test can tell them apart
