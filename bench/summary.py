@@ -177,6 +177,12 @@ def main() -> None:
             out.append(f"- node RSS: {rss[0] / 1024:.0f} MiB at the start, {max(rss) / 1024:.0f} MiB at most, "
                        f"{rss[-1] / 1024:.0f} MiB at the end")
         out.append("")
+    for name, on in (("advice", "`test/scenarios/advice`"), ("advice_generated", "crossings of `generate --advice`")):
+        if adv := _load(name):  # speed advice against the exact reference's per-scale labels (issue 30 targets)
+            out += [f"## Speed advice on {on} (`bench/advice.py` -> `{name}.json`): {adv['scenarios']} scenarios, "
+                    f"unsafe {adv['unsafe']}, the largest clear scale {adv['equal']} ({adv['equal_fraction']:.0%}), "
+                    f"only a slower clear: positive {adv['only_slower_clear_positive']}/{adv['only_slower_clear']}, "
+                    f"advice / re-check p50 x{adv['ratio_to_recheck_p50']['advice_ms']:.1f}", ""]
     startup = _load("startup")
     if startup:
         out += ["## Start-up (`bench/startup.py`): node started -> first verdict on a latched plan", "",
