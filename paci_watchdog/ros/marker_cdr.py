@@ -11,12 +11,17 @@ import itertools
 import operator
 import struct
 from dataclasses import dataclass
+from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from paci_watchdog.core.errors import InputError
 from paci_watchdog.ros import cdr
 from paci_watchdog.ros.cdr import align, c_string
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
 
 
 @dataclass(frozen=True, eq=False)
@@ -172,12 +177,18 @@ def _run_strings(data: bytes, first: int, stride: int, n: int, out: np.ndarray, 
 _OLDER_MARKER_FIELDS = "texture_resource, texture, uv_coordinates and mesh_file"
 
 
+@lru_cache(maxsize=1)
+def _older_typestore() -> Typestore:
+    """rosbags' Galactic definitions, built once: a new store generates its (de)serializers again (~50 ms a call)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_GALACTIC)
+
+
 def _refuse_older_layout(data: bytes) -> None:
     """InputError saying so when bytes that are no Jazzy MarkerArray fit the older Marker layout exactly (a bag
     recorded where Marker lacks the fields Jazzy has): not "truncated", but another message definition."""
-    from rosbags.typesys import Stores, get_typestore
-
-    store = get_typestore(Stores.ROS2_GALACTIC)
+    store = _older_typestore()
     try:
         msg = store.deserialize_cdr(data, "visualization_msgs/msg/MarkerArray")
         again = bytes(store.serialize_cdr(msg, "visualization_msgs/msg/MarkerArray"))
