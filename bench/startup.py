@@ -108,7 +108,11 @@ def first_verdict_s(command: list[str], env: dict, timeout: float = 60.0, detail
         return got[0] - started if got else None
     finally:
         proc.send_signal(signal.SIGTERM)
-        proc.wait(timeout=20)
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:  # mid-compilation (numba holds the GIL): its handler cannot run
+            proc.kill()
+            proc.wait()
         executor.shutdown()
         probe.destroy_node()
         rclpy.try_shutdown(context=context)
