@@ -151,8 +151,12 @@ def bare_match_s(settle: float, timeout: float = 10.0) -> dict:
                 break
             time.sleep(0.005)
     finally:
-        proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=20)
+        proc.send_signal(signal.SIGINT)
+        try:
+            _, err = proc.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            _, err = proc.communicate()
         probe.destroy_node()
         rclpy.try_shutdown(context=context)
     stamps = [float(line) for line in err.split() if line.replace(".", "", 1).isdigit()]
