@@ -2,18 +2,21 @@
 
 Plays the paper's three situations (collision, crossing at different times, collision after a
 curve) and a fourth where the controller runs late (the node follows /joint_states from a
-simulated controller), prints every verdict the node publishes as it changes, and writes a
-picture of each.
+simulated controller), then E, a person crossing in front of a reaching arm, with the node's speed advice
+applied by the controller and without (the executed clearance of both in one picture); prints every verdict the
+node publishes as it changes (and E's advised scale), and writes a picture of each.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import random
 import tempfile
 import time
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -22,6 +25,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
@@ -29,11 +33,14 @@ from paci_watchdog.check import kernels
 from paci_watchdog.check.watchdog import Watchdog, WatchdogSettings, segments_text
 from paci_watchdog.core.errors import InputError, cannot_write
 from paci_watchdog.core.model import RobotModel
+from paci_watchdog.core.settings import NODE_NAME
 from paci_watchdog.ros import build
 from paci_watchdog.ros import node as wd
 from paci_watchdog.session.records import stamp_text
+from paci_watchdog.session.session import WatchdogSession
 from paci_watchdog.tools.bag import predicted_from
-from paci_watchdog.tools.situations import Situation, paper_situations
+from paci_watchdog.tools.clearance import executed_clearance
+from paci_watchdog.tools.situations import ADVICE_PARAMETERS, Situation, crossing_situations, paper_situations
 
 LEVELS = {wd.OK: "OK   ", wd.WARN: "WARN ", wd.ERROR: "ERROR"}
 # The paper's situations assume the robot runs exactly on schedule; D uses the default timing model
@@ -59,6 +66,48 @@ class Stage:
         self.message = ""
         self.stamp = ""
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, wd.STREAM_QOS)
+        # the controller's side of the speed advice: the factor it applies (every situation: 1 for A-D, so the node
+        # never finds speed_scaling stopped), and the node's advice, with the QoS the node offers it
+        self.speed_scaling_pub = self.node.create_publisher(Float64, "speed_scaling", wd.SPEED_SCALING_QOS)
+        self.controller: Controller | None = None
+        self.session: WatchdogSession | None = None  # the node's (same process): which joint state it judged
+        self.states_seen: list[tuple[int, int]] = []  # the node's newest joint state (received, stamp) as it changed
+
+    def note_state(self) -> None:
+        """After each callback (spin_once runs one): the node's newest joint state, kept for _on_advice."""
+        state = None if self.session is None else self.session.joint_state
+        if state is not None and (not self.states_seen or self.states_seen[-1][0] != state.received_ns):
+            self.states_seen = [*self.states_seen[-50:], (state.received_ns, state.stamp_ns)]
+        # two arguments: rclpy passes the message info too (its DDS timestamps); its typing knows only one
+        self.node.create_subscription(Float64, f"/{NODE_NAME}/safe_speed_scale", self._on_advice,  # type: ignore[arg-type]
+                                      wd.SAFE_SPEED_QOS)
+
+    def publish_factor(self) -> None:
+        """The factor the simulated controller applies, on speed_scaling (as a relay of the controller's)."""
+        if self.controller is not None:
+            self.speed_scaling_pub.publish(Float64(data=self.controller.applied()))
+
+    def _on_advice(self, msg: Float64, info: dict) -> None:
+        """~/safe_speed_scale: applied at once by the controller that follows it; printed as it changes."""
+        controller = self.controller
+        if controller is None:
+            return
+        now = self.node.get_clock().now().nanoseconds
+        # the joint state the advice was judged from: the node's newest received before it was published (one
+        # executor: no state is taken while the node judges)
+        measured = next((stamp for received, stamp in reversed(self.states_seen)
+                         if received < info["source_timestamp"]), None)
+        if not controller.on_advice(msg.data, now, info, measured):
+            return
+        if controller.follows_advice:
+            self.publish_factor()  # the node hears the change at once, not at the next control step
+            arrival, published, measured_ms = controller.delays_ms[-1]
+            said = (f"applied{' (stop: holds its pose)' if controller.factor == 0 else ''} {arrival:.2f} ms after "
+                    f"its arrival ({published:.2f} ms after the node published it, {measured_ms:.1f} ms after the "
+                    "joint state it was judged from)")
+        else:
+            said = "ignored: the controller keeps full speed"
+        print(f"  t={controller.t(now):+5.2f}s  advised speed scale {msg.data:g}: {said}", flush=True)
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         """One diagnostics message holds the whole verdict: printing from it never mixes two checks."""
@@ -73,12 +122,91 @@ class Stage:
         self.separation = float(values.get("min separation (m)", "inf"))
 
 
+class Controller:
+    """The simulated controller of one situation: where the robot is (trajectory time tau), what it applied.
+
+    Without speed advice (A-D) tau follows the situation's Execution. For E it runs as the Jazzy
+    joint_trajectory_controller's speed scaling does: before the plan's start the robot waits at its start; from
+    then on tau advances `factor` trajectory seconds per second (tau += factor dt each control step), the factor
+    being the newest ~/safe_speed_scale (0 for -1 or 0: it holds its pose), applied in the callback that receives
+    it (E_speed_advice), or 1 whatever is advised (E_without_advice)."""
+
+    def __init__(self, situation: Situation, start_ns: int, robot: RobotModel) -> None:
+        self.plan, self.start_ns, self.execution = situation.plan, start_ns, situation.execution
+        self.scaled = situation.advice_applied is not None  # E: tau integrated from the applied factor
+        self.follows_advice = situation.advice_applied is True
+        self.columns = [robot.idx_q[n] for n in situation.plan.joint_names]
+        self.tau = float(self.plan.window[0])
+        self.factor = 1.0
+        self.t_last = -math.inf
+        self.log: list[tuple[float, float, np.ndarray]] = []  # (plan-clock t, factor applied, coordinates)
+        self.advice: list[tuple[float, float]] = []  # (plan-clock t, advised scale) as it changed
+        # ms from the advice's arrival, its publication, the joint state it was judged from, to its application
+        self.delays_ms: list[tuple[float, float, float]] = []
+
+    def t(self, clock_ns: int) -> float:
+        return (clock_ns - self.start_ns) * 1e-9
+
+    def advance(self, clock_ns: int) -> float:
+        """Trajectory time at clock_ns: integrated over the steps since the last one at the factor applied."""
+        t = self.t(clock_ns)
+        w0, w1 = self.plan.window
+        if not self.scaled:
+            return float(self.execution.plan_time(np.array([t]), self.plan.window)[0])
+        if t > w0:
+            self.tau = min(self.tau + self.factor * max(t - max(self.t_last, w0), 0.0), w1)
+        self.t_last = max(self.t_last, t)
+        return self.tau
+
+    def applied(self) -> float:
+        """The factor on speed_scaling: the one integrated (E), else the Execution's scale (A-D: 1)."""
+        return self.factor if self.scaled else float(self.execution.speed_scale)
+
+    def finished(self) -> bool:
+        return self.scaled and self.tau >= self.plan.window[1]
+
+    def state(self, clock_ns: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """The plan's joints' positions at clock_ns and, for E, velocities (dq/dtau times the factor applied;
+        A-D publish positions only, as before)."""
+        tau = self.advance(clock_ns)
+        if not self.scaled:
+            return self.plan.positions_at(np.array([tau]))[0, self.columns], None
+        h = 1e-4
+        coords = self.plan.positions_at(np.array([tau - h, tau, tau + h]))
+        rate = self.factor if self.plan.window[0] < self.t(clock_ns) and tau < self.plan.window[1] else 0.0
+        self.log.append((self.t(clock_ns), self.factor, coords[1]))
+        return coords[1, self.columns], (coords[2, self.columns] - coords[0, self.columns]) / (2 * h) * rate
+
+    def on_advice(self, advised: float, clock_ns: int, info: dict, measured_ns: int | None) -> bool:
+        """A ~/safe_speed_scale (on every check): recorded when it changed and, by a controller that follows the
+        advice, applied at once (tau first integrated to now at the old factor). measured_ns: the stamp of the
+        joint state it was judged from (None: not known). Returns whether it changed."""
+        if self.advice and self.advice[-1][1] == advised:
+            return False
+        self.advice.append((self.t(clock_ns), advised))
+        if self.follows_advice:
+            self.advance(clock_ns)
+            self.factor = max(float(advised), 0.0)
+            applied = time.time_ns()  # the DDS timestamps are system time, as the node's clock
+            self.delays_ms.append(((applied - info["received_timestamp"]) * 1e-6,
+                                   (applied - info["source_timestamp"]) * 1e-6,
+                                   math.nan if measured_ns is None else (applied - measured_ns) * 1e-6))
+        return True
+
+
 def _timing_parameters(watchdog: wd.PaciWatchdogNode, situation: Situation) -> str:
-    """The situation's timing model on the node (live parameters); returns a line saying which."""
-    values = ON_SCHEDULE if situation.on_schedule else {
+    """The situation's timing model (and E's speed advice) on the node (live parameters); returns a line saying
+    which. A-D run with the advice off, as the node's default."""
+    values: dict[str, Any] = dict(ON_SCHEDULE) if situation.on_schedule else {
         name: wd.PARAMETERS[name].default for name in ON_SCHEDULE}
+    said = dict(values)
+    if situation.advice_applied is None:
+        values.update({name: wd.PARAMETERS[name].default for name in ADVICE_PARAMETERS})
+    else:
+        values.update(ADVICE_PARAMETERS)
+        said.update(ADVICE_PARAMETERS)
     watchdog.set_parameters([Parameter(name, value=value) for name, value in values.items()])
-    return ", ".join(f"{name} {value}" for name, value in values.items())
+    return ", ".join(f"{name} {value}" for name, value in said.items())
 
 
 def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, watchdog: wd.PaciWatchdogNode,
@@ -88,24 +216,38 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
     start = node.get_clock().now().nanoseconds + int(lead * 1e9)
     plan = situation.plan
     joints = list(plan.joint_names)
-    columns = [stage.robot.idx_q[n] for n in joints]
+    controller = stage.controller = Controller(situation, start, stage.robot)
 
-    def publish_state(clock_ns: int) -> None:  # the controller's joint_state_broadcaster
-        q = plan.positions_at(situation.execution.plan_time(np.array([(clock_ns - start) * 1e-9]), plan.window))[
-            0, columns]
-        state = JointState(name=joints, position=[float(v) for v in q])
+    def publish_state(clock_ns: int) -> None:  # the controller's joint_state_broadcaster, and its factor
+        q, v = controller.state(clock_ns)
+        state = JointState(name=joints, position=[float(x) for x in q])
+        if v is not None:
+            state.velocity = [float(x) for x in v]
         state.header.stamp = build.to_stamp(clock_ns)
         stage.joint_states_pub.publish(state)
         stage.last_state = state
+        stage.publish_factor()
 
     execution = situation.execution
-    late = execution.end(plan.window) - plan.window[1]  # how much longer than planned it runs
+    # how much longer than planned it runs: E's length depends on the advice applied (predicted far enough for a
+    # run at a third of the plan's speed; the loop ends when the controller has finished the plan)
+    late = 2.0 * (plan.window[1] - plan.window[0]) if controller.scaled else execution.end(plan.window) - plan.window[1]
     t_end = plan.window[1] + late + 1.0
 
     def predictions(clock_ns: int) -> MarkerArray:  # the person's predictor: from the present on, held to t_end
         return build.obstacles_to_markers(predicted_from(situation.obstacles, (clock_ns - start) * 1e-9, t_end), start)
 
     timing = _timing_parameters(watchdog, situation)
+    print(f"\n=== {situation.name}: {situation.description} "
+          f"({'a collision is coming' if situation.expect_collision else 'no collision should be predicted'})")
+    print(f"  timing model: {timing}")
+    if execution.start_delay or execution.speed_scale != 1.0:
+        nominal = Watchdog(stage.robot, WatchdogSettings())
+        nominal.set_plan(plan)
+        said = nominal.check(situation.obstacles)
+        print(f"  (nominal timing, without /joint_states, would say: "
+              f"{'collision' if said.collision else 'clear'}; the controller runs {execution.start_delay:.1f} s "
+              f"late at {execution.speed_scale:.0%} speed)")
     # This situation's predictions go out before its plan (the last situation's person would otherwise still
     # stand there: obstacles never vanish), judged against the finished plan with the robot standing where that
     # plan left it, each taken before the next is sent (rclpy's spin_once runs one callback: a queue of old
@@ -119,6 +261,7 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
         if stage.last_state is not None:
             stage.last_state.header.stamp = build.to_stamp(node.get_clock().now().nanoseconds)
             stage.joint_states_pub.publish(stage.last_state)
+        stage.publish_factor()
         stage.obstacles_pub.publish(predictions(node.get_clock().now().nanoseconds))
         deadline = time.monotonic() + 1.0
         while (session.joint_states_received < states or session.snapshots_received < snapshots) and (
@@ -134,20 +277,12 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
     next_prediction = 0.0
     last_line, last_print = None, -math.inf
     seen: dict[str, Any] = {"warned": False, "segments": set(), "first_ttc": None}
-    print(f"\n=== {situation.name}: {situation.description} "
-          f"({'a collision is coming' if situation.expect_collision else 'no collision should be predicted'})")
-    print(f"  timing model: {timing}")
-    if execution.start_delay or execution.speed_scale != 1.0:
-        nominal = Watchdog(stage.robot, WatchdogSettings())
-        nominal.set_plan(plan)
-        said = nominal.check(situation.obstacles)
-        print(f"  (nominal timing, without /joint_states, would say: "
-              f"{'collision' if said.collision else 'clear'}; the controller runs {execution.start_delay:.1f} s "
-              f"late at {execution.speed_scale:.0%} speed)")
     end += late
     next_state = 0.0
     while time.monotonic() < end:
         now = time.monotonic()
+        if controller.finished():
+            end = min(end, now + 0.3)
         if now >= next_prediction:  # the person's predictor sends a fresh snapshot at 20 Hz
             stage.obstacles_pub.publish(predictions(node.get_clock().now().nanoseconds))
             next_prediction = now + 0.05
@@ -155,6 +290,7 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
             publish_state(node.get_clock().now().nanoseconds)
             next_state = now + 0.01
         executor.spin_once(timeout_sec=0.01)
+        stage.note_state()
         if stage.stamp != stamp:
             continue
         t_plan = (node.get_clock().now().nanoseconds - start) * 1e-9
@@ -170,7 +306,69 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
             seen["segments"].update(stage.segments)
             if seen["first_ttc"] is None:
                 seen["first_ttc"] = stage.ttc
+    seen["controller"] = controller
     return seen
+
+
+@dataclass
+class ExecutedRun:
+    """One run of E as executed: plan-clock times, the plan's joint positions the controller published, the factor
+    it applied, the advice it heard, and the true clearance to the person (tools/clearance.py)."""
+
+    joint_names: list[str]
+    t: np.ndarray
+    positions: np.ndarray
+    factor: np.ndarray
+    advice: list[tuple[float, float]]
+    clearance: np.ndarray
+    delays_ms: list[tuple[float, float, float]]
+
+    def said(self, situation: Situation, change_time: float) -> tuple[str, bool]:
+        """The verdict line's end, and whether the run went as expected: contact as labelled, every advice applied
+        within speed_change_time of its arrival (what the node's model of this controller assumes)."""
+        least = float(self.clearance.min())
+        ok = (least <= 0.0) == situation.expect_contact
+        text = f"; executed clearance: least {least:+.3f} m ({'CONTACT' if least <= 0 else 'clear'})"
+        # the advice that moved the robot: received after the plan's start (before it the robot waits at its start
+        # whatever the factor). The node's model lets it keep its rate speed_change_time after the measurement it
+        # judged: the delay from that joint state to the application (unknown counts as too late)
+        applied = zip(self.advice, self.delays_ms, strict=True) if self.delays_ms else ()  # followed: one per advice
+        moving = np.array([d for (t, _), d in applied if t >= 0.0])
+        if len(moving):
+            arrival, measured = moving[:, 0].max(), np.nan_to_num(moving[:, 2], nan=np.inf).max()
+            in_time = measured <= change_time * 1e3
+            ok = ok and bool(in_time)
+            text += (f"; the {len(moving)} advice(s) while the plan ran applied at most {arrival:.2f} ms after their "
+                     f"arrival, {measured:.1f} ms after the joint state judged (speed_change_time "
+                     f"{change_time * 1e3:g} ms: {'within' if in_time else 'EXCEEDED, outside the model'})")
+        return text, ok
+
+    def to_json(self) -> dict:
+        return {"joint_names": self.joint_names, "t": self.t.tolist(), "positions": self.positions.tolist(),
+                "factor": self.factor.tolist(), "advice": [list(a) for a in self.advice],
+                "clearance": self.clearance.tolist(), "delays_ms": [list(d) for d in self.delays_ms]}
+
+
+def executed_run(robot: RobotModel, situation: Situation, controller: Controller) -> ExecutedRun:
+    """What the controller did, from its own record, and the executed clearance to the person's true motion."""
+    t = np.array([row[0] for row in controller.log])
+    coords = np.array([row[2] for row in controller.log])
+    return ExecutedRun(list(situation.plan.joint_names), t, coords[:, controller.columns],
+                       np.array([row[1] for row in controller.log]), list(controller.advice),
+                       executed_clearance(robot, coords, t, situation.obstacles[0]), list(controller.delays_ms))
+
+
+def speed_advice_picture(runs: dict[str, ExecutedRun], out_dir: str) -> str:
+    """E's picture (tools/plot.py) and its runs as executed (E_executed.json beside it: the test's truth input)."""
+    from paci_watchdog.tools.plot import plot_speed_advice
+
+    path = os.path.join(out_dir, "E_executed.json")
+    try:
+        with open(path, "w") as f:
+            json.dump({name: run.to_json() for name, run in runs.items()}, f)
+    except OSError as exc:
+        raise cannot_write(path, exc) from None
+    return plot_speed_advice(runs, os.path.join(out_dir, "E_speed_advice.png"))
 
 
 def writable_folder(path: str) -> None:
@@ -201,27 +399,34 @@ def run_demo(out_dir: str = "out/demo", forever: bool = False, pictures: bool = 
     watchdog = wd.PaciWatchdogNode(context=context, parameter_overrides=[
         Parameter("publish_markers", value=False), Parameter("uncertainty_growth_rate", value=0.0)])
     stage = Stage(context, watchdog.robot)
+    stage.session = watchdog.session
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(watchdog)
     executor.add_node(stage.node)
     failures = played = 0
     interrupted = False
     situations: list[Situation] = []
+    runs: dict[str, ExecutedRun] = {}  # E's runs as the controller executed them (name: with advice, without)
     try:
         deadline = time.monotonic() + 10.0
         while stage.plan_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
-        situations = paper_situations(watchdog.robot)
+        situations = paper_situations(watchdog.robot) + crossing_situations(watchdog.robot)
         while True:
             for situation in situations:
                 seen = _play(situation, stage, executor, watchdog)
                 ok = seen["warned"] == situation.expect_collision
+                executed = ""
+                if situation.expect_contact is not None and seen.get("controller") is not None:
+                    run = runs[situation.name] = executed_run(watchdog.robot, situation, seen["controller"])
+                    executed, fine = run.said(situation, ADVICE_PARAMETERS["speed_change_time"])
+                    ok = ok and fine
                 failures += not ok
                 played += 1
                 verdict = "collision predicted" if seen["warned"] else "no collision predicted"
                 print(f"  -> {verdict} ({'as expected' if ok else 'NOT AS EXPECTED'})"
                       + (f"; segments {segments_text(sorted(seen['segments']))}, first warning "
-                         f"{seen['first_ttc']:.2f} s ahead" if seen["warned"] else ""))
+                         f"{seen['first_ttc']:.2f} s ahead" if seen["warned"] else "") + executed)
             if not forever:
                 break
         if pictures:  # after the live part, so drawing never delays the predictor
@@ -229,9 +434,13 @@ def run_demo(out_dir: str = "out/demo", forever: bool = False, pictures: bool = 
 
             print()
             for situation in situations:
+                if situation.expect_contact is not None:
+                    continue  # E: one picture of both runs, below
                 path = plot_judgement(watchdog.robot, situation.plan, situation.obstacles, WatchdogSettings(),
                                       os.path.join(out_dir, f"{situation.name}.png"), situation.description)
                 print(f"picture: {path}")
+            if runs:
+                print(f"picture: {speed_advice_picture(runs, out_dir)}")
     except KeyboardInterrupt:
         print("\ninterrupted")
         interrupted = True

@@ -164,3 +164,42 @@ def _save(fig, out: str) -> None:
 def plot_scenario(scenario, settings: WatchdogSettings, out: str, ladder: Sequence[float] = ()) -> str:
     """A scenario's picture (plot_judgement), titled with its name; with the speed advice over `ladder`."""
     return plot_judgement(scenario.robot, scenario.plan, scenario.obstacles, settings, out, scenario.name, ladder)
+
+
+def plot_speed_advice(runs, out: str) -> str:
+    """The demo's situation E: the executed clearance over time with the advice applied and without it (top), and
+    the advised and applied speed scale (bottom). `runs`: name -> demo.ExecutedRun (t, clearance, factor, advice)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 7), sharex=True, height_ratios=[3, 2])
+    colours = {"E_speed_advice": "tab:green", "E_without_advice": "tab:red"}
+    for name, run in runs.items():
+        least = float(run.clearance.min())
+        top.plot(run.t, run.clearance, color=colours.get(name), label=f"{name.replace('_', ' ')}: least {least:+.3f} m")
+        end = float(run.t[-1])
+        if run.advice:
+            times = [a[0] for a in run.advice] + [end]
+            values = [a[1] for a in run.advice] + [run.advice[-1][1]]
+            bottom.step(times, values, where="post", color=colours.get(name), linestyle="--", alpha=0.8,
+                        label=f"advised (~/safe_speed_scale), {name.replace('_', ' ')}")
+        bottom.step(run.t, run.factor, where="post", color=colours.get(name), linewidth=2, alpha=0.6,
+                    label=f"applied (speed_scaling), {name.replace('_', ' ')}")
+    top.axhline(0.0, color="black", linewidth=1.0)
+    top.axvline(0.0, color="grey", linewidth=0.5)
+    top.set_ylabel("executed clearance to the person (m)\n(true distance; <= 0: contact)")
+    top.set_title("E: a person crosses in front of the reaching UR5")
+    top.legend(loc="best")
+    bottom.axvline(0.0, color="grey", linewidth=0.5)
+    bottom.set_ylim(-1.1, 1.1)
+    bottom.set_xlabel("time (s) from the plan's start")
+    bottom.set_ylabel("speed scale")
+    bottom.legend(loc="lower right", fontsize="small")
+    fig.tight_layout()
+    try:
+        _save(fig, out)
+    finally:
+        plt.close(fig)
+    return out

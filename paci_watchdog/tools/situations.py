@@ -85,7 +85,7 @@ PASSES_AT = 2.7  # s: the person's centre passes y = 0 as the full-speed arm rea
 # this controller applies the advice on receipt, in the demo's process. Under the default timing model
 # (min_speed_scale 0.5, speed_change_time 0.2 s) every moving scale is flagged for this walking person and the
 # advice is 0 (stop) until they have passed: docs/advice.md, "The demo situation".
-ADVICE_PARAMETERS = {"speed_advice": True, "speed_change_time": 0.02}
+ADVICE_PARAMETERS = {"speed_advice": True, "speed_change_time": 0.05}
 
 
 def reach_plan(robot: RobotModel, duration: float = 3.0, points: int = 9) -> Plan:

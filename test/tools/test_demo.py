@@ -2,28 +2,60 @@
 
 from __future__ import annotations
 
+import json
 import os
+import re
 import subprocess
 import sys
 
 from ..ros_harness import DOMAIN_ID
 
 
-def test_demo_runs_every_situation_as_expected_and_writes_pictures(tmp_path):
+def _executed_distance(run: dict, person: dict) -> float:
+    """The least true distance of a run as the demo's controller executed it (its published joint positions) to the
+    person's actual motion, by the exact reference (bench/reference.py: pinocchio FK, coal), not the demo's code."""
+    import numpy as np
+
+    from bench import reference
+
+    robot = reference.load_robot("ur5")
+    q = robot.configurations({}, run["joint_names"], np.array(run["positions"]))
+    rot, pos = robot.placements(q)
+    contact, best = reference._distances(robot, rot, pos, *reference.obstacle_of(person).at(np.array(run["t"])))
+    assert bool(contact.any()) == (best <= 0.0)
+    return best
+
+
+def test_demo_runs_every_situation_as_expected_and_writes_pictures(tmp_path, ur5):
     # a cache of its own, empty: as on a fresh install, the demo's first check must not compile mid-situation
     env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID + 2), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                MPLBACKEND="Agg", NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
     proc = subprocess.run([sys.executable, "-m", "paci_watchdog", "demo", "--out", str(tmp_path)], env=env,
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    assert "4 situation(s) as expected, 0 not" in proc.stdout
+    assert "6 situation(s) as expected, 0 not" in proc.stdout
     assert "loading the compiled check" in proc.stdout
     # D: nominal timing would say clear; following /joint_states of the late controller, the node warns
     late = proc.stdout[proc.stdout.index("=== D_late_controller"):]
     assert "would say: clear" in late and "-> collision predicted (as expected)" in late
-    for name in ("A_collision", "B_different_times", "C_collision_after_curve", "D_late_controller"):
+    for name in ("A_collision", "B_different_times", "C_collision_after_curve", "D_late_controller",
+                 "E_speed_advice"):
         picture = tmp_path / f"{name}.png"
         assert picture.exists() and picture.stat().st_size > 10_000
+    # E: the controller applying ~/safe_speed_scale passes behind the person, the one at full speed meets them, by
+    # the true distance of the motion it executed; the advice it applied included a slower moving scale
+    from paci_watchdog.tools import situations
+
+    from .test_situations_advice import _raw
+
+    person = _raw(situations.crossing_situations(ur5)[0], 1.0)["obstacles"][0]
+    runs = json.loads((tmp_path / "E_executed.json").read_text())
+    assert _executed_distance(runs["E_speed_advice"], person) > 0.0
+    assert _executed_distance(runs["E_without_advice"], person) <= 0.0
+    advised = proc.stdout[proc.stdout.index("=== E_speed_advice"):proc.stdout.index("=== E_without_advice")]
+    applied = [float(v) for v in re.findall(r"advised speed scale (\S+): applied", advised)]
+    assert any(0.0 < v < 1.0 for v in applied), advised
+    assert "speed_scaling stopped" not in proc.stdout + proc.stderr
     assert "WARN" in proc.stdout and "at-risk segments" in proc.stdout
     # between situations the simulated robot is placed at the next plan's start as that plan goes out: never
     # judged against the finished plan it left (the node's ERROR "not following the plan", a demo artefact)
