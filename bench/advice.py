@@ -7,13 +7,22 @@ the advice over the whole ladder (`complete`, as `check --json`) and stopping at
 a switching logic needs), per obstacle; target: advice <= 2x a re-check. With --baseline REV, the advice module
 as it was at git revision REV is timed too, in the same run (`baseline_*` columns: before/after side by side).
 
+--live: the node's side. Per scenario, a check every LIVE_STEP s (joint_states at 100 Hz) over the plan's window with
+the progress moving as measured (a `Timing` from the measured progress, the session's defaults of min_speed_scale,
+timing_tolerance and speed_change_time), each check's advice once (complete=False, as session/advice.py asks it)
+beside `Watchdog.check` with the same Timing, and with --baseline the old module's advice at the same Timing, the
+three in turns (their order rotating per check). Not best-of-N: every check's times differ, which is the point (the
+stop's held slabs change with the progress). Also per check: the advice equal to the baseline's or not.
+
 usage: .venv/bin/python bench/advice.py [DIR] [--out bench/results/advice.json] [--baseline REV]
+       .venv/bin/python bench/advice.py --live [DIR] [--out bench/results/advice_live.json] [--baseline REV]
        (DIR: test/scenarios/advice)
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import subprocess
 import sys
@@ -25,10 +34,15 @@ import numpy as np
 
 from paci_watchdog.check import advice, kernels
 from paci_watchdog.check.watchdog import Watchdog
+from paci_watchdog.core.settings import SessionConfig
+from paci_watchdog.core.timing import Timing
 from paci_watchdog.tools.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 REPEATS = 200
+LIVE_STEP = 0.01  # s between checks (joint_states at 100 Hz)
+LIVE_AGE = 0.004  # s: how old the joint_states sample is at the check
+LIVE_SPREAD = 0.01  # s: the measured progress interval's half width (about the tracker's sample step)
 
 
 def _best_ms(call, repeats: int = REPEATS) -> float:
@@ -86,6 +100,85 @@ def run(folder: Path, baseline: types.ModuleType | None = None) -> dict:
     return summarise(rows, ladder)
 
 
+def live_timings(window: tuple[float, float], config: SessionConfig, step: float = LIVE_STEP) -> list[Timing]:
+    """The node's Timing at each check over the window: the robot on schedule, measured LIVE_AGE before the check,
+    its progress known to within LIVE_SPREAD (session/execution.py's Timing from the tracker's interval)."""
+    out = []
+    for now in np.arange(window[0], window[1], step):
+        at = float(now) - LIVE_AGE
+        lo = min(max(at - LIVE_SPREAD, window[0]), window[1])
+        hi = min(max(at + LIVE_SPREAD, window[0]), window[1])
+        out.append(Timing(float(now), lo, hi, config.min_speed_scale, config.timing_tolerance, at))
+    return out
+
+
+def _timed(call) -> tuple[float, object]:
+    start = time.perf_counter()
+    result = call()
+    return (time.perf_counter() - start) * 1e3, result
+
+
+def _live_rows(name: str, dog: Watchdog, obstacles: list, ladder: tuple[float, ...], change: float,
+               baseline: types.ModuleType | None, timings: list[Timing]) -> list[dict]:
+    """One scenario's checks: the re-check, the advice (and the baseline's) per Timing, in rotating order."""
+    calls = {"recheck": lambda t: dog.check(obstacles, t),
+             "advice": lambda t: advice.advise(dog, obstacles, ladder, t, change, complete=False)}
+    if baseline is not None:
+        calls["baseline_advice"] = lambda t: baseline.advise(dog, obstacles, ladder, t, change, complete=False)
+    for c in calls.values():  # warm: compiled inputs of the plan's sweep, first calls
+        c(timings[0])
+    order, rows = list(calls), []
+    for i, timing in enumerate(timings):
+        turn = order[i % len(order):] + order[:i % len(order)]
+        found = {key: _timed(functools.partial(calls[key], timing)) for key in turn}
+        row = {"scenario": name, "obstacles": len(obstacles), "now": timing.now,
+               "flagged": found["recheck"][1].collision, **{f"{k}_ms": found[k][0] for k in calls}}
+        if baseline is not None:
+            now_, before = found["advice"][1], found["baseline_advice"][1]
+            row["same_as_baseline"] = (now_.safe_speed_scale == before.safe_speed_scale
+                                       and [v.clear for v in now_.scales] == [v.clear for v in before.scales])
+        rows.append(row)
+    return rows
+
+
+def live(folder: Path, baseline: types.ModuleType | None = None, step: float = LIVE_STEP) -> dict:
+    """advise() per check with the progress moving (the node's path: complete=False, the session's timing) beside
+    Watchdog.check at the same Timing, and the baseline's advise; medians per obstacle over every check and over
+    the flagged ones (the node advises only those: a clear check advises 1 without the ladder)."""
+    labels = json.loads((folder / "advice.json").read_text())
+    ladder = tuple(labels["ladder"])
+    config = SessionConfig()
+    change = config.speed_change_time
+    kernels.ready()
+    rows = []
+    for name in sorted(labels["scenarios"]):
+        scenario = load_scenario(str(folder / f"{name}.yaml"))
+        dog = Watchdog(scenario.robot)
+        dog.set_plan(scenario.plan)
+        rows.extend(_live_rows(name, dog, scenario.obstacles, ladder, change, baseline,
+                               live_timings(scenario.plan.window, config, step)))
+    timed = [k for k in ("recheck_ms", "advice_ms", "baseline_advice_ms") if k in rows[0]]
+
+    def stats(subset: list[dict]) -> dict:
+        if not subset:
+            return {"checks": 0}
+        return {"checks": len(subset),
+                "per_obstacle_p50_ms": {k: float(np.median([r[k] / r["obstacles"] for r in subset])) for k in timed},
+                "per_obstacle_p90_ms": {k: float(np.percentile([r[k] / r["obstacles"] for r in subset], 90))
+                                        for k in timed},
+                "ratio_to_recheck_p50": {k: float(np.median([r[k] / r["recheck_ms"] for r in subset]))
+                                         for k in timed if k != "recheck_ms"},
+                "total_ms": {k: float(sum(r[k] for r in subset)) for k in timed}}
+
+    out = {"ladder": list(ladder), "scenarios": len(labels["scenarios"]), "step_s": step,
+           "speed_change_time": change, "min_speed_scale": config.min_speed_scale,
+           "timing_tolerance": config.timing_tolerance, "all": stats(rows),
+           "flagged": stats([r for r in rows if r["flagged"]])}
+    if baseline is not None:
+        out["same_as_baseline"] = sum(r["same_as_baseline"] for r in rows)
+    return out
+
+
 def summarise(rows: list[dict], ladder: tuple[float, ...]) -> dict:
     slower = [r for r in rows if 0 < r["label"] < 1]
     timed = [k for k in ("recheck_ms", "advice_ms", "advice_first_clear_ms", "baseline_advice_ms",
@@ -111,13 +204,16 @@ def summarise(rows: list[dict], ladder: tuple[float, ...]) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("folder", nargs="?", default=str(REPO / "test" / "scenarios" / "advice"))
-    ap.add_argument("--out", default=str(REPO / "bench" / "results" / "advice.json"))
+    ap.add_argument("--out", help="default bench/results/advice.json (--live: advice_live.json)")
     ap.add_argument("--baseline", help="git revision whose check/advice.py is timed beside (before/after)")
+    ap.add_argument("--live", action="store_true", help="the node's side: a check per 10 ms with the progress moving")
     args = ap.parse_args()
-    result = run(Path(args.folder), baseline_module(args.baseline) if args.baseline else None)
+    before = baseline_module(args.baseline) if args.baseline else None
+    result = live(Path(args.folder), before) if args.live else run(Path(args.folder), before)
     if args.baseline:
         result["baseline"] = args.baseline
-    Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
+    out = args.out or str(REPO / "bench" / "results" / ("advice_live.json" if args.live else "advice.json"))
+    Path(out).write_text(json.dumps(result, indent=1) + "\n")
     shown = {k: v for k, v in result.items() if k != "rows"}
     print(json.dumps(shown, indent=1))
 

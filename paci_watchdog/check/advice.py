@@ -25,11 +25,10 @@ import time
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
-from paci_watchdog.check import conservative
+from paci_watchdog.check import conservative, kernels
 from paci_watchdog.check.watchdog import Watchdog
 from paci_watchdog.core.errors import InputError
 from paci_watchdog.core.obstacles import ObstaclePrediction
@@ -150,37 +149,36 @@ def _judge(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePredic
     blocks = len(sweep.block_first)
     runs: list[tuple[Timing, float, float | None, float, int, int]] = [
         (v, sweep.window_start, s, c, 0, blocks) for v, s in zip(virtual, moving, strict=True)]
-    target, wall = sweep, (0.0, 0.0)
-    held = sweep
+    wall, stop, inputs = (0.0, 0.0), None, None
     if 0.0 in scales:
         wall = stop_horizon(timing, window)
-        held, target = _held(sweep, stop_range(timing, window, speed_change_time), wall)
-        runs.append((Timing.nominal(wall[0], wall), held.window_start, None, wall[0], blocks,
-                     blocks + len(held.block_first)))
+        stop = _held(sweep, stop_range(timing, window, speed_change_time), wall)
+        runs.append((Timing.nominal(wall[0], wall), wall[0], None, wall[0], blocks, blocks + stop.blocks))
+        inputs = stop.inputs
     if not obstacles:
         found: list[list[conservative.ConservativeVerdict]] | None = [[] for _ in runs]
     else:
         try:
-            found = conservative.check_runs(target, obstacles, runs)
+            found = conservative.check_runs(sweep, obstacles, runs, inputs)
         except InputError:
             if len(runs) == 1:
                 raise
-            alone = [conservative.check_runs(target, obstacles, [run]) for run in runs]
+            alone = [conservative.check_runs(sweep, obstacles, [run], inputs) for run in runs]
             found = None if any(f is None for f in alone) else [f[0] for f in alone if f is not None]
     if found is None:  # no kernel: each virtual timing's runs in one numpy check, the stop in another
-        found = _numpy_runs(sweep, held, obstacles, runs, c)
+        found = _numpy_runs(sweep, None if stop is None else stop.sweep(), obstacles, runs, c)
     out = {s: _scale_verdict(s, mine, c, _virtual_end(sweep, v))
            for s, v, mine in zip(moving, virtual, found, strict=False)}
     if 0.0 in scales:
-        stop = found[-1]
-        first = min((v.first_collision_time for v in stop if v.first_collision_time is not None), default=None)
-        out[0.0] = ScaleVerdict(0.0, not any(v.collision for v in stop), first,
-                                min((v.min_separation for v in stop), default=float("inf")),
-                                sorted({g for v in stop for g in v.at_risk_segments}), wall[1], tuple(stop))
+        held = found[-1]
+        first = min((v.first_collision_time for v in held if v.first_collision_time is not None), default=None)
+        out[0.0] = ScaleVerdict(0.0, not any(v.collision for v in held), first,
+                                min((v.min_separation for v in held), default=float("inf")),
+                                sorted({g for v in held for g in v.at_risk_segments}), wall[1], tuple(held))
     return out
 
 
-def _numpy_runs(sweep: conservative.ConservativeSweep, held: conservative.ConservativeSweep,
+def _numpy_runs(sweep: conservative.ConservativeSweep, held: conservative.ConservativeSweep | None,
                 obstacles: list[ObstaclePrediction], runs: list,
                 c: float) -> list[list[conservative.ConservativeVerdict]]:
     """`_judge`'s runs without the compiled kernel: the moving runs sharing a virtual timing in one numpy check
@@ -193,7 +191,7 @@ def _numpy_runs(sweep: conservative.ConservativeSweep, held: conservative.Conser
     for v, group in groups.items():
         found = conservative.check_obstacles(sweep, [retimed(o, c, s) for s in group for o in obstacles], v)
         by_scale.update({s: found[i * len(obstacles):(i + 1) * len(obstacles)] for i, s in enumerate(group)})
-    return [by_scale[s] if s is not None else conservative.check_obstacles(held, obstacles, v)
+    return [by_scale[s] if s is not None else conservative.check_obstacles(held or sweep, obstacles, v)
             for v, _, s, _, _, _ in runs]
 
 
@@ -283,12 +281,7 @@ def stationary_sweep(sweep: conservative.ConservativeSweep, tau: tuple[float, fl
     would pay in full. The union of the pieces is `wall`, so nothing is judged over less time. Piece by
     piece (every held slab over the first piece, then over the second...): the slabs, and so the blocks, start
     in time order, as the early check (`kernel_check`) needs."""
-    first = int(np.clip(np.searchsorted(sweep.slab_end, tau[0], side="left"), 0, len(sweep.slab_end) - 1))
-    last = int(np.clip(np.searchsorted(sweep.slab_start, tau[1], side="right") - 1, first, len(sweep.slab_end) - 1))
-    count = last + 1 - first
-    edges = held_edges(count, wall, sweep.window_start, sweep.settings.max_slab_duration if step is None else step)
-    pieces = len(edges) - 1
-    keep = np.tile(np.arange(first, last + 1), pieces)  # piece-major: slabs (and blocks) start in time order
+    keep, edges, count = held_slabs(sweep, tau, wall, step)
     held = dataclasses.replace(
         sweep, slab_start=np.repeat(edges[:-1], count), slab_end=np.repeat(edges[1:], count),
         slab_segment=sweep.slab_segment[keep], a=sweep.a[keep], b=sweep.b[keep], radius=sweep.radius[keep],
@@ -299,6 +292,17 @@ def stationary_sweep(sweep: conservative.ConservativeSweep, tau: tuple[float, fl
         capsule_table=None if sweep.capsule_table is None else sweep.capsule_table[keep], kernel_inputs=None)
     conservative._add_blocks(held)  # the block spheres of the first cut, as build_sweep makes them
     return held
+
+
+def held_slabs(sweep: conservative.ConservativeSweep, tau: tuple[float, float], wall: tuple[float, float],
+               step: float | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+    """The stop's held slabs: per held slab the plan slab it holds (piece-major: every slab holding tau over the
+    first piece, then the second...), the pieces' edges (`held_edges`), and how many plan slabs hold tau."""
+    first = int(np.clip(np.searchsorted(sweep.slab_end, tau[0], side="left"), 0, len(sweep.slab_end) - 1))
+    last = int(np.clip(np.searchsorted(sweep.slab_start, tau[1], side="right") - 1, first, len(sweep.slab_end) - 1))
+    count = last + 1 - first
+    edges = held_edges(count, wall, sweep.window_start, sweep.settings.max_slab_duration if step is None else step)
+    return np.tile(np.arange(first, last + 1), len(edges) - 1), edges, count
 
 
 def held_edges(count: int, wall: tuple[float, float], origin: float, step: float) -> np.ndarray:
@@ -319,42 +323,41 @@ def held_edges(count: int, wall: tuple[float, float], origin: float, step: float
     return np.concatenate([[wall[0]], inner, [wall[1]]])
 
 
-_HELD: dict[int, tuple] = {}  # id(plan sweep) -> (its weak ref, (tau, wall), stationary sweep, both): per sweep
+@dataclass
+class _Stop:
+    """The stop's held slabs for one (tau, wall): packed after the plan's slabs for the one compiled pass
+    (`kernels.joined_inputs`: their capsules gathered from the plan's inputs, no sweep of their own, which cost as
+    much again as the advice while the progress moved), their stationary sweep only for the numpy fallback."""
+
+    plan: conservative.ConservativeSweep
+    tau: tuple[float, float]
+    wall: tuple[float, float]
+    blocks: int
+    inputs: tuple
+    _sweep: conservative.ConservativeSweep | None = None
+
+    def sweep(self) -> conservative.ConservativeSweep:
+        if self._sweep is None:
+            self._sweep = stationary_sweep(self.plan, self.tau, self.wall)
+        return self._sweep
 
 
-def _held(sweep: conservative.ConservativeSweep, tau: tuple[float, float],
-          wall: tuple[float, float]) -> tuple[conservative.ConservativeSweep, conservative.ConservativeSweep]:
-    """stationary_sweep, and the plan's sweep with it appended (`joined`: one compiled pass judges the moving runs
-    and the stop), kept per plan sweep from its last stop while the times are the same (offline and between
-    obstacle updates at one progress they are): blocks and compiled inputs made once. Per sweep, so that
-    watchdogs (threads) with plans of their own never evict each other's; the entry goes with its sweep."""
+_HELD: dict[int, tuple] = {}  # id(plan sweep) -> (its weak ref, _Stop): per sweep, its last stop
+
+
+def _held(sweep: conservative.ConservativeSweep, tau: tuple[float, float], wall: tuple[float, float]) -> _Stop:
+    """The stop's held slabs (`stationary_sweep`'s, piece by piece) packed after the plan's, kept per plan sweep
+    from its last stop while the times are the same (offline and between obstacle updates at one progress they
+    are). Per sweep, so that watchdogs (threads) with plans of their own never evict each other's; the entry goes
+    with its sweep."""
     entry = _HELD.get(id(sweep))
-    if entry is not None and entry[0]() is sweep and entry[1] == (tau, wall):
-        return entry[2], entry[3]
-    held = stationary_sweep(sweep, tau, wall)
+    if entry is not None and entry[0]() is sweep and (entry[1].tau, entry[1].wall) == (tau, wall):
+        return entry[1]
+    keep, edges, count = held_slabs(sweep, tau, wall)
+    start, end = np.repeat(edges[:-1], count), np.repeat(edges[1:], count)
+    blocks = conservative.block_spheres(sweep.robot_centre[keep], sweep.robot_radius[keep], start, end)
+    stop = _Stop(sweep, tau, wall, len(blocks[0]), kernels.joined_inputs(sweep, keep, start, end, blocks))
     if entry is None or entry[0]() is not sweep:
         weakref.finalize(sweep, _HELD.pop, id(sweep), None)
-    both = joined(sweep, held)
-    _HELD[id(sweep)] = (weakref.ref(sweep), (tau, wall), held, both)
-    return held, both
-
-
-def joined(first: conservative.ConservativeSweep,
-           second: conservative.ConservativeSweep) -> conservative.ConservativeSweep:
-    """One sweep holding both sweeps' slabs and blocks, first's then second's (its blocks from
-    len(first.block_first) on): the kernel judges each run against a range of blocks. Times as they are: each
-    run's timing terms count from its own sweep's window start."""
-    def cat(name: str) -> np.ndarray:
-        return np.concatenate([getattr(first, name), getattr(second, name)])
-
-    names = ("slab_start", "slab_end", "slab_segment", "a", "b", "radius", "sphere_centre", "sphere_radius",
-             "motion_bound", "half_axis", "robot_centre", "robot_radius", "block_count", "block_centre",
-             "block_radius", "block_start", "block_end")
-    tables = None
-    if first.capsule_table is not None and second.capsule_table is not None:
-        tables = np.concatenate([first.capsule_table, second.capsule_table])
-    fields: dict[str, Any] = {n: cat(n) for n in names}
-    return dataclasses.replace(first, **fields, boundaries=first.boundaries,
-                               block_first=np.concatenate([first.block_first,
-                                                           second.block_first + len(first.slab_start)]),
-                               capsule_table=tables, kernel_inputs=None)
+    _HELD[id(sweep)] = (weakref.ref(sweep), stop)
+    return stop

@@ -215,17 +215,23 @@ MAX_ROWS = 250_000  # (slab, obstacle interval) pairs in one check beyond which 
 
 def _add_blocks(sweep: ConservativeSweep) -> None:
     """Spheres around blocks of consecutive slabs: a far obstacle is settled per block, not per slab."""
-    total = len(sweep.slab_start)
+    (sweep.block_first, sweep.block_count, sweep.block_centre, sweep.block_radius, sweep.block_start,
+     sweep.block_end) = block_spheres(sweep.robot_centre, sweep.robot_radius, sweep.slab_start, sweep.slab_end)
+
+
+def block_spheres(robot_centre: np.ndarray, robot_radius: np.ndarray, slab_start: np.ndarray,
+                  slab_end: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The blocks of BLOCK consecutive slabs (first, count, centre, radius, start, end) of slabs with these
+    robot spheres and times: `_add_blocks`, on arrays (the speed advice's stop packs its slabs without a sweep)."""
+    total = len(slab_start)
     first = np.arange(0, total, BLOCK)
     count = np.minimum(BLOCK, total - first)
-    lo = np.minimum.reduceat(sweep.robot_centre - sweep.robot_radius[:, None], first, axis=0)
-    hi = np.maximum.reduceat(sweep.robot_centre + sweep.robot_radius[:, None], first, axis=0)
+    lo = np.minimum.reduceat(robot_centre - robot_radius[:, None], first, axis=0)
+    hi = np.maximum.reduceat(robot_centre + robot_radius[:, None], first, axis=0)
     centre = 0.5 * (lo + hi)
     owner = np.repeat(np.arange(len(first)), count)
-    reach = _norm3((sweep.robot_centre - centre[owner]).T) + sweep.robot_radius
-    sweep.block_first, sweep.block_count, sweep.block_centre = first, count, centre
-    sweep.block_radius = np.maximum.reduceat(reach, first)
-    sweep.block_start, sweep.block_end = sweep.slab_start[first], sweep.slab_end[first + count - 1]
+    reach = _norm3((robot_centre - centre[owner]).T) + robot_radius
+    return first, count, centre, np.maximum.reduceat(reach, first), slab_start[first], slab_end[first + count - 1]
 
 
 _EMPTY_DETAIL = {"hits": np.empty((0, 4)), "rows": np.empty((0, 3)), "row_slab": np.empty(0, dtype=np.int64),
@@ -407,15 +413,16 @@ def check_obstacles(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePredic
 
 
 def check_runs(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction],
-               runs: Sequence[tuple[Timing, float, float | None, float, int, int]],
+               runs: Sequence[tuple[Timing, float, float | None, float, int, int]], inputs: tuple | None = None,
                ) -> list[list[ConservativeVerdict]] | None:
     """The speed advice's runs in one compiled pass (`kernels.check_runs`): per run (its timing model, the window
     start its terms count from, a scale, an anchor, its first and end block of the sweep) every obstacle on the
     clock u = anchor + scale (t - anchor) (None: as it is), judged until its first contact with the shared spatial
     cut; per run its obstacles' verdicts, their min_separation the early pass's bound (a lower bound, not refined).
-    None while the kernel is not loaded (the caller judges each run with `check_obstacles` then)."""
+    None while the kernel is not loaded (the caller judges each run with `check_obstacles` then). inputs: the
+    sweep's compiled inputs when the caller packed them (`kernels.joined_inputs`), else the sweep's own."""
     terms = [(timing.occupancy_terms(start), scale, anchor, lo, hi) for timing, start, scale, anchor, lo, hi in runs]
-    found = kernels.check_runs(sweep, obstacles, terms, REFINE_BAND, MAX_ROWS)
+    found = kernels.check_runs(sweep, obstacles, terms, REFINE_BAND, MAX_ROWS, inputs)
     if found is None:
         return None
     count = len(obstacles)

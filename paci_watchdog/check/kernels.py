@@ -289,22 +289,60 @@ def check(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], tim
 
 
 def check_runs(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], runs: Sequence[Run], band: float,
-               max_rows: int) -> Checked | None:
+               max_rows: int, inputs: tuple | None = None) -> Checked | None:
     """The speed advice's runs in one compiled call: per run (timing terms, scale, anchor, first and end block)
     every obstacle on the clock u = anchor + scale (t - anchor) (`advice.retimed`'s times and growth, to the bit;
     scale None: as it is) against those blocks of the sweep, judged until its first contact with the shared
     spatial cut and no separation refined (`kernel_check._check_rows`, early == 2). Kernel obstacle r * O + i
-    is run r's obstacle i. None while the kernel is not ready."""
+    is run r's obstacle i. None while the kernel is not ready. inputs: the sweep packed (`joined_inputs`; default
+    the sweep's own, `_sweep_inputs`)."""
     if not (_ready.is_set() or ready()) or not obstacles or not runs:
         return None
     packed, frame_count = _packed_runs(obstacles, runs)
-    return _call(sweep, packed, frame_count, len(obstacles) * len(runs), band, max_rows, 2)
+    return _call(sweep, packed, frame_count, len(obstacles) * len(runs), band, max_rows, 2, inputs)
+
+
+def joined_inputs(sweep: ConservativeSweep, keep: np.ndarray, slab_start: np.ndarray, slab_end: np.ndarray,
+                  blocks: tuple[np.ndarray, ...]) -> tuple:
+    """`_sweep_inputs` of the sweep with slabs appended (its blocks from len(sweep.block_first) on): slab i of
+    them is the sweep's slab keep[i] (its capsules, robot sphere and segment) at times [slab_start[i],
+    slab_end[i]], in blocks (first, count, centre, radius, start, end: `conservative.block_spheres`). What
+    `_sweep_inputs` gives for such a sweep, to the bit, packed straight from the sweep's own inputs: the speed
+    advice's stop (held slabs), whose times change with every measured progress, without a sweep of its own."""
+    (floats, ints), offset, segments, settings = _sweep_inputs(sweep)
+    slabs, caps, blocks_before = int(ints[0]), int(ints[1]), int(ints[2])
+    held, first, count = len(keep), blocks[0], blocks[1]
+    added = len(first)
+    out = np.empty(len(floats) + held * (6 + 15 * caps) + 6 * added)
+    at, src = 0, 0
+    # (source width per slab or block, the appended part): in _sweep_inputs' order
+    parts: list[tuple[int, int | np.ndarray]] = [
+        (slabs, slab_start), (slabs, slab_end), (3 * slabs, 3), (slabs, 1), (3 * blocks_before, blocks[2]),
+        (blocks_before, blocks[3]), (blocks_before, blocks[4]), (blocks_before, blocks[5]),
+        (3 * slabs * caps, 3 * caps), (3 * slabs * caps, 3 * caps), (slabs * caps, caps), (8 * slabs * caps, 8 * caps)]
+    for width, extra in parts:
+        out[at:at + width] = floats[src:src + width]
+        at, src = at + width, src + width
+        if isinstance(extra, int):  # per slab: the sweep's own rows keep, gathered straight into place
+            source = floats[src - width:src].reshape(slabs, extra)
+            np.take(source, keep, axis=0, out=out[at:at + held * extra].reshape(held, extra))
+            at += held * extra
+        else:
+            values = np.asarray(extra, dtype=float).ravel()
+            out[at:at + len(values)] = values
+            at += len(values)
+    segment = ints[4:4 + slabs]
+    header = np.array([slabs + held, caps, blocks_before + added, segments], dtype=np.int64)
+    joined = np.concatenate([header, segment, segment[keep], ints[4 + slabs:4 + slabs + blocks_before],
+                             np.asarray(first, dtype=np.int64) + slabs, ints[4 + slabs + blocks_before:],
+                             np.asarray(count, dtype=np.int64)])
+    return (out[:at], joined), offset, segments, settings
 
 
 def _call(sweep: ConservativeSweep, packed: tuple[np.ndarray, ...], frame_count: int, count: int, band: float,
-          max_rows: int, early: int) -> Checked | None:
+          max_rows: int, early: int, inputs: tuple | None = None) -> Checked | None:
     """One call of the compiled check on packed obstacles (count of them), its buffers grown until they hold it."""
-    (sweep_f8, sweep_i8), offset, segments, (horizon, iterations) = _sweep_inputs(sweep)
+    (sweep_f8, sweep_i8), offset, segments, (horizon, iterations) = inputs or _sweep_inputs(sweep)
     frames = _workspace.frames_for(frame_count)
     capsules = int(sweep_i8[1])
     while True:

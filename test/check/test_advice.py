@@ -21,18 +21,24 @@ FOLDER = Path(__file__).resolve().parents[1] / "scenarios" / "advice"
 LABELS = json.loads((FOLDER / "advice.json").read_text())
 LADDER = tuple(LABELS["ladder"])
 NAMES = sorted(LABELS["scenarios"])
+# 12 generated crossings (bench.generate --advice --count 12 --seed 31; labels by bench/reference.label_scales)
+GENERATED = FOLDER.parent / "advice_generated"
+GENERATED_LABELS = json.loads((GENERATED / "advice.json").read_text())
+GENERATED_NAMES = sorted(GENERATED_LABELS["scenarios"])
+ALL_NAMES = NAMES + GENERATED_NAMES  # the labelled-corpus tests run over both folders
+WHERE = {**dict.fromkeys(NAMES, (FOLDER, LABELS)), **dict.fromkeys(GENERATED_NAMES, (GENERATED, GENERATED_LABELS))}
 
 
 def _label(name: str, scale: float) -> dict:
-    return LABELS["scenarios"][name]["per_scale"][repr(float(scale))]
+    return WHERE[name][1]["scenarios"][name]["per_scale"][repr(float(scale))]
 
 
 @pytest.fixture(scope="module")
 def judged() -> dict[str, tuple]:
-    """Every labelled scenario's advice over the labelled ladder (one sweep per plan)."""
+    """Every labelled scenario's advice over the labelled ladder (one sweep per plan), both folders."""
     out = {}
-    for name in NAMES:
-        scenario = load_scenario(str(FOLDER / f"{name}.yaml"))
+    for name in ALL_NAMES:
+        scenario = load_scenario(str(WHERE[name][0] / f"{name}.yaml"))
         dog = Watchdog(scenario.robot)
         dog.set_plan(scenario.plan)
         out[name] = (scenario, dog, advice.advise(dog, scenario.obstacles, LADDER))
@@ -43,9 +49,11 @@ def test_the_corpus_is_the_shared_one_and_covers_every_kind_of_answer():
     assert len(NAMES) == 24 and LADDER == (1.0, 0.75, 0.5, 0.25, 0.0)
     answers = {LABELS["scenarios"][n]["safe_speed_scale"] for n in NAMES}
     assert {1.0, 0.0, -1.0} <= answers and answers & {0.75, 0.5, 0.25}
+    assert len(GENERATED_NAMES) == 12 and tuple(GENERATED_LABELS["ladder"]) == LADDER
+    assert not set(NAMES) & set(GENERATED_NAMES)
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", ALL_NAMES)
 def test_no_scale_labelled_colliding_is_ever_judged_clear(judged, name):
     """Per scale, not only the advised one: a run the reference finds in contact is never "clear", and its
     separation bound never exceeds the true distance."""
@@ -57,13 +65,15 @@ def test_no_scale_labelled_colliding_is_ever_judged_clear(judged, name):
         assert v.min_separation <= label["min_distance"] + 1e-9, (v.scale, v.min_separation, label)
 
 
-def test_the_advice_is_never_unsafe_and_mostly_the_labelled_one(judged):
-    advised = {n: judged[n][2].safe_speed_scale for n in NAMES}
+@pytest.mark.parametrize("names", [NAMES, GENERATED_NAMES], ids=["shared", "generated"])
+def test_the_advice_is_never_unsafe_and_mostly_the_labelled_one(judged, names):
+    labels = WHERE[names[0]][1]["scenarios"]
+    advised = {n: judged[n][2].safe_speed_scale for n in names}
     unsafe = [n for n, s in advised.items() if s >= 0 and not _label(n, s)["clear"]]
     assert not unsafe
-    equal = sum(advised[n] == LABELS["scenarios"][n]["safe_speed_scale"] for n in NAMES)
-    assert equal >= 0.9 * len(NAMES), equal
-    slower = [n for n in NAMES if 0 < LABELS["scenarios"][n]["safe_speed_scale"] < 1]
+    equal = sum(advised[n] == labels[n]["safe_speed_scale"] for n in names)
+    assert equal >= 0.9 * len(names), equal
+    slower = [n for n in names if 0 < labels[n]["safe_speed_scale"] < 1]
     assert sum(advised[n] > 0 for n in slower) >= 2 / 3 * len(slower)
 
 
@@ -284,7 +294,7 @@ def test_the_one_pass_over_every_run_finds_what_full_numpy_checks_of_each_run_fi
     if not kernels.ready():
         pytest.skip("compiled kernel unavailable")
     coarser = 0
-    for name in NAMES:
+    for name in ALL_NAMES:
         scenario, dog, found = judged[name]
         window = scenario.plan.window
         timing = Timing.whole_window(window)
@@ -310,3 +320,36 @@ def test_the_one_pass_over_every_run_finds_what_full_numpy_checks_of_each_run_fi
             assert v.min_separation <= smallest + 1e-9, (name, v.scale)
             coarser += v.min_separation < smallest - 1e-9
     assert coarser > 0  # the bound is the early pass's, not refined: the test can tell them apart
+
+
+def test_the_stops_packed_slabs_are_a_stationary_sweep_joined_to_the_plans(judged):
+    """The stop's held slabs are packed straight after the plan's compiled inputs (kernels.joined_inputs, no sweep
+    of their own: its times change with every measured progress): the same arrays, to the bit, as the plan's
+    sweep and the stationary sweep concatenated field by field and packed as any sweep is, at measured timings
+    along two plans."""
+    import dataclasses
+
+    from paci_watchdog.check import kernels
+
+    names = ("slab_start", "slab_end", "slab_segment", "a", "b", "radius", "sphere_centre", "sphere_radius",
+             "motion_bound", "half_axis", "robot_centre", "robot_radius", "block_count", "block_centre",
+             "block_radius", "block_start", "block_end", "capsule_table")
+    checked = 0
+    for name in ("a712_0000_ur5_advice", "a712_0003_panda_advice"):
+        scenario, dog, _ = judged[name]
+        sweep, window = dog.sweep, scenario.plan.window
+        for m in np.linspace(window[0], window[1], 7):
+            timing = Timing(m + 0.004, m - 0.01, m + 0.01, 0.5, 0.1, m)
+            tau, wall = advice.stop_range(timing, window, 0.2), advice.stop_horizon(timing, window)
+            held = advice.stationary_sweep(sweep, tau, wall)
+            fields = {n: np.concatenate([getattr(sweep, n), getattr(held, n)]) for n in names}
+            both = dataclasses.replace(sweep, **fields, block_first=np.concatenate([sweep.block_first,
+                                                                   held.block_first + len(sweep.slab_start)]),
+                                       kernel_inputs=None)
+            (floats, ints), *rest = kernels._sweep_inputs(both)
+            stop = advice._held(sweep, tau, wall)
+            (got_f, got_i), *got_rest = stop.inputs
+            assert np.array_equal(got_f, floats) and np.array_equal(got_i, ints) and got_rest == rest, (name, m)
+            assert stop.blocks == len(held.block_first) and len(held.slab_start) > len(sweep.slab_start) // 4
+            checked += 1
+    assert checked == 14
