@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import re
 import sys
 import time
@@ -22,8 +23,10 @@ from nav_msgs.msg import Path
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
@@ -149,6 +152,16 @@ class PaciWatchdogNode(Node):
         # what ROS drops without a word (a misspelt name or node key, a value set twice): in every /diagnostics
         self.session.ignored_parameters = params.report(self, values, params.params_files(self._cli_args))
 
+    def create_publisher(self, msg_type, topic: str, qos_profile: QoSProfile | int, *,
+                         event_callbacks: PublisherEventCallbacks | None = None, **options: Any) -> Publisher:
+        """rclpy's Node.create_publisher, without QoS event handlers unless asked for: rclpy's own /parameter_events
+        publisher (created by Node.__init__ through this method) came with two, the only ones on an output. Each is
+        a waitable that rclpy's executor re-adds to its wait set on every wake; a subscriber requesting an
+        incompatible QoS or type is told on its side (docs/performance.md, issue 28)."""
+        if event_callbacks is None:
+            event_callbacks = PublisherEventCallbacks(use_default_callbacks=False)
+        return super().create_publisher(msg_type, topic, qos_profile, event_callbacks=event_callbacks, **options)
+
     def _warn_uncovered_links(self) -> None:
         if self.robot.links_without_collision:
             self.get_logger().warn(f"links without collision geometry are not checked: "
@@ -273,8 +286,10 @@ class PaciWatchdogNode(Node):
         def unheard(_info: object) -> None:
             self._watch_publishers()
 
+        topic_name = ""  # the resolved name, read once the subscription exists (rclpy asks rcl on every read)
+
         def heard(msg: Any) -> None:
-            self._heard(subscription.topic_name)
+            self._heard(topic_name)
             callback(msg)
 
         events = SubscriptionEventCallbacks(incompatible_qos=self._guarded("publisher watch", unheard),
@@ -287,6 +302,7 @@ class PaciWatchdogNode(Node):
             if "qos_overriding_options" not in options or not overridden:
                 raise
             raise InputError(f"QoS override of '{topic}': {exc}") from None  # cannot start: one line, exit 2
+        topic_name = subscription.topic_name
         self._graph.add(subscription, latch)
 
     def _watch_publishers(self) -> None:
@@ -380,8 +396,29 @@ def main(args: list[str] | None = None) -> None:
     run(spin, args)
 
 
+EXECUTOR_ENV = "PACI_WATCHDOG_EXECUTOR"  # "single" (the default) or "events"
+
+
 def spin(node: Node) -> None:
-    """Spin the node with rclpy's SingleThreadedExecutor until shutdown (what rclpy.spin does)."""
+    """Spin the node until shutdown with rclpy's SingleThreadedExecutor (what rclpy.spin does).
+
+    PACI_WATCHDOG_EXECUTOR=events spins rclpy.experimental.EventsExecutor instead (rclpy's public API): in one
+    same-run A/B over 5 runs it cost 25-40 % less of the node's CPU per obstacle message, but end to end p99 was
+    not 20 % lower (1 person 7.7 vs 8.8 ms, 10 people 8.3 vs 9.5 ms, medians; bench/results/latency_issue28.json),
+    the gain issue 28 asks before another executor may be the default (docs/performance.md)."""
+    choice = os.environ.get(EXECUTOR_ENV, "").strip().lower() or "single"
+    if choice not in ("single", "events"):
+        raise InputError(f"{EXECUTOR_ENV}={choice!r}: 'single' (rclpy's SingleThreadedExecutor) or 'events'")
+    if choice == "events":
+        node.get_logger().info(f"{EXECUTOR_ENV}=events: spinning rclpy.experimental.EventsExecutor")
+        events = EventsExecutor(context=node.context)
+        events.add_node(node)
+        try:  # its spin() in rclpy 7.1.6 runs no callback (a busy loop that ignores SIGTERM); spin_once works
+            while node.context.ok():
+                events.spin_once(timeout_sec=0.1)
+        finally:
+            events.shutdown()
+        return
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     try:
