@@ -188,6 +188,7 @@ def plot_speed_advice(runs, out: str) -> str:
         bottom.step(run.t, run.factor, where="post", color=colours.get(name), linewidth=2, alpha=0.6,
                     label=f"applied (speed_scaling), {name.replace('_', ' ')}")
     top.axhline(0.0, color="black", linewidth=1.0)
+    top.set_ylim(top=min(top.get_ylim()[1], 1.0))  # what matters is near contact
     top.axvline(0.0, color="grey", linewidth=0.5)
     top.set_ylabel("executed clearance to the person (m)\n(true distance; <= 0: contact)")
     top.set_title("E: a person crosses in front of the reaching UR5")
