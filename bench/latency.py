@@ -12,7 +12,7 @@ this process took longer than the 10 ms period). Variants, run in turns (so that
 spreads over all of them), each --runs times per number of people:
   main            as node.main() runs it (rclpy's SingleThreadedExecutor), compiled kernel
   main, numpy     the same, numpy check (PACI_WATCHDOG_NUMBA=0)
-  events          node.main() with PACI_WATCHDOG_EXECUTOR=events (rclpy.experimental.EventsExecutor)
+  events          rclpy.experimental.EventsExecutor, compiled kernel
   main, cached check   Watchdog.check answered from a cache after its first
                   call per snapshot content (the plan starts far ahead, so its verdicts stand): the
                   node's time without the check
@@ -57,7 +57,7 @@ from paci_watchdog.ros.build import obstacles_to_markers, plan_to_msg
 from paci_watchdog.tools.scenario import cached_robot
 
 VARIANTS = {"main": ("main", {}), "main, numpy": ("main", {"PACI_WATCHDOG_NUMBA": "0"}),
-            "events": ("main", {"PACI_WATCHDOG_EXECUTOR": "events"}),
+            "events": ("events", {}),
             "main, cached check": ("main", {"PACI_BENCH_CACHED_CHECK": "1"})}
 PROBES = ("rclpy", "lean")
 

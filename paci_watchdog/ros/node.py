@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import copy
 import math
-import os
 import re
 import sys
 import time
@@ -23,7 +22,6 @@ from nav_msgs.msg import Path
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
@@ -396,29 +394,14 @@ def main(args: list[str] | None = None) -> None:
     run(spin, args)
 
 
-EXECUTOR_ENV = "PACI_WATCHDOG_EXECUTOR"  # "single" (the default) or "events"
-
-
 def spin(node: Node) -> None:
     """Spin the node until shutdown with rclpy's SingleThreadedExecutor (what rclpy.spin does).
 
-    PACI_WATCHDOG_EXECUTOR=events spins rclpy.experimental.EventsExecutor instead (rclpy's public API): in one
-    same-run A/B over 5 runs it cost 25-40 % less of the node's CPU per obstacle message, but end to end p99 was
-    not 20 % lower (1 person 7.7 vs 8.8 ms, 10 people 8.3 vs 9.5 ms, medians; bench/results/latency_issue28.json),
-    the gain issue 28 asks before another executor may be the default (docs/performance.md)."""
-    choice = os.environ.get(EXECUTOR_ENV, "").strip().lower() or "single"
-    if choice not in ("single", "events"):
-        raise InputError(f"{EXECUTOR_ENV}={choice!r}: 'single' (rclpy's SingleThreadedExecutor) or 'events'")
-    if choice == "events":
-        node.get_logger().info(f"{EXECUTOR_ENV}=events: spinning rclpy.experimental.EventsExecutor")
-        events = EventsExecutor(context=node.context)
-        events.add_node(node)
-        try:  # its spin() in rclpy 7.1.6 runs no callback (a busy loop that ignores SIGTERM); spin_once works
-            while node.context.ok():
-                events.spin_once(timeout_sec=0.1)
-        finally:
-            events.shutdown()
-        return
+    Not rclpy.experimental.EventsExecutor, though it cost 25-40 % less of the node's CPU per obstacle message in a
+    same-run A/B over 5 runs: end to end p99 was not 20 % lower (the gain issue 28 asks before another executor
+    may be the default; bench/results/latency_issue28.json, docs/performance.md), and run under it the process
+    test test_short_load_every_plan_judged_newest_prediction_kept_memory_flat (obstacles at ~1 kHz, plans at
+    10 Hz) once counted fewer plans received than sent (passed alone; not explained yet)."""
     executor = SingleThreadedExecutor(context=node.context)
     executor.add_node(node)
     try:
