@@ -47,6 +47,8 @@ LEVELS = {wd.OK: "OK   ", wd.WARN: "WARN ", wd.ERROR: "ERROR"}
 # (a controller as slow as half speed, 0.1 s early or late, followed through /joint_states). Under the
 # default, B is flagged too: a half-speed arm could still meet that person.
 ON_SCHEDULE = {"min_speed_scale": 1.0, "timing_tolerance": 0.0}
+FACTOR_PERIOD = 0.1  # s between speed_scaling messages while the factor stands
+DRAIN = 4  # callbacks taken per turn of a situation's loop at most (rclpy's spin_once runs one)
 
 
 class Stage:
@@ -66,10 +68,11 @@ class Stage:
         self.message = ""
         self.stamp = ""
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, wd.STREAM_QOS)
-        # the controller's side of the speed advice: the factor it applies (every situation: 1 for A-D, so the node
-        # never finds speed_scaling stopped), and the node's advice, with the QoS the node offers it
+        # the controller's side of the speed advice: the factor it applies (from E on; after E 1, so the node never
+        # finds speed_scaling stopped), and the node's advice, with the QoS the node offers it
         self.speed_scaling_pub = self.node.create_publisher(Float64, "speed_scaling", wd.SPEED_SCALING_QOS)
         self.controller: Controller | None = None
+        self.factor_sent = -math.inf  # monotonic time of the last speed_scaling message
         self.session: WatchdogSession | None = None  # the node's (same process): which joint state it judged
         self.states_seen: list[tuple[int, int]] = []  # the node's newest joint state (received, stamp) as it changed
 
@@ -82,10 +85,16 @@ class Stage:
         self.node.create_subscription(Float64, f"/{NODE_NAME}/safe_speed_scale", self._on_advice,  # type: ignore[arg-type]
                                       wd.SAFE_SPEED_QOS)
 
-    def publish_factor(self) -> None:
-        """The factor the simulated controller applies, on speed_scaling (as a relay of the controller's)."""
-        if self.controller is not None:
+    def publish_factor(self, changed: bool = False) -> None:
+        """The factor the simulated controller applies, on speed_scaling (as a relay of the controller's), from E
+        on: on a change, else at FACTOR_PERIOD (well within joint_states_timeout; at the 100 Hz control rate it doubled
+        the callbacks the one executor runs and joint_states fell 0.5 s behind under load)."""
+        if self.controller is None or not (self.controller.scaled or self.factor_sent > -math.inf):
+            return  # A-D as before E (no relay) until E has run: then 1, or the node would find it stopped
+        now = time.monotonic()
+        if changed or now - self.factor_sent >= FACTOR_PERIOD:
             self.speed_scaling_pub.publish(Float64(data=self.controller.applied()))
+            self.factor_sent = now
 
     def _on_advice(self, msg: Float64, info: dict) -> None:
         """~/safe_speed_scale: applied at once by the controller that follows it; printed as it changes."""
@@ -100,7 +109,7 @@ class Stage:
         if not controller.on_advice(msg.data, now, info, measured):
             return
         if controller.follows_advice:
-            self.publish_factor()  # the node hears the change at once, not at the next control step
+            self.publish_factor(changed=True)  # the node hears the change at once, not at the next control step
             arrival, published, measured_ms = controller.delays_ms[-1]
             said = (f"applied{' (stop: holds its pose)' if controller.factor == 0 else ''} {arrival:.2f} ms after "
                     f"its arrival ({published:.2f} ms after the node published it, {measured_ms:.1f} ms after the "
@@ -261,7 +270,7 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
         if stage.last_state is not None:
             stage.last_state.header.stamp = build.to_stamp(node.get_clock().now().nanoseconds)
             stage.joint_states_pub.publish(stage.last_state)
-        stage.publish_factor()
+        stage.publish_factor(changed=True)
         stage.obstacles_pub.publish(predictions(node.get_clock().now().nanoseconds))
         deadline = time.monotonic() + 1.0
         while (session.joint_states_received < states or session.snapshots_received < snapshots) and (
@@ -289,8 +298,9 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
         if now >= next_state:  # 100 Hz
             publish_state(node.get_clock().now().nanoseconds)
             next_state = now + 0.01
-        executor.spin_once(timeout_sec=0.01)
-        stage.note_state()
+        for turn in range(DRAIN):  # what is ready now, not one callback per 10 ms turn (a queue would build up)
+            executor.spin_once(timeout_sec=0.01 if turn == 0 else 0.0)
+            stage.note_state()
         if stage.stamp != stamp:
             continue
         t_plan = (node.get_clock().now().nanoseconds - start) * 1e-9
@@ -308,6 +318,23 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
                 seen["first_ttc"] = stage.ttc
     seen["controller"] = controller
     return seen
+
+
+def _full_speed(situation: Situation, robot: RobotModel, step: float = 0.01) -> dict:
+    """E without advice, played offline: the controller keeps full speed whatever is advised, so its motion is the
+    plan as planned (Controller at factor 1, the same integration as live) and the watchdog's verdict is the check's
+    at full speed. Offline because a second live E judged joint states up to 0.9 s old (ERROR: stale; under load,
+    after the first E's run; not understood yet), which would make the demo's contrast a matter of machine load."""
+    print(f"\n=== {situation.name}: {situation.description} (played offline: the plan as planned)")
+    controller = Controller(situation, 0, robot)
+    for t in np.arange(-1.0, situation.plan.window[1] + 0.5, step):
+        controller.state(int(round(t * 1e9)))
+    dog = Watchdog(robot, WatchdogSettings())
+    dog.set_plan(situation.plan)
+    verdict = dog.check(situation.obstacles)  # from the plan's start: the first warning is that far ahead
+    first = verdict.first_collision_time
+    return {"warned": bool(verdict.collision), "segments": set(verdict.at_risk_segments),
+            "first_ttc": None if first is None else first - float(situation.plan.window[0]), "controller": controller}
 
 
 @dataclass
@@ -414,7 +441,8 @@ def run_demo(out_dir: str = "out/demo", forever: bool = False, pictures: bool = 
         situations = paper_situations(watchdog.robot) + crossing_situations(watchdog.robot)
         while True:
             for situation in situations:
-                seen = _play(situation, stage, executor, watchdog)
+                seen = (_play(situation, stage, executor, watchdog) if situation.advice_applied is not False else
+                        _full_speed(situation, stage.robot))
                 ok = seen["warned"] == situation.expect_collision
                 executed = ""
                 if situation.expect_contact is not None and seen.get("controller") is not None:
