@@ -397,9 +397,10 @@ def main(args: list[str] | None = None) -> None:
 def spin(node: Node) -> None:
     """Spin the node until shutdown with rclpy's SingleThreadedExecutor (what rclpy.spin does).
 
-    Not rclpy.experimental.EventsExecutor, though it cost 25-40 % less of the node's CPU per obstacle message in a
-    same-run A/B over 5 runs: end to end p99 was not 20 % lower (the gain issue 28 asks before another executor
-    may be the default; bench/results/latency_issue28.json, docs/performance.md), and run under it the process
+    Not rclpy.experimental.EventsExecutor: in four same-run A/Bs (3-5 runs each) it cost 21-42 % less of the
+    node's CPU per obstacle message, but end to end p99 was not 20 % lower (10 people -11 % to +18 %; 5 runs:
+    9.04 vs 7.64 ms), the gain issue 28 asks before another executor may be the default
+    (bench/results/latency_issue28.json, docs/performance.md); and run under it the process
     test test_short_load_every_plan_judged_newest_prediction_kept_memory_flat (obstacles at ~1 kHz, plans at
     10 Hz) once counted fewer plans received than sent (passed alone; not explained yet)."""
     executor = SingleThreadedExecutor(context=node.context)
