@@ -48,7 +48,6 @@ LEVELS = {wd.OK: "OK   ", wd.WARN: "WARN ", wd.ERROR: "ERROR"}
 # default, B is flagged too: a half-speed arm could still meet that person.
 ON_SCHEDULE = {"min_speed_scale": 1.0, "timing_tolerance": 0.0}
 FACTOR_PERIOD = 0.1  # s between speed_scaling messages while the factor stands
-DRAIN = 4  # callbacks taken per turn of a situation's loop at most (rclpy's spin_once runs one)
 
 
 class Stage:
@@ -75,20 +74,19 @@ class Stage:
         self.factor_sent = -math.inf  # monotonic time of the last speed_scaling message
         self.session: WatchdogSession | None = None  # the node's (same process): which joint state it judged
         self.states_seen: list[tuple[int, int]] = []  # the node's newest joint state (received, stamp) as it changed
+        # two arguments: rclpy passes the message info too (its DDS timestamps); its typing knows only one
+        self.node.create_subscription(Float64, f"/{NODE_NAME}/safe_speed_scale", self._on_advice,  # type: ignore[arg-type]
+                                      wd.SAFE_SPEED_QOS)
 
     def note_state(self) -> None:
         """After each callback (spin_once runs one): the node's newest joint state, kept for _on_advice."""
         state = None if self.session is None else self.session.joint_state
         if state is not None and (not self.states_seen or self.states_seen[-1][0] != state.received_ns):
             self.states_seen = [*self.states_seen[-50:], (state.received_ns, state.stamp_ns)]
-        # two arguments: rclpy passes the message info too (its DDS timestamps); its typing knows only one
-        self.node.create_subscription(Float64, f"/{NODE_NAME}/safe_speed_scale", self._on_advice,  # type: ignore[arg-type]
-                                      wd.SAFE_SPEED_QOS)
 
     def publish_factor(self, changed: bool = False) -> None:
         """The factor the simulated controller applies, on speed_scaling (as a relay of the controller's), from E
-        on: on a change, else at FACTOR_PERIOD (well within joint_states_timeout; at the 100 Hz control rate it doubled
-        the callbacks the one executor runs and joint_states fell 0.5 s behind under load)."""
+        on: on a change, else at FACTOR_PERIOD (well within joint_states_timeout)."""
         if self.controller is None or not (self.controller.scaled or self.factor_sent > -math.inf):
             return  # A-D as before E (no relay) until E has run: then 1, or the node would find it stopped
         now = time.monotonic()
@@ -298,10 +296,9 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
         if now >= next_state:  # 100 Hz
             publish_state(node.get_clock().now().nanoseconds)
             next_state = now + 0.01
-        for turn in range(DRAIN):  # what is ready now, not one callback per 10 ms turn (a queue would build up)
-            executor.spin_once(timeout_sec=0.01 if turn == 0 else 0.0)
-            stage.note_state()
-        if stage.stamp != stamp:
+        executor.spin_once(timeout_sec=0.01)  # always the same timeout: rclpy keeps the ready callbacks of one wait
+        stage.note_state()  # across calls only while the arguments stay the same (else the first ready one starves
+        if stage.stamp != stamp:  # the rest: the node's joint_states went unread for seconds)
             continue
         t_plan = (node.get_clock().now().nanoseconds - start) * 1e-9
         ttc = "   -  " if math.isinf(stage.ttc) else f"{stage.ttc:5.2f}s"
@@ -318,23 +315,6 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
                 seen["first_ttc"] = stage.ttc
     seen["controller"] = controller
     return seen
-
-
-def _full_speed(situation: Situation, robot: RobotModel, step: float = 0.01) -> dict:
-    """E without advice, played offline: the controller keeps full speed whatever is advised, so its motion is the
-    plan as planned (Controller at factor 1, the same integration as live) and the watchdog's verdict is the check's
-    at full speed. Offline because a second live E judged joint states up to 0.9 s old (ERROR: stale; under load,
-    after the first E's run; not understood yet), which would make the demo's contrast a matter of machine load."""
-    print(f"\n=== {situation.name}: {situation.description} (played offline: the plan as planned)")
-    controller = Controller(situation, 0, robot)
-    for t in np.arange(-1.0, situation.plan.window[1] + 0.5, step):
-        controller.state(int(round(t * 1e9)))
-    dog = Watchdog(robot, WatchdogSettings())
-    dog.set_plan(situation.plan)
-    verdict = dog.check(situation.obstacles)  # from the plan's start: the first warning is that far ahead
-    first = verdict.first_collision_time
-    return {"warned": bool(verdict.collision), "segments": set(verdict.at_risk_segments),
-            "first_ttc": None if first is None else first - float(situation.plan.window[0]), "controller": controller}
 
 
 @dataclass
@@ -441,8 +421,7 @@ def run_demo(out_dir: str = "out/demo", forever: bool = False, pictures: bool = 
         situations = paper_situations(watchdog.robot) + crossing_situations(watchdog.robot)
         while True:
             for situation in situations:
-                seen = (_play(situation, stage, executor, watchdog) if situation.advice_applied is not False else
-                        _full_speed(situation, stage.robot))
+                seen = _play(situation, stage, executor, watchdog)
                 ok = seen["warned"] == situation.expect_collision
                 executed = ""
                 if situation.expect_contact is not None and seen.get("controller") is not None:
