@@ -66,3 +66,27 @@ def corpus_files() -> list[Path]:
 @pytest.fixture(scope="session")
 def labels() -> dict:
     return json.loads((SCENARIOS / "labels.json").read_text())
+
+
+# Test files holding the longest tests (wall time under pytest -n 2, longest first: a live demo, cold kernel
+# compilations, bags played into a live node, CLI processes), run first so that no worker is left running one of
+# them alone at the end while the other idles; scripts/run-tests.sh hands tests out two at a time
+# (--maxschedchunk 2) so that these go to both workers. Each file keeps its own order; files not named follow.
+LONG_FIRST = ("tools/test_demo.py", "check/test_kernels.py", "tools/test_bag.py", "tools/test_scenario_keys.py",
+              "ros/test_execution.py", "process/test_processes.py", "check/test_sweep_build.py", "tools/test_cli.py",
+              "process/test_faults.py", "tools/test_arms_corpus.py", "tools/test_corpus.py", "tools/test_fuzz.py",
+              "ros/test_node.py", "session/test_fail_safe_scope.py", "ros/test_ingest.py", "check/test_reference.py")
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """Collection order with LONG_FIRST's files first (a stable sort: every file's tests stay in their order)."""
+    rank = {name: i for i, name in enumerate(LONG_FIRST)}
+    root = REPO / "test"
+
+    def place(item) -> int:
+        try:
+            return rank.get(item.path.relative_to(root).as_posix(), len(rank))
+        except ValueError:  # a test outside test/ (PACI_SCENARIOS or a path given on the command line)
+            return len(rank)
+
+    items.sort(key=place)
