@@ -110,19 +110,15 @@ class PaciWatchdogNode(Node):
         # qos_overrides./plan.subscription.durability:=transient_local to pick up a latched plan
         overrides = QoSOverridingOptions([QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH, QoSPolicyKind.RELIABILITY,
                                           QoSPolicyKind.DURABILITY])
-        # No QoS event handlers on the outputs: each is a waitable the executor re-adds to its wait set on every
-        # message (about 4 us each); a subscriber requesting an incompatible QoS or type is told on its side.
-        quiet = PublisherEventCallbacks(use_default_callbacks=False)
+        # No QoS event handlers on the outputs (create_publisher below): each is a waitable the executor re-adds to
+        # its wait set on every message; a subscriber requesting an incompatible QoS or type is told on its side.
         self.publishers_by_output = {  # keyed like WatchdogSession.outputs; at-risk segments first
-            "at_risk_segments": self.create_publisher(Int32MultiArray, "~/at_risk_segments", LATCHED_VERDICT_QOS,
-                                                      event_callbacks=quiet),
-            "time_to_collision": self.create_publisher(Float64, "~/time_to_collision", STREAM_QOS,
-                                                       event_callbacks=quiet),
-            "min_separation": self.create_publisher(Float64, "~/min_separation", STREAM_QOS, event_callbacks=quiet),
-            "safe_speed_scale": self.create_publisher(Float64, "~/safe_speed_scale", SAFE_SPEED_QOS,
-                                                      event_callbacks=quiet),
-            "diagnostics": self.create_publisher(DiagnosticArray, "/diagnostics", STREAM_QOS, event_callbacks=quiet),
-            "markers": self.create_publisher(MarkerArray, "~/markers", STREAM_QOS, event_callbacks=quiet),
+            "at_risk_segments": self.create_publisher(Int32MultiArray, "~/at_risk_segments", LATCHED_VERDICT_QOS),
+            "time_to_collision": self.create_publisher(Float64, "~/time_to_collision", STREAM_QOS),
+            "min_separation": self.create_publisher(Float64, "~/min_separation", STREAM_QOS),
+            "safe_speed_scale": self.create_publisher(Float64, "~/safe_speed_scale", SAFE_SPEED_QOS),
+            "diagnostics": self.create_publisher(DiagnosticArray, "/diagnostics", STREAM_QOS),
+            "markers": self.create_publisher(MarkerArray, "~/markers", STREAM_QOS),
         }
         # The executor takes the messages ready in one wake in the order of their subscriptions: joint_states,
         # then predictions, then plans, so that a plan arriving with them (at start-up, say) is judged with the
