@@ -259,8 +259,8 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
     # stand there: obstacles never vanish), judged against the finished plan with the robot standing where that
     # plan left it, each taken before the next is sent (rclpy's spin_once runs one callback: a queue of old
     # states would otherwise still be waiting when the plan arrives). Then the robot is placed at this plan's
-    # start and the plan goes out at once: taken in one wake, joint_states first, so the plan's approach starts
-    # there and no plan is judged against a robot that left it (the watchdog's ERROR "not following the plan").
+    # start, that state is taken, and the plan goes out: the plan's approach starts there and no plan is judged
+    # against a robot that left it (the watchdog's ERROR "not following the plan").
     session = watchdog.session
     for _ in range(5):
         states = session.joint_states_received + (stage.last_state is not None)
@@ -274,7 +274,11 @@ def _play(situation: Situation, stage: Stage, executor: SingleThreadedExecutor, 
         while (session.joint_states_received < states or session.snapshots_received < snapshots) and (
                 time.monotonic() < deadline):
             executor.spin_once(timeout_sec=0.01)
-    publish_state(node.get_clock().now().nanoseconds)
+    placed = node.get_clock().now().nanoseconds
+    publish_state(placed)  # taken before the plan goes out: the plan, judged on arrival, is judged from there (the
+    deadline = time.monotonic() + 1.0  # state, best effort, was seen taken after the reliable plan sent just after it)
+    while (session.joint_state is None or session.joint_state.stamp_ns != placed) and time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.01)  # nothing judges meanwhile: a state alone does not, no snapshot is sent
     stage.plan_pub.publish(build.plan_to_msg(plan, start))
     deadline = time.monotonic() + 1.0  # taken before the next snapshot goes out (one queued between them would
     while (session.plan_state is None or session.plan_state.start_ns != start) and time.monotonic() < deadline:
