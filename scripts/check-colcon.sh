@@ -19,6 +19,8 @@ scenario=$(ls test/scenarios/*.yaml 2>/dev/null | head -1 || true)
 (cd "$ws" && PYTHONPATH="$site" "$repo/.venv/bin/python" -c "import paci_watchdog, sys; assert paci_watchdog.__file__.startswith('$site'), paci_watchdog.__file__")
 if [ -n "$scenario" ]; then
   scenario=$(readlink -f "$scenario")
-  (cd "$ws" && PYTHONPATH="$site" "$repo/.venv/bin/python" "$lib/paci-watchdog" check "$scenario" >/dev/null) || [ $? -eq 1 ]
+  # the numpy check: this step checks the install's layout and entry points; the compiled kernel is tested in the
+  # venv (test/check/test_kernels.py), and compiling it cold again here cost ~60 s of CPU beside pytest
+  (cd "$ws" && PACI_WATCHDOG_NUMBA=0 PYTHONPATH="$site" "$repo/.venv/bin/python" "$lib/paci-watchdog" check "$scenario" >/dev/null) || [ $? -eq 1 ]
 fi
 echo "colcon build OK: executables in install/paci_watchdog/lib/paci_watchdog/"
