@@ -71,7 +71,7 @@ def labels() -> dict:
 # Test files holding the longest tests (wall time under pytest -n 2, longest first: a live demo, cold kernel
 # compilations, bags played into a live node, CLI processes), run first so that no worker is left running one of
 # them alone at the end while the other idles; scripts/run-tests.sh hands tests out two at a time
-# (--maxschedchunk 2) so that these go to both workers. Each file keeps its own order; files not named follow.
+# (--maxschedchunk 2) so that these go to every worker. Each file keeps its own order; files not named follow.
 LONG_FIRST = ("tools/test_demo.py", "check/test_kernels.py", "tools/test_bag.py", "tools/test_scenario_keys.py",
               "ros/test_execution.py", "process/test_processes.py", "check/test_sweep_build.py", "tools/test_cli.py",
               "process/test_faults.py", "tools/test_arms_corpus.py", "tools/test_corpus.py", "tools/test_fuzz.py",

@@ -436,8 +436,12 @@ def test_a_publisher_of_another_type_on_an_input_topic_fails_safe_until_it_is_go
         h.settle(lambda j: j.level == OK)  # waiting for a plan
         publisher = other.create_publisher(String, "obstacles", 1)
         j = h.settle(lambda j: j.level == ERROR, timeout=10.0)
-        assert "'/obstacles'" in j.message and "wrongly_wired_predictor" in j.message
+        assert "'/obstacles'" in j.message
         assert "std_msgs/msg/String" in j.message and "visualization_msgs/msg/MarkerArray" in j.message
+        assert j.at_risk_segments == [-1]
+        # the publisher's node is named once discovery has brought its name (the first ERROR may say "its node
+        # not discovered yet": seen under load)
+        j = h.settle(lambda j: j.level == ERROR and "wrongly_wired_predictor" in j.message, timeout=10.0)
         assert j.at_risk_segments == [-1]
         other.destroy_publisher(publisher)
         h.settle(lambda j: j.level == ERROR and "gone now" in j.message, timeout=10.0)
