@@ -107,11 +107,7 @@ def plot_judgement(robot: RobotModel, plan: Plan, obstacles: Sequence[ObstaclePr
     if panels == 3:
         _plot_advice(fig.add_subplot(1, 3, 3), advise(dog, obstacles, ladder))
     fig.suptitle(title)
-    fig.tight_layout()
-    try:
-        _save(fig, out)
-    finally:
-        plt.close(fig)
+    _save(fig, out)
     return out
 
 
@@ -148,17 +144,22 @@ def picture_format(out: str) -> str:
 
 
 def _save(fig, out: str) -> None:
-    """Write the figure exactly at `out` (matplotlib would append `.png` to a name without a suffix). A path
-    the OS refuses is bad input naming `out`: one line and exit 2, never a traceback whose exit code reads
-    "collision"."""
-    kind = picture_format(out)
-    parent = os.path.dirname(os.path.abspath(out))
+    """Lay the figure out, write it exactly at `out` (matplotlib would append `.png` to a name without a suffix)
+    and close it, whatever happens. A path the OS refuses is bad input naming `out`: one line and exit 2, never a
+    traceback whose exit code reads "collision"."""
+    import matplotlib.pyplot as plt  # loaded by the caller already (as there, not at import time)
+
     try:
+        fig.tight_layout()
+        kind = picture_format(out)
+        parent = os.path.dirname(os.path.abspath(out))
         if not os.path.exists(parent):  # a file there: savefig says "Not a directory", not makedirs' "File exists"
             os.makedirs(parent)
         fig.savefig(out, dpi=90, format=kind)
     except OSError as exc:
         raise cannot_write(out, exc) from exc
+    finally:
+        plt.close(fig)
 
 
 def plot_scenario(scenario, settings: WatchdogSettings, out: str, ladder: Sequence[float] = ()) -> str:
@@ -198,9 +199,5 @@ def plot_speed_advice(runs, out: str) -> str:
     bottom.set_xlabel("time (s) from the plan's start")
     bottom.set_ylabel("speed scale")
     bottom.legend(loc="lower right", fontsize="small")
-    fig.tight_layout()
-    try:
-        _save(fig, out)
-    finally:
-        plt.close(fig)
+    _save(fig, out)
     return out
