@@ -86,8 +86,9 @@ def _decide_block(row_lo: int, row_hi: int, inside_lo: int, inside_hi: int, row_
 # --------------------------------------------------------------------------------------------------
 # the speed advice's shared spatial cut: where an obstacle can be at all, whatever its timing
 
-HEADER_PARAMS = 11  # per obstacle in the header: roll cosine, sine, growth rate, table row, timing, owner, frame,
-# scale and anchor of its clock, its blocks
+HEADER_PARAMS = 11  # per kernel obstacle (made from the header): roll cosine, sine, growth rate, table row, timing,
+# owner, frame, scale and anchor of its clock, its blocks
+RUN_TERMS = 12  # per run in the header: its timing terms (8), the scale and anchor of its clock, its blocks
 
 PRUNE_CHUNK = 8  # obstacle intervals per chunk sphere of the shared spatial cut
 PRUNE_SLACK = 1e-9  # m taken off the shared cut's bound: its pairs are then far by the per-pair bound too,
@@ -182,12 +183,15 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
     which is at least as large: the same pairs go on to rows, only the far ones' recorded bounds (all beyond the
     horizon) are coarser, and a chunk's far intervals are one far pair; and an obstacle's rows are judged once,
     in the early pass (no separation refined after it): its smallest separation is that pass's bound.
+    early == 3 (the advice stopping at the first clear scale) is early == 2 judging the runs (an obstacle's
+    timing params[o, 4], consecutive) in order until one is clear: the runs after it are not judged (their
+    obstacles empty: no rows, no contact, separation inf); the runs judged come out as early == 2 has them.
     """
     obstacles = params.shape[0]
     blocks = block_first.shape[0]
     n_rows, n_far, n_inside = 0, 0, 0
     decided = np.zeros(obstacles, dtype=np.uint8)  # early: judged only until its first contact
-    prune = early == 2
+    prune = early >= 2
     sphere_at = np.zeros(obstacles, dtype=np.int64)  # prune: each owner's first interval sphere, first chunk
     chunk_at = np.zeros(obstacles, dtype=np.int64)
     n_spheres, n_chunks = 0, 0
@@ -198,9 +202,17 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
             n_spheres += count + 1
             n_chunks += (count + PRUNE_CHUNK) // PRUNE_CHUNK
     spheres, chunks = np.empty((n_spheres, 4)), np.empty((n_chunks, 4))
-    chunk_gap = np.empty((blocks, n_chunks))  # block sphere to chunk sphere, less both radii
+    chunk_gap = np.full((blocks, n_chunks), np.nan)  # block sphere to chunk sphere, less both radii: made when first
+    # needed (NaN: not yet), most pairs never are
+    run_clear = True  # early == 3: no contact found in the run judged so far (and every block of it decided)
     # phase A: rows, far and inside pairs of every obstacle
     for o in range(obstacles):
+        if early == 3 and o > 0 and params[o, 4] != params[o - 1, 4]:  # the first obstacle of the next run
+            if run_clear:  # the run before is clear: this one and every later one are not judged (empty)
+                for rest in range(o, obstacles):
+                    ends[rest, 0], ends[rest, 1], ends[rest, 2] = n_rows, n_far, n_inside
+                break
+            run_clear = True
         first, count = firsts[0, o], firsts[0, o + 1] - firsts[0, o]
         rate = params[o, 2]
         tfirst, ti, owner, frame0 = int(params[o, 3]), int(params[o, 4]), int(params[o, 5]), int(params[o, 6])
@@ -209,9 +221,6 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
             _segment_frames_into(table, tfirst, count, params[o, 0], params[o, 1], frames, frame0)
             if prune:
                 _interval_spheres(table, tfirst, count, spheres, sphere_at[o], chunks, chunk_at[o])
-                for blk in range(blocks):
-                    for q in range(chunk_at[o], chunk_at[o] + (count + PRUNE_CHUNK) // PRUNE_CHUNK):
-                        chunk_gap[blk, q] = _sphere_gap(block_centre, block_radius, blk, chunks, q)
         base, chunk0 = sphere_at[owner], chunk_at[owner]
         close = 0  # slabs of the close block pairs: past max_rows the obstacle is refused (counted, not expanded)
         j_first = 0
@@ -239,7 +248,10 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
                 edge_hi = np.inf if j == count else times[first + j]
                 if prune:  # far by the shared spatial cut: far by the pair's own bound (it is at most that)
                     q_last = min((j // PRUNE_CHUNK + 1) * PRUNE_CHUNK - 1, j_last)
-                    gap = chunk_gap[blk, chunk0 + j // PRUNE_CHUNK] - grows
+                    q = chunk0 + j // PRUNE_CHUNK
+                    if chunk_gap[blk, q] != chunk_gap[blk, q]:  # not made yet
+                        chunk_gap[blk, q] = _sphere_gap(block_centre, block_radius, blk, chunks, q)
+                    gap = chunk_gap[blk, q] - grows
                     if not gap > horizon:
                         q_last = j
                         gap = _sphere_gap(block_centre, block_radius, blk, spheres, base + j) - grows
@@ -287,6 +299,13 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
                                                      robot_radius, geometry, frame_of, frames, a, b, radius,
                                                      capsule_table, iterations, band, near, sep, refined, touched,
                                                      heap, key, rows, row_capsule, inside))
+                if n_inside > block_inside:  # a contact: phase B's test of every row and inside pair, here
+                    run_clear = False
+                for r in range(block_rows, n_rows):
+                    if rows[r, 2] <= 0.0:
+                        run_clear = False
+            elif early:  # not decided (a buffer too small: judged again; too many pairs: refused)
+                run_clear = False
         if close > max_rows:
             needed[0], needed[1] = o, close
             return 2
@@ -383,25 +402,44 @@ def _check_kernel(sweep_f8: np.ndarray, sweep_i8: np.ndarray, header: np.ndarray
     array argument (on a slow machine), and making a small array from Python a microsecond or more.
 
     sweep_f8, sweep_i8: the sweep packed once per plan (`_sweep_inputs`; sweep_i8 starts with the slab,
-    capsule, block and segment counts); header: the number T of timing models, their terms (T x 8,
-    `Timing.occupancy_terms`), then per obstacle (O of them) where its sample times start (O + 1: the last one
-    where they end), and its HEADER_PARAMS: its roll's cosine and sine, its growth rate, its first sample table
-    row, its timing model, its owner (the obstacle that makes the frames of that table), where its frames
-    start, the scale and anchor of its clock (scale 0: times as they are) and its blocks, all as floats (the
-    offsets are small integers, exact in a float); capacity: rows, far, inside that
-    the scratch and outputs hold; the scratch
+    capsule, block and segment counts); header: the number T of runs and O of obstacles, per run (RUN_TERMS)
+    its timing terms (8, `Timing.occupancy_terms`), the scale and anchor of its clock (scale 0: times as they
+    are) and its first and end block, then per obstacle its roll's cosine and sine, growth rate and number of
+    samples, all as floats (the counts are small integers, exact in a float). Kernel obstacle r * O + i is
+    run r's obstacle i: its HEADER_PARAMS are made here (a few floats per run and obstacle from Python, not
+    eleven: building them there cost more than a fifth of an advice), its table row and frames those of
+    obstacle i (made by run 0's copy, its owner), its growth rate divided by the run's scale (the
+    arithmetic of `advice.retimed`); capacity: rows, far, inside that the scratch and outputs hold; the scratch
     (scratch_f8: geometry, sep, key, box; scratch_i8: frame_of, near, heap; scratch_u8: refined, touched,
     flags) and the outputs (out_f8: rows, far, inside, hits, summary; out_i8: row_slab, row_capsule, ends,
     needed, segments) are carved here, in the order `_Workspace` and `Checked` use."""
     slabs, caps, blocks, n_segments = sweep_i8[0], sweep_i8[1], sweep_i8[2], sweep_i8[3]
-    timings = int(header[0])
-    at = 1 + 8 * timings
-    obstacles = (header.shape[0] - at - 1) // (1 + HEADER_PARAMS)
-    timing = header[1:at].reshape((timings, 8))
+    timings, per_run = int(header[0]), int(header[1])
+    obstacles = timings * per_run
+    timing = np.empty((timings, 8))
     firsts = np.empty((1, obstacles + 1), dtype=np.int64)
-    for o in range(obstacles + 1):
-        firsts[0, o] = int(header[at + o])
-    params = header[at + obstacles + 1:].reshape((obstacles, HEADER_PARAMS))
+    params = np.empty((obstacles, HEADER_PARAMS))
+    own = 2 + RUN_TERMS * timings  # the obstacles' own terms: cosine, sine, growth rate, samples
+    total = 0
+    for i in range(per_run):
+        total += int(header[own + 4 * i + 3])
+    for r in range(timings):
+        at = 2 + RUN_TERMS * r
+        for k in range(8):
+            timing[r, k] = header[at + k]
+        scale, anchor, block_lo, block_hi = header[at + 8], header[at + 9], header[at + 10], header[at + 11]
+        sample_first, frame_first = 0, 0
+        for i in range(per_run):
+            o = r * per_run + i
+            cos, sin, rate, samples = header[own + 4 * i], header[own + 4 * i + 1], header[own + 4 * i + 2], int(
+                header[own + 4 * i + 3])
+            firsts[0, o] = r * total + sample_first
+            params[o, 0], params[o, 1], params[o, 2] = cos, sin, rate if scale == 0.0 else rate / scale
+            params[o, 3], params[o, 4], params[o, 5], params[o, 6] = sample_first, r, i, frame_first
+            params[o, 7], params[o, 8], params[o, 9], params[o, 10] = scale, anchor, block_lo, block_hi
+            sample_first += samples
+            frame_first += max(samples - 1, 1)
+    firsts[0, obstacles] = timings * total
     # each obstacle's sample times on its clock u = anchor + scale (t - anchor) (scale 0: as they are), the
     # arithmetic of `advice.retimed`, from the table rows' times
     vtimes = np.empty(firsts[0, obstacles])

@@ -14,7 +14,6 @@ included when it is imported; one imported later is compiled by the next `start_
 from __future__ import annotations
 
 import functools
-import itertools
 import math
 import threading
 import time
@@ -226,56 +225,30 @@ def _sweep_inputs(sweep: ConservativeSweep) -> tuple:
     return cached
 
 
-def _packed(obstacles: Sequence[ObstaclePrediction], timing_terms: Sequence[float],
-            blocks: int) -> tuple[tuple[np.ndarray, ...], int]:
-    """The kernel's header (`_check_kernel`: one timing model's terms; per obstacle where its samples start, its
-    roll's cosine and sine, growth rate, table row (its samples'), timing (0), owner (itself), first frame, its
-    clock as it is (scale 0) and every block), every obstacle's samples and sample table end to end, and how many
-    frames the kernel computes (`_segment_frames_into`): max(S-1, 1) per obstacle."""
-    if len(obstacles) == 1:
-        o = obstacles[0]
-        samples = len(o.times)
-        header = np.array([1.0, *timing_terms, 0.0, samples, math.cos(o.roll), math.sin(o.roll), o.growth_rate,
-                           0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, blocks])
-        return (header, np.ascontiguousarray(o.times), np.ascontiguousarray(o.sample_table)), max(samples - 1, 1)
-    sample_first = list(itertools.accumulate((len(o.times) for o in obstacles), initial=0))
-    frame_first = list(itertools.accumulate((max(len(o.times) - 1, 1) for o in obstacles), initial=0))
-    params = [x for i, o in enumerate(obstacles)
-              for x in (math.cos(o.roll), math.sin(o.roll), o.growth_rate, sample_first[i], 0.0, i, frame_first[i],
-                        0.0, 0.0, 0.0, blocks)]
-    header = np.array([1.0, *timing_terms, *sample_first, *params], dtype=float)
-    return ((header, np.concatenate([o.times for o in obstacles]), np.concatenate([o.sample_table for o in obstacles])),
-            frame_first[-1])
-
-
 Run = tuple[Sequence[float], float | None, float, int, int]  # timing terms, scale (None: as is), anchor, blocks
 
 
-def _packed_runs(obstacles: Sequence[ObstaclePrediction], runs: Sequence[Run]) -> tuple[tuple[np.ndarray, ...], int]:
-    """`_packed` for the speed advice's runs: run r's obstacle i is kernel obstacle r * O + i, on the clock
-    u = anchor + scale (t - anchor) (the kernel moves its times: `_check_kernel`), its growth rate divided by the
-    scale, on run r's timing terms and blocks; every run shares the obstacles' one set of samples, sample table,
-    frames and spatial cut (their owner: run 0's copy)."""
-    sizes = [len(o.times) for o in obstacles]
-    sample_first = list(itertools.accumulate(sizes, initial=0))
-    frame_first = list(itertools.accumulate((max(n - 1, 1) for n in sizes), initial=0))
+def _packed(obstacles: Sequence[ObstaclePrediction], runs: Sequence[Run]) -> tuple[tuple[np.ndarray, ...], int]:
+    """The kernel's header (`_check_kernel`: per run its timing terms, the scale and anchor of its clock and its
+    blocks; per obstacle its roll's cosine and sine, growth rate and number of samples), every obstacle's samples
+    and sample table end to end, and how many frames the kernel computes (`_segment_frames_into`): max(S-1, 1)
+    per obstacle. Run r's obstacle i is kernel obstacle r * O + i; every run shares the obstacles' one set of
+    samples, sample table, frames and spatial cut."""
+    header: list[float] = [float(len(runs)), float(len(obstacles))]
+    for terms, scale, anchor, block_lo, block_hi in runs:
+        header.extend(terms)
+        header.extend((0.0 if scale is None else scale, anchor, block_lo, block_hi))
+    frame_count = 0
+    for o in obstacles:
+        samples = len(o.times)
+        header.extend((math.cos(o.roll), math.sin(o.roll), o.growth_rate, samples))
+        frame_count += max(samples - 1, 1)
     if len(obstacles) == 1:
         times, table = obstacles[0].times, obstacles[0].sample_table
     else:
         times = np.concatenate([o.times for o in obstacles])
         table = np.concatenate([o.sample_table for o in obstacles])
-    rolls = [(math.cos(o.roll), math.sin(o.roll), o.growth_rate) for o in obstacles]
-    header: list[float] = [float(len(runs))]
-    for run in runs:
-        header.extend(run[0])
-    total = sample_first[-1]
-    header.extend(r * total + first for r in range(len(runs)) for first in sample_first[:-1])
-    header.append(len(runs) * total)
-    for r, (_, scale, anchor, block_lo, block_hi) in enumerate(runs):
-        for i, (cos, sin, rate) in enumerate(rolls):
-            header.extend((cos, sin, rate if scale is None else rate / scale, sample_first[i], r, i, frame_first[i],
-                           0.0 if scale is None else scale, anchor, block_lo, block_hi))
-    return (np.array(header), np.ascontiguousarray(times), np.ascontiguousarray(table)), frame_first[-1]
+    return (np.array(header), np.ascontiguousarray(times), np.ascontiguousarray(table)), frame_count
 
 
 def check(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], timing_terms: Sequence[float],
@@ -284,22 +257,24 @@ def check(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], tim
     early: each obstacle judged only until its first contact (`kernel_check._check_rows`: the advice's runs)."""
     if not (_ready.is_set() or ready()) or not obstacles:
         return None
-    packed, frame_count = _packed(obstacles, timing_terms, len(sweep.block_first))
+    packed, frame_count = _packed(obstacles, [(timing_terms, None, 0.0, 0, len(sweep.block_first))])
     return _call(sweep, packed, frame_count, len(obstacles), band, max_rows, int(early))
 
 
 def check_runs(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], runs: Sequence[Run], band: float,
-               max_rows: int, inputs: tuple | None = None) -> Checked | None:
+               max_rows: int, inputs: tuple | None = None, until_clear: bool = False) -> Checked | None:
     """The speed advice's runs in one compiled call: per run (timing terms, scale, anchor, first and end block)
     every obstacle on the clock u = anchor + scale (t - anchor) (`advice.retimed`'s times and growth, to the bit;
     scale None: as it is) against those blocks of the sweep, judged until its first contact with the shared
     spatial cut and no separation refined (`kernel_check._check_rows`, early == 2). Kernel obstacle r * O + i
-    is run r's obstacle i. None while the kernel is not ready. inputs: the sweep packed (`joined_inputs`; default
+    is run r's obstacle i. until_clear: the runs judged in order until one is clear, the later ones not judged
+    (empty; early == 3). None while the kernel is not ready. inputs: the sweep packed (`joined_inputs`; default
     the sweep's own, `_sweep_inputs`)."""
     if not (_ready.is_set() or ready()) or not obstacles or not runs:
         return None
-    packed, frame_count = _packed_runs(obstacles, runs)
-    return _call(sweep, packed, frame_count, len(obstacles) * len(runs), band, max_rows, 2, inputs)
+    packed, frame_count = _packed(obstacles, runs)
+    return _call(sweep, packed, frame_count, len(obstacles) * len(runs), band, max_rows, 3 if until_clear else 2,
+                 inputs)
 
 
 def joined_inputs(sweep: ConservativeSweep, keep: np.ndarray, slab_start: np.ndarray, slab_end: np.ndarray,
