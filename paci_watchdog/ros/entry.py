@@ -3,7 +3,8 @@
 Importing the node (rclpy, the messages, pinocchio, numpy) takes about a second, and rclpy installs its signal
 handlers only in rclpy.init: a Ctrl-C or a launch shutdown in that second would print a KeyboardInterrupt
 traceback or end the process by the signal. This module is light: it makes either signal a clean exit (code 0)
-while the node imports, then hands the signals back for rclpy to take over.
+while the node imports; `node.run` takes the signals over from there (it records one that comes while the node
+is built, and lets rclpy's handlers end the spin).
 """
 
 from __future__ import annotations
@@ -22,9 +23,4 @@ def main() -> None:
         signal.signal(signum, _exit_quietly)
     from paci_watchdog.ros.node import main as node_main
 
-    signal.signal(signal.SIGINT, signal.default_int_handler)  # rclpy.init chains to these: keep them plain
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    try:
-        node_main()
-    except KeyboardInterrupt:  # a Ctrl-C between these handlers and rclpy's: as quiet as any other
-        raise SystemExit(0) from None
+    node_main()

@@ -10,7 +10,9 @@ from __future__ import annotations
 import copy
 import math
 import re
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -33,6 +35,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.signals import SignalHandlerOptions, install_signal_handlers
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, Int32MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
@@ -409,12 +412,19 @@ def spin(node: Node) -> None:
 
 def run(spin: Callable[[PaciWatchdogNode], None], args: list[str] | None = None, warm_up: bool = True) -> None:
     """Start rclpy and the node, spin it, and exit cleanly however the spin ends (benchmarks pass other spins):
-    as ros2/demos' nodes, plus one line and exit code 2 for what the node cannot start with."""
+    as ros2/demos' nodes, plus one line and exit code 2 for what the node cannot start with.
+
+    SIGINT or SIGTERM never raise here. While the node is built, rclpy's handlers are not in yet: a signal is
+    recorded, and the node is destroyed unspun. From the spin on, rclpy's handlers shut the context down (the
+    spin ends) and chain to the recorder. A KeyboardInterrupt would land wherever the main thread is: in an
+    import the node makes (the robot model, the type description service) Python prints it as "Exception
+    ignored" from importlib's module-lock callback, and in rclpy.init it left the context half made."""
+    stopped: list[int] = []
+    if threading.current_thread() is threading.main_thread():
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, lambda received, _frame: stopped.append(received))
     try:
-        rclpy.init(args=args)  # a bad command line raises here, as rclpy says it
-    except KeyboardInterrupt:  # a Ctrl-C before rclpy's own handlers are in: nothing started yet
-        rclpy.try_shutdown()
-        return
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)  # a bad command line raises here
     except RuntimeError as exc:  # rcl refuses the arguments (RCLError): a parameters file it cannot open or parse
         rclpy.logging.get_logger(NODE_NAME).fatal(f"cannot start: {params.rcl_reason(exc)}")
         raise SystemExit(2) from None
@@ -423,7 +433,9 @@ def run(spin: Callable[[PaciWatchdogNode], None], args: list[str] | None = None,
         if warm_up:
             kernels.start_warm_up()  # load (or compile) the narrow-phase kernel off the first verdict's path
         node = PaciWatchdogNode(command_line=sys.argv if args is None else args)
-        spin(node)
+        install_signal_handlers(SignalHandlerOptions.ALL)
+        if not stopped:
+            spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except InputError as exc:  # parameters or a robot model it cannot start with: one line, no traceback

@@ -370,3 +370,40 @@ def test_a_signal_while_the_node_is_still_starting_is_a_quiet_clean_exit(sig, de
             proc.kill()
             proc.communicate()
     assert proc.returncode == 0 and "Traceback" not in out, (proc.returncode, out[-800:])
+
+
+# A process that signals itself at a chosen point of node.run's start: while the node is being built (rclpy's
+# handlers not in yet) or at the instant they go in. The process exits 3 if run() has not returned after 20 s.
+_SIGNAL_AT = """
+import os, signal, sys, threading
+from paci_watchdog.ros import node
+sig, where = int(sys.argv[1]), sys.argv[2]
+built, install = node.PaciWatchdogNode.__init__, node.install_signal_handlers
+def signalled(real):
+    def call(*args, **kwargs):
+        os.kill(os.getpid(), sig)
+        return real(*args, **kwargs)
+    return call
+if where == "build":
+    node.PaciWatchdogNode.__init__ = signalled(built)
+else:
+    node.install_signal_handlers = signalled(install)
+threading.Timer(20.0, lambda: os._exit(3)).start()
+node.main(["--ros-args", "-p", "publish_markers:=false"])
+os._exit(0)
+"""
+
+
+@pytest.mark.parametrize("where", ["build", "install"])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_signal_while_the_node_is_built_ends_it_unspun_without_a_word(sig, where):
+    """A signal after rclpy.init but before the spin (rclpy's handlers not in yet, or going in): recorded, and the
+    node is destroyed without spinning: exit 0, nothing printed of an exception (a KeyboardInterrupt raised in an
+    import printed 'Exception ignored' from importlib; a context shut down mid-build, 'Failed to publish')."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID + 9), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    proc = subprocess.run([sys.executable, "-c", _SIGNAL_AT, str(int(sig)), where], env=env, capture_output=True,
+                          text=True, timeout=60)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, (proc.returncode, out[-800:])  # 3: still spinning 20 s after the signal
+    for word in ("Traceback", "Exception ignored", "Failed to publish", "context is invalid"):
+        assert word not in out, out[-800:]
