@@ -21,9 +21,10 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 import time
 import weakref
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -39,7 +40,7 @@ NO_SAFE_SCALE = -1.0  # the safe speed scale when no ladder value is clear, not 
 _ladder_problem = functools.lru_cache(maxsize=16)(ladder_problem)  # a ladder is read once, not per advice
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)  # not frozen: a frozen dataclass's construction cost 1 us more, six per advice
 class ScaleVerdict:
     """The plan run at one speed scale against every obstacle; times on the plan's clock (wall time, s)."""
 
@@ -50,9 +51,15 @@ class ScaleVerdict:
     # its first contact only: the early check)
     at_risk_segments: list[int]
     judged_until: float | None  # the run's horizon: the plan's end at this scale (the window's end for a stop)
-    # per obstacle, the check's verdicts on the clock u = clock[0] + clock[1] (t - clock[0]) (for drawing)
-    detail: tuple[conservative.ConservativeVerdict, ...] = field(default=(), repr=False, compare=False)
+    # per obstacle, the check's verdicts on the clock u = clock[0] + clock[1] (t - clock[0]) (`detail`), made when
+    # asked for (for drawing)
+    verdicts: Callable[[], tuple[conservative.ConservativeVerdict, ...]] = field(default=tuple, repr=False,
+                                                                              compare=False)
     clock: tuple[float, float] = (0.0, 1.0)
+
+    @property
+    def detail(self) -> tuple[conservative.ConservativeVerdict, ...]:
+        return self.verdicts()
 
     def timeline(self) -> np.ndarray:
         """(S, 3) wall-time start, end and separation lower bound of everything the run checked, by start."""
@@ -70,7 +77,7 @@ class ScaleVerdict:
                 "min_separation": None if sep is None or not np.isfinite(sep) else sep}
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Advice:
     """The safe speed scale and what each ladder value's run found."""
 
@@ -110,7 +117,7 @@ def advise(dog: Watchdog, obstacles: Sequence[ObstaclePrediction], ladder: Seque
     problem = _ladder_problem(tuple(ladder))
     if problem:
         raise InputError(problem)
-    if not np.isfinite(speed_change_time) or speed_change_time < 0:
+    if not math.isfinite(speed_change_time) or speed_change_time < 0:
         raise InputError(f"speed_change_time must be finite and >= 0, got {speed_change_time}")
     if dog.plan is None or dog.sweep is None:
         raise InputError("no plan to advise on")
@@ -118,81 +125,112 @@ def advise(dog: Watchdog, obstacles: Sequence[ObstaclePrediction], ladder: Seque
         raise InputError(f"speed advice needs the conservative method (the {dog.settings.method} method states "
                          "no bound under re-timing)")
     start = time.perf_counter()
-    sweep, window = dog.sweep, dog.plan.window
-    timing = timing or Timing.whole_window(window)
-    obstacles = list(obstacles)
+    window = dog.plan.window
     scales = [float(s) for s in ladder]
-    # complete: every scale in one compiled pass; else the fastest alone (often clear), then the rest together
-    batches = [scales] if complete else [scales[:1], scales[1:]]
-    found: dict[float, ScaleVerdict] = {}
-    for batch in batches:
-        if batch and not (found and any(v.clear for v in found.values())):
-            found.update(_judge(sweep, obstacles, timing, batch, window, speed_change_time))
-    verdicts, cleared = [], False
-    for s in scales:
-        if s in found and not cleared:
-            verdicts.append(found[s])
-            cleared = not complete and bool(found[s].clear)
-        else:  # complete=False: a scale slower than the first clear one is not judged (or its verdict not kept)
-            verdicts.append(ScaleVerdict(s, None, None, None, [], None))
+    found = _judge(dog.sweep, list(obstacles), timing or Timing.whole_window(window), scales, window,
+                   float(speed_change_time), complete)
+    # complete=False: the scales slower than the first clear one are not judged
+    verdicts = [found.get(s) or ScaleVerdict(s, None, None, None, [], None) for s in scales]
     return Advice(verdicts, (time.perf_counter() - start) * 1e3)
 
 
 def _judge(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePrediction], timing: Timing,
-           scales: list[float], window: tuple[float, float], speed_change_time: float) -> dict[float, ScaleVerdict]:
-    """The runs at `scales` in one compiled pass: the moving ones against the plan's sweep on their virtual
-    clocks, the stop against its stationary sweep (both in one sweep: `_held`); each run on its own when the
-    pass together is refused as too large; without the kernel, numpy checks of re-timed copies."""
+           scales: list[float], window: tuple[float, float], speed_change_time: float,
+           complete: bool = True) -> dict[float, ScaleVerdict]:
+    """The runs at `scales` against the plan's one sweep: the moving ones on their virtual clocks, the stop against
+    its held slabs packed after the plan's (`_held`). complete: all in one compiled pass; else the moving ones
+    in one pass judged in order until one is clear, and the stop (in a pass of its own, its held slabs made only
+    then) only when none is. Without the kernel, numpy checks of re-timed copies."""
     moving = [s for s in scales if s > 0]
     c = anchor(timing, window[0])
-    virtual = [virtual_timing(timing, s, window[0], speed_change_time) for s in moving]
-    blocks = len(sweep.block_first)
-    runs: list[tuple[Timing, float, float | None, float, int, int]] = [
-        (v, sweep.window_start, s, c, 0, blocks) for v, s in zip(virtual, moving, strict=True)]
-    wall, stop, inputs = (0.0, 0.0), None, None
-    if 0.0 in scales:
-        wall = stop_horizon(timing, window)
-        stop = _held(sweep, stop_range(timing, window, speed_change_time), wall)
-        runs.append((Timing.nominal(wall[0], wall), wall[0], None, wall[0], blocks, blocks + stop.blocks))
-        inputs = stop.inputs
-    if not obstacles:
-        found: list[list[conservative.ConservativeVerdict]] | None = [[] for _ in runs]
+    w0, blocks = sweep.window_start, len(sweep.block_first)
+    terms: list[tuple[float, ...]] = []
+    made: dict[tuple, tuple[float, ...]] = {}  # per virtual timing its terms (offline every scale has the same)
+    for s in moving:
+        fields = _virtual_fields(timing, s, window[0], speed_change_time)
+        found_terms = made.get(fields)
+        if found_terms is None:
+            found_terms = made[fields] = Timing(*fields).occupancy_terms(w0)
+        terms.append(found_terms)
+    runs: list[kernels.Run] = [(t, s, c, 0, blocks) for t, s in zip(terms, moving, strict=True)]
+    out: dict[float, ScaleVerdict] = {}
+    stop: tuple[kernels.Run, _Stop] | None = None
+    if not obstacles:  # nothing to meet: every run clear
+        nothing = conservative.RunFound(False, None, float("inf"), [], tuple)
+        found = [nothing] * ((len(runs) + (0.0 in scales)) if complete else 1)
+    elif complete:
+        stop = _stop_run(sweep, timing, window, speed_change_time) if 0.0 in scales else None
+        found = _pass(sweep, obstacles, runs + ([stop[0]] if stop else []), None if stop is None else stop[1], False,
+                      timing, window[0], speed_change_time)
     else:
-        try:
-            found = conservative.check_runs(sweep, obstacles, runs, inputs)
-        except InputError:
-            if len(runs) == 1:
-                raise
-            alone = [conservative.check_runs(sweep, obstacles, [run], inputs) for run in runs]
-            found = None if any(f is None for f in alone) else [f[0] for f in alone if f is not None]
-    if found is None:  # no kernel: each virtual timing's runs in one numpy check, the stop in another
-        found = _numpy_runs(sweep, None if stop is None else stop.sweep(), obstacles, runs, c)
-    out = {s: _scale_verdict(s, mine, c, _virtual_end(sweep, v))
-           for s, v, mine in zip(moving, virtual, found, strict=False)}
-    if 0.0 in scales:
-        held = found[-1]
-        first = min((v.first_collision_time for v in held if v.first_collision_time is not None), default=None)
-        out[0.0] = ScaleVerdict(0.0, not any(v.collision for v in held), first,
-                                min((v.min_separation for v in held), default=float("inf")),
-                                sorted({g for v in held for g in v.at_risk_segments}), wall[1], tuple(held))
+        found = _pass(sweep, obstacles, runs, None, True, timing, window[0], speed_change_time) if runs else []
+        cleared = next((i for i, f in enumerate(found) if not f.collision), None)
+        if cleared is not None:
+            del found[cleared + 1:]  # the slower scales are not judged (or their runs not kept)
+        elif 0.0 in scales:
+            stop = _stop_run(sweep, timing, window, speed_change_time)
+            found += _pass(sweep, obstacles, [stop[0]], stop[1], False, timing, window[0], speed_change_time)
+    end = float(sweep.slab_end[-1])
+    for s, t, f in zip(moving, terms, found, strict=False):
+        first = f.first_collision_time
+        out[s] = ScaleVerdict(s, not f.collision, None if first is None else c + (first - c) / s, f.min_separation,
+                              f.at_risk_segments, c + (_run_end(t, end) - c) / s, f.verdicts, (c, s))
+    if len(found) > len(moving) and stop is not None:
+        f = found[-1]
+        out[0.0] = ScaleVerdict(0.0, not f.collision, f.first_collision_time, f.min_separation, f.at_risk_segments,
+                                stop[1].wall[1], f.verdicts)
     return out
 
 
-def _numpy_runs(sweep: conservative.ConservativeSweep, held: conservative.ConservativeSweep | None,
-                obstacles: list[ObstaclePrediction], runs: list,
-                c: float) -> list[list[conservative.ConservativeVerdict]]:
-    """`_judge`'s runs without the compiled kernel: the moving runs sharing a virtual timing in one numpy check
-    of re-timed copies (`retimed`), the stop against the stationary sweep alone."""
+def _stop_run(sweep: conservative.ConservativeSweep, timing: Timing, window: tuple[float, float],
+              speed_change_time: float) -> tuple[kernels.Run, _Stop]:
+    """The stop's run (the held slabs on the wall clock as it is, from the stop's horizon on) and its held slabs."""
+    wall = stop_horizon(timing, window)
+    stop = _held(sweep, stop_range(timing, window, speed_change_time), wall)
+    blocks = len(sweep.block_first)
+    return (Timing.nominal(wall[0], wall).occupancy_terms(wall[0]), None, wall[0], blocks, blocks + stop.blocks), stop
+
+
+def _pass(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePrediction], runs: list[kernels.Run],
+          stop: _Stop | None, until_clear: bool, timing: Timing, window_start: float,
+          speed_change_time: float) -> list[conservative.RunFound]:
+    """Runs in one compiled pass (until_clear: in order until one is clear, the later ones left out), the stop's
+    (scale None) on its held slabs; each run on its own when the pass together is refused as too large; without
+    the kernel, numpy checks of re-timed copies. InputError when a run alone is refused."""
+    try:
+        found = kernels.check_runs(sweep, obstacles, runs, conservative.REFINE_BAND, conservative.MAX_ROWS,
+                                   None if stop is None else stop.inputs, until_clear)
+        if found is not None:  # until_clear: the runs after the first clear one empty (no contact)
+            return conservative.run_found(found, obstacles, len(runs))
+    except InputError:
+        if len(runs) == 1:
+            raise
+        alone: list[conservative.RunFound] = []
+        for run in runs:
+            alone += _pass(sweep, obstacles, [run], stop, False, timing, window_start, speed_change_time)
+            if until_clear and not alone[-1].collision:
+                break
+        return alone
+    return _numpy_runs(sweep, obstacles, runs, stop, timing, window_start, speed_change_time)
+
+
+def _numpy_runs(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePrediction], runs: list[kernels.Run],
+                stop: _Stop | None, timing: Timing, window_start: float,
+                speed_change_time: float) -> list[conservative.RunFound]:
+    """`_pass` without the compiled kernel: the moving runs sharing a virtual timing in one numpy check of re-timed
+    copies (`retimed`), the stop against its stationary sweep alone (every run judged)."""
+    c = anchor(timing, window_start)
     groups: dict[Timing, list[float]] = {}
-    for v, _, s, _, _, _ in runs:
+    for _, s, _, _, _ in runs:
         if s is not None:
-            groups.setdefault(v, []).append(s)
-    by_scale = {}
+            groups.setdefault(virtual_timing(timing, s, window_start, speed_change_time), []).append(s)
+    by_scale: dict[float | None, list[conservative.ConservativeVerdict]] = {}
     for v, group in groups.items():
         found = conservative.check_obstacles(sweep, [retimed(o, c, s) for s in group for o in obstacles], v)
         by_scale.update({s: found[i * len(obstacles):(i + 1) * len(obstacles)] for i, s in enumerate(group)})
-    return [by_scale[s] if s is not None else conservative.check_obstacles(held or sweep, obstacles, v)
-            for v, _, s, _, _, _ in runs]
+    if stop is not None:
+        by_scale[None] = conservative.check_obstacles(stop.sweep(), obstacles, Timing.nominal(stop.wall[0], stop.wall))
+    return [conservative.RunFound.of(by_scale[s]) for _, s, _, _, _ in runs]
 
 
 def anchor(timing: Timing, window_start: float) -> float:
@@ -209,13 +247,20 @@ def virtual_timing(timing: Timing, scale: float, window_start: float, speed_chan
     and scale, within timing_tolerance: tau <= hi + (c - m) + (1 - scale) T + (u - c) + tolerance and
     tau >= lo - scale * min_speed_scale * T + min_speed_scale (u - c) - tolerance, which is `Timing`'s model
     measured at c. Nominal (no measurement, no change time): exactly tau = u."""
+    return Timing(*_virtual_fields(timing, scale, window_start, speed_change_time))
+
+
+def _virtual_fields(timing: Timing, scale: float, window_start: float,
+                    speed_change_time: float) -> tuple[float, float, float, float, float, float | None]:
+    """`virtual_timing`'s Timing as its fields (now, progress_lo, progress_hi, min_speed_scale, tolerance,
+    measured_at): plain numbers, so that the scales sharing one (offline: all) make it once."""
     c = anchor(timing, window_start)
     measured = timing.measured_at
     carried = 0.0 if measured is None else c - measured  # a measurement before the window: carried to its start
     lo = timing.progress_lo - scale * timing.min_speed_scale * speed_change_time
     hi = timing.progress_hi + carried + (1.0 - scale) * speed_change_time
     now = c + scale * (timing.now - c)
-    return Timing(now, lo, hi, timing.min_speed_scale, timing.tolerance, None if measured is None else c)
+    return now, lo, hi, timing.min_speed_scale, timing.tolerance, None if measured is None else c
 
 
 def retimed(obstacle: ObstaclePrediction, c: float, scale: float) -> ObstaclePrediction:
@@ -231,21 +276,18 @@ def retimed(obstacle: ObstaclePrediction, c: float, scale: float) -> ObstaclePre
     return moved
 
 
-def _scale_verdict(s: float, mine: list[conservative.ConservativeVerdict], c: float, end: float) -> ScaleVerdict:
-    """The run at scale s > 0 from its obstacles' verdicts on the virtual clock (times mapped back to wall time)."""
-    first = min((v.first_collision_time for v in mine if v.first_collision_time is not None), default=None)
-    return ScaleVerdict(s, not any(v.collision for v in mine), None if first is None else c + (first - c) / s,
-                        min((v.min_separation for v in mine), default=float("inf")),
-                        sorted({g for v in mine for g in v.at_risk_segments}), c + (end - c) / s, tuple(mine), (c, s))
-
-
 def _virtual_end(sweep: conservative.ConservativeSweep, virtual: Timing) -> float:
     """The latest virtual time at which the robot can still be in the plan: `Timing.occupancy`'s upper end of
-    its last slab, for one slab in Python numbers (the arrays' fixed cost was a tenth of an advice)."""
-    m, lead, tol, w0, progress_lo, progress_hi, speed, floor = virtual.occupancy_terms(sweep.window_start)
-    end = float(sweep.slab_end[-1])
+    its last slab."""
+    return _run_end(virtual.occupancy_terms(sweep.window_start), float(sweep.slab_end[-1]))
+
+
+def _run_end(terms: Sequence[float], end: float) -> float:
+    """`Timing.occupancy`'s upper end of a slab ending at plan time `end`, from the timing's occupancy terms, in
+    Python numbers (the arrays' fixed cost was a tenth of an advice)."""
+    m, lead, tol, w0, progress_lo, progress_hi, speed, floor = terms
     cap = end - lead - tol
-    lo = max(m, m + end - tol - progress_hi, cap if cap > w0 else -np.inf, floor)
+    lo = max(m, m + end - tol - progress_hi, cap if cap > w0 else -math.inf, floor)
     return max(max(m, w0) + (end - progress_lo + tol) / speed, lo)
 
 

@@ -23,6 +23,7 @@ cells or time bins: there are none.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -430,15 +431,15 @@ def check_runs(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction]
     return [verdicts[r * count:(r + 1) * count] for r in range(len(runs))]
 
 
-def _kernel_verdicts(found: kernels.Checked, obstacles: Sequence[ObstaclePrediction]) -> list[ConservativeVerdict]:
-    """Every obstacle's verdict from the compiled check's outputs; InputError when it refused the check."""
-    if found.status == 2:
-        raise _too_many_pairs(obstacles[found.needed[0]], found.needed[1])
-    if found.status == 3:
-        raise _too_many_rows(found.needed[0])
+def _kernel_verdicts(found: kernels.Checked, obstacles: Sequence[ObstaclePrediction], lo: int = 0,
+                     hi: int | None = None) -> list[ConservativeVerdict]:
+    """The verdicts of the compiled check's obstacles lo:hi (default all) from its outputs; InputError when it
+    refused the check. obstacles: the kernel's (per run, every obstacle)."""
+    _refused(found, obstacles)
     verdicts = []
-    ends, summary, hits_from, segments_from = found.ends, found.summary, 0, 0
-    for o in range(len(obstacles)):
+    ends, summary = found.ends, found.summary
+    hits_from, segments_from = (0, 0) if lo == 0 else (ends[5 * lo - 2], ends[5 * lo - 1])
+    for o in range(lo, len(obstacles) if hi is None else hi):
         hits_to, segments_to, smallest = ends[5 * o + 3], ends[5 * o + 4], summary[2 * o]
         if hits_to > hits_from:  # a possible contact (decided by the contacts, never by the segment list)
             verdicts.append(ConservativeVerdict(True, summary[2 * o + 1], found.segments(segments_from, segments_to),
@@ -447,6 +448,62 @@ def _kernel_verdicts(found: kernels.Checked, obstacles: Sequence[ObstaclePredict
             verdicts.append(ConservativeVerdict(False, None, [], smallest, found.part(o)))
         hits_from, segments_from = hits_to, segments_to
     return verdicts
+
+
+def _refused(found: kernels.Checked, obstacles: Sequence[ObstaclePrediction]) -> None:
+    """InputError when the compiled check refused the check (too many pairs): fail safe, never a verdict."""
+    if found.status == 2:
+        raise _too_many_pairs(obstacles[found.needed[0] % len(obstacles)], found.needed[1])
+    if found.status == 3:
+        raise _too_many_rows(found.needed[0])
+
+
+@dataclass(slots=True)  # not frozen: a frozen dataclass's construction cost 1 us more, one per run
+class RunFound:
+    """What one run of the speed advice found over every obstacle: `ConservativeVerdict`s reduced (contact or
+    not, the first contact, the smallest separation bound, the at-risk segments in increasing order), and its
+    obstacles' verdicts when asked for (the compiled pass's are made from its outputs then: only drawing reads
+    them, and making them per obstacle and run cost a sixth of an advice)."""
+
+    collision: bool
+    first_collision_time: float | None
+    min_separation: float
+    at_risk_segments: list[int]
+    verdicts: Callable[[], tuple[ConservativeVerdict, ...]] = field(repr=False, compare=False)
+
+    @staticmethod
+    def of(verdicts: Sequence[ConservativeVerdict]) -> RunFound:
+        """A run from its obstacles' verdicts (the numpy path)."""
+        first = min((v.first_collision_time for v in verdicts if v.first_collision_time is not None), default=None)
+        kept = tuple(verdicts)
+        return RunFound(any(v.collision for v in verdicts), first, min((v.min_separation for v in verdicts),
+                                                                       default=float("inf")),
+                        sorted({g for v in verdicts for g in v.at_risk_segments}), lambda: kept)
+
+
+def run_found(found: kernels.Checked, obstacles: Sequence[ObstaclePrediction], runs: int) -> list[RunFound]:
+    """Per run, what the compiled pass over `runs` runs of `obstacles` found (`kernels.check_runs`), straight from
+    its flat outputs: the reductions `RunFound.of` makes of the verdicts, which are made only when asked for.
+    InputError when the pass was refused."""
+    count = len(obstacles)
+    _refused(found, obstacles)
+    ends, summary, out = found.ends, found.summary, []
+    for r in range(runs):
+        lo, hi = r * count, (r + 1) * count
+        hits_from, segments_from = (0, 0) if lo == 0 else (ends[5 * lo - 2], ends[5 * lo - 1])
+        collision = ends[5 * hi - 2] > hits_from
+        # summary: (smallest separation, first contact) per obstacle; min over the run's, in obstacle order
+        first = (summary[2 * lo + 1] if count == 1 else min(summary[2 * lo + 1:2 * hi:2])) if collision else None
+        segments = sorted(set(found.segments(segments_from, ends[5 * hi - 1]))) if collision else []
+        out.append(RunFound(collision, first, summary[2 * lo] if count == 1 else min(summary[2 * lo:2 * hi:2]),
+                            segments, functools.partial(_run_verdicts, found, obstacles, lo, hi)))
+    return out
+
+
+def _run_verdicts(found: kernels.Checked, obstacles: Sequence[ObstaclePrediction], lo: int,
+                  hi: int) -> tuple[ConservativeVerdict, ...]:
+    """The verdicts of kernel obstacles lo:hi (one run's) of a compiled pass over runs of `obstacles`."""
+    return tuple(_kernel_verdicts(found, [obstacles[o % len(obstacles)] for o in range(hi)], lo, hi))
 
 
 def check_obstacles_numpy(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction],
