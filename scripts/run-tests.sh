@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Set up (if needed) and run everything CI runs: lint (ruff), the layers contract (import-linter), then types
-# (mypy, the package) and the colcon build beside the tests over both cores (pytest-xdist; PACI_TEST_WORKERS=0: one
-# process; 3 workers took pytest from 6:33 to 4:47 on 2026-12-23, but under that load a SIGINT 0.6 s into the node's
-# start printed an ignored KeyboardInterrupt from an import: test_faults failed, so 2 until that is fixed). Each xdist worker has ROS domains of its own (test/conftest.py).
+# (mypy, the package) and the colcon build beside the tests, three pytest-xdist workers on the two cores (their live
+# tests wait on DDS and real time about half of theirs: pytest 6:33 with 2 workers in CI, 4:47 with 3; PACI_TEST_WORKERS
+# sets it, 0: one process). Each xdist worker has ROS domains of its own (test/conftest.py).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -21,10 +21,10 @@ nice -n 10 .venv/bin/python -m mypy >"$logs/mypy" 2>&1 &
 mypy_pid=$!
 nice -n 10 bash scripts/check-colcon.sh >"$logs/colcon" 2>&1 &
 colcon_pid=$!
-echo "==> pytest (${PACI_TEST_WORKERS:-2} workers)"
+echo "==> pytest (${PACI_TEST_WORKERS:-3} workers)"
 # --maxschedchunk 2: tests handed out two at a time, so the long ones test/conftest.py puts first go to every worker
 pytest_rc=0
-.venv/bin/python -m pytest -q -n "${PACI_TEST_WORKERS:-2}" --maxschedchunk 2 "$@" || pytest_rc=$?
+.venv/bin/python -m pytest -q -n "${PACI_TEST_WORKERS:-3}" --maxschedchunk 2 "$@" || pytest_rc=$?
 mypy_rc=0
 wait "$mypy_pid" || mypy_rc=$?
 echo "==> mypy (the package): exit $mypy_rc"
