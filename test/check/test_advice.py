@@ -164,6 +164,35 @@ def test_stopping_at_the_first_clear_scale_leaves_the_slower_ones_unjudged(judge
     assert quick.scales[1].min_separation == pytest.approx(full.scales[1].min_separation)
 
 
+def test_stopping_at_the_first_clear_scale_judges_those_scales_as_the_whole_ladder_does(judged):
+    """complete=False (one pass judged in order until a scale is clear, the stop only when every moving scale
+    collides) against the whole ladder in one pass: the same verdict for every scale it judges, nothing after the
+    first clear one; and every run's reductions, made from the kernel's flat outputs, are those of its obstacles'
+    verdicts (`ScaleVerdict.detail`, made when asked for)."""
+    from paci_watchdog.check import conservative
+
+    stopped_early = 0
+    for name in ALL_NAMES:
+        scenario, dog, full = judged[name]
+        quick = advice.advise(dog, scenario.obstacles, LADDER, complete=False)
+        assert quick.safe_speed_scale == full.safe_speed_scale, name
+        first_clear = next((i for i, v in enumerate(full.scales) if v.clear), len(LADDER))
+        stopped_early += first_clear < len(LADDER) - 1
+        for i, (a, b) in enumerate(zip(full.scales, quick.scales, strict=True)):
+            if i > first_clear:
+                assert b.clear is None and b.first_collision_time is None and b.detail == (), (name, a.scale)
+                continue
+            assert (a.clear, a.first_collision_time, a.min_separation, a.at_risk_segments, a.judged_until) == (
+                b.clear, b.first_collision_time, b.min_separation, b.at_risk_segments, b.judged_until), (name, a.scale)
+        for v in full.scales:
+            run = conservative.RunFound.of(v.detail)
+            c, s = v.clock
+            first = None if run.first_collision_time is None else c + (run.first_collision_time - c) / s
+            assert (run.collision, first, run.min_separation, run.at_risk_segments) == (
+                not v.clear, v.first_collision_time, v.min_separation, v.at_risk_segments), (name, v.scale)
+    assert stopped_early > 5
+
+
 @pytest.mark.parametrize("ladder", [(), (0.5, 1.0), (1.0, 1.0, 0.0), (1.5, 0.5), (1.0, -0.5)])
 def test_a_ladder_that_cannot_be_read_is_refused(judged, ladder):
     scenario, dog, _ = judged["a712_0018_ur5_advice"]
