@@ -145,13 +145,13 @@ def _judge(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePredic
     c = anchor(timing, window[0])
     w0, blocks = sweep.window_start, len(sweep.block_first)
     terms: list[tuple[float, ...]] = []
-    made: dict[tuple, tuple[float, ...]] = {}  # per virtual timing its terms (offline every scale has the same)
-    for s in moving:
-        fields = _virtual_fields(timing, s, window[0], speed_change_time)
-        found_terms = made.get(fields)
-        if found_terms is None:
-            found_terms = made[fields] = Timing(*fields).occupancy_terms(w0)
-        terms.append(found_terms)
+    fields: tuple | None = None
+    made: tuple[float, ...] = ()
+    for s in moving:  # one Timing per distinct virtual timing (offline every scale has the same)
+        mine = _virtual_fields(timing, s, c, speed_change_time)
+        if mine != fields:
+            fields, made = mine, Timing(*mine).occupancy_terms(w0)
+        terms.append(made)
     runs: list[kernels.Run] = [(t, s, c, 0, blocks) for t, s in zip(terms, moving, strict=True)]
     out: dict[float, ScaleVerdict] = {}
     stop: tuple[kernels.Run, _Stop] | None = None
@@ -171,10 +171,14 @@ def _judge(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePredic
             stop = _stop_run(sweep, timing, window, speed_change_time)
             found += _pass(sweep, obstacles, [stop[0]], stop[1], False, timing, window[0], speed_change_time)
     end = float(sweep.slab_end[-1])
+    ends: dict[int, float] = {}  # per distinct terms (by identity) the run's end on its clock
     for s, t, f in zip(moving, terms, found, strict=False):
         first = f.first_collision_time
+        last = ends.get(id(t))
+        if last is None:
+            last = ends[id(t)] = _run_end(t, end)
         out[s] = ScaleVerdict(s, not f.collision, None if first is None else c + (first - c) / s, f.min_separation,
-                              f.at_risk_segments, c + (_run_end(t, end) - c) / s, f.verdicts, (c, s))
+                              f.at_risk_segments, c + (last - c) / s, f.verdicts, (c, s))
     if len(found) > len(moving) and stop is not None:
         f = found[-1]
         out[0.0] = ScaleVerdict(0.0, not f.collision, f.first_collision_time, f.min_separation, f.at_risk_segments,
@@ -198,8 +202,8 @@ def _pass(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePredict
     (scale None) on its held slabs; each run on its own when the pass together is refused as too large; without
     the kernel, numpy checks of re-timed copies. InputError when a run alone is refused."""
     try:
-        found = kernels.check_runs(sweep, obstacles, runs, conservative.REFINE_BAND, conservative.MAX_ROWS,
-                                   None if stop is None else stop.inputs, until_clear)
+        found = kernels.check_runs(sweep, obstacles, runs, conservative.REFINE_BAND, conservative.MAX_ROWS, None,
+                                   until_clear, None if stop is None else stop.tail)
         if found is not None:  # until_clear: the runs after the first clear one empty (no contact)
             return conservative.run_found(found, obstacles, len(runs))
     except InputError:
@@ -247,14 +251,13 @@ def virtual_timing(timing: Timing, scale: float, window_start: float, speed_chan
     and scale, within timing_tolerance: tau <= hi + (c - m) + (1 - scale) T + (u - c) + tolerance and
     tau >= lo - scale * min_speed_scale * T + min_speed_scale (u - c) - tolerance, which is `Timing`'s model
     measured at c. Nominal (no measurement, no change time): exactly tau = u."""
-    return Timing(*_virtual_fields(timing, scale, window_start, speed_change_time))
+    return Timing(*_virtual_fields(timing, scale, anchor(timing, window_start), speed_change_time))
 
 
-def _virtual_fields(timing: Timing, scale: float, window_start: float,
+def _virtual_fields(timing: Timing, scale: float, c: float,
                     speed_change_time: float) -> tuple[float, float, float, float, float, float | None]:
     """`virtual_timing`'s Timing as its fields (now, progress_lo, progress_hi, min_speed_scale, tolerance,
-    measured_at): plain numbers, so that the scales sharing one (offline: all) make it once."""
-    c = anchor(timing, window_start)
+    measured_at), c its `anchor`: plain numbers, so that the scales sharing one (offline: all) make it once."""
     measured = timing.measured_at
     carried = 0.0 if measured is None else c - measured  # a measurement before the window: carried to its start
     lo = timing.progress_lo - scale * timing.min_speed_scale * speed_change_time
@@ -340,11 +343,19 @@ def held_slabs(sweep: conservative.ConservativeSweep, tau: tuple[float, float], 
                step: float | None = None) -> tuple[np.ndarray, np.ndarray, int]:
     """The stop's held slabs: per held slab the plan slab it holds (piece-major: every slab holding tau over the
     first piece, then the second...), the pieces' edges (`held_edges`), and how many plan slabs hold tau."""
-    first = int(np.clip(np.searchsorted(sweep.slab_end, tau[0], side="left"), 0, len(sweep.slab_end) - 1))
-    last = int(np.clip(np.searchsorted(sweep.slab_start, tau[1], side="right") - 1, first, len(sweep.slab_end) - 1))
+    first, count, edges = held_range(sweep, tau, wall, step)
+    return np.tile(np.arange(first, first + count), len(edges) - 1), edges, count
+
+
+def held_range(sweep: conservative.ConservativeSweep, tau: tuple[float, float], wall: tuple[float, float],
+               step: float | None = None) -> tuple[int, int, np.ndarray]:
+    """`held_slabs` as the first plan slab holding tau, how many do, and the pieces' edges."""
+    final = len(sweep.slab_end) - 1  # np.clip of a scalar costs 8 us: Python's min and max
+    first = min(max(int(np.searchsorted(sweep.slab_end, tau[0], side="left")), 0), final)
+    last = min(max(int(np.searchsorted(sweep.slab_start, tau[1], side="right")) - 1, first), final)
     count = last + 1 - first
-    edges = held_edges(count, wall, sweep.window_start, sweep.settings.max_slab_duration if step is None else step)
-    return np.tile(np.arange(first, last + 1), len(edges) - 1), edges, count
+    return first, count, held_edges(count, wall, sweep.window_start,
+                                    sweep.settings.max_slab_duration if step is None else step)
 
 
 def held_edges(count: int, wall: tuple[float, float], origin: float, step: float) -> np.ndarray:
@@ -367,38 +378,56 @@ def held_edges(count: int, wall: tuple[float, float], origin: float, step: float
 
 @dataclass
 class _Stop:
-    """The stop's held slabs for one (tau, wall): packed after the plan's slabs for the one compiled pass
-    (`kernels.joined_inputs`: their capsules gathered from the plan's inputs, no sweep of their own, which cost as
-    much again as the advice while the progress moved), their stationary sweep only for the numpy fallback."""
+    """The stop's held slabs for one (tau, wall): the plan slabs first..first+count-1 over the pieces `edges`, appended
+    to the plan's for the one compiled pass as a few numbers (`kernels.held_tail`: the kernel makes them and their
+    blocks from the plan's own compiled inputs; a sweep of their own cost as much again as the advice while the
+    progress moved, and gathering and packing them in numpy more than the kernel's pass over them); their
+    stationary sweep only for the numpy fallback."""
 
     plan: conservative.ConservativeSweep
     tau: tuple[float, float]
     wall: tuple[float, float]
-    blocks: int
-    inputs: tuple
+    first: int
+    count: int
+    edges: np.ndarray
     _sweep: conservative.ConservativeSweep | None = None
+
+    @property
+    def blocks(self) -> int:
+        return -(-self.count * (len(self.edges) - 1) // conservative.BLOCK)
+
+    @property
+    def tail(self) -> np.ndarray:
+        return kernels.held_tail(self.first, self.count, self.edges, conservative.BLOCK)
 
     def sweep(self) -> conservative.ConservativeSweep:
         if self._sweep is None:
             self._sweep = stationary_sweep(self.plan, self.tau, self.wall)
         return self._sweep
 
+    @property
+    def inputs(self) -> tuple:
+        """The plan's compiled inputs with the held slabs and their blocks packed after its own
+        (`kernels.joined_inputs`, in numpy): what the kernel makes from the tail, for the tests."""
+        keep = np.tile(np.arange(self.first, self.first + self.count), len(self.edges) - 1)
+        start, end = np.repeat(self.edges[:-1], self.count), np.repeat(self.edges[1:], self.count)
+        blocks = conservative.block_spheres(self.plan.robot_centre[keep], self.plan.robot_radius[keep], start, end)
+        return kernels.joined_inputs(self.plan, keep, start, end, blocks)
+
 
 _HELD: dict[int, tuple] = {}  # id(plan sweep) -> (its weak ref, _Stop): per sweep, its last stop
 
 
 def _held(sweep: conservative.ConservativeSweep, tau: tuple[float, float], wall: tuple[float, float]) -> _Stop:
-    """The stop's held slabs (`stationary_sweep`'s, piece by piece) packed after the plan's, kept per plan sweep
-    from its last stop while the times are the same (offline and between obstacle updates at one progress they
-    are). Per sweep, so that watchdogs (threads) with plans of their own never evict each other's; the entry goes
-    with its sweep."""
+    """The stop's held slabs (`stationary_sweep`'s, piece by piece) after the plan's, kept per plan sweep from its
+    last stop while the times are the same (offline and between obstacle updates at one progress they are). Per
+    sweep, so that watchdogs (threads) with plans of their own never evict each other's; the entry goes with its
+    sweep."""
     entry = _HELD.get(id(sweep))
     if entry is not None and entry[0]() is sweep and (entry[1].tau, entry[1].wall) == (tau, wall):
         return entry[1]
-    keep, edges, count = held_slabs(sweep, tau, wall)
-    start, end = np.repeat(edges[:-1], count), np.repeat(edges[1:], count)
-    blocks = conservative.block_spheres(sweep.robot_centre[keep], sweep.robot_radius[keep], start, end)
-    stop = _Stop(sweep, tau, wall, len(blocks[0]), kernels.joined_inputs(sweep, keep, start, end, blocks))
+    first, count, edges = held_range(sweep, tau, wall)
+    stop = _Stop(sweep, tau, wall, first, count, edges)
     if entry is None or entry[0]() is not sweep:
         weakref.finalize(sweep, _HELD.pop, id(sweep), None)
     _HELD[id(sweep)] = (weakref.ref(sweep), stop)

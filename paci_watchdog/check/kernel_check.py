@@ -55,7 +55,8 @@ def _robot_cut(r: int, row_slab: np.ndarray, robot_centre: np.ndarray, robot_rad
 
 @jit
 def _decide_block(row_lo: int, row_hi: int, inside_lo: int, inside_hi: int, row_slab: np.ndarray,
-                  robot_centre: np.ndarray, robot_radius: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray,
+                  row_source: np.ndarray, robot_centre: np.ndarray, robot_radius: np.ndarray, geometry: np.ndarray,
+                  frame_of: np.ndarray,
                   frames: np.ndarray, a: np.ndarray, b: np.ndarray, radius: np.ndarray, capsule_table: np.ndarray,
                   iterations: int, band: float, near: np.ndarray, sep: np.ndarray, refined: np.ndarray,
                   touched: np.ndarray, heap: np.ndarray, key: np.ndarray, rows: np.ndarray, row_capsule: np.ndarray,
@@ -72,7 +73,7 @@ def _decide_block(row_lo: int, row_hi: int, inside_lo: int, inside_hi: int, row_
             near[count] = r
             count += 1
     if count:
-        _narrow_group(near, count, row_slab, geometry, frame_of, frames, a, b, radius, capsule_table, 0.0,
+        _narrow_group(near, count, row_source, geometry, frame_of, frames, a, b, radius, capsule_table, 0.0,
                       iterations, band, sep, refined, touched, heap, key, rows, row_capsule)
     first = np.inf
     for r in range(row_lo, row_hi):
@@ -147,7 +148,8 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
                 a: np.ndarray, b: np.ndarray, radius: np.ndarray, capsule_table: np.ndarray, timing: np.ndarray,
                 firsts: np.ndarray, times: np.ndarray, table: np.ndarray, params: np.ndarray, frames: np.ndarray,
                 horizon: float, iterations: int, band: float, max_rows: int, segment_offset: int, rows: np.ndarray,
-                row_slab: np.ndarray, row_capsule: np.ndarray, geometry: np.ndarray, frame_of: np.ndarray,
+                row_slab: np.ndarray, row_capsule: np.ndarray, source: np.ndarray, row_source: np.ndarray,
+                geometry: np.ndarray, frame_of: np.ndarray,
                 near: np.ndarray, sep: np.ndarray, refined: np.ndarray, touched: np.ndarray, heap: np.ndarray,
                 key: np.ndarray, box: np.ndarray, far: np.ndarray, inside: np.ndarray, hits: np.ndarray,
                 flags: np.ndarray, segments: np.ndarray, ends: np.ndarray, summary: np.ndarray,
@@ -290,15 +292,15 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
                         continue
                     if n_rows < rows.shape[0]:
                         rows[n_rows, 0], rows[n_rows, 1] = r0, r1
-                        row_slab[n_rows] = kk
+                        row_slab[n_rows], row_source[n_rows] = kk, source[kk]
                         frame_of[n_rows] = frame0 + min(max(j - 1, 0), frame_count - 1)
                         _interval_bounds(times, table, first, count, rate, r0, r1, j, geometry, n_rows, tfirst)
                     n_rows += 1
             if early and n_rows <= rows.shape[0] and n_inside <= inside.shape[0] and close <= max_rows:
-                contact = min(contact, _decide_block(block_rows, n_rows, block_inside, n_inside, row_slab, robot_centre,
-                                                     robot_radius, geometry, frame_of, frames, a, b, radius,
-                                                     capsule_table, iterations, band, near, sep, refined, touched,
-                                                     heap, key, rows, row_capsule, inside))
+                contact = min(contact, _decide_block(block_rows, n_rows, block_inside, n_inside, row_slab, row_source,
+                                                     robot_centre, robot_radius, geometry, frame_of, frames, a, b,
+                                                     radius, capsule_table, iterations, band, near, sep, refined,
+                                                     touched, heap, key, rows, row_capsule, inside))
                 if n_inside > block_inside:  # a contact: phase B's test of every row and inside pair, here
                     run_clear = False
                 for r in range(block_rows, n_rows):
@@ -336,7 +338,7 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
                 near[count] = r
                 count += 1
         if count:
-            _narrow_group(near, count, row_slab, geometry, frame_of, frames, a, b, radius, capsule_table,
+            _narrow_group(near, count, row_source, geometry, frame_of, frames, a, b, radius, capsule_table,
                           horizon, iterations, band, sep, refined, touched, heap, key, rows, row_capsule)
         smallest, first_hit = np.inf, np.inf
         for r in range(row_lo, ends[o, 0]):
@@ -371,6 +373,60 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
         summary[o, 0], summary[o, 1] = -np.inf if decided[o] else smallest, first_hit
         ends[o, 3], ends[o, 4] = n_hits, n_segments
     return 0
+
+
+@jit
+def _with_held(header: np.ndarray, tail: int, slab_start: np.ndarray, slab_end: np.ndarray, robot_centre: np.ndarray,
+               robot_radius: np.ndarray, slab_segment: np.ndarray, block_first: np.ndarray, block_count: np.ndarray,
+               block_centre: np.ndarray, block_radius: np.ndarray, block_start: np.ndarray,
+               block_end: np.ndarray) -> tuple:
+    """The sweep's per-slab and per-block arrays with the stop's held slabs appended, from the header's tail
+    (`kernels.held_tail`: count, first, pieces P, block size, the P + 1 pieces' edges): held slab p * count + q
+    is the sweep's slab first + q over piece p (its robot sphere and segment; its capsules read in place: per
+    slab its source), in blocks of `block size` consecutive held slabs with the spheres
+    `conservative.block_spheres` makes (the same arithmetic in the same order: the same bounds, to the bit)."""
+    slabs, blocks = slab_start.shape[0], block_first.shape[0]
+    count, first, pieces, size = int(header[tail]), int(header[tail + 1]), int(header[tail + 2]), int(header[tail + 3])
+    held = count * pieces
+    held_blocks = (held + size - 1) // size
+    total, all_blocks = slabs + held, blocks + held_blocks
+    start, end, centre, rad = np.empty(total), np.empty(total), np.empty((total, 3)), np.empty(total)
+    segment, source = np.empty(total, dtype=np.int64), np.empty(total, dtype=np.int64)
+    for k in range(slabs):
+        start[k], end[k], rad[k], segment[k], source[k] = (slab_start[k], slab_end[k], robot_radius[k],
+                                                           slab_segment[k], k)
+        for c in range(3):
+            centre[k, c] = robot_centre[k, c]
+    for p in range(pieces):
+        for q in range(count):
+            k, s = slabs + p * count + q, first + q
+            start[k], end[k], rad[k], segment[k], source[k] = (header[tail + 4 + p], header[tail + 5 + p],
+                                                               robot_radius[s], slab_segment[s], s)
+            for c in range(3):
+                centre[k, c] = robot_centre[s, c]
+    b_first, b_count = np.empty(all_blocks, dtype=np.int64), np.empty(all_blocks, dtype=np.int64)
+    b_centre, b_radius = np.empty((all_blocks, 3)), np.empty(all_blocks)
+    b_start, b_end = np.empty(all_blocks), np.empty(all_blocks)
+    for g in range(blocks):
+        b_first[g], b_count[g], b_radius[g], b_start[g], b_end[g] = (block_first[g], block_count[g], block_radius[g],
+                                                                     block_start[g], block_end[g])
+        for c in range(3):
+            b_centre[g, c] = block_centre[g, c]
+    for h in range(held_blocks):  # block_spheres: the box of the slab spheres, its middle, the farthest reach
+        g, k0 = blocks + h, slabs + h * size
+        k1 = min(k0 + size, total)
+        b_first[g], b_count[g] = k0, k1 - k0
+        for c in range(3):
+            low, high = centre[k0, c] - rad[k0], centre[k0, c] + rad[k0]
+            for k in range(k0 + 1, k1):
+                low, high = min(low, centre[k, c] - rad[k]), max(high, centre[k, c] + rad[k])
+            b_centre[g, c] = 0.5 * (low + high)
+        reach = -np.inf
+        for k in range(k0, k1):
+            dx, dy, dz = centre[k, 0] - b_centre[g, 0], centre[k, 1] - b_centre[g, 1], centre[k, 2] - b_centre[g, 2]
+            reach = max(reach, np.sqrt(dx * dx + dy * dy + dz * dz) + rad[k])
+        b_radius[g], b_start[g], b_end[g] = reach, start[k0], end[k1 - 1]
+    return start, end, centre, rad, segment, source, b_first, b_count, b_centre, b_radius, b_start, b_end
 
 
 def _check_signature(numba: ModuleType) -> Any:
@@ -476,11 +532,21 @@ def _check_kernel(sweep_f8: np.ndarray, sweep_i8: np.ndarray, header: np.ndarray
     slab_segment = sweep_i8[4:4 + slabs]
     block_first = sweep_i8[4 + slabs:4 + slabs + blocks]
     block_count = sweep_i8[4 + slabs + blocks:4 + slabs + 2 * blocks]
+    tail = 2 + RUN_TERMS * timings + 4 * per_run
+    held = int(header[tail]) if header.shape[0] > tail else 0
+    if held:  # the stop's held slabs, after the sweep's: their capsules read in place (source: the sweep's slab)
+        (slab_start, slab_end, robot_centre, robot_radius, slab_segment, source, block_first, block_count,
+         block_centre, block_radius, block_start, block_end) = _with_held(
+            header, tail, slab_start, slab_end, robot_centre, robot_radius, slab_segment, block_first, block_count,
+            block_centre, block_radius, block_start, block_end)
+    else:
+        source = np.arange(slabs)
     geometry = scratch_f8[:7 * n_rows].reshape((n_rows, 7))
     sep = scratch_f8[7 * n_rows:(7 + caps) * n_rows].reshape((n_rows, caps))
     key = scratch_f8[(7 + caps) * n_rows:(8 + caps) * n_rows]
     box = scratch_f8[(8 + caps) * n_rows:(8 + caps) * n_rows + 7].reshape((1, 7))
     frame_of, near, heap = scratch_i8[:n_rows], scratch_i8[n_rows:2 * n_rows], scratch_i8[2 * n_rows:3 * n_rows]
+    row_source = scratch_i8[3 * n_rows:4 * n_rows]
     refined = scratch_u8[:caps * n_rows].reshape((n_rows, caps))
     touched = scratch_u8[caps * n_rows:(caps + 1) * n_rows]
     flags = scratch_u8[(caps + 1) * n_rows:(caps + 1) * n_rows + n_segments]
@@ -502,5 +568,5 @@ def _check_kernel(sweep_f8: np.ndarray, sweep_i8: np.ndarray, header: np.ndarray
     return _check_rows(slab_start, slab_end, slab_segment, robot_centre, robot_radius, block_first, block_count,
                        block_centre, block_radius, block_start, block_end, a, b, radius, capsule_table, timing, firsts,
                        vtimes, table, params, frames, horizon, iterations, band, max_rows, segment_offset, rows,
-                       row_slab, row_capsule, geometry, frame_of, near, sep, refined, touched, heap, key, box, far,
-                       inside, hits, flags, segments, ends, summary, needed, early)
+                       row_slab, row_capsule, source, row_source, geometry, frame_of, near, sep, refined, touched, heap,
+                       key, box, far, inside, hits, flags, segments, ends, summary, needed, early)

@@ -183,11 +183,11 @@ class _Workspace(threading.local):
 
     def buffers(self, capsules: int, segments: int) -> tuple[np.ndarray, ...]:
         """The capacity as an array, then scratch_f8 (geometry, sep, key, box), scratch_i8 (frame_of, near,
-        heap), scratch_u8 (refined, touched, flags) for it, as `_check_kernel` carves them."""
+        heap, row_source), scratch_u8 (refined, touched, flags) for it, as `_check_kernel` carves them."""
         if self.scratch_for != (self.capacity, capsules, segments):
             rows = self.capacity[0]
             self.scratch = (np.array(self.capacity, dtype=np.int64), np.empty((8 + capsules) * rows + 7),
-                            np.empty(3 * rows, dtype=np.int64),
+                            np.empty(4 * rows, dtype=np.int64),
                             np.empty((capsules + 1) * rows + segments, dtype=np.uint8))
             self.scratch_for = (self.capacity, capsules, segments)
         return self.scratch
@@ -262,19 +262,32 @@ def check(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], tim
 
 
 def check_runs(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], runs: Sequence[Run], band: float,
-               max_rows: int, inputs: tuple | None = None, until_clear: bool = False) -> Checked | None:
+               max_rows: int, inputs: tuple | None = None, until_clear: bool = False,
+               held: np.ndarray | None = None) -> Checked | None:
     """The speed advice's runs in one compiled call: per run (timing terms, scale, anchor, first and end block)
     every obstacle on the clock u = anchor + scale (t - anchor) (`advice.retimed`'s times and growth, to the bit;
     scale None: as it is) against those blocks of the sweep, judged until its first contact with the shared
     spatial cut and no separation refined (`kernel_check._check_rows`, early == 2). Kernel obstacle r * O + i
     is run r's obstacle i. until_clear: the runs judged in order until one is clear, the later ones not judged
     (empty; early == 3). None while the kernel is not ready. inputs: the sweep packed (`joined_inputs`; default
-    the sweep's own, `_sweep_inputs`)."""
+    the sweep's own, `_sweep_inputs`); held: slabs appended to the sweep's in place (`held_tail`: the stop's)."""
     if not (_ready.is_set() or ready()) or not obstacles or not runs:
         return None
     packed, frame_count = _packed(obstacles, runs)
+    if held is not None:
+        packed = (np.concatenate([packed[0], held]), *packed[1:])
     return _call(sweep, packed, frame_count, len(obstacles) * len(runs), band, max_rows, 3 if until_clear else 2,
                  inputs)
+
+
+def held_tail(first: int, count: int, edges: np.ndarray, block: int) -> np.ndarray:
+    """Slabs appended to a sweep for the compiled check without copying its capsules (`kernel_check._with_held`):
+    the sweep's slabs first..first+count-1 held over each piece [edges[p], edges[p+1]] (piece-major), in blocks
+    of `block` consecutive ones. The header's tail: what `joined_inputs` packs for those slabs (`advice.held_slabs`)
+    and their `conservative.block_spheres`, to the bit, made in the kernel from the sweep's own inputs (the speed
+    advice's stop, whose held slabs change with every measured progress: gathering and packing them in numpy
+    cost about 0.4 ms a check, more than its kernel pass)."""
+    return np.concatenate([[count, first, len(edges) - 1, block], edges])
 
 
 def joined_inputs(sweep: ConservativeSweep, keep: np.ndarray, slab_start: np.ndarray, slab_end: np.ndarray,

@@ -363,7 +363,7 @@ def test_the_stops_packed_slabs_are_a_stationary_sweep_joined_to_the_plans(judge
     names = ("slab_start", "slab_end", "slab_segment", "a", "b", "radius", "sphere_centre", "sphere_radius",
              "motion_bound", "half_axis", "robot_centre", "robot_radius", "block_count", "block_centre",
              "block_radius", "block_start", "block_end", "capsule_table")
-    checked = 0
+    checked, compared = 0, 0
     for name in ("a712_0000_ur5_advice", "a712_0003_panda_advice"):
         scenario, dog, _ = judged[name]
         sweep, window = dog.sweep, scenario.plan.window
@@ -380,5 +380,22 @@ def test_the_stops_packed_slabs_are_a_stationary_sweep_joined_to_the_plans(judge
             (got_f, got_i), *got_rest = stop.inputs
             assert np.array_equal(got_f, floats) and np.array_equal(got_i, ints) and got_rest == rest, (name, m)
             assert stop.blocks == len(held.block_first) and len(held.slab_start) > len(sweep.slab_start) // 4
+            # the kernel makes the held slabs and their blocks from the tail (capsules read in place): the same
+            # pass, to the bit, as over the joined inputs
+            if kernels.ready():
+                blocks = len(sweep.block_first)
+                run = (Timing.nominal(wall[0], wall).occupancy_terms(wall[0]), None, wall[0], blocks,
+                       blocks + stop.blocks)
+                joined = kernels.check_runs(sweep, scenario.obstacles, [run], 0.05, 250_000, stop.inputs)
+                joined_rows = {k: joined.whole(k).copy() for k in ("rows", "row_slab", "far", "inside", "hits")}
+                in_place = kernels.check_runs(sweep, scenario.obstacles, [run], 0.05, 250_000, held=stop.tail)
+                assert (joined.status, joined.ends, joined.summary) == (in_place.status, in_place.ends,
+                                                                       in_place.summary), (name, m)
+                last = 5 * (len(scenario.obstacles) - 1)  # the outputs' used lengths: the last obstacle's ends
+                used = {"rows": joined.ends[last], "row_slab": joined.ends[last], "far": joined.ends[last + 1],
+                        "inside": joined.ends[last + 2], "hits": joined.ends[last + 3]}
+                for k, v in joined_rows.items():
+                    assert np.array_equal(v[:used[k]], in_place.whole(k)[:used[k]]), (name, m, k)
+                compared += used["rows"]
             checked += 1
-    assert checked == 14
+    assert checked == 14 and (compared > 100 or not kernels.ready())  # rows compared: the comparison bites
