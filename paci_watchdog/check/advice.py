@@ -138,9 +138,9 @@ def _judge(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePredic
            scales: list[float], window: tuple[float, float], speed_change_time: float,
            complete: bool = True) -> dict[float, ScaleVerdict]:
     """The runs at `scales` against the plan's one sweep: the moving ones on their virtual clocks, the stop against
-    its held slabs packed after the plan's (`_held`). complete: all in one compiled pass; else the moving ones
-    in one pass judged in order until one is clear, and the stop (in a pass of its own, its held slabs made only
-    then) only when none is. Without the kernel, numpy checks of re-timed copies."""
+    its held slabs after the plan's (`_held`), all in one compiled pass; complete=False: judged in order until one is
+    clear (the stop last: judged only when every moving scale collides, as it mostly does when a check is flagged
+    live: one pass, not a second one for the stop). Without the kernel, numpy checks of re-timed copies."""
     moving = [s for s in scales if s > 0]
     c = anchor(timing, window[0])
     w0, blocks = sweep.window_start, len(sweep.block_first)
@@ -158,18 +158,13 @@ def _judge(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePredic
     if not obstacles:  # nothing to meet: every run clear
         nothing = conservative.RunFound(False, None, float("inf"), [], tuple)
         found = [nothing] * ((len(runs) + (0.0 in scales)) if complete else 1)
-    elif complete:
+    else:  # complete=False: judged in order until one is clear (the stop, last, only when every moving one collides)
         stop = _stop_run(sweep, timing, window, speed_change_time) if 0.0 in scales else None
-        found = _pass(sweep, obstacles, runs + ([stop[0]] if stop else []), None if stop is None else stop[1], False,
-                      timing, window[0], speed_change_time)
-    else:
-        found = _pass(sweep, obstacles, runs, None, True, timing, window[0], speed_change_time) if runs else []
-        cleared = next((i for i, f in enumerate(found) if not f.collision), None)
+        found = _pass(sweep, obstacles, runs + ([stop[0]] if stop else []), None if stop is None else stop[1],
+                      not complete, timing, window[0], speed_change_time)
+        cleared = None if complete else next((i for i, f in enumerate(found) if not f.collision), None)
         if cleared is not None:
             del found[cleared + 1:]  # the slower scales are not judged (or their runs not kept)
-        elif 0.0 in scales:
-            stop = _stop_run(sweep, timing, window, speed_change_time)
-            found += _pass(sweep, obstacles, [stop[0]], stop[1], False, timing, window[0], speed_change_time)
     end = float(sweep.slab_end[-1])
     ends: dict[int, float] = {}  # per distinct terms (by identity) the run's end on its clock
     for s, t, f in zip(moving, terms, found, strict=False):
@@ -179,10 +174,10 @@ def _judge(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePredic
             last = ends[id(t)] = _run_end(t, end)
         out[s] = ScaleVerdict(s, not f.collision, None if first is None else c + (first - c) / s, f.min_separation,
                               f.at_risk_segments, c + (last - c) / s, f.verdicts, (c, s))
-    if len(found) > len(moving) and stop is not None:
+    if len(found) > len(moving):
         f = found[-1]
         out[0.0] = ScaleVerdict(0.0, not f.collision, f.first_collision_time, f.min_separation, f.at_risk_segments,
-                                stop[1].wall[1], f.verdicts)
+                                (stop_horizon(timing, window) if stop is None else stop[1].wall)[1], f.verdicts)
     return out
 
 
@@ -390,15 +385,13 @@ class _Stop:
     first: int
     count: int
     edges: np.ndarray
+    blocks: int = 0  # held blocks (made in __post_init__, as the tail)
+    tail: np.ndarray = field(default_factory=lambda: np.empty(0))
     _sweep: conservative.ConservativeSweep | None = None
 
-    @property
-    def blocks(self) -> int:
-        return -(-self.count * (len(self.edges) - 1) // conservative.BLOCK)
-
-    @property
-    def tail(self) -> np.ndarray:
-        return kernels.held_tail(self.first, self.count, self.edges, conservative.BLOCK)
+    def __post_init__(self) -> None:
+        self.blocks = -(-self.count * (len(self.edges) - 1) // conservative.BLOCK)
+        self.tail = kernels.held_tail(self.first, self.count, self.edges, conservative.BLOCK)
 
     def sweep(self) -> conservative.ConservativeSweep:
         if self._sweep is None:

@@ -193,6 +193,18 @@ def test_stopping_at_the_first_clear_scale_judges_those_scales_as_the_whole_ladd
     assert stopped_early > 5
 
 
+def test_without_obstacles_every_scale_is_clear_over_its_own_horizon(judged):
+    scenario, dog, _ = judged["a712_0018_ur5_advice"]
+    w0, w1 = scenario.plan.window
+    found = advice.advise(dog, [], LADDER)
+    assert [v.clear for v in found.scales] == [True] * len(LADDER) and found.safe_speed_scale == 1.0
+    assert [v.judged_until for v in found.scales] == pytest.approx([w0 + (w1 - w0) / s for s in LADDER[:-1]] + [w1])
+    assert all(v.min_separation == np.inf and v.detail == () for v in found.scales)
+    quick = advice.advise(dog, [], LADDER, complete=False)
+    assert [v.clear for v in quick.scales] == [True] + [None] * (len(LADDER) - 1)
+    assert advice.advise(dog, [], (0.0,)).scales[0].judged_until == w1
+
+
 @pytest.mark.parametrize("ladder", [(), (0.5, 1.0), (1.0, 1.0, 0.0), (1.5, 0.5), (1.0, -0.5)])
 def test_a_ladder_that_cannot_be_read_is_refused(judged, ladder):
     scenario, dog, _ = judged["a712_0018_ur5_advice"]
