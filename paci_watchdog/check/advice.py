@@ -184,10 +184,8 @@ def _judge(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePredic
 def _stop_run(sweep: conservative.ConservativeSweep, timing: Timing, window: tuple[float, float],
               speed_change_time: float) -> tuple[kernels.Run, _Stop]:
     """The stop's run (the held slabs on the wall clock as it is, from the stop's horizon on) and its held slabs."""
-    wall = stop_horizon(timing, window)
-    stop = _held(sweep, stop_range(timing, window, speed_change_time), wall)
-    blocks = len(sweep.block_first)
-    return (Timing.nominal(wall[0], wall).occupancy_terms(wall[0]), None, wall[0], blocks, blocks + stop.blocks), stop
+    stop = _held(sweep, stop_range(timing, window, speed_change_time), stop_horizon(timing, window))
+    return stop.run, stop
 
 
 def _pass(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePrediction], runs: list[kernels.Run],
@@ -385,13 +383,17 @@ class _Stop:
     first: int
     count: int
     edges: np.ndarray
-    blocks: int = 0  # held blocks (made in __post_init__, as the tail)
+    blocks: int = 0  # held blocks (made in __post_init__, as the tail and the run)
     tail: np.ndarray = field(default_factory=lambda: np.empty(0))
+    run: kernels.Run = ((), None, 0.0, 0, 0)  # the stop's run: on the wall clock as it is, from the horizon's start
     _sweep: conservative.ConservativeSweep | None = None
 
     def __post_init__(self) -> None:
         self.blocks = -(-self.count * (len(self.edges) - 1) // conservative.BLOCK)
         self.tail = kernels.held_tail(self.first, self.count, self.edges, conservative.BLOCK)
+        wall, blocks = self.wall, len(self.plan.block_first)
+        self.run = (Timing.nominal(wall[0], wall).occupancy_terms(wall[0]), None, wall[0], blocks,
+                    blocks + self.blocks)
 
     def sweep(self) -> conservative.ConservativeSweep:
         if self._sweep is None:
