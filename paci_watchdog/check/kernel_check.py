@@ -285,16 +285,23 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
                 close += block_count[blk]
                 if close > max_rows:
                     continue
+                same = -1  # the row before, when it has the same times (the stop's held slabs of one piece)
                 for kk in range(block_first[blk], block_first[blk] + block_count[blk]):
                     slab_lo, slab_hi, slab_live = _occupancy_s(slab_start[kk], slab_end[kk], timing, ti)
                     r0, r1 = max(slab_lo, edge_lo), min(slab_hi, edge_hi)
                     if not (slab_live and r0 <= r1):
+                        same = -1
                         continue
                     if n_rows < rows.shape[0]:
                         rows[n_rows, 0], rows[n_rows, 1] = r0, r1
                         row_slab[n_rows], row_source[n_rows] = kk, source[kk]
                         frame_of[n_rows] = frame0 + min(max(j - 1, 0), frame_count - 1)
-                        _interval_bounds(times, table, first, count, rate, r0, r1, j, geometry, n_rows, tfirst)
+                        if same >= 0 and rows[same, 0] == r0 and rows[same, 1] == r1:  # the same bounds: copied
+                            for c in range(7):
+                                geometry[n_rows, c] = geometry[same, c]
+                        else:
+                            _interval_bounds(times, table, first, count, rate, r0, r1, j, geometry, n_rows, tfirst)
+                        same = n_rows
                     n_rows += 1
             if early and n_rows <= rows.shape[0] and n_inside <= inside.shape[0] and close <= max_rows:
                 contact = min(contact, _decide_block(block_rows, n_rows, block_inside, n_inside, row_slab, row_source,
