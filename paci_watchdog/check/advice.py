@@ -147,9 +147,12 @@ def _judge(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePredic
     terms: list[tuple[float, ...]] = []
     fields: tuple | None = None
     made: tuple[float, ...] = ()
-    for s in moving:  # one Timing per distinct virtual timing (offline every scale has the same)
-        mine = _virtual_fields(timing, s, c, speed_change_time)
-        if mine != fields:
+    # one Timing per distinct virtual timing; with no change time and the check at the anchor (offline) the scale
+    # only multiplies zeros in `_virtual_fields`: every scale's is the first one's
+    alike = speed_change_time == 0.0 and timing.now == c
+    for s in moving:
+        mine = fields if alike and fields is not None else _virtual_fields(timing, s, c, speed_change_time)
+        if mine is not fields and mine != fields:
             fields, made = mine, Timing(*mine).occupancy_terms(w0)
         terms.append(made)
     runs: list[kernels.Run] = [(t, s, c, 0, blocks) for t, s in zip(terms, moving, strict=True)]
