@@ -5,7 +5,10 @@ labelled safe speed scale in >= 90 %, and where only a slower scale is clear a p
 >= 2/3. Cost: per scenario, the best of REPEATS calls of a plain re-check (`Watchdog.check`, nominal) and of
 the advice over the whole ladder (`complete`, as `check --json`) and stopping at the first clear scale (what
 a switching logic needs), per obstacle; target: advice <= 2x a re-check. With --baseline REV, the advice module
-as it was at git revision REV is timed too, in the same run (`baseline_*` columns: before/after side by side).
+as it was at git revision REV is timed too, in the same run (`baseline_*` columns: before/after side by side). Only
+check/advice.py is taken from REV: it runs over today's kernels and conservative.py (their entries it calls are
+kept for it), so a cut made there speeds up both columns and the pair understates it (for the whole of REV, run
+this file from a checkout of REV).
 
 --live: the node's side. Per scenario, a check every LIVE_STEP s (joint_states at 100 Hz) over the plan's window with
 the progress moving as measured (a `Timing` from the measured progress, the session's defaults of min_speed_scale,
