@@ -211,6 +211,11 @@ def _pass(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePredict
             if until_clear and not alone[-1].collision:
                 break
         return alone
+    if until_clear and len(runs) > 1:  # as the kernel: the fastest alone first (often clear), the rest only if not
+        fastest = _numpy_runs(sweep, obstacles, runs[:1], None, timing, window_start, speed_change_time)
+        if not fastest[0].collision:
+            return fastest
+        return fastest + _numpy_runs(sweep, obstacles, runs[1:], stop, timing, window_start, speed_change_time)
     return _numpy_runs(sweep, obstacles, runs, stop, timing, window_start, speed_change_time)
 
 
