@@ -127,8 +127,9 @@ def advise(dog: Watchdog, obstacles: Sequence[ObstaclePrediction], ladder: Seque
     start = time.perf_counter()
     window = dog.plan.window
     scales = [float(s) for s in ladder]
-    found = _judge(dog.sweep, list(obstacles), timing or Timing.whole_window(window), scales, window,
-                   float(speed_change_time), complete)
+    # the default: the watchdog's own (made once per plan, as its check's)
+    timing = timing or dog._whole_window or Timing.whole_window(window)
+    found = _judge(dog.sweep, list(obstacles), timing, scales, window, float(speed_change_time), complete)
     # complete=False: the scales slower than the first clear one are not judged
     verdicts = [found.get(s) or ScaleVerdict(s, None, None, None, [], None) for s in scales]
     return Advice(verdicts, (time.perf_counter() - start) * 1e3)
