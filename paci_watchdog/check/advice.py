@@ -141,66 +141,119 @@ def _judge(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePredic
     """The runs at `scales` against the plan's one sweep: the moving ones on their virtual clocks, the stop against
     its held slabs after the plan's (`_held`), all in one compiled pass; complete=False: judged in order until one is
     clear (the stop last: judged only when every moving scale collides, as it mostly does when a check is flagged
-    live: one pass, not a second one for the stop). Without the kernel, numpy checks of re-timed copies."""
+    live: one pass, not a second one for the stop). Without the kernel, numpy checks of re-timed copies. What does
+    not depend on the obstacles (the runs, their ends, the stop's held slabs, the kernel header's runs) is the
+    sweep's `_Ladder` for this timing, made once."""
+    ladder = _ladder(sweep, timing, scales, window, speed_change_time)
+    moving, c = ladder.moving, ladder.anchor
+    out: dict[float, ScaleVerdict] = {}
+    if not obstacles:  # nothing to meet: every run clear
+        nothing = conservative.RunFound(False, None, float("inf"), [], tuple)
+        found = [nothing] * ((len(moving) + ladder.stops) if complete else 1)
+    else:  # complete=False: judged in order until one is clear (the stop, last, only when every moving one collides)
+        runs, stop, header = ladder.kernel_runs(sweep)
+        found = _pass(sweep, obstacles, runs, stop, not complete, timing, window[0], speed_change_time, header)
+        cleared = None if complete else next((i for i, f in enumerate(found) if not f.collision), None)
+        if cleared is not None:
+            del found[cleared + 1:]  # the slower scales are not judged (or their runs not kept)
+    for s, last, f in zip(moving, ladder.ends, found, strict=False):
+        first = f.first_collision_time
+        out[s] = ScaleVerdict(s, not f.collision, None if first is None else c + (first - c) / s, f.min_separation,
+                              f.at_risk_segments, last, f.verdicts, (c, s))
+    if len(found) > len(moving):
+        f = found[-1]
+        out[0.0] = ScaleVerdict(0.0, not f.collision, f.first_collision_time, f.min_separation, f.at_risk_segments,
+                                ladder.stop_end, f.verdicts)
+    return out
+
+
+@dataclass(slots=True)
+class _Ladder:
+    """What every advice on one plan sweep with one timing, ladder and change time shares, whatever the obstacles:
+    the moving runs (their virtual timings' occupancy terms), each run's horizon on the wall clock, and, made when
+    first needed, the stop's held slabs and the kernel header's runs part. Offline (the whole window's timing) and
+    between progress updates it is the same for every advice: made once, not per advice."""
+
+    timing: Timing
+    scales: tuple[float, ...]
+    speed_change_time: float
+    window: tuple[float, float]
+    moving: list[float]
+    anchor: float
+    runs: list[kernels.Run]  # the moving runs
+    ends: list[float]  # per moving run the wall time it is judged until (the plan's end at its scale)
+    stops: int  # 1 when the ladder holds the stop
+    stop_end: float  # the stop's horizon's end
+    _kernel: tuple | None = None
+
+    def kernel_runs(self, sweep: conservative.ConservativeSweep) -> tuple[list[kernels.Run], _Stop | None,
+                                                                          kernels.RunHeader]:
+        """Every run (the stop's last) for the compiled pass, the stop's held slabs, and the kernel's header of those
+        runs and held slabs (`kernels.RunHeader`)."""
+        if self._kernel is None:
+            runs, stop = list(self.runs), None
+            if self.stops:
+                stop = _held(sweep, stop_range(self.timing, self.window, self.speed_change_time),
+                             stop_horizon(self.timing, self.window))
+                runs.append(stop.run)
+            self._kernel = (runs, stop, kernels.RunHeader(runs, () if stop is None else stop.tail.tolist()))
+        return self._kernel
+
+
+def _make_ladder(sweep: conservative.ConservativeSweep, timing: Timing, scales: tuple[float, ...],
+                 window: tuple[float, float], speed_change_time: float) -> _Ladder:
+    """`_Ladder` of a timing: one Timing per distinct virtual timing; with no change time and the check at the anchor
+    (offline) the scale only multiplies zeros in `_virtual_fields`: every scale's is the first one's."""
     moving = [s for s in scales if s > 0]
     c = anchor(timing, window[0])
-    w0, blocks = sweep.window_start, len(sweep.block_first)
-    terms: list[tuple[float, ...]] = []
+    w0, blocks, end = sweep.window_start, len(sweep.block_first), float(sweep.slab_end[-1])
     fields: tuple | None = None
     made: tuple[float, ...] = ()
-    # one Timing per distinct virtual timing; with no change time and the check at the anchor (offline) the scale
-    # only multiplies zeros in `_virtual_fields`: every scale's is the first one's
+    runs: list[kernels.Run] = []
+    ends: list[float] = []
+    last = 0.0
     alike = speed_change_time == 0.0 and timing.now == c
     for s in moving:
         mine = fields if alike and fields is not None else _virtual_fields(timing, s, c, speed_change_time)
         if mine is not fields and mine != fields:
             fields, made = mine, Timing(*mine).occupancy_terms(w0)
-        terms.append(made)
-    runs: list[kernels.Run] = [(t, s, c, 0, blocks) for t, s in zip(terms, moving, strict=True)]
-    out: dict[float, ScaleVerdict] = {}
-    stop: tuple[kernels.Run, _Stop] | None = None
-    if not obstacles:  # nothing to meet: every run clear
-        nothing = conservative.RunFound(False, None, float("inf"), [], tuple)
-        found = [nothing] * ((len(runs) + (0.0 in scales)) if complete else 1)
-    else:  # complete=False: judged in order until one is clear (the stop, last, only when every moving one collides)
-        stop = _stop_run(sweep, timing, window, speed_change_time) if 0.0 in scales else None
-        found = _pass(sweep, obstacles, runs + ([stop[0]] if stop else []), None if stop is None else stop[1],
-                      not complete, timing, window[0], speed_change_time)
-        cleared = None if complete else next((i for i, f in enumerate(found) if not f.collision), None)
-        if cleared is not None:
-            del found[cleared + 1:]  # the slower scales are not judged (or their runs not kept)
-    end = float(sweep.slab_end[-1])
-    ends: dict[int, float] = {}  # per distinct terms (by identity) the run's end on its clock
-    for s, t, f in zip(moving, terms, found, strict=False):
-        first = f.first_collision_time
-        last = ends.get(id(t))
-        if last is None:
-            last = ends[id(t)] = _run_end(t, end)
-        out[s] = ScaleVerdict(s, not f.collision, None if first is None else c + (first - c) / s, f.min_separation,
-                              f.at_risk_segments, c + (last - c) / s, f.verdicts, (c, s))
-    if len(found) > len(moving):
-        f = found[-1]
-        out[0.0] = ScaleVerdict(0.0, not f.collision, f.first_collision_time, f.min_separation, f.at_risk_segments,
-                                (stop_horizon(timing, window) if stop is None else stop[1].wall)[1], f.verdicts)
-    return out
+            last = _run_end(made, end)
+        runs.append((made, s, c, 0, blocks))
+        ends.append(c + (last - c) / s)
+    return _Ladder(timing, scales, speed_change_time, window, moving, c, runs, ends, int(0.0 in scales),
+                   stop_horizon(timing, window)[1])
 
 
-def _stop_run(sweep: conservative.ConservativeSweep, timing: Timing, window: tuple[float, float],
-              speed_change_time: float) -> tuple[kernels.Run, _Stop]:
-    """The stop's run (the held slabs on the wall clock as it is, from the stop's horizon on) and its held slabs."""
-    stop = _held(sweep, stop_range(timing, window, speed_change_time), stop_horizon(timing, window))
-    return stop.run, stop
+_LADDERS: dict[int, tuple] = {}  # id(plan sweep) -> (its weak ref, _Ladder): per sweep, its last ladder
+
+
+def _ladder(sweep: conservative.ConservativeSweep, timing: Timing, scales: list[float], window: tuple[float, float],
+            speed_change_time: float) -> _Ladder:
+    """The sweep's `_Ladder` for these arguments: its last one while they are the same (kept per sweep, as
+    `_held`'s stop), else a new one."""
+    entry = _LADDERS.get(id(sweep))
+    if entry is not None and entry[0]() is sweep:
+        kept = entry[1]
+        if ((kept.timing is timing or kept.timing == timing) and kept.speed_change_time == speed_change_time
+                and kept.window == window and kept.scales == tuple(scales)):
+            return kept
+    made = _make_ladder(sweep, timing, tuple(scales), window, speed_change_time)
+    if entry is None or entry[0]() is not sweep:
+        weakref.finalize(sweep, _LADDERS.pop, id(sweep), None)
+    _LADDERS[id(sweep)] = (weakref.ref(sweep), made)
+    return made
 
 
 def _pass(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePrediction], runs: list[kernels.Run],
           stop: _Stop | None, until_clear: bool, timing: Timing, window_start: float,
-          speed_change_time: float) -> list[conservative.RunFound]:
+          speed_change_time: float, header: kernels.RunHeader | None = None) -> list[conservative.RunFound]:
     """Runs in one compiled pass (until_clear: in order until one is clear, the later ones left out), the stop's
     (scale None) on its held slabs; each run on its own when the pass together is refused as too large; without
-    the kernel, numpy checks of re-timed copies. InputError when a run alone is refused."""
+    the kernel, numpy checks of re-timed copies. InputError when a run alone is refused. header: the kernel's header
+    of these runs and the stop's held slabs, made once (`_Ladder.kernel_runs`)."""
     try:
         found = kernels.check_runs(sweep, obstacles, runs, conservative.REFINE_BAND, conservative.MAX_ROWS, None,
-                                   until_clear, None if stop is None else stop.tail)
+                                   until_clear, None if stop is None else stop.tail, header)
         if found is not None:  # until_clear: the runs after the first clear one empty (no contact)
             return conservative.run_found(found, obstacles, len(runs))
     except InputError:

@@ -488,15 +488,23 @@ def run_found(found: kernels.Checked, obstacles: Sequence[ObstaclePrediction], r
     count = len(obstacles)
     _refused(found, obstacles)
     ends, summary, out = found.ends, found.summary, []
+    hits_from, segments_from = 0, 0
+    written: list[int] | None = None  # every run's at-risk segments, read once when one collides
     for r in range(runs):
         lo, hi = r * count, (r + 1) * count
-        hits_from, segments_from = (0, 0) if lo == 0 else (ends[5 * lo - 2], ends[5 * lo - 1])
-        collision = ends[5 * hi - 2] > hits_from
+        hits_to, segments_to = ends[5 * hi - 2], ends[5 * hi - 1]
         # summary: (smallest separation, first contact) per obstacle; min over the run's, in obstacle order
-        first = (summary[2 * lo + 1] if count == 1 else min(summary[2 * lo + 1:2 * hi:2])) if collision else None
-        segments = sorted(set(found.segments(segments_from, ends[5 * hi - 1]))) if collision else []
-        out.append(RunFound(collision, first, summary[2 * lo] if count == 1 else min(summary[2 * lo:2 * hi:2]),
-                            segments, functools.partial(_run_verdicts, found, obstacles, lo, hi)))
+        separation = summary[2 * lo] if count == 1 else min(summary[2 * lo:2 * hi:2])
+        verdicts = functools.partial(_run_verdicts, found, obstacles, lo, hi)
+        if hits_to > hits_from:  # one obstacle's segments come in increasing order already (the kernel's flags)
+            if written is None:
+                written = found.segments(0, ends[5 * runs * count - 1])
+            segments = written[segments_from:segments_to]
+            out.append(RunFound(True, summary[2 * lo + 1] if count == 1 else min(summary[2 * lo + 1:2 * hi:2]),
+                                separation, segments if count == 1 else sorted(set(segments)), verdicts))
+        else:
+            out.append(RunFound(False, None, separation, [], verdicts))
+        hits_from, segments_from = hits_to, segments_to
     return out
 
 

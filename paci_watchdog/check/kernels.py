@@ -228,27 +228,68 @@ def _sweep_inputs(sweep: ConservativeSweep) -> tuple:
 Run = tuple[Sequence[float], float | None, float, int, int]  # timing terms, scale (None: as is), anchor, blocks
 
 
-def _packed(obstacles: Sequence[ObstaclePrediction], runs: Sequence[Run]) -> tuple[tuple[np.ndarray, ...], int]:
-    """The kernel's header (`_check_kernel`: per run its timing terms, the scale and anchor of its clock and its
-    blocks; per obstacle its roll's cosine and sine, growth rate and number of samples), every obstacle's samples
-    and sample table end to end, and how many frames the kernel computes (`_segment_frames_into`): max(S-1, 1)
-    per obstacle. Run r's obstacle i is kernel obstacle r * O + i; every run shares the obstacles' one set of
-    samples, sample table, frames and spatial cut."""
-    header: list[float] = [float(len(runs)), float(len(obstacles))]
+def run_header(runs: Sequence[Run]) -> list[float]:
+    """The runs' part of the kernel's header (`_check_kernel`): per run its timing terms, the scale (0: as is) and
+    anchor of its clock and its blocks. The same for every advice with the same runs: made once (`advice._Ladder`)."""
+    header: list[float] = []
     for terms, scale, anchor, block_lo, block_hi in runs:
         header.extend(terms)
         header.extend((0.0 if scale is None else scale, anchor, block_lo, block_hi))
-    frame_count = 0
-    for o in obstacles:
-        samples = len(o.times)
-        header.extend((math.cos(o.roll), math.sin(o.roll), o.growth_rate, samples))
-        frame_count += max(samples - 1, 1)
+    return header
+
+
+def _packed(obstacles: Sequence[ObstaclePrediction], runs: Sequence[Run],
+            header: RunHeader | None = None) -> tuple[tuple[np.ndarray, ...], int]:
+    """The kernel's header (`_check_kernel`: the runs' part, `run_header`; per obstacle its roll's cosine and sine,
+    growth rate and number of samples; then the held slabs' tail, `RunHeader`'s when given), every
+    obstacle's samples and sample table end to end, and how many frames the kernel computes
+    (`_segment_frames_into`): max(S-1, 1) per obstacle. Run r's obstacle i is kernel obstacle r * O + i; every run
+    shares the obstacles' one set of samples, sample table, frames and spatial cut."""
+    if header is not None:
+        made, frame_count = header.make(obstacles)
+    else:  # one list, one array (the re-check's: as it was)
+        numbers: list[float] = [float(len(runs)), float(len(obstacles)), *run_header(runs)]
+        frame_count = 0
+        for o in obstacles:
+            samples = len(o.times)
+            numbers.extend((math.cos(o.roll), math.sin(o.roll), o.growth_rate, samples))
+            frame_count += max(samples - 1, 1)
+        made = np.array(numbers)
     if len(obstacles) == 1:
         times, table = obstacles[0].times, obstacles[0].sample_table
     else:
         times = np.concatenate([o.times for o in obstacles])
         table = np.concatenate([o.sample_table for o in obstacles])
-    return (np.array(header), np.ascontiguousarray(times), np.ascontiguousarray(table)), frame_count
+    return (made, np.ascontiguousarray(times), np.ascontiguousarray(table)), frame_count
+
+
+class RunHeader:
+    """The kernel's header for fixed runs (and the held slabs' tail) and any obstacles: per obstacle count a
+    template with the runs' and the tail's numbers in place, copied and completed with the obstacles' per call
+    (making the whole array from a Python list cost ~10 us an advice, its runs and held pieces being most of it).
+    The same for every advice with the same runs: made once (`advice._Ladder`)."""
+
+    def __init__(self, runs: Sequence[Run], tail: Sequence[float] = ()) -> None:
+        self.runs, self.prefix, self.tail = len(runs), run_header(runs), list(tail)
+        self._templates: dict[int, np.ndarray] = {}
+
+    def make(self, obstacles: Sequence[ObstaclePrediction]) -> tuple[np.ndarray, int]:
+        """The header for these obstacles and how many frames the kernel computes for them."""
+        count = len(obstacles)
+        template = self._templates.get(count)
+        if template is None:
+            template = np.array([float(self.runs), float(count), *self.prefix, *([0.0] * (4 * count)), *self.tail])
+            self._templates[count] = template
+        own: list[float] = []
+        frame_count = 0
+        for o in obstacles:
+            samples = len(o.times)
+            own.extend((math.cos(o.roll), math.sin(o.roll), o.growth_rate, samples))
+            frame_count += max(samples - 1, 1)
+        header = template.copy()
+        at = 2 + len(self.prefix)
+        header[at:at + 4 * count] = own
+        return header, frame_count
 
 
 def check(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], timing_terms: Sequence[float],
@@ -263,19 +304,20 @@ def check(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], tim
 
 def check_runs(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction], runs: Sequence[Run], band: float,
                max_rows: int, inputs: tuple | None = None, until_clear: bool = False,
-               held: np.ndarray | None = None) -> Checked | None:
+               held: np.ndarray | None = None, header: RunHeader | None = None) -> Checked | None:
     """The speed advice's runs in one compiled call: per run (timing terms, scale, anchor, first and end block)
     every obstacle on the clock u = anchor + scale (t - anchor) (`advice.retimed`'s times and growth, to the bit;
     scale None: as it is) against those blocks of the sweep, judged until its first contact with the shared
     spatial cut and no separation refined (`kernel_check._check_rows`, early == 2). Kernel obstacle r * O + i
     is run r's obstacle i. until_clear: the runs judged in order until one is clear, the later ones not judged
     (empty; early == 3). None while the kernel is not ready. inputs: the sweep packed (`joined_inputs`; default
-    the sweep's own, `_sweep_inputs`); held: slabs appended to the sweep's in place (`held_tail`: the stop's)."""
+    the sweep's own, `_sweep_inputs`); held: slabs appended to the sweep's in place (`held_tail`: the stop's);
+    header: `RunHeader(runs, held)` when made already (held then not read)."""
     if not (_ready.is_set() or ready()) or not obstacles or not runs:
         return None
-    packed, frame_count = _packed(obstacles, runs)
-    if held is not None:
-        packed = (np.concatenate([packed[0], held]), *packed[1:])
+    if header is None:
+        header = RunHeader(runs, () if held is None else held.tolist())
+    packed, frame_count = _packed(obstacles, runs, header)
     return _call(sweep, packed, frame_count, len(obstacles) * len(runs), band, max_rows, 3 if until_clear else 2,
                  inputs)
 
