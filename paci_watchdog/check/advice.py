@@ -33,6 +33,7 @@ from paci_watchdog.check import conservative, kernels
 from paci_watchdog.check.watchdog import Watchdog
 from paci_watchdog.core.errors import InputError
 from paci_watchdog.core.obstacles import ObstaclePrediction
+from paci_watchdog.core.plan import Plan
 from paci_watchdog.core.settings import ladder_problem
 from paci_watchdog.core.timing import Timing
 
@@ -114,7 +115,8 @@ def advise(dog: Watchdog, obstacles: Sequence[ObstaclePrediction], ladder: Seque
     (what a switching logic needs; the slower scales are reported as not judged).
     Raises InputError for a ladder it cannot read, a method without a timing bound, or a check that cannot
     be done: the caller fails safe, never "clear"."""
-    problem = _ladder_problem(tuple(ladder))
+    key = tuple(ladder)
+    problem = _ladder_problem(key)
     if problem:
         raise InputError(problem)
     if not math.isfinite(speed_change_time) or speed_change_time < 0:
@@ -125,45 +127,44 @@ def advise(dog: Watchdog, obstacles: Sequence[ObstaclePrediction], ladder: Seque
         raise InputError(f"speed advice needs the conservative method (the {dog.settings.method} method states "
                          "no bound under re-timing)")
     start = time.perf_counter()
-    window = dog.plan.window
-    scales = [float(s) for s in ladder]
+    sweep, plan = dog.sweep, dog.plan
     # the default: the watchdog's own (made once per plan, as its check's)
-    timing = timing or dog._whole_window or Timing.whole_window(window)
-    found = _judge(dog.sweep, list(obstacles), timing, scales, window, float(speed_change_time), complete)
+    timing = timing or dog._whole_window or Timing.whole_window(plan.window)
+    made = _ladder(sweep, plan, timing, key, float(speed_change_time))
+    verdicts = _judge(sweep, list(obstacles), made, complete)
     # complete=False: the scales slower than the first clear one are not judged
-    verdicts = [found.get(s) or ScaleVerdict(s, None, None, None, [], None) for s in scales]
+    verdicts += [ScaleVerdict(s, None, None, None, [], None) for s in made.scales[len(verdicts):]]
     return Advice(verdicts, (time.perf_counter() - start) * 1e3)
 
 
-def _judge(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePrediction], timing: Timing,
-           scales: list[float], window: tuple[float, float], speed_change_time: float,
-           complete: bool = True) -> dict[float, ScaleVerdict]:
-    """The runs at `scales` against the plan's one sweep: the moving ones on their virtual clocks, the stop against
-    its held slabs after the plan's (`_held`), all in one compiled pass; complete=False: judged in order until one is
-    clear (the stop last: judged only when every moving scale collides, as it mostly does when a check is flagged
-    live: one pass, not a second one for the stop). Without the kernel, numpy checks of re-timed copies. What does
-    not depend on the obstacles (the runs, their ends, the stop's held slabs, the kernel header's runs) is the
-    sweep's `_Ladder` for this timing, made once."""
-    ladder = _ladder(sweep, timing, scales, window, speed_change_time)
-    moving, c = ladder.moving, ladder.anchor
-    out: dict[float, ScaleVerdict] = {}
+def _judge(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePrediction], ladder: _Ladder,
+           complete: bool = True) -> list[ScaleVerdict]:
+    """The runs at the ladder's scales against the plan's one sweep: the moving ones on their virtual clocks, the stop
+    against its held slabs after the plan's (`_held`), all in one compiled pass; complete=False: judged in order until
+    one is clear (the stop last: judged only when every moving scale collides, as it mostly does when a check is
+    flagged live: one pass, not a second one for the stop), the slower ones left out (the verdicts are of the ladder's
+    first scales). Without the kernel, numpy checks of re-timed copies. What does not depend on the obstacles (the
+    runs, their ends, the stop's held slabs, the kernel header's runs) is the `_Ladder`, made once per timing."""
+    moving, c, timing = ladder.moving, ladder.anchor, ladder.timing
+    out: list[ScaleVerdict] = []
     if not obstacles:  # nothing to meet: every run clear
         nothing = conservative.RunFound(False, None, float("inf"), [], tuple)
         found = [nothing] * ((len(moving) + ladder.stops) if complete else 1)
     else:  # complete=False: judged in order until one is clear (the stop, last, only when every moving one collides)
         runs, stop, header = ladder.kernel_runs(sweep)
-        found = _pass(sweep, obstacles, runs, stop, not complete, timing, window[0], speed_change_time, header)
+        found = _pass(sweep, obstacles, runs, stop, not complete, timing, ladder.window[0], ladder.speed_change_time,
+                      header)
         cleared = None if complete else next((i for i, f in enumerate(found) if not f.collision), None)
         if cleared is not None:
             del found[cleared + 1:]  # the slower scales are not judged (or their runs not kept)
     for s, last, f in zip(moving, ladder.ends, found, strict=False):
         first = f.first_collision_time
-        out[s] = ScaleVerdict(s, not f.collision, None if first is None else c + (first - c) / s, f.min_separation,
-                              f.at_risk_segments, last, f.verdicts, (c, s))
+        out.append(ScaleVerdict(s, not f.collision, None if first is None else c + (first - c) / s,
+                                f.min_separation, f.at_risk_segments, last, f.verdicts, (c, s)))
     if len(found) > len(moving):
         f = found[-1]
-        out[0.0] = ScaleVerdict(0.0, not f.collision, f.first_collision_time, f.min_separation, f.at_risk_segments,
-                                ladder.stop_end, f.verdicts)
+        out.append(ScaleVerdict(0.0, not f.collision, f.first_collision_time, f.min_separation, f.at_risk_segments,
+                                ladder.stop_end, f.verdicts))
     return out
 
 
@@ -174,7 +175,9 @@ class _Ladder:
     first needed, the stop's held slabs and the kernel header's runs part. Offline (the whole window's timing) and
     between progress updates it is the same for every advice: made once, not per advice."""
 
+    plan: Plan  # the plan the sweep was made from (its window)
     timing: Timing
+    key: tuple  # the ladder as given
     scales: tuple[float, ...]
     speed_change_time: float
     window: tuple[float, float]
@@ -200,10 +203,12 @@ class _Ladder:
         return self._kernel
 
 
-def _make_ladder(sweep: conservative.ConservativeSweep, timing: Timing, scales: tuple[float, ...],
-                 window: tuple[float, float], speed_change_time: float) -> _Ladder:
+def _make_ladder(sweep: conservative.ConservativeSweep, plan: Plan, timing: Timing, key: tuple,
+                 speed_change_time: float) -> _Ladder:
     """`_Ladder` of a timing: one Timing per distinct virtual timing; with no change time and the check at the anchor
     (offline) the scale only multiplies zeros in `_virtual_fields`: every scale's is the first one's."""
+    window = plan.window
+    scales = tuple(float(s) for s in key)
     moving = [s for s in scales if s > 0]
     c = anchor(timing, window[0])
     w0, blocks, end = sweep.window_start, len(sweep.block_first), float(sweep.slab_end[-1])
@@ -220,24 +225,24 @@ def _make_ladder(sweep: conservative.ConservativeSweep, timing: Timing, scales: 
             last = _run_end(made, end)
         runs.append((made, s, c, 0, blocks))
         ends.append(c + (last - c) / s)
-    return _Ladder(timing, scales, speed_change_time, window, moving, c, runs, ends, int(0.0 in scales),
+    return _Ladder(plan, timing, key, scales, speed_change_time, window, moving, c, runs, ends, int(0.0 in scales),
                    stop_horizon(timing, window)[1])
 
 
 _LADDERS: dict[int, tuple] = {}  # id(plan sweep) -> (its weak ref, _Ladder): per sweep, its last ladder
 
 
-def _ladder(sweep: conservative.ConservativeSweep, timing: Timing, scales: list[float], window: tuple[float, float],
+def _ladder(sweep: conservative.ConservativeSweep, plan: Plan, timing: Timing, key: tuple,
             speed_change_time: float) -> _Ladder:
-    """The sweep's `_Ladder` for these arguments: its last one while they are the same (kept per sweep, as
-    `_held`'s stop), else a new one."""
+    """The sweep's `_Ladder` for these arguments (key: the ladder as given): its last one while they are the same
+    (kept per sweep, as `_held`'s stop), else a new one."""
     entry = _LADDERS.get(id(sweep))
     if entry is not None and entry[0]() is sweep:
         kept = entry[1]
-        if ((kept.timing is timing or kept.timing == timing) and kept.speed_change_time == speed_change_time
-                and kept.window == window and kept.scales == tuple(scales)):
+        if (kept.plan is plan and (kept.timing is timing or kept.timing == timing)
+                and kept.speed_change_time == speed_change_time and kept.key == key):
             return kept
-    made = _make_ladder(sweep, timing, tuple(scales), window, speed_change_time)
+    made = _make_ladder(sweep, plan, timing, key, speed_change_time)
     if entry is None or entry[0]() is not sweep:
         weakref.finalize(sweep, _LADDERS.pop, id(sweep), None)
     _LADDERS[id(sweep)] = (weakref.ref(sweep), made)
