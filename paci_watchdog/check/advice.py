@@ -151,9 +151,9 @@ def _judge(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePredic
         nothing = conservative.RunFound(False, None, float("inf"), [], tuple)
         found = [nothing] * ((len(moving) + ladder.stops) if complete else 1)
     else:  # complete=False: judged in order until one is clear (the stop, last, only when every moving one collides)
-        runs, stop, header = ladder.kernel_runs(sweep)
+        runs, stop, header, inputs = ladder.kernel_runs(sweep)
         found = _pass(sweep, obstacles, runs, stop, not complete, timing, ladder.window[0], ladder.speed_change_time,
-                      header)
+                      header, inputs)
         cleared = None if complete else next((i for i, f in enumerate(found) if not f.collision), None)
         if cleared is not None:
             del found[cleared + 1:]  # the slower scales are not judged (or their runs not kept)
@@ -188,18 +188,27 @@ class _Ladder:
     stops: int  # 1 when the ladder holds the stop
     stop_end: float  # the stop's horizon's end
     _kernel: tuple | None = None
+    _joined: bool = False
 
     def kernel_runs(self, sweep: conservative.ConservativeSweep) -> tuple[list[kernels.Run], _Stop | None,
-                                                                          kernels.RunHeader]:
-        """Every run (the stop's last) for the compiled pass, the stop's held slabs, and the kernel's header of those
-        runs and held slabs (`kernels.RunHeader`)."""
+                                                                          kernels.RunHeader, tuple | None]:
+        """Every run (the stop's last) for the compiled pass, the stop's held slabs, the kernel's header of those
+        runs (`kernels.RunHeader`) and the sweep's packed inputs: the first time the plan's own with the held slabs
+        in the header's tail (the kernel appends them in place: made per measured progress live, packing them
+        cost more than that), from the second on the plan's with the held slabs packed after it (`_Stop.inputs`,
+        made once here: the kernel's appending them cost ~3 us an advice; the same numbers to the bit)."""
         if self._kernel is None:
             runs, stop = list(self.runs), None
             if self.stops:
                 stop = _held(sweep, stop_range(self.timing, self.window, self.speed_change_time),
                              stop_horizon(self.timing, self.window))
                 runs.append(stop.run)
-            self._kernel = (runs, stop, kernels.RunHeader(runs, () if stop is None else stop.tail.tolist()))
+            self._kernel = (runs, stop, kernels.RunHeader(runs, () if stop is None else stop.tail.tolist()), None)
+        elif not self._joined:
+            self._joined = True
+            runs, stop = self._kernel[:2]
+            if stop is not None:
+                self._kernel = (runs, stop, kernels.RunHeader(runs), stop.inputs)
         return self._kernel
 
 
@@ -251,14 +260,16 @@ def _ladder(sweep: conservative.ConservativeSweep, plan: Plan, timing: Timing, k
 
 def _pass(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePrediction], runs: list[kernels.Run],
           stop: _Stop | None, until_clear: bool, timing: Timing, window_start: float,
-          speed_change_time: float, header: kernels.RunHeader | None = None) -> list[conservative.RunFound]:
+          speed_change_time: float, header: kernels.RunHeader | None = None,
+          inputs: tuple | None = None) -> list[conservative.RunFound]:
     """Runs in one compiled pass (until_clear: in order until one is clear, the later ones left out), the stop's
     (scale None) on its held slabs; each run on its own when the pass together is refused as too large; without
-    the kernel, numpy checks of re-timed copies. InputError when a run alone is refused. header: the kernel's header
-    of these runs and the stop's held slabs, made once (`_Ladder.kernel_runs`)."""
+    the kernel, numpy checks of re-timed copies. InputError when a run alone is refused. header, inputs: the kernel's
+    header of these runs and the stop's held slabs, and the sweep's packed inputs, made once (`_Ladder.kernel_runs`;
+    inputs given: the held slabs packed in them)."""
     try:
-        found = kernels.check_runs(sweep, obstacles, runs, conservative.REFINE_BAND, conservative.MAX_ROWS, None,
-                                   until_clear, None if stop is None else stop.tail, header)
+        found = kernels.check_runs(sweep, obstacles, runs, conservative.REFINE_BAND, conservative.MAX_ROWS, inputs,
+                                   until_clear, None if stop is None or inputs is not None else stop.tail, header)
         if found is not None:  # until_clear: the runs after the first clear one empty (no contact)
             return conservative.run_found(found, obstacles, len(runs))
     except InputError:
