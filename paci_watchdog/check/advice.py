@@ -147,25 +147,38 @@ def _judge(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePredic
     runs, their ends, the stop's held slabs, the kernel header's runs) is the `_Ladder`, made once per timing."""
     moving, c, timing = ladder.moving, ladder.anchor, ladder.timing
     out: list[ScaleVerdict] = []
+    found: list[conservative.Reduced] | None
     if not obstacles:  # nothing to meet: every run clear
-        nothing = conservative.RunFound(False, None, float("inf"), [], tuple)
-        found = [nothing] * ((len(moving) + ladder.stops) if complete else 1)
+        found = [(False, None, float("inf"), [], tuple)] * ((len(moving) + ladder.stops) if complete else 1)
     else:  # complete=False: judged in order until one is clear (the stop, last, only when every moving one collides)
         runs, stop, header, inputs = ladder.kernel_runs(sweep)
-        found = _pass(sweep, obstacles, runs, stop, not complete, timing, ladder.window[0], ladder.speed_change_time,
-                      header, inputs)
-        cleared = None if complete else next((i for i, f in enumerate(found) if not f.collision), None)
+        found = _compiled(sweep, obstacles, runs, stop, not complete, header, inputs)
+        if found is None:  # no kernel, or the pass refused: `_pass` judges them
+            found = [(f.collision, f.first_collision_time, f.min_separation, f.at_risk_segments, f.verdicts)
+                     for f in _pass(sweep, obstacles, runs, stop, not complete, timing, ladder.window[0],
+                                    ladder.speed_change_time, header, inputs)]
+        cleared = None if complete else next((i for i, f in enumerate(found) if not f[0]), None)
         if cleared is not None:
             del found[cleared + 1:]  # the slower scales are not judged (or their runs not kept)
-    for s, last, f in zip(moving, ladder.ends, found, strict=False):
-        first = f.first_collision_time
-        out.append(ScaleVerdict(s, not f.collision, None if first is None else c + (first - c) / s,
-                                f.min_separation, f.at_risk_segments, last, f.verdicts, (c, s)))
+    for s, last, (collision, first, separation, segments, verdicts) in zip(moving, ladder.ends, found, strict=False):
+        out.append(ScaleVerdict(s, not collision, None if first is None else c + (first - c) / s, separation, segments,
+                                last, verdicts, (c, s)))
     if len(found) > len(moving):
-        f = found[-1]
-        out.append(ScaleVerdict(0.0, not f.collision, f.first_collision_time, f.min_separation, f.at_risk_segments,
-                                ladder.stop_end, f.verdicts))
+        collision, first, separation, segments, verdicts = found[-1]
+        out.append(ScaleVerdict(0.0, not collision, first, separation, segments, ladder.stop_end, verdicts))
     return out
+
+
+def _compiled(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePrediction], runs: list[kernels.Run],
+              stop: _Stop | None, until_clear: bool, header: kernels.RunHeader,
+              inputs: tuple | None) -> list[conservative.Reduced] | None:
+    """`_pass`'s one compiled pass, its runs' reductions straight from the kernel's outputs; None without the kernel
+    or when the pass was refused as too large (`_pass` then judges the runs one by one)."""
+    checked = kernels.check_runs(sweep, obstacles, runs, conservative.REFINE_BAND, conservative.MAX_ROWS, inputs,
+                                 until_clear, None if stop is None or inputs is not None else stop.tail, header)
+    if checked is None or checked.status != 0:
+        return None
+    return conservative.run_reductions(checked, obstacles, len(runs))
 
 
 @dataclass(slots=True)

@@ -481,13 +481,23 @@ class RunFound:
                         sorted({g for v in verdicts for g in v.at_risk_segments}), lambda: kept)
 
 
+Reduced = tuple[bool, float | None, float, list[int], Callable[[], tuple["ConservativeVerdict", ...]]]  # RunFound's
+
+
 def run_found(found: kernels.Checked, obstacles: Sequence[ObstaclePrediction], runs: int) -> list[RunFound]:
     """Per run, what the compiled pass over `runs` runs of `obstacles` found (`kernels.check_runs`), straight from
-    its flat outputs: the reductions `RunFound.of` makes of the verdicts, which are made only when asked for.
-    InputError when the pass was refused."""
+    its flat outputs (`run_reductions`). InputError when the pass was refused."""
+    return [RunFound(*r) for r in run_reductions(found, obstacles, runs)]
+
+
+def run_reductions(found: kernels.Checked, obstacles: Sequence[ObstaclePrediction], runs: int) -> list[Reduced]:
+    """`run_found`'s fields per run as a plain tuple (the advice makes its verdicts from them: an object less per
+    run): the reductions `RunFound.of` makes of the verdicts, which are made only when asked for. InputError when
+    the pass was refused."""
     count = len(obstacles)
     _refused(found, obstacles)
-    ends, summary, out = found.ends, found.summary, []
+    ends, summary = found.ends, found.summary
+    out: list[Reduced] = []
     hits_from, segments_from = 0, 0
     written: list[int] | None = None  # every run's at-risk segments, read once when one collides
     for r in range(runs):
@@ -500,10 +510,10 @@ def run_found(found: kernels.Checked, obstacles: Sequence[ObstaclePrediction], r
             if written is None:
                 written = found.segments(0, ends[5 * runs * count - 1])
             segments = written[segments_from:segments_to]
-            out.append(RunFound(True, summary[2 * lo + 1] if count == 1 else min(summary[2 * lo + 1:2 * hi:2]),
-                                separation, segments if count == 1 else sorted(set(segments)), verdicts))
+            out.append((True, summary[2 * lo + 1] if count == 1 else min(summary[2 * lo + 1:2 * hi:2]),
+                        separation, segments if count == 1 else sorted(set(segments)), verdicts))
         else:
-            out.append(RunFound(False, None, separation, [], verdicts))
+            out.append((False, None, separation, [], verdicts))
         hits_from, segments_from = hits_to, segments_to
     return out
 
