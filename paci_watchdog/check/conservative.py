@@ -503,15 +503,25 @@ def run_reductions(found: kernels.Checked, obstacles: Sequence[ObstaclePredictio
     for r in range(runs):
         lo, hi = r * count, (r + 1) * count
         hits_to, segments_to = ends[5 * hi - 2], ends[5 * hi - 1]
-        # summary: (smallest separation, first contact) per obstacle; min over the run's, in obstacle order
-        separation = summary[2 * lo] if count == 1 else min(summary[2 * lo:2 * hi:2])
+        # summary: (smallest separation, first contact) per obstacle; min over the run's, in obstacle order (of two:
+        # min's own comparison, without its call and slice: the reductions were a tenth of a two-obstacle advice)
+        if count == 1:
+            separation, first = summary[2 * lo], summary[2 * lo + 1]
+        elif count == 2:
+            a, b, fa, fb = summary[2 * lo], summary[2 * lo + 2], summary[2 * lo + 1], summary[2 * lo + 3]
+            separation, first = b if b < a else a, fb if fb < fa else fa
+        else:
+            separation, first = min(summary[2 * lo:2 * hi:2]), min(summary[2 * lo + 1:2 * hi:2])
         verdicts = functools.partial(_run_verdicts, found, obstacles, lo, hi)
-        if hits_to > hits_from:  # one obstacle's segments come in increasing order already (the kernel's flags)
+        if hits_to > hits_from:
             if written is None:
                 written = found.segments(0, ends[5 * runs * count - 1])
             segments = written[segments_from:segments_to]
-            out.append((True, summary[2 * lo + 1] if count == 1 else min(summary[2 * lo + 1:2 * hi:2]),
-                        separation, segments if count == 1 else sorted(set(segments)), verdicts))
+            # one obstacle's segments come in increasing order already (the kernel's flags); of two, merged only when
+            # both have some
+            if count > 2 or (count == 2 and segments_from < ends[5 * lo + 4] < segments_to):
+                segments = sorted(set(segments))
+            out.append((True, first, separation, segments, verdicts))
         else:
             out.append((False, None, separation, [], verdicts))
         hits_from, segments_from = hits_to, segments_to
