@@ -411,3 +411,42 @@ def test_the_stops_packed_slabs_are_a_stationary_sweep_joined_to_the_plans(judge
                 compared += used["rows"]
             checked += 1
     assert checked == 14 and (compared > 100 or not kernels.ready())  # rows compared: the comparison bites
+
+
+def _every_field(found: advice.Advice) -> list:
+    """Every output of an advice, the detail verdicts' arrays as bytes (identity to the bit)."""
+    out: list = [found.safe_speed_scale]
+    for v in found.scales:
+        out.append((v.scale, v.clear, v.first_collision_time, v.min_separation, v.at_risk_segments, v.judged_until,
+                    v.clock, [(d.collision, d.first_collision_time, d.min_separation, d.at_risk_segments,
+                               *(np.asarray(getattr(d, n)).tobytes() for n in ("rows", "far", "inside", "hits")))
+                              for d in v.detail]))
+    return out
+
+
+@pytest.mark.parametrize("name", ["a712_0013_panda_advice", "a712_0014_ur5_advice", "a712_0023_panda_advice"])
+def test_a_ladders_later_advice_is_its_first_to_the_bit(name):
+    """What a ladder shares over advice (`advice._Ladder`: its runs, the stop's held slabs appended by the kernel the
+    first time, packed after the plan's from the second on) changes nothing: every advice with the same plan, timing
+    and ladder equals the first one's to the bit, and one with another timing equals a fresh watchdog's."""
+    scenario = load_scenario(str(FOLDER / f"{name}.yaml"))
+    config = SessionConfig()
+    w0, w1 = scenario.plan.window
+    live = [Timing(m + 0.004, m - 0.01, m + 0.01, config.min_speed_scale, config.timing_tolerance, m)
+            for m in (w0 + 0.3 * (w1 - w0), w0 + 0.6 * (w1 - w0))]
+
+    def fresh(timing: Timing | None, complete: bool) -> list:
+        dog = Watchdog(scenario.robot)
+        dog.set_plan(scenario.plan)
+        return _every_field(advice.advise(dog, scenario.obstacles, LADDER, timing, config.speed_change_time
+                                          if timing else 0.0, complete))
+
+    dog = Watchdog(scenario.robot)
+    dog.set_plan(scenario.plan)
+    for timing in (None, live[0], live[1], live[0]):
+        for complete in (True, False):
+            want = fresh(timing, complete)
+            for _ in range(3):
+                got = advice.advise(dog, scenario.obstacles, LADDER, timing,
+                                    config.speed_change_time if timing else 0.0, complete)
+                assert _every_field(got) == want, (timing, complete)
