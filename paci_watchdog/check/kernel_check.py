@@ -304,6 +304,9 @@ def _check_rows(slab_start: np.ndarray, slab_end: np.ndarray, slab_segment: np.n
                         same = n_rows
                     n_rows += 1
             if early and n_rows <= rows.shape[0] and n_inside <= inside.shape[0] and close <= max_rows:
+                if n_rows == block_rows and n_inside == block_inside:
+                    continue  # nothing to decide (_decide_block would find no contact): not called, its ~30 array
+                    # arguments' reference counting was a third of a far run's time
                 contact = min(contact, _decide_block(block_rows, n_rows, block_inside, n_inside, row_slab, row_source,
                                                      robot_centre, robot_radius, geometry, frame_of, frames, a, b,
                                                      radius, capsule_table, iterations, band, near, sep, refined,
