@@ -216,7 +216,7 @@ class _Ladder:
                 stop = _held(sweep, stop_range(self.timing, self.window, self.speed_change_time),
                              stop_horizon(self.timing, self.window))
                 runs.append(stop.run)
-            self._kernel = (runs, stop, kernels.RunHeader(runs, () if stop is None else stop.tail.tolist()), None)
+            self._kernel = (runs, stop, kernels.RunHeader(runs, () if stop is None else stop.tail), None)
         elif not self._joined:
             self._joined = True
             runs, stop = self._kernel[:2]

@@ -269,8 +269,9 @@ class RunHeader:
     (making the whole array from a Python list cost ~10 us an advice, its runs and held pieces being most of it).
     The same for every advice with the same runs: made once (`advice._Ladder`)."""
 
-    def __init__(self, runs: Sequence[Run], tail: Sequence[float] = ()) -> None:
-        self.runs, self.prefix, self.tail = len(runs), run_header(runs), list(tail)
+    def __init__(self, runs: Sequence[Run], tail: np.ndarray | Sequence[float] = ()) -> None:
+        # the tail as an array (`held_tail`'s: the stop's pieces, hundreds of numbers live), joined as one
+        self.runs, self.prefix, self.tail = len(runs), run_header(runs), np.asarray(tail, dtype=float)
         self._templates: dict[int, np.ndarray] = {}
 
     def make(self, obstacles: Sequence[ObstaclePrediction]) -> tuple[np.ndarray, int]:
@@ -278,7 +279,8 @@ class RunHeader:
         count = len(obstacles)
         template = self._templates.get(count)
         if template is None:
-            template = np.array([float(self.runs), float(count), *self.prefix, *([0.0] * (4 * count)), *self.tail])
+            template = np.concatenate((np.array([float(self.runs), float(count), *self.prefix,
+                                                 *([0.0] * (4 * count))]), self.tail))
             self._templates[count] = template
         own: list[float] = []
         frame_count = 0
@@ -316,7 +318,7 @@ def check_runs(sweep: ConservativeSweep, obstacles: Sequence[ObstaclePrediction]
     if not (_ready.is_set() or ready()) or not obstacles or not runs:
         return None
     if header is None:
-        header = RunHeader(runs, () if held is None else held.tolist())
+        header = RunHeader(runs, () if held is None else held)
     packed, frame_count = _packed(obstacles, runs, header)
     return _call(sweep, packed, frame_count, len(obstacles) * len(runs), band, max_rows, 3 if until_clear else 2,
                  inputs)
