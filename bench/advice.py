@@ -17,9 +17,14 @@ beside `Watchdog.check` with the same Timing, and with --baseline the old module
 three in turns (their order rotating per check). Not best-of-N: every check's times differ, which is the point (the
 stop's held slabs change with the progress). Also per check: the advice equal to the baseline's or not.
 
-usage: .venv/bin/python bench/advice.py [DIR] [--out bench/results/advice.json] [--baseline REV]
+usage: .venv/bin/python bench/advice.py [DIR ...] [--out bench/results/advice.json] [--baseline REV]
        .venv/bin/python bench/advice.py --live [DIR] [--out bench/results/advice_live.json] [--baseline REV]
        (DIR: test/scenarios/advice)
+The generated result (bench/results/advice_generated.json) is 400 crossings, four seeds of 100:
+  for s in 30 31 32 33; do .venv/bin/python -m bench.generate --advice out/advice_crossings/seed$s --count 100 \
+      --seed $s; done
+  .venv/bin/python -m bench.advice out/advice_crossings/seed3{0,1,2,3} --out bench/results/advice_generated.json \
+      --baseline 967cb94
 """
 
 from __future__ import annotations
@@ -68,9 +73,26 @@ def baseline_module(revision: str) -> types.ModuleType:
     return module
 
 
-def run(folder: Path, baseline: types.ModuleType | None = None) -> dict:
-    labels = json.loads((folder / "advice.json").read_text())
-    ladder = tuple(labels["ladder"])
+def run(folders: list[Path], baseline: types.ModuleType | None = None) -> dict:
+    """Every scenario of the folders (one ladder), summed; with several folders their accuracy apart too
+    (`by_folder`: a set of 100 is a small sample of the "only a slower scale is clear" cases)."""
+    rows, ladder, by_folder = [], None, {}
+    for folder in folders:
+        labels = json.loads((folder / "advice.json").read_text())
+        if ladder is not None and tuple(labels["ladder"]) != ladder:
+            raise SystemExit(f"{folder}: ladder {labels['ladder']} is not the first folder's {list(ladder)}")
+        ladder = tuple(labels["ladder"])
+        mine = _run_folder(folder, labels, ladder, baseline)
+        by_folder[str(folder)] = {k: v for k, v in summarise(mine, ladder).items()
+                                  if k in ("scenarios", "unsafe", "equal", "only_slower_clear",
+                                           "only_slower_clear_positive")}
+        rows += mine
+    assert ladder is not None
+    return {**summarise(rows, ladder), **({"by_folder": by_folder} if len(folders) > 1 else {})}
+
+
+def _run_folder(folder: Path, labels: dict, ladder: tuple[float, ...],
+                baseline: types.ModuleType | None) -> list[dict]:
     kernels.ready()
     rows = []
     for name in sorted(labels["scenarios"]):
@@ -100,7 +122,7 @@ def run(folder: Path, baseline: types.ModuleType | None = None) -> dict:
                 "baseline_advice_ms": _best_ms(lambda o=obstacles, d=dog: baseline.advise(d, o, ladder)),
                 "baseline_advice_first_clear_ms": _best_ms(lambda o=obstacles, d=dog: baseline.advise(
                     d, o, ladder, complete=False))})
-    return summarise(rows, ladder)
+    return rows
 
 
 def live_timings(window: tuple[float, float], config: SessionConfig, step: float = LIVE_STEP) -> list[Timing]:
@@ -206,13 +228,16 @@ def summarise(rows: list[dict], ladder: tuple[float, ...]) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("folder", nargs="?", default=str(REPO / "test" / "scenarios" / "advice"))
+    ap.add_argument("folders", nargs="*", default=[str(REPO / "test" / "scenarios" / "advice")],
+                    help="scenario folders with their advice.json (several: summed, and by_folder; --live: one)")
     ap.add_argument("--out", help="default bench/results/advice.json (--live: advice_live.json)")
     ap.add_argument("--baseline", help="git revision whose check/advice.py is timed beside (before/after)")
     ap.add_argument("--live", action="store_true", help="the node's side: a check per 10 ms with the progress moving")
     args = ap.parse_args()
     before = baseline_module(args.baseline) if args.baseline else None
-    result = live(Path(args.folder), before) if args.live else run(Path(args.folder), before)
+    if args.live and len(args.folders) > 1:
+        raise SystemExit("--live takes one folder")
+    result = live(Path(args.folders[0]), before) if args.live else run([Path(f) for f in args.folders], before)
     if args.baseline:
         result["baseline"] = args.baseline
     out = args.out or str(REPO / "bench" / "results" / ("advice_live.json" if args.live else "advice.json"))
