@@ -79,5 +79,5 @@
     markers_period: 0.5
     # speed advice: the speed scales the plan is judged at, strictly decreasing (1: as planned, 0: stop); the advice is the largest whose run is clear, -1 when none is -- each in [0.0, 1.0], strictly decreasing
     speed_scale_ladder: [1.0, 0.75, 0.5, 0.25, 0.0]
-    # publish ~/safe_speed_scale (and its diagnostics key) on every check: the largest speed_scale_ladder value whose run stays clear; a check that flags something then costs several times a check (the ladder judged: about 4x offline, about 8x per obstacle in the node with the progress moving), so it is off unless a switching logic reads it
+    # publish ~/safe_speed_scale (and its diagnostics key) on every check: the largest speed_scale_ladder value whose run stays clear; a check that flags something then costs more than a check (the ladder judged: about 2x offline, about 3x per obstacle in the node with the progress moving), so it is off unless a switching logic reads it
     speed_advice: false

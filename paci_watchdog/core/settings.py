@@ -286,8 +286,8 @@ class SessionConfig:
                                                   min=0.0, max=1.0, decreasing=True, group="outputs")
     speed_advice: bool = param(False, "publish ~/safe_speed_scale (and its diagnostics key) on every check: the "
                                "largest speed_scale_ladder value whose run stays clear; a check that flags "
-                               "something then costs several times a check (the ladder judged: about 4x offline, "
-                               "about 8x per obstacle in the node with the progress moving), so it is off unless a "
+                               "something then costs more than a check (the ladder judged: about 2x offline, "
+                               "about 3x per obstacle in the node with the progress moving), so it is off unless a "
                                "switching logic reads it", group="outputs")
 
     def __post_init__(self) -> None:
