@@ -26,6 +26,7 @@ import time
 import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 
@@ -38,6 +39,7 @@ from paci_watchdog.core.settings import ladder_problem
 from paci_watchdog.core.timing import Timing
 
 NO_SAFE_SCALE = -1.0  # the safe speed scale when no ladder value is clear, not even stopping
+_T = TypeVar("_T")
 _ladder_problem = functools.lru_cache(maxsize=16)(ladder_problem)  # a ladder is read once, not per advice
 
 
@@ -129,7 +131,7 @@ def advise(dog: Watchdog, obstacles: Sequence[ObstaclePrediction], ladder: Seque
     start = time.perf_counter()
     sweep, plan = dog.sweep, dog.plan
     # the default: the watchdog's own (made once per plan, as its check's)
-    timing = timing or dog._whole_window or Timing.whole_window(plan.window)
+    timing = timing or dog.whole_window
     made = _ladder(sweep, plan, timing, key, float(speed_change_time))
     verdicts = _judge(sweep, list(obstacles), made, complete)
     # complete=False: the scales slower than the first clear one are not judged
@@ -174,11 +176,19 @@ def _compiled(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePre
               inputs: tuple | None) -> list[conservative.Reduced] | None:
     """`_pass`'s one compiled pass, its runs' reductions straight from the kernel's outputs; None without the kernel
     or when the pass was refused as too large (`_pass` then judges the runs one by one)."""
-    checked = kernels.check_runs(sweep, obstacles, runs, conservative.REFINE_BAND, conservative.MAX_ROWS, inputs,
-                                 until_clear, None if stop is None or inputs is not None else stop.tail, header)
+    checked = _kernel_pass(sweep, obstacles, runs, stop, until_clear, header, inputs)
     if checked is None or checked.status != 0:
         return None
     return conservative.run_reductions(checked, obstacles, len(runs))
+
+
+def _kernel_pass(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePrediction], runs: list[kernels.Run],
+                 stop: _Stop | None, until_clear: bool, header: kernels.RunHeader | None,
+                 inputs: tuple | None) -> kernels.Checked | None:
+    """The runs' one compiled pass (None without the kernel): the stop's held slabs appended by the kernel from
+    their tail unless `inputs` already hold them packed."""
+    return kernels.check_runs(sweep, obstacles, runs, conservative.REFINE_BAND, conservative.MAX_ROWS, inputs,
+                              until_clear, None if stop is None or inputs is not None else stop.tail, header)
 
 
 @dataclass(slots=True)
@@ -251,24 +261,33 @@ def _make_ladder(sweep: conservative.ConservativeSweep, plan: Plan, timing: Timi
                    stop_horizon(timing, window)[1])
 
 
-_LADDERS: dict[int, tuple] = {}  # id(plan sweep) -> (its weak ref, _Ladder): per sweep, its last ladder
+def _last_per_sweep(cache: dict[int, tuple[weakref.ref, _T]], sweep: conservative.ConservativeSweep,
+                    fits: Callable[[_T], bool], make: Callable[[], _T]) -> _T:
+    """The sweep's entry in `cache` while `fits` says it still does, else a new one from `make`: per sweep its last
+    one (offline and between progress updates every advice asks for the same), so that watchdogs (threads) with plans
+    of their own never evict each other's; the entry goes with its sweep."""
+    entry = cache.get(id(sweep))
+    if entry is not None and entry[0]() is sweep and fits(entry[1]):
+        return entry[1]
+    made = make()
+    if entry is None or entry[0]() is not sweep:
+        weakref.finalize(sweep, cache.pop, id(sweep), None)
+    cache[id(sweep)] = (weakref.ref(sweep), made)
+    return made
+
+
+_LADDERS: dict[int, tuple[weakref.ref, _Ladder]] = {}  # id(plan sweep) -> (its weak ref, its last _Ladder)
 
 
 def _ladder(sweep: conservative.ConservativeSweep, plan: Plan, timing: Timing, key: tuple,
             speed_change_time: float) -> _Ladder:
-    """The sweep's `_Ladder` for these arguments (key: the ladder as given): its last one while they are the same
-    (kept per sweep, as `_held`'s stop), else a new one."""
-    entry = _LADDERS.get(id(sweep))
-    if entry is not None and entry[0]() is sweep:
-        kept = entry[1]
-        if (kept.plan is plan and (kept.timing is timing or kept.timing == timing)
-                and kept.speed_change_time == speed_change_time and kept.key == key):
-            return kept
-    made = _make_ladder(sweep, plan, timing, key, speed_change_time)
-    if entry is None or entry[0]() is not sweep:
-        weakref.finalize(sweep, _LADDERS.pop, id(sweep), None)
-    _LADDERS[id(sweep)] = (weakref.ref(sweep), made)
-    return made
+    """The sweep's `_Ladder` for these arguments (key: the ladder as given): its last one while they are the same,
+    else a new one."""
+    def fits(kept: _Ladder) -> bool:
+        return (kept.plan is plan and (kept.timing is timing or kept.timing == timing)
+                and kept.speed_change_time == speed_change_time and kept.key == key)
+
+    return _last_per_sweep(_LADDERS, sweep, fits, lambda: _make_ladder(sweep, plan, timing, key, speed_change_time))
 
 
 def _pass(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePrediction], runs: list[kernels.Run],
@@ -281,8 +300,7 @@ def _pass(sweep: conservative.ConservativeSweep, obstacles: list[ObstaclePredict
     header of these runs and the stop's held slabs, and the sweep's packed inputs, made once (`_Ladder.kernel_runs`;
     inputs given: the held slabs packed in them)."""
     try:
-        found = kernels.check_runs(sweep, obstacles, runs, conservative.REFINE_BAND, conservative.MAX_ROWS, inputs,
-                                   until_clear, None if stop is None or inputs is not None else stop.tail, header)
+        found = _kernel_pass(sweep, obstacles, runs, stop, until_clear, header, inputs)
         if found is not None:  # until_clear: the runs after the first clear one empty (no contact)
             return conservative.run_found(found, obstacles, len(runs))
     except InputError:
@@ -361,12 +379,6 @@ def retimed(obstacle: ObstaclePrediction, c: float, scale: float) -> ObstaclePre
     moved.__dict__["times"] = c + scale * (obstacle.times - c)
     moved.__dict__["growth_rate"] = obstacle.growth_rate / scale
     return moved
-
-
-def _virtual_end(sweep: conservative.ConservativeSweep, virtual: Timing) -> float:
-    """The latest virtual time at which the robot can still be in the plan: `Timing.occupancy`'s upper end of
-    its last slab."""
-    return _run_end(virtual.occupancy_terms(sweep.window_start), float(sweep.slab_end[-1]))
 
 
 def _run_end(terms: Sequence[float], end: float) -> float:
@@ -501,20 +513,18 @@ class _Stop:
         return kernels.joined_inputs(self.plan, keep, start, end, blocks)
 
 
-_HELD: dict[int, tuple] = {}  # id(plan sweep) -> (its weak ref, _Stop): per sweep, its last stop
+_HELD: dict[int, tuple[weakref.ref, _Stop]] = {}  # id(plan sweep) -> (its weak ref, its last _Stop)
 
 
 def _held(sweep: conservative.ConservativeSweep, tau: tuple[float, float], wall: tuple[float, float]) -> _Stop:
     """The stop's held slabs (`stationary_sweep`'s, piece by piece) after the plan's, kept per plan sweep from its
-    last stop while the times are the same (offline and between obstacle updates at one progress they are). Per
-    sweep, so that watchdogs (threads) with plans of their own never evict each other's; the entry goes with its
-    sweep."""
-    entry = _HELD.get(id(sweep))
-    if entry is not None and entry[0]() is sweep and (entry[1].tau, entry[1].wall) == (tau, wall):
-        return entry[1]
-    first, count, edges = held_range(sweep, tau, wall)
-    stop = _Stop(sweep, tau, wall, first, count, edges)
-    if entry is None or entry[0]() is not sweep:
-        weakref.finalize(sweep, _HELD.pop, id(sweep), None)
-    _HELD[id(sweep)] = (weakref.ref(sweep), stop)
-    return stop
+    last stop while the times are the same (offline and between obstacle updates at one progress they are:
+    `_last_per_sweep`)."""
+    def fits(kept: _Stop) -> bool:
+        return (kept.tau, kept.wall) == (tau, wall)
+
+    def make() -> _Stop:
+        first, count, edges = held_range(sweep, tau, wall)
+        return _Stop(sweep, tau, wall, first, count, edges)
+
+    return _last_per_sweep(_HELD, sweep, fits, make)

@@ -186,6 +186,13 @@ class Watchdog:
         self.plan, self.sweep, self._whole_window = None, None, None
 
     @property
+    def whole_window(self) -> Timing:
+        """The default timing of `check` (and of the advice): the whole window on the nominal schedule."""
+        if self._whole_window is None:
+            raise InputError("no plan to check")
+        return self._whole_window
+
+    @property
     def resolution(self) -> int:
         return 0 if self.sweep is None else self.method.resolution(self.sweep)
 

@@ -269,7 +269,8 @@ def test_the_stop_holds_each_slab_over_pieces_that_tile_its_horizon(judged):
 def test_the_end_of_a_run_is_the_timing_models_last_occupancy(judged, timing):
     sweep = judged["a712_0018_ur5_advice"][1].sweep
     _, hi, _ = timing.occupancy(sweep.slab_end[-1:], sweep.slab_end[-1:], sweep.window_start)
-    assert advice._virtual_end(sweep, timing) == pytest.approx(float(hi[0]), abs=1e-12)
+    end = advice._run_end(timing.occupancy_terms(sweep.window_start), float(sweep.slab_end[-1]))
+    assert end == pytest.approx(float(hi[0]), abs=1e-12)
 
 
 def test_the_early_check_finds_the_same_contacts_and_first_times_as_a_full_numpy_check(judged):
